@@ -1,0 +1,25 @@
+//! Points the binary's rpath at the real torch/lib folder of the wheel installed by
+//! `tools/setup-libtorch.sh`, so `unicalib` runs without LD_LIBRARY_PATH. The real folder (not
+//! `.deps/libtorch/lib`, which holds symlinks) matters: libtorch_cpu.so finds libcudart and
+//! libcupti through its own `$ORIGIN/../../nvidia/...` rpath.
+use std::path::PathBuf;
+
+fn main() {
+    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-env-changed=LIBTORCH");
+    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
+    let real_lib = manifest.join(".deps/torch-wheel/torch/lib");
+    let lib = if real_lib.exists() {
+        real_lib
+    } else if let Ok(lt) = std::env::var("LIBTORCH") {
+        // A user-provided libtorch (e.g. a CUDA build from pytorch.org).
+        let p = PathBuf::from(lt).join("lib");
+        std::fs::canonicalize(&p).unwrap_or(p)
+    } else {
+        println!("cargo:warning=libtorch not found: run tools/setup-libtorch.sh (make does it)");
+        return;
+    };
+    println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
+    // tch's symbols must be kept even where only the C++ side references them.
+    println!("cargo:rustc-link-arg=-Wl,--no-as-needed");
+}

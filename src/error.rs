@@ -1,0 +1,92 @@
+//! Typed errors of the library. The binary wraps them in `anyhow` and prints the chain.
+use std::path::PathBuf;
+
+/// Errors from loading or building a scene.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("cannot read glTF file {path}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: gltf::Error,
+    },
+    #[error("glTF buffer {index} of {path}: {reason}")]
+    Buffer {
+        path: PathBuf,
+        index: usize,
+        reason: String,
+    },
+    #[error("glTF accessor {accessor} (mesh {mesh:?}): {reason}")]
+    Accessor {
+        accessor: usize,
+        mesh: Option<String>,
+        reason: String,
+    },
+    #[error("animation {animation}, channel {channel}: {reason}")]
+    Animation {
+        animation: usize,
+        channel: usize,
+        reason: String,
+    },
+    #[error("node {node}: {reason}")]
+    Node { node: usize, reason: String },
+    #[error("scene {path} has no triangle geometry")]
+    Empty { path: PathBuf },
+    #[error("scene has no node named {name:?}")]
+    MissingNode { name: String },
+}
+
+/// Errors from sensor models and rig configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum SensorError {
+    #[error("invalid camera: {0}")]
+    Camera(String),
+    #[error("invalid LiDAR: {0}")]
+    Lidar(String),
+    #[error("invalid rig: {0}")]
+    Rig(String),
+    #[error("unknown LiDAR preset {0:?} (known: hdl64e, hdl32e, vlp16)")]
+    UnknownPreset(String),
+}
+
+/// Errors from reading or writing files.
+#[derive(Debug, thiserror::Error)]
+pub enum IoError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {reason}")]
+    Format { path: PathBuf, reason: String },
+    #[error("{path}, line {line}: {reason}")]
+    Line {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
+    #[error("{path}: image error: {source}")]
+    Image {
+        path: PathBuf,
+        #[source]
+        source: image::ImageError,
+    },
+    #[error("{path}: EXR error: {reason}")]
+    Exr { path: PathBuf, reason: String },
+}
+
+impl IoError {
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        IoError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+    pub fn format(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
+        IoError::Format {
+            path: path.into(),
+            reason: reason.into(),
+        }
+    }
+}

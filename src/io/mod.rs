@@ -1,0 +1,6 @@
+//! File formats. Every writer goes through [`atomic`], so no half-written file is left behind.
+pub mod atomic;
+pub mod images;
+pub mod kitti;
+pub mod point_meta;
+pub mod sequence;

@@ -1,0 +1,230 @@
+//! A rendered sequence on disk, in KITTI odometry's layout with unicalib's ground truth beside
+//! it:
+//!
+//! ```text
+//! OUT/calib.txt                P0..P3 (= K [I|0] of the simulated camera) and Tr (= cam_from_lidar)
+//! OUT/times.txt                camera exposure time of each frame, seconds
+//! OUT/poses.txt                camera pose of each frame in the first camera's frame (KITTI style)
+//! OUT/image_2/NNNNNN.png       RGB
+//! OUT/velodyne/NNNNNN.bin      N x (x, y, z, reflectance) f32, LiDAR frame, not motion compensated
+//! OUT/velodyne_meta/NNNNNN.bin per-point time, ring, instance id (see io::point_meta)
+//! OUT/depth_2/NNNNNN.exr       GT planar depth (f32, 0 = sky)
+//! OUT/instance_2/NNNNNN.png    GT instance ids (u16, 0 = static or sky)
+//! OUT/sequence.json            rig, sensor config, per-frame poses and times, seed, scene, version
+//! ```
+use super::images::{read_depth_exr, read_rgb_png, read_u16_png, write_depth_exr, write_rgb_png, write_u16_png};
+use super::kitti::{read_velodyne_bin, write_velodyne_bin, CalibFile};
+use super::point_meta::{read_point_meta, write_point_meta, PointMeta};
+use crate::error::IoError;
+use crate::geometry::Se3;
+use crate::render::{CameraFrame, LidarScan};
+use crate::sensor::{PinholeCamera, SpinningLidarParams};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Paths of one sequence folder.
+#[derive(Clone, Debug)]
+pub struct SequenceLayout {
+    pub root: PathBuf,
+}
+
+impl SequenceLayout {
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        SequenceLayout { root: root.into() }
+    }
+    fn frame_file(&self, dir: &str, i: u32, ext: &str) -> PathBuf {
+        self.root.join(dir).join(format!("{i:06}.{ext}"))
+    }
+    pub fn image(&self, i: u32) -> PathBuf {
+        self.frame_file("image_2", i, "png")
+    }
+    pub fn velodyne(&self, i: u32) -> PathBuf {
+        self.frame_file("velodyne", i, "bin")
+    }
+    pub fn velodyne_meta(&self, i: u32) -> PathBuf {
+        self.frame_file("velodyne_meta", i, "bin")
+    }
+    pub fn depth(&self, i: u32) -> PathBuf {
+        self.frame_file("depth_2", i, "exr")
+    }
+    pub fn instance(&self, i: u32) -> PathBuf {
+        self.frame_file("instance_2", i, "png")
+    }
+    pub fn calib(&self) -> PathBuf {
+        self.root.join("calib.txt")
+    }
+    pub fn times(&self) -> PathBuf {
+        self.root.join("times.txt")
+    }
+    pub fn poses(&self) -> PathBuf {
+        self.root.join("poses.txt")
+    }
+    pub fn info(&self) -> PathBuf {
+        self.root.join("sequence.json")
+    }
+}
+
+/// Per-frame ground truth.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FrameInfo {
+    pub index: u32,
+    pub sweep_start: f64,
+    pub camera_time: f64,
+    /// LiDAR pose at the sweep start and at the camera exposure, world frame, 3x4 row-major.
+    pub world_from_lidar_at_sweep_start: [f64; 12],
+    pub world_from_lidar_at_camera: [f64; 12],
+    pub world_from_cam: [f64; 12],
+    pub points: usize,
+    /// Fraction of points on dynamic objects.
+    pub dynamic_point_fraction: f64,
+    pub dynamic_pixel_fraction: f64,
+}
+
+/// `sequence.json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SequenceInfo {
+    pub unicalib_version: String,
+    pub scene: String,
+    pub seed: u64,
+    pub camera: PinholeCamera,
+    pub lidar: SpinningLidarParams,
+    pub cam_from_lidar: [f64; 12],
+    pub vehicle_from_lidar: [f64; 12],
+    pub frame_rate: f64,
+    pub instances: Vec<(u16, String)>,
+    pub frames: Vec<FrameInfo>,
+}
+
+impl SequenceInfo {
+    pub fn write(&self, layout: &SequenceLayout) -> Result<(), IoError> {
+        let path = layout.info();
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| IoError::format(&path, e.to_string()))?;
+        super::atomic::write_atomic(&path, text.as_bytes())
+    }
+    pub fn read(layout: &SequenceLayout) -> Result<Self, IoError> {
+        let path = layout.info();
+        let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))
+    }
+}
+
+/// Writes `calib.txt` for a camera and an extrinsic (KITTI odometry keys).
+pub fn write_calib(layout: &SequenceLayout, camera: &PinholeCamera, cam_from_lidar: &Se3) -> Result<(), IoError> {
+    let mut c = CalibFile::default();
+    for k in ["P0", "P1", "P2", "P3"] {
+        c.set(k, &camera.p_matrix());
+    }
+    c.set("Tr", &cam_from_lidar.to_row_major_3x4());
+    c.write(&layout.calib(), &["P0", "P1", "P2", "P3", "Tr"])
+}
+
+/// Reads `calib.txt` (KITTI odometry): camera 2's K from P2 and cam2_from_velo = [P2's
+/// baseline] * Tr. The image size must be given (KITTI's calib files have none).
+pub fn read_calib(path: &Path, width: u32, height: u32) -> Result<(PinholeCamera, Se3), IoError> {
+    let c = CalibFile::read(path)?;
+    let p2 = c.get_3x4("P2", path)?;
+    let tr = c.get_3x4("Tr", path)?;
+    let (cam, t) = PinholeCamera::from_kitti_p(&p2, width, height)
+        .map_err(|e| IoError::format(path, e.to_string()))?;
+    if !(0.0..=width as f64).contains(&cam.cx) || !(0.0..=height as f64).contains(&cam.cy) {
+        return Err(IoError::format(
+            path,
+            format!(
+                "principal point ({}, {}) lies outside the {width}x{height} image: image and calibration do not match",
+                cam.cx, cam.cy
+            ),
+        ));
+    }
+    let cam0_from_velo = Se3::from_row_major_3x4(&tr)
+        .ok_or_else(|| IoError::format(path, "Tr is not a rigid transform"))?;
+    Ok((cam, Se3::from_translation(t) * cam0_from_velo))
+}
+
+/// Writes one frame's files.
+pub fn write_frame(layout: &SequenceLayout, index: u32, cam: &CameraFrame, scan: &LidarScan) -> Result<(), IoError> {
+    write_rgb_png(&layout.image(index), cam.width, cam.height, &cam.rgb)?;
+    write_depth_exr(&layout.depth(index), cam.width, cam.height, &cam.depth)?;
+    write_u16_png(&layout.instance(index), cam.width, cam.height, &cam.instance)?;
+    let pts: Vec<[f32; 4]> = scan.points.iter().map(|p| [p.x, p.y, p.z, p.intensity]).collect();
+    write_velodyne_bin(&layout.velodyne(index), &pts)?;
+    let meta: Vec<PointMeta> = scan
+        .points
+        .iter()
+        .map(|p| PointMeta {
+            time: p.time,
+            ring: p.ring,
+            instance: p.instance,
+        })
+        .collect();
+    write_point_meta(&layout.velodyne_meta(index), &meta)
+}
+
+/// One frame read back from disk.
+#[derive(Clone, Debug)]
+pub struct LoadedFrame {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<[u8; 3]>,
+    /// x, y, z, reflectance in the LiDAR frame.
+    pub points: Vec<[f32; 4]>,
+    pub meta: Option<Vec<PointMeta>>,
+    pub depth: Option<Vec<f32>>,
+    pub instance: Option<Vec<u16>>,
+    pub camera: PinholeCamera,
+    pub cam_from_lidar: Se3,
+}
+
+/// Reads frame i of a sequence folder; ground-truth extras are read when present.
+pub fn read_frame(layout: &SequenceLayout, index: u32) -> Result<LoadedFrame, IoError> {
+    let (width, height, rgb) = read_rgb_png(&layout.image(index))?;
+    let points = read_velodyne_bin(&layout.velodyne(index))?;
+    let (camera, cam_from_lidar) = read_calib(&layout.calib(), width, height)?;
+    let meta = match layout.velodyne_meta(index) {
+        p if p.exists() => {
+            let m = read_point_meta(&p)?;
+            if m.len() != points.len() {
+                return Err(IoError::format(
+                    &p,
+                    format!("{} records for {} points", m.len(), points.len()),
+                ));
+            }
+            Some(m)
+        }
+        _ => None,
+    };
+    let check = |p: &Path, w: u32, h: u32| {
+        if (w, h) != (width, height) {
+            Err(IoError::format(p, format!("size {w}x{h} differs from the image's {width}x{height}")))
+        } else {
+            Ok(())
+        }
+    };
+    let depth = match layout.depth(index) {
+        p if p.exists() => {
+            let (w, h, d) = read_depth_exr(&p)?;
+            check(&p, w, h)?;
+            Some(d)
+        }
+        _ => None,
+    };
+    let instance = match layout.instance(index) {
+        p if p.exists() => {
+            let (w, h, d) = read_u16_png(&p)?;
+            check(&p, w, h)?;
+            Some(d)
+        }
+        _ => None,
+    };
+    Ok(LoadedFrame {
+        width,
+        height,
+        rgb,
+        points,
+        meta,
+        depth,
+        instance,
+        camera,
+        cam_from_lidar,
+    })
+}

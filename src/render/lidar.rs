@@ -1,0 +1,119 @@
+//! LiDAR scanning. Each firing column has its own time: the sensor pose comes from the
+//! vehicle trajectory at that time and dynamic objects are sampled at that time, so a sweep
+//! shows the motion distortion a real spinning LiDAR has. Noise and dropout draws come from a
+//! hash of (seed, frame, ring, column): bit-identical output for any thread count.
+use crate::hash::Rng;
+use crate::scene::Scene;
+use crate::sensor::{Rig, SpinningLidar};
+use obvhs::ray::Ray;
+use rayon::prelude::*;
+
+/// One LiDAR return, in the LiDAR frame at the time it was measured (not motion compensated,
+/// as in KITTI's .bin files).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LidarPoint {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    /// Reflectance in [0, 1].
+    pub intensity: f32,
+    pub ring: u16,
+    /// Seconds after the sweep start.
+    pub time: f32,
+    /// 0 for static geometry, otherwise the dynamic object's id.
+    pub instance: u16,
+}
+
+impl LidarPoint {
+    pub fn range(&self) -> f32 {
+        (self.x * self.x + self.y * self.y + self.z * self.z).sqrt()
+    }
+}
+
+/// One sweep, in firing order (column by column, rings in table order).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LidarScan {
+    /// Scene time of the sweep start.
+    pub sweep_start: f64,
+    pub points: Vec<LidarPoint>,
+}
+
+/// Random stream ids, so that noise and dropout never share draws with other streams.
+const STREAM_LIDAR: u64 = 0x4C49_4441_5200;
+
+/// Casts one full sweep starting at `sweep_start`. `world_from_lidar(t)` gives the sensor pose.
+pub fn scan_lidar<F>(
+    scene: &Scene,
+    lidar: &SpinningLidar,
+    world_from_lidar: F,
+    sweep_start: f64,
+    seed: u64,
+    frame: u64,
+) -> LidarScan
+where
+    F: Fn(f64) -> crate::geometry::Se3 + Sync,
+{
+    let p = &lidar.params;
+    let rings = lidar.rings();
+    let (min_r, max_r) = (p.min_range as f32, p.max_range as f32);
+    let columns: Vec<Vec<LidarPoint>> = (0..lidar.columns())
+        .into_par_iter()
+        .map(|col| {
+            let dt = lidar.column_time(col);
+            let t = sweep_start + dt;
+            let state = scene.state_at(t);
+            let pose = world_from_lidar(t).to_affine_f32();
+            let origin = glam::Vec3A::from(pose.translation);
+            let mut out = Vec::with_capacity(rings);
+            for ring in 0..rings {
+                let d_local = lidar.generate_ray(ring, col);
+                let dir = pose.transform_vector3a(d_local);
+                let ray = Ray::new(origin, dir, 0.0, max_r);
+                let Some(hit) = scene.closest_hit(&ray, &state).filter(|h| h.t >= min_r) else {
+                    continue;
+                };
+                let mut rng = Rng::for_index(
+                    seed ^ STREAM_LIDAR,
+                    frame,
+                    col as u64 * rings as u64 + ring as u64,
+                );
+                let cos_inc = -hit.normal.dot(dir);
+                let intensity = lidar.intensity(scene.lidar_reflectivity(&hit), cos_inc, hit.t);
+                if rng.uniform() < lidar.dropout_probability(intensity) {
+                    continue;
+                }
+                let range = hit.t + (p.range_noise_sigma * rng.normal()) as f32;
+                if !(range > min_r && range < max_r) {
+                    continue;
+                }
+                let q = d_local * range;
+                out.push(LidarPoint {
+                    x: q.x,
+                    y: q.y,
+                    z: q.z,
+                    intensity,
+                    ring: ring as u16,
+                    time: dt as f32,
+                    instance: hit.instance_id,
+                });
+            }
+            out
+        })
+        .collect();
+    LidarScan {
+        sweep_start,
+        points: columns.into_iter().flatten().collect(),
+    }
+}
+
+/// The sweep of frame i for a rig.
+pub fn scan_rig(scene: &Scene, rig: &Rig, frame: u32, seed: u64) -> LidarScan {
+    scan_lidar(
+        scene,
+        &rig.lidar,
+        |t| rig.world_from_lidar(scene, t),
+        rig.sweep_start(frame),
+        seed,
+        frame as u64,
+    )
+}

@@ -1,0 +1,33 @@
+//! Procedural scene generation: seeded worlds written as ordinary glTF 2.0 files.
+pub mod builder;
+pub mod urban;
+pub mod writer;
+
+use crate::error::IoError;
+use std::path::{Path, PathBuf};
+
+/// Scene kinds the generator knows.
+pub const KINDS: &[&str] = &["urban"];
+
+/// Writes a scene of `kind` for `seed` to `out` (a `.gltf` path; `.bin` and textures beside it).
+pub fn generate_scene(kind: &str, seed: u64, out: &Path) -> Result<PathBuf, IoError> {
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .ok_or_else(|| IoError::format(out, "output path has no file name"))?;
+    if out.extension().and_then(|e| e.to_str()) != Some("gltf") {
+        return Err(IoError::format(out, "the generator writes .gltf files (with a .bin beside)"));
+    }
+    let writer = match kind {
+        "urban" => urban::urban(seed, &stem),
+        other => {
+            return Err(IoError::format(
+                out,
+                format!("unknown scene kind {other:?} (known: {})", KINDS.join(", ")),
+            ))
+        }
+    };
+    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let extras = serde_json::json!({"unicalib": {"kind": kind, "seed": seed, "ego_node": "ego", "duration_s": urban::DURATION}});
+    writer.write(dir, extras)
+}

@@ -1,0 +1,178 @@
+//! A triangle mesh with its own BVH. The BVH (obvhs' compressed wide BVH8) knows nothing of
+//! triangles beyond their boxes: intersection is a closure. Triangles and their attributes are
+//! reordered once into the BVH's primitive order so the closure indexes them directly.
+//! Closest-hit and any-hit (occlusion) queries are kept apart: shadow rays stop at the first hit.
+use glam::{Vec2, Vec3A};
+use obvhs::{
+    cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
+    ray::{Ray, RayHit},
+    triangle::Triangle,
+    BvhBuildParams,
+};
+
+/// Per-triangle shading attributes.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TriAttr {
+    /// Texture coordinates of the three vertices (zero when the mesh has none).
+    pub uv: [Vec2; 3],
+    /// Index into the scene's materials.
+    pub material: u32,
+}
+
+/// A mesh ready for ray queries.
+pub struct TriangleMesh {
+    tris: Vec<Triangle>,
+    attrs: Vec<TriAttr>,
+    bvh: CwBvh,
+    bounds_min: Vec3A,
+    bounds_max: Vec3A,
+}
+
+/// Where a ray hit a mesh, in the mesh's own space.
+#[derive(Clone, Copy, Debug)]
+pub struct MeshHit {
+    /// Ray parameter: hit point = origin + t * direction (direction need not be unit).
+    pub t: f32,
+    /// Index into the mesh's (reordered) triangles.
+    pub prim: u32,
+}
+
+impl TriangleMesh {
+    /// Builds the BVH. Returns `None` for an empty triangle list. Degenerate (zero-area or
+    /// non-finite) triangles are dropped first.
+    pub fn build(tris: Vec<Triangle>, attrs: Vec<TriAttr>, params: BvhBuildParams) -> Option<Self> {
+        assert_eq!(tris.len(), attrs.len(), "one attribute per triangle");
+        let (tris, attrs): (Vec<_>, Vec<_>) = tris
+            .into_iter()
+            .zip(attrs)
+            .filter(|(t, _)| {
+                let ok = t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite();
+                ok && (t.v1 - t.v0).cross(t.v2 - t.v0).length_squared() > 0.0
+            })
+            .unzip();
+        if tris.is_empty() {
+            return None;
+        }
+        let mut build_time = std::time::Duration::ZERO;
+        let bvh = build_cwbvh_from_tris(&tris, params, &mut build_time);
+        // Spatial splits may list a triangle in several leaves: primitive_indices can be
+        // longer than `tris`, so the reordered arrays follow primitive_indices exactly.
+        let ordered_tris = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
+        let ordered_attrs = bvh.primitive_indices.iter().map(|&i| attrs[i as usize]).collect();
+        let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+        for t in &tris {
+            for v in [t.v0, t.v1, t.v2] {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        Some(TriangleMesh {
+            tris: ordered_tris,
+            attrs: ordered_attrs,
+            bvh,
+            bounds_min: lo,
+            bounds_max: hi,
+        })
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.tris.len()
+    }
+    pub fn bounds(&self) -> (Vec3A, Vec3A) {
+        (self.bounds_min, self.bounds_max)
+    }
+    pub fn triangle(&self, prim: u32) -> &Triangle {
+        &self.tris[prim as usize]
+    }
+    pub fn attr(&self, prim: u32) -> &TriAttr {
+        &self.attrs[prim as usize]
+    }
+
+    /// Slab test of the ray against the mesh bounds, within [tmin, tmax].
+    #[inline]
+    pub fn ray_hits_bounds(&self, ray: &Ray) -> bool {
+        let t1 = (self.bounds_min - ray.origin) * ray.inv_direction;
+        let t2 = (self.bounds_max - ray.origin) * ray.inv_direction;
+        let tnear = t1.min(t2).max_element().max(ray.tmin);
+        let tfar = t1.max(t2).min_element().min(ray.tmax);
+        tnear <= tfar
+    }
+
+    /// Closest hit within the ray's [tmin, tmax].
+    #[inline]
+    pub fn closest_hit(&self, ray: &Ray) -> Option<MeshHit> {
+        let mut hit = RayHit::none();
+        if self
+            .bvh
+            .ray_traverse(*ray, &mut hit, |r, id| self.tris[id].intersect(r))
+        {
+            Some(MeshHit {
+                t: hit.t,
+                prim: hit.primitive_id,
+            })
+        } else {
+            None
+        }
+    }
+
+    /// Any hit within the ray's [tmin, tmax]: stops at the first one found.
+    #[inline]
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        !self
+            .bvh
+            .ray_traverse_miss(*ray, |r, id| self.tris[id].intersect(r))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::vec3a;
+
+    fn quad(z: f32) -> Vec<Triangle> {
+        let (a, b, c, d) = (
+            vec3a(-1.0, -1.0, z),
+            vec3a(1.0, -1.0, z),
+            vec3a(1.0, 1.0, z),
+            vec3a(-1.0, 1.0, z),
+        );
+        vec![
+            Triangle { v0: a, v1: b, v2: c },
+            Triangle { v0: a, v1: c, v2: d },
+        ]
+    }
+
+    #[test]
+    fn closest_of_two_quads_and_any_hit() {
+        let mut tris = quad(5.0);
+        tris.extend(quad(3.0));
+        let attrs = (0..4)
+            .map(|i| TriAttr {
+                material: i / 2,
+                ..Default::default()
+            })
+            .collect();
+        let mesh = TriangleMesh::build(tris, attrs, BvhBuildParams::medium_build()).unwrap();
+        let ray = Ray::new(vec3a(0.1, 0.2, 0.0), vec3a(0.0, 0.0, 1.0), 0.0, f32::INFINITY);
+        let hit = mesh.closest_hit(&ray).unwrap();
+        assert!((hit.t - 3.0).abs() < 1e-6);
+        assert_eq!(mesh.attr(hit.prim).material, 1);
+        assert!(mesh.occluded(&ray));
+        let short = Ray::new(vec3a(0.1, 0.2, 0.0), vec3a(0.0, 0.0, 1.0), 0.0, 2.5);
+        assert!(!mesh.occluded(&short));
+        assert!(mesh.closest_hit(&short).is_none());
+        let miss = Ray::new(vec3a(5.0, 0.0, 0.0), vec3a(0.0, 0.0, 1.0), 0.0, f32::INFINITY);
+        assert!(mesh.closest_hit(&miss).is_none());
+    }
+
+    #[test]
+    fn empty_and_degenerate_give_none() {
+        assert!(TriangleMesh::build(vec![], vec![], BvhBuildParams::medium_build()).is_none());
+        let z = vec3a(0.0, 0.0, 0.0);
+        let degenerate = vec![Triangle { v0: z, v1: z, v2: z }];
+        assert!(
+            TriangleMesh::build(degenerate, vec![TriAttr::default()], BvhBuildParams::medium_build())
+                .is_none()
+        );
+    }
+}

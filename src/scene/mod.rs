@@ -1,0 +1,459 @@
+//! Scenes: static geometry in one world-space BVH, dynamic objects each in their own
+//! local-space BVH, intersected through their transform at the ray's own time.
+//!
+//! A node is *dynamic* when an animation channel targets it or any of its ancestors. Every
+//! dynamic mesh carries the instance id of its top-most animated ancestor (a car and its wheels
+//! share one id); static geometry has instance id 0. Rays query a [`SceneState`], the dynamic
+//! transforms sampled at one time: the camera takes one state per exposure, the LiDAR one per
+//! firing column, so a moving car is where it was when each ray left the sensor.
+pub mod animation;
+pub mod generate;
+pub mod gltf_loader;
+pub mod material;
+pub mod mesh;
+
+use crate::error::SceneError;
+use animation::{Channel, Trs};
+use glam::{Affine3A, Vec2, Vec3A};
+use material::{Material, Texture};
+use mesh::{TriAttr, TriangleMesh};
+use obvhs::{ray::Ray, triangle::Triangle, BvhBuildParams};
+
+pub use gltf_loader::load_gltf;
+
+/// A node of the scene graph.
+#[derive(Clone, Debug)]
+pub struct Node {
+    pub name: Option<String>,
+    pub parent: Option<usize>,
+    /// Rest-pose local transform (what animations start from).
+    pub rest: Trs,
+}
+
+/// Triangles of one mesh in its node's local space, with their attributes.
+#[derive(Clone, Debug, Default)]
+pub struct MeshData {
+    pub tris: Vec<Triangle>,
+    pub attrs: Vec<TriAttr>,
+}
+
+/// One dynamic object's mesh.
+pub struct DynamicMesh {
+    pub mesh: TriangleMesh,
+    pub node: usize,
+    pub instance_id: u16,
+}
+
+/// A moving object (an animated subtree), as reported in masks and point labels.
+#[derive(Clone, Debug)]
+pub struct Instance {
+    pub id: u16,
+    pub node: usize,
+    pub name: String,
+}
+
+/// A ray's closest hit, in world space.
+#[derive(Clone, Copy, Debug)]
+pub struct Hit {
+    pub t: f32,
+    pub position: Vec3A,
+    /// Unit geometric normal, facing the ray's origin.
+    pub normal: Vec3A,
+    pub uv: Vec2,
+    pub material: u32,
+    /// 0 for static geometry, otherwise the dynamic object's id.
+    pub instance_id: u16,
+}
+
+/// Dynamic transforms sampled at one time.
+#[derive(Clone, Debug)]
+pub struct SceneState {
+    pub time: f64,
+    local_from_world: Vec<Affine3A>,
+}
+
+/// A loaded, ray-queryable scene.
+pub struct Scene {
+    pub nodes: Vec<Node>,
+    pub materials: Vec<Material>,
+    pub textures: Vec<Texture>,
+    pub instances: Vec<Instance>,
+    /// Non-fatal problems met while loading (skipped primitives, missing textures, ...).
+    pub warnings: Vec<String>,
+    /// Last key time over all animation channels (0 for a static scene).
+    pub duration: f32,
+    /// World-from-file transform applied above every root node (glTF Y-up to our Z-up).
+    pub root: Affine3A,
+    static_mesh: Option<TriangleMesh>,
+    dynamic_meshes: Vec<DynamicMesh>,
+    channels: Vec<Channel>,
+    node_channels: Vec<Vec<usize>>,
+    /// Dynamic nodes, parents before children.
+    dynamic_order: Vec<usize>,
+    /// Slot of each node in `dynamic_order`, if dynamic.
+    dynamic_slot: Vec<Option<usize>>,
+    /// World transform of every node in its rest pose.
+    rest_world: Vec<Affine3A>,
+}
+
+/// Assembles a scene from nodes, meshes, materials and channels; shared by the glTF loader and
+/// by tests that build analytic scenes in code.
+pub struct SceneBuilder {
+    pub nodes: Vec<Node>,
+    pub meshes: Vec<(usize, MeshData)>,
+    pub materials: Vec<Material>,
+    pub textures: Vec<Texture>,
+    pub channels: Vec<Channel>,
+    pub warnings: Vec<String>,
+    pub root: Affine3A,
+    pub bvh_params: BvhBuildParams,
+}
+
+impl Default for SceneBuilder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl SceneBuilder {
+    pub fn new() -> Self {
+        SceneBuilder {
+            nodes: vec![],
+            meshes: vec![],
+            materials: vec![],
+            textures: vec![],
+            channels: vec![],
+            warnings: vec![],
+            root: Affine3A::IDENTITY,
+            // The fastest-traversal preset: build time is paid once per scene.
+            bvh_params: BvhBuildParams::slow_build(),
+        }
+    }
+
+    pub fn add_material(&mut self, m: Material) -> u32 {
+        self.materials.push(m);
+        (self.materials.len() - 1) as u32
+    }
+
+    pub fn add_node(&mut self, name: &str, parent: Option<usize>, rest: Trs) -> usize {
+        self.nodes.push(Node {
+            name: Some(name.to_string()),
+            parent,
+            rest,
+        });
+        self.nodes.len() - 1
+    }
+
+    pub fn add_mesh(&mut self, node: usize, mesh: MeshData) {
+        self.meshes.push((node, mesh));
+    }
+
+    /// Validates the graph, splits static from dynamic geometry and builds the BVHs.
+    pub fn build(self, source: &std::path::Path) -> Result<Scene, SceneError> {
+        let n = self.nodes.len();
+        // Depth of each node, with cycle detection (a malformed file may link nodes in a loop).
+        let mut depth = vec![0usize; n];
+        for (i, d) in depth.iter_mut().enumerate() {
+            let mut cur = self.nodes[i].parent;
+            let mut steps = 0;
+            while let Some(p) = cur {
+                if p >= n {
+                    return Err(SceneError::Node {
+                        node: i,
+                        reason: format!("parent {p} does not exist"),
+                    });
+                }
+                steps += 1;
+                if steps > n {
+                    return Err(SceneError::Node {
+                        node: i,
+                        reason: "node hierarchy has a cycle".into(),
+                    });
+                }
+                cur = self.nodes[p].parent;
+            }
+            *d = steps;
+        }
+        let mut node_channels = vec![Vec::new(); n];
+        for (ci, c) in self.channels.iter().enumerate() {
+            if c.node >= n {
+                return Err(SceneError::Node {
+                    node: c.node,
+                    reason: "animation targets a missing node".into(),
+                });
+            }
+            node_channels[c.node].push(ci);
+        }
+        let animated: Vec<bool> = node_channels.iter().map(|c| !c.is_empty()).collect();
+        let mut by_depth: Vec<usize> = (0..n).collect();
+        by_depth.sort_by_key(|&i| (depth[i], i));
+        // Dynamic flag and instance root, parents first.
+        let mut dynamic = vec![false; n];
+        let mut instance_root = vec![usize::MAX; n];
+        for &i in &by_depth {
+            let parent_dyn = self.nodes[i].parent.map(|p| dynamic[p]).unwrap_or(false);
+            dynamic[i] = animated[i] || parent_dyn;
+            if parent_dyn {
+                instance_root[i] = instance_root[self.nodes[i].parent.unwrap()];
+            } else if animated[i] {
+                instance_root[i] = i;
+            }
+        }
+        let mut rest_world = vec![Affine3A::IDENTITY; n];
+        for &i in &by_depth {
+            let parent = self.nodes[i].parent.map(|p| rest_world[p]).unwrap_or(self.root);
+            rest_world[i] = parent * self.nodes[i].rest.to_affine();
+        }
+        let dynamic_order: Vec<usize> = by_depth.iter().copied().filter(|&i| dynamic[i]).collect();
+        let mut dynamic_slot = vec![None; n];
+        for (s, &i) in dynamic_order.iter().enumerate() {
+            dynamic_slot[i] = Some(s);
+        }
+
+        // Instances: one per animated subtree root that carries geometry, ids from 1.
+        let mut instances: Vec<Instance> = vec![];
+        let mut instance_of_root = std::collections::HashMap::new();
+        let mut static_tris = vec![];
+        let mut static_attrs = vec![];
+        let mut dynamic_meshes = vec![];
+        let mut total = 0usize;
+        for (node, data) in self.meshes {
+            if node >= n {
+                return Err(SceneError::Node {
+                    node,
+                    reason: "mesh attached to a missing node".into(),
+                });
+            }
+            total += data.tris.len();
+            if !dynamic[node] {
+                let m = rest_world[node];
+                static_tris.extend(data.tris.iter().map(|t| Triangle {
+                    v0: m.transform_point3a(t.v0),
+                    v1: m.transform_point3a(t.v1),
+                    v2: m.transform_point3a(t.v2),
+                }));
+                static_attrs.extend(data.attrs);
+                continue;
+            }
+            let root = instance_root[node];
+            let id = *instance_of_root.entry(root).or_insert_with(|| {
+                let id = (instances.len() + 1) as u16;
+                instances.push(Instance {
+                    id,
+                    node: root,
+                    name: self.nodes[root].name.clone().unwrap_or_else(|| format!("node{root}")),
+                });
+                id
+            });
+            if let Some(mesh) = TriangleMesh::build(data.tris, data.attrs, self.bvh_params) {
+                dynamic_meshes.push(DynamicMesh {
+                    mesh,
+                    node,
+                    instance_id: id,
+                });
+            }
+        }
+        if total == 0 {
+            return Err(SceneError::Empty {
+                path: source.to_path_buf(),
+            });
+        }
+        let static_mesh = TriangleMesh::build(static_tris, static_attrs, self.bvh_params);
+        if static_mesh.is_none() && dynamic_meshes.is_empty() {
+            return Err(SceneError::Empty {
+                path: source.to_path_buf(),
+            });
+        }
+        let duration = self
+            .channels
+            .iter()
+            .map(|c| c.end_time())
+            .fold(0.0f32, f32::max);
+        Ok(Scene {
+            nodes: self.nodes,
+            materials: self.materials,
+            textures: self.textures,
+            instances,
+            warnings: self.warnings,
+            duration,
+            root: self.root,
+            static_mesh,
+            dynamic_meshes,
+            channels: self.channels,
+            node_channels,
+            dynamic_order,
+            dynamic_slot,
+            rest_world,
+        })
+    }
+}
+
+impl Scene {
+    pub fn static_triangle_count(&self) -> usize {
+        self.static_mesh.as_ref().map_or(0, |m| m.triangle_count())
+    }
+    pub fn dynamic_triangle_count(&self) -> usize {
+        self.dynamic_meshes.iter().map(|m| m.mesh.triangle_count()).sum()
+    }
+    pub fn find_node(&self, name: &str) -> Option<usize> {
+        self.nodes.iter().position(|n| n.name.as_deref() == Some(name))
+    }
+    pub fn is_dynamic(&self, node: usize) -> bool {
+        self.dynamic_slot.get(node).copied().flatten().is_some()
+    }
+
+    /// World transforms of all dynamic nodes at time t (by slot in `dynamic_order`).
+    fn dynamic_world(&self, t: f32) -> Vec<Affine3A> {
+        let mut world = Vec::with_capacity(self.dynamic_order.len());
+        for &i in &self.dynamic_order {
+            let mut trs = self.nodes[i].rest;
+            for &c in &self.node_channels[i] {
+                self.channels[c].apply(t, &mut trs);
+            }
+            let parent = match self.nodes[i].parent {
+                Some(p) => match self.dynamic_slot[p] {
+                    Some(s) => world[s],
+                    None => self.rest_world[p],
+                },
+                None => self.root,
+            };
+            world.push(parent * trs.to_affine());
+        }
+        world
+    }
+
+    /// World transform of any node at time t.
+    pub fn node_world(&self, node: usize, t: f64) -> Affine3A {
+        match self.dynamic_slot[node] {
+            Some(s) => self.dynamic_world(t as f32)[s],
+            None => self.rest_world[node],
+        }
+    }
+
+    /// Samples every dynamic object's transform at time t (seconds).
+    pub fn state_at(&self, t: f64) -> SceneState {
+        let world = self.dynamic_world(t as f32);
+        let world_from_local: Vec<Affine3A> = self
+            .dynamic_meshes
+            .iter()
+            .map(|d| world[self.dynamic_slot[d.node].unwrap()])
+            .collect();
+        SceneState {
+            time: t,
+            local_from_world: world_from_local.iter().map(|m| m.inverse()).collect(),
+        }
+    }
+
+    /// Closest hit of a world-space ray against static and dynamic geometry.
+    pub fn closest_hit(&self, ray: &Ray, state: &SceneState) -> Option<Hit> {
+        let mut tmax = ray.tmax;
+        // (dynamic mesh index or None for static, primitive)
+        let mut best: Option<(Option<usize>, u32)> = None;
+        if let Some(m) = &self.static_mesh {
+            if let Some(h) = m.closest_hit(ray) {
+                tmax = h.t;
+                best = Some((None, h.prim));
+            }
+        }
+        for (i, d) in self.dynamic_meshes.iter().enumerate() {
+            let inv = &state.local_from_world[i];
+            let local = Ray::new(
+                inv.transform_point3a(ray.origin),
+                inv.transform_vector3a(ray.direction),
+                ray.tmin,
+                tmax,
+            );
+            if !d.mesh.ray_hits_bounds(&local) {
+                continue;
+            }
+            if let Some(h) = d.mesh.closest_hit(&local) {
+                if h.t < tmax {
+                    tmax = h.t;
+                    best = Some((Some(i), h.prim));
+                }
+            }
+        }
+        let (which, prim) = best?;
+        let position = ray.origin + ray.direction * tmax;
+        let (mesh, instance_id, to_world) = match which {
+            None => (self.static_mesh.as_ref().unwrap(), 0, None),
+            Some(i) => (
+                &self.dynamic_meshes[i].mesh,
+                self.dynamic_meshes[i].instance_id,
+                Some(i),
+            ),
+        };
+        let tri = mesh.triangle(prim);
+        let attr = mesh.attr(prim);
+        let (local_pos, normal) = match to_world {
+            None => (position, tri.compute_normal()),
+            Some(i) => {
+                let inv = &state.local_from_world[i];
+                // Normals transform by the inverse transpose of the linear part.
+                let n = inv.matrix3.transpose() * tri.compute_normal();
+                (inv.transform_point3a(position), n.normalize_or_zero())
+            }
+        };
+        let normal = if normal.dot(ray.direction) > 0.0 { -normal } else { normal };
+        let [b0, b1, b2] = barycentric(tri, local_pos);
+        let uv = attr.uv[0] * b0 + attr.uv[1] * b1 + attr.uv[2] * b2;
+        Some(Hit {
+            t: tmax,
+            position,
+            normal,
+            uv,
+            material: attr.material,
+            instance_id,
+        })
+    }
+
+    /// Whether anything lies on the ray within [tmin, tmax] (shadow and visibility rays).
+    pub fn occluded(&self, ray: &Ray, state: &SceneState) -> bool {
+        if let Some(m) = &self.static_mesh {
+            if m.occluded(ray) {
+                return true;
+            }
+        }
+        self.dynamic_meshes.iter().enumerate().any(|(i, d)| {
+            let inv = &state.local_from_world[i];
+            let local = Ray::new(
+                inv.transform_point3a(ray.origin),
+                inv.transform_vector3a(ray.direction),
+                ray.tmin,
+                ray.tmax,
+            );
+            d.mesh.ray_hits_bounds(&local) && d.mesh.occluded(&local)
+        })
+    }
+
+    /// Linear albedo of a hit: material factor times texture.
+    pub fn albedo(&self, hit: &Hit) -> glam::Vec3 {
+        let Some(m) = self.materials.get(hit.material as usize) else {
+            return glam::Vec3::splat(0.5);
+        };
+        match m.texture.and_then(|t| self.textures.get(t)) {
+            Some(tex) => m.base_color * tex.sample(hit.uv),
+            None => m.base_color,
+        }
+    }
+
+    pub fn lidar_reflectivity(&self, hit: &Hit) -> f32 {
+        self.materials
+            .get(hit.material as usize)
+            .map_or(0.2, |m| m.lidar_reflectivity)
+    }
+}
+
+/// Barycentric weights of p (assumed in the triangle's plane) for v0, v1, v2.
+fn barycentric(t: &Triangle, p: Vec3A) -> [f32; 3] {
+    let (e0, e1, ep) = (t.v1 - t.v0, t.v2 - t.v0, p - t.v0);
+    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+    let (d20, d21) = (ep.dot(e0), ep.dot(e1));
+    let den = d00 * d11 - d01 * d01;
+    if den.abs() < f32::MIN_POSITIVE {
+        return [1.0, 0.0, 0.0];
+    }
+    let v = (d11 * d20 - d01 * d21) / den;
+    let w = (d00 * d21 - d01 * d20) / den;
+    [1.0 - v - w, v, w]
+}
