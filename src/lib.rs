@@ -33,6 +33,7 @@
 //! - **Randomness**: every draw is a pure function of (seed, stream, index) ([`hash`]), so
 //!   renders are bit-identical for a seed whatever the thread count.
 pub mod bench;
+pub mod check;
 pub mod config;
 pub mod error;
 pub mod geometry;

@@ -4,7 +4,7 @@
 //! sample), so the output is bit-identical whatever the thread count.
 use crate::geometry::Se3;
 use crate::hash::Rng;
-use crate::scene::material::linear_to_srgb;
+use crate::scene::material::linear_to_srgb8;
 use crate::scene::{Scene, SceneState};
 use crate::sensor::PinholeCamera;
 use glam::{Vec3, Vec3A};
@@ -140,11 +140,7 @@ pub fn render_camera(
                     }
                 }
                 let c = color / spp as f32;
-                rgb_row[col] = [
-                    (linear_to_srgb(c.x) * 255.0 + 0.5) as u8,
-                    (linear_to_srgb(c.y) * 255.0 + 0.5) as u8,
-                    (linear_to_srgb(c.z) * 255.0 + 0.5) as u8,
-                ];
+                rgb_row[col] = [linear_to_srgb8(c.x), linear_to_srgb8(c.y), linear_to_srgb8(c.z)];
             }
         });
     CameraFrame {

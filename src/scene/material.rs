@@ -90,6 +90,19 @@ pub fn srgb_to_linear(c: f32) -> f32 {
     }
 }
 
+/// Linear [0, 1] to 8-bit sRGB through a 4096-entry table (no powf per pixel).
+#[inline]
+pub fn linear_to_srgb8(c: f32) -> u8 {
+    static LUT: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    let lut = LUT.get_or_init(|| {
+        (0..4096)
+            .map(|i| (linear_to_srgb(i as f32 / 4095.0) * 255.0 + 0.5) as u8)
+            .collect()
+    });
+    let i = (c.clamp(0.0, 1.0) * 4095.0 + 0.5) as usize;
+    lut[i]
+}
+
 pub fn linear_to_srgb(c: f32) -> f32 {
     let c = c.clamp(0.0, 1.0);
     if c <= 0.003_130_8 {

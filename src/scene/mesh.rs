@@ -88,16 +88,6 @@ impl TriangleMesh {
         &self.attrs[prim as usize]
     }
 
-    /// Slab test of the ray against the mesh bounds, within [tmin, tmax].
-    #[inline]
-    pub fn ray_hits_bounds(&self, ray: &Ray) -> bool {
-        let t1 = (self.bounds_min - ray.origin) * ray.inv_direction;
-        let t2 = (self.bounds_max - ray.origin) * ray.inv_direction;
-        let tnear = t1.min(t2).max_element().max(ray.tmin);
-        let tfar = t1.max(t2).min_element().min(ray.tmax);
-        tnear <= tfar
-    }
-
     /// Closest hit within the ray's [tmin, tmax].
     #[inline]
     pub fn closest_hit(&self, ray: &Ray) -> Option<MeshHit> {

@@ -70,6 +70,18 @@ pub struct Hit {
 pub struct SceneState {
     pub time: f64,
     local_from_world: Vec<Affine3A>,
+    /// World-space bounds of each dynamic mesh, tested before a ray is transformed.
+    world_bounds: Vec<(Vec3A, Vec3A)>,
+}
+
+/// Slab test of a ray against a box within the ray's [tmin, tmax].
+#[inline]
+fn ray_hits_box(ray: &Ray, lo: Vec3A, hi: Vec3A, tmax: f32) -> bool {
+    let t1 = (lo - ray.origin) * ray.inv_direction;
+    let t2 = (hi - ray.origin) * ray.inv_direction;
+    let tnear = t1.min(t2).max_element().max(ray.tmin);
+    let tfar = t1.max(t2).min_element().min(tmax);
+    tnear <= tfar
 }
 
 /// A loaded, ray-queryable scene.
@@ -289,6 +301,15 @@ impl SceneBuilder {
 }
 
 impl Scene {
+    /// The same scene with every animation removed: dynamic objects stay at their rest pose
+    /// (and keep their instance ids). For tests and ground-truth checks on a still world.
+    pub fn frozen(mut self) -> Self {
+        self.channels.clear();
+        self.node_channels.iter_mut().for_each(Vec::clear);
+        self.duration = 0.0;
+        self
+    }
+
     pub fn static_triangle_count(&self) -> usize {
         self.static_mesh.as_ref().map_or(0, |m| m.triangle_count())
     }
@@ -338,9 +359,30 @@ impl Scene {
             .iter()
             .map(|d| world[self.dynamic_slot[d.node].unwrap()])
             .collect();
+        let world_bounds = self
+            .dynamic_meshes
+            .iter()
+            .zip(&world_from_local)
+            .map(|(d, m)| {
+                let (lo, hi) = d.mesh.bounds();
+                let (mut wlo, mut whi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+                for i in 0..8 {
+                    let c = Vec3A::new(
+                        if i & 1 == 0 { lo.x } else { hi.x },
+                        if i & 2 == 0 { lo.y } else { hi.y },
+                        if i & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    let w = m.transform_point3a(c);
+                    wlo = wlo.min(w);
+                    whi = whi.max(w);
+                }
+                (wlo, whi)
+            })
+            .collect();
         SceneState {
             time: t,
             local_from_world: world_from_local.iter().map(|m| m.inverse()).collect(),
+            world_bounds,
         }
     }
 
@@ -356,6 +398,10 @@ impl Scene {
             }
         }
         for (i, d) in self.dynamic_meshes.iter().enumerate() {
+            let (lo, hi) = state.world_bounds[i];
+            if !ray_hits_box(ray, lo, hi, tmax) {
+                continue;
+            }
             let inv = &state.local_from_world[i];
             let local = Ray::new(
                 inv.transform_point3a(ray.origin),
@@ -363,9 +409,6 @@ impl Scene {
                 ray.tmin,
                 tmax,
             );
-            if !d.mesh.ray_hits_bounds(&local) {
-                continue;
-            }
             if let Some(h) = d.mesh.closest_hit(&local) {
                 if h.t < tmax {
                     tmax = h.t;
@@ -415,6 +458,10 @@ impl Scene {
             }
         }
         self.dynamic_meshes.iter().enumerate().any(|(i, d)| {
+            let (lo, hi) = state.world_bounds[i];
+            if !ray_hits_box(ray, lo, hi, ray.tmax) {
+                return false;
+            }
             let inv = &state.local_from_world[i];
             let local = Ray::new(
                 inv.transform_point3a(ray.origin),
@@ -422,8 +469,13 @@ impl Scene {
                 ray.tmin,
                 ray.tmax,
             );
-            d.mesh.ray_hits_bounds(&local) && d.mesh.occluded(&local)
+            d.mesh.occluded(&local)
         })
+    }
+
+    /// Whether static geometry alone lies on the ray (ignores dynamic objects).
+    pub fn occluded_static(&self, ray: &Ray) -> bool {
+        self.static_mesh.as_ref().is_some_and(|m| m.occluded(ray))
     }
 
     /// Linear albedo of a hit: material factor times texture.

@@ -137,3 +137,19 @@ impl MeshBuilder {
         }
     }
 }
+
+impl MeshBuilder {
+    /// The builder's triangles as ray-tracing input, all with one material.
+    pub fn to_mesh_data(&self, material: u32) -> crate::scene::MeshData {
+        let mut out = crate::scene::MeshData::default();
+        for c in self.indices.chunks_exact(3) {
+            let p = |i: u32| glam::Vec3A::from(self.positions[i as usize]);
+            out.tris.push(obvhs::triangle::Triangle { v0: p(c[0]), v1: p(c[1]), v2: p(c[2]) });
+            out.attrs.push(crate::scene::mesh::TriAttr {
+                uv: [self.uvs[c[0] as usize], self.uvs[c[1] as usize], self.uvs[c[2] as usize]],
+                material,
+            });
+        }
+        out
+    }
+}
