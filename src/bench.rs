@@ -34,7 +34,11 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-pub fn bench_render(scene_path: &std::path::Path, config: &RigConfig, frames: u32) -> anyhow::Result<RenderBench> {
+pub fn bench_render(
+    scene_path: &std::path::Path,
+    config: &RigConfig,
+    frames: u32,
+) -> anyhow::Result<RenderBench> {
     let t0 = Instant::now();
     let scene = crate::scene::load_gltf(scene_path)?;
     let build_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -51,10 +55,26 @@ pub fn bench_render(scene_path: &std::path::Path, config: &RigConfig, frames: u3
         let pose = rig.world_from_cam(&scene, t);
         let s = Instant::now();
         // Flat lighting without shadows: close to primary rays only.
-        let _ = render_camera(&scene, cam, &pose, &state, &no_shadow, &CameraRenderOptions::default(), 0);
+        let _ = render_camera(
+            &scene,
+            cam,
+            &pose,
+            &state,
+            &no_shadow,
+            &CameraRenderOptions::default(),
+            0,
+        );
         prim.push(s.elapsed().as_secs_f64());
         let s = Instant::now();
-        let _ = render_camera(&scene, cam, &pose, &state, &config.lighting, &config.render, 0);
+        let _ = render_camera(
+            &scene,
+            cam,
+            &pose,
+            &state,
+            &config.lighting,
+            &config.render,
+            0,
+        );
         shaded.push(s.elapsed().as_secs_f64());
         let s = Instant::now();
         let _ = scan_rig(&scene, &rig, f, config.seed);
@@ -83,4 +103,3 @@ pub fn bench_render(scene_path: &std::path::Path, config: &RigConfig, frames: u3
         frames_per_s: 1.0 / (sh + l),
     })
 }
-

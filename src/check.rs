@@ -58,8 +58,12 @@ pub fn depth_consistency(
     let mut r = ConsistencyReport::default();
     for (i, p) in points.iter().enumerate() {
         let pc = cam_from_lidar.transform_point(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
-        let Some(uv) = camera.project(pc, 0.1) else { continue };
-        let Some((c, row)) = camera.pixel_of(uv) else { continue };
+        let Some(uv) = camera.project(pc, 0.1) else {
+            continue;
+        };
+        let Some((c, row)) = camera.pixel_of(uv) else {
+            continue;
+        };
         let idx = (row as i64 * w + c as i64) as usize;
         if depth[idx] <= 0.0 {
             continue;
@@ -86,8 +90,16 @@ pub fn depth_consistency(
                     continue;
                 }
                 // One-sided differences from either side; zero for surfaces one pixel wide.
-                let gx = [inv(x + 1, y).map(|v| v - i0), inv(x - 1, y).map(|v| i0 - v), Some(0.0)];
-                let gy = [inv(x, y + 1).map(|v| v - i0), inv(x, y - 1).map(|v| i0 - v), Some(0.0)];
+                let gx = [
+                    inv(x + 1, y).map(|v| v - i0),
+                    inv(x - 1, y).map(|v| i0 - v),
+                    Some(0.0),
+                ];
+                let gy = [
+                    inv(x, y + 1).map(|v| v - i0),
+                    inv(x, y - 1).map(|v| i0 - v),
+                    Some(0.0),
+                ];
                 for gx in gx.iter().flatten() {
                     for gy in gy.iter().flatten() {
                         let pred = i0 + gx * (uv.x - x as f64) + gy * (uv.y - y as f64);

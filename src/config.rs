@@ -121,7 +121,8 @@ pub struct TimingConfig {
 impl RigConfig {
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         use anyhow::Context;
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         toml::from_str(&text).with_context(|| format!("parsing rig config {}", path.display()))
     }
 
@@ -132,8 +133,17 @@ impl RigConfig {
             ($($f:ident),*) => { $( if let Some(v) = &l.$f { p.$f = v.clone(); } )* };
         }
         over!(
-            elevations_deg, columns, rotation_hz, start_azimuth_deg, min_range, max_range,
-            range_noise_sigma, dropout_prob, low_intensity_dropout, low_intensity, attenuation_per_m
+            elevations_deg,
+            columns,
+            rotation_hz,
+            start_azimuth_deg,
+            min_range,
+            max_range,
+            range_noise_sigma,
+            dropout_prob,
+            low_intensity_dropout,
+            low_intensity,
+            attenuation_per_m
         );
         p.validate()?;
         Ok(p)
@@ -143,11 +153,13 @@ impl RigConfig {
         let c = &self.camera;
         let (kitti_cam, kitti_ext) = kitti_00_camera();
         let cam = if let Some(p) = &c.kitti_p {
-            let p: [f64; 12] = p
-                .as_slice()
-                .try_into()
-                .map_err(|_| SensorError::Camera(format!("kitti_p has {} values, expected 12", p.len())))?;
-            let (w, h) = (c.width.unwrap_or(kitti_cam.width), c.height.unwrap_or(kitti_cam.height));
+            let p: [f64; 12] = p.as_slice().try_into().map_err(|_| {
+                SensorError::Camera(format!("kitti_p has {} values, expected 12", p.len()))
+            })?;
+            let (w, h) = (
+                c.width.unwrap_or(kitti_cam.width),
+                c.height.unwrap_or(kitti_cam.height),
+            );
             PinholeCamera::from_kitti_p(&p, w, h)?.0
         } else {
             PinholeCamera::new(
@@ -163,10 +175,14 @@ impl RigConfig {
             None => kitti_ext,
             Some(v) => {
                 let m: [f64; 12] = v.as_slice().try_into().map_err(|_| {
-                    SensorError::Rig(format!("cam_from_lidar has {} values, expected 12", v.len()))
+                    SensorError::Rig(format!(
+                        "cam_from_lidar has {} values, expected 12",
+                        v.len()
+                    ))
                 })?;
-                Se3::from_row_major_3x4(&m)
-                    .ok_or_else(|| SensorError::Rig("cam_from_lidar is not a rigid transform".into()))?
+                Se3::from_row_major_3x4(&m).ok_or_else(|| {
+                    SensorError::Rig("cam_from_lidar is not a rigid transform".into())
+                })?
             }
         };
         Ok((cam, ext))
@@ -196,7 +212,10 @@ impl RigConfig {
                 )))
             }
         };
-        let lidar_pos = self.extrinsic.lidar_position.unwrap_or([0.0, 0.0, KITTI_LIDAR_HEIGHT]);
+        let lidar_pos = self
+            .extrinsic
+            .lidar_position
+            .unwrap_or([0.0, 0.0, KITTI_LIDAR_HEIGHT]);
         let frame_rate = self.timing.frame_rate.unwrap_or(lidar.params.rotation_hz);
         let rig = Rig {
             camera,
@@ -219,7 +238,8 @@ mod tests {
     fn unknown_keys_are_rejected() {
         assert!(toml::from_str::<RigConfig>("[lidar]\ncolums = 3").is_err());
         assert!(toml::from_str::<RigConfig>("sed = 3").is_err());
-        let c: RigConfig = toml::from_str("seed = 3\n[lidar]\npreset = 'vlp16'\ncolumns = 100").unwrap();
+        let c: RigConfig =
+            toml::from_str("seed = 3\n[lidar]\npreset = 'vlp16'\ncolumns = 100").unwrap();
         let p = c.lidar_params().unwrap();
         assert_eq!((p.columns, p.elevations_deg.len()), (100, 16));
     }

@@ -14,7 +14,10 @@ pub const fn mix64(mut x: u64) -> u64 {
 /// Hash of a seed and up to three indices.
 #[inline]
 pub const fn hash4(seed: u64, a: u64, b: u64, c: u64) -> u64 {
-    mix64(mix64(mix64(seed ^ 0x51_7CC1_B727_220A) ^ a).wrapping_add(b.rotate_left(17)) ^ c.rotate_left(41))
+    mix64(
+        mix64(mix64(seed ^ 0x51_7CC1_B727_220A) ^ a).wrapping_add(b.rotate_left(17))
+            ^ c.rotate_left(41),
+    )
 }
 
 /// A small SplitMix64 generator seeded from a hash; used for per-pixel / per-beam draws.
@@ -99,7 +102,13 @@ mod tests {
     }
     #[test]
     fn streams_differ() {
-        assert_ne!(Rng::for_index(1, 0, 5).next_u64(), Rng::for_index(1, 0, 6).next_u64());
-        assert_ne!(Rng::for_index(1, 0, 5).next_u64(), Rng::for_index(2, 0, 5).next_u64());
+        assert_ne!(
+            Rng::for_index(1, 0, 5).next_u64(),
+            Rng::for_index(1, 0, 6).next_u64()
+        );
+        assert_ne!(
+            Rng::for_index(1, 0, 5).next_u64(),
+            Rng::for_index(2, 0, 5).next_u64()
+        );
     }
 }

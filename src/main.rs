@@ -10,7 +10,11 @@ use unicalib::overlay::{draw_overlay, parse_perturbation, project_points};
 use unicalib::render::sequence::{render_sequence, SequenceJob};
 
 #[derive(Parser)]
-#[command(name = "unicalib", version, about = "Targetless LiDAR-camera calibration with its own ray-cast world")]
+#[command(
+    name = "unicalib",
+    version,
+    about = "Targetless LiDAR-camera calibration with its own ray-cast world"
+)]
 struct Cli {
     /// Worker threads (default: all cores).
     #[arg(long, global = true)]
@@ -123,21 +127,42 @@ fn run() -> Result<()> {
             .context("setting up the thread pool")?;
     }
     match cli.command {
-        Command::Render { scene, frames, out, config } => {
+        Command::Render {
+            scene,
+            frames,
+            out,
+            config,
+        } => {
             let config = load_config(config.as_deref())?;
             render(&scene, frames, &out, &config)?;
         }
-        Command::Overlay { data, frame, perturb, out, max_depth } => {
+        Command::Overlay {
+            data,
+            frame,
+            perturb,
+            out,
+            max_depth,
+        } => {
             overlay(&data, frame, perturb.as_deref(), &out, max_depth)?;
         }
-        Command::Bench { what: BenchCommand::Render { scene, config, frames } } => {
+        Command::Bench {
+            what:
+                BenchCommand::Render {
+                    scene,
+                    config,
+                    frames,
+                },
+        } => {
             let config = load_config(config.as_deref())?;
             let r = unicalib::bench::bench_render(&scene, &config, frames)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
-        Command::Scene { what: SceneCommand::Generate { kind, seed, out } } => {
+        Command::Scene {
+            what: SceneCommand::Generate { kind, seed, out },
+        } => {
             let path = unicalib::scene::generate::generate_scene(&kind, seed, &out)?;
-            let scene = unicalib::scene::load_gltf(&path).context("re-loading the generated scene")?;
+            let scene =
+                unicalib::scene::load_gltf(&path).context("re-loading the generated scene")?;
             println!(
                 "wrote {} ({} static + {} dynamic triangles, {} moving objects)",
                 path.display(),
@@ -146,7 +171,9 @@ fn run() -> Result<()> {
                 scene.instances.len()
             );
         }
-        Command::Scene { what: SceneCommand::Info { scene } } => {
+        Command::Scene {
+            what: SceneCommand::Info { scene },
+        } => {
             let s = load_scene(&scene)?;
             println!("scene: {}", scene.display());
             println!("static triangles: {}", s.static_triangle_count());
@@ -165,11 +192,17 @@ fn run() -> Result<()> {
             let bad = out.join("overlay_000000_perturbed.png");
             overlay(&out, 0, Some("2,-2,3,0.1,-0.1,0.1"), &bad, 60.0)?;
             println!("overlay with the ground-truth extrinsic: {}", png.display());
-            println!("overlay with a perturbed extrinsic (2 deg, 10 cm): {}", bad.display());
+            println!(
+                "overlay with a perturbed extrinsic (2 deg, 10 cm): {}",
+                bad.display()
+            );
         }
         Command::Doctor => {
             let v = unicalib::libtorch_check().context("running a tensor op through libtorch")?;
-            println!("libtorch OK (matmul check = {v}), {} threads", rayon::current_num_threads());
+            println!(
+                "libtorch OK (matmul check = {v}), {} threads",
+                rayon::current_num_threads()
+            );
         }
     }
     Ok(())
@@ -183,7 +216,8 @@ fn load_config(path: Option<&Path>) -> Result<RigConfig> {
 }
 
 fn load_scene(path: &Path) -> Result<unicalib::scene::Scene> {
-    let scene = unicalib::scene::load_gltf(path).with_context(|| format!("loading scene {}", path.display()))?;
+    let scene = unicalib::scene::load_gltf(path)
+        .with_context(|| format!("loading scene {}", path.display()))?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
@@ -195,12 +229,16 @@ fn render(scene_path: &Path, frames: u32, out: &Path, config: &RigConfig) -> Res
         bail!("--frames must be at least 1");
     }
     let scene = load_scene(scene_path)?;
-    let rig = config.build_rig(&scene).context("building the sensor rig")?;
+    let rig = config
+        .build_rig(&scene)
+        .context("building the sensor rig")?;
     let bar = ProgressBar::new(frames as u64);
     bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} frames {elapsed} (eta {eta})")
-            .unwrap()
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} frames {elapsed} (eta {eta})",
+        )
+        .unwrap()
+        .progress_chars("=> "),
     );
     bar.set_prefix("render");
     let job = SequenceJob {
@@ -229,20 +267,36 @@ fn render(scene_path: &Path, frames: u32, out: &Path, config: &RigConfig) -> Res
     Ok(())
 }
 
-fn overlay(data: &Path, frame: u32, perturb: Option<&str>, out: &Path, max_depth: f64) -> Result<()> {
+fn overlay(
+    data: &Path,
+    frame: u32,
+    perturb: Option<&str>,
+    out: &Path,
+    max_depth: f64,
+) -> Result<()> {
+    let delta = perturb
+        .map(parse_perturbation)
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
     let layout = SequenceLayout::new(data);
-    let f = read_frame(&layout, frame).with_context(|| format!("reading frame {frame} of {}", data.display()))?;
+    let f = read_frame(&layout, frame)
+        .with_context(|| format!("reading frame {frame} of {}", data.display()))?;
     if f.points.is_empty() {
         bail!("frame {frame} has an empty point cloud: nothing to overlay");
     }
-    let mut ext = f.cam_from_lidar;
-    if let Some(p) = perturb {
-        ext = parse_perturbation(p).map_err(anyhow::Error::msg)? * ext;
-    }
+    let ext = match delta {
+        Some(d) => d * f.cam_from_lidar,
+        None => f.cam_from_lidar,
+    };
     let proj = project_points(&f.points, &f.camera, &ext);
     let mut rgb = f.rgb.clone();
     draw_overlay(&mut rgb, f.width, f.height, &proj, max_depth, 1);
     write_rgb_png(out, f.width, f.height, &rgb)?;
-    println!("{}: {} of {} points in view", out.display(), proj.len(), f.points.len());
+    println!(
+        "{}: {} of {} points in view",
+        out.display(),
+        proj.len(),
+        f.points.len()
+    );
     Ok(())
 }

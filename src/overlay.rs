@@ -7,9 +7,15 @@ use glam::DVec3;
 /// Turbo colour map (Google's polynomial approximation), t in [0, 1].
 pub fn turbo(t: f64) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);
-    let r = 0.13572138 + t * (4.61539260 + t * (-42.66032258 + t * (132.13108234 + t * (-152.94239396 + t * 59.28637943))));
-    let g = 0.09140261 + t * (2.19418839 + t * (4.84296658 + t * (-14.18503333 + t * (4.27729857 + t * 2.82956604))));
-    let b = 0.10667330 + t * (12.64194608 + t * (-60.58204836 + t * (110.36276771 + t * (-89.90310912 + t * 27.34824973))));
+    let r = 0.13572138
+        + t * (4.61539260
+            + t * (-42.66032258 + t * (132.13108234 + t * (-152.94239396 + t * 59.28637943))));
+    let g = 0.09140261
+        + t * (2.19418839
+            + t * (4.84296658 + t * (-14.18503333 + t * (4.27729857 + t * 2.82956604))));
+    let b = 0.10667330
+        + t * (12.64194608
+            + t * (-60.58204836 + t * (110.36276771 + t * (-89.90310912 + t * 27.34824973))));
     let c = |v: f64| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
     [c(r), c(g), c(b)]
 }
@@ -25,12 +31,17 @@ pub struct Projected {
 
 /// Projects LiDAR-frame points with `cam_from_lidar`; drops points behind the camera
 /// (depth <= 0.1 m) or outside the image.
-pub fn project_points(points: &[[f32; 4]], camera: &PinholeCamera, cam_from_lidar: &Se3) -> Vec<Projected> {
+pub fn project_points(
+    points: &[[f32; 4]],
+    camera: &PinholeCamera,
+    cam_from_lidar: &Se3,
+) -> Vec<Projected> {
     points
         .iter()
         .enumerate()
         .filter_map(|(index, p)| {
-            let pc = cam_from_lidar.transform_point(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            let pc =
+                cam_from_lidar.transform_point(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
             let uv = camera.project(pc, 0.1)?;
             camera.pixel_of(uv)?;
             Some(Projected {

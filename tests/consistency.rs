@@ -1,11 +1,11 @@
 //! Camera-LiDAR ground-truth consistency on the bundled street scene.
 mod common;
+use glam::DVec3;
+use obvhs::ray::Ray;
 use unicalib::check::depth_consistency;
 use unicalib::config::RigConfig;
 use unicalib::render::{render_rig_camera, scan_rig};
 use unicalib::scene::load_gltf;
-use glam::DVec3;
-use obvhs::ray::Ray;
 
 /// A KITTI-like rig parked at the ego start, with an ideal LiDAR and a smaller camera.
 fn config() -> RigConfig {
@@ -45,17 +45,36 @@ fn check(scene: &unicalib::scene::Scene, frame: u32) -> unicalib::check::Consist
         .points
         .iter()
         .filter(|p| {
-            let world_from_lidar = rig.world_from_lidar(scene, rig.sweep_start(frame) + p.time as f64);
-            let w = world_from_lidar.transform_point(DVec3::new(p.x as f64, p.y as f64, p.z as f64));
+            let world_from_lidar =
+                rig.world_from_lidar(scene, rig.sweep_start(frame) + p.time as f64);
+            let w =
+                world_from_lidar.transform_point(DVec3::new(p.x as f64, p.y as f64, p.z as f64));
             let d = w - origin;
             let dist = d.length();
-            let ray = Ray::new(origin.as_vec3a(), (d / dist).as_vec3a(), 0.0, (dist - 0.02) as f32);
+            let ray = Ray::new(
+                origin.as_vec3a(),
+                (d / dist).as_vec3a(),
+                0.0,
+                (dist - 0.02) as f32,
+            );
             !scene.occluded_static(&ray)
         })
         .collect();
-    let pts: Vec<[f32; 4]> = visible.iter().map(|p| [p.x, p.y, p.z, p.intensity]).collect();
+    let pts: Vec<[f32; 4]> = visible
+        .iter()
+        .map(|p| [p.x, p.y, p.z, p.intensity])
+        .collect();
     let ids: Vec<u16> = visible.iter().map(|p| p.instance).collect();
-    depth_consistency(&pts, &ids, &rig.camera, &rig.cam_from_lidar, &cam.depth, &cam.instance, 0.01, 1)
+    depth_consistency(
+        &pts,
+        &ids,
+        &rig.camera,
+        &rig.cam_from_lidar,
+        &cam.depth,
+        &cam.instance,
+        0.01,
+        1,
+    )
 }
 
 #[test]
@@ -64,7 +83,11 @@ fn static_scene_lidar_agrees_with_camera_depth() {
     let r = check(&scene, 0);
     println!("{r:?}");
     assert!(r.visible > 5000, "{r:?}");
-    assert!(r.agree_fraction() >= 0.99, "only {:.4} agree: {r:?}", r.agree_fraction());
+    assert!(
+        r.agree_fraction() >= 0.99,
+        "only {:.4} agree: {r:?}",
+        r.agree_fraction()
+    );
 }
 
 #[test]
@@ -74,7 +97,10 @@ fn moving_objects_are_where_camera_and_lidar_disagree() {
     // move while the sweep runs.
     let r = check(&scene, 55);
     println!("{r:?}");
-    assert!(r.disagree_dynamic > 20, "expected moving objects to disagree: {r:?}");
+    assert!(
+        r.disagree_dynamic > 20,
+        "expected moving objects to disagree: {r:?}"
+    );
     let disagree = r.disagree_dynamic + r.disagree_static;
     assert!(
         r.disagree_dynamic as f64 >= 0.9 * disagree as f64,

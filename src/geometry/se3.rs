@@ -183,7 +183,10 @@ fn left_jacobian(phi: DVec3) -> DMat3 {
     let theta = phi.length();
     let k = skew(phi);
     let (a, b) = if theta < 1e-6 {
-        (0.5 - theta * theta / 24.0, 1.0 / 6.0 - theta * theta / 120.0)
+        (
+            0.5 - theta * theta / 24.0,
+            1.0 / 6.0 - theta * theta / 120.0,
+        )
     } else {
         (
             (1.0 - theta.cos()) / (theta * theta),

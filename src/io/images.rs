@@ -25,8 +25,9 @@ pub fn read_rgb_png(path: &Path) -> Result<(u32, u32, Vec<[u8; 3]>), IoError> {
 }
 
 pub fn write_u16_png(path: &Path, width: u32, height: u32, data: &[u16]) -> Result<(), IoError> {
-    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(width, height, data.to_vec())
-        .ok_or_else(|| IoError::format(path, "pixel count does not match the image size"))?;
+    let img =
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(width, height, data.to_vec())
+            .ok_or_else(|| IoError::format(path, "pixel count does not match the image size"))?;
     write_atomic_with(path, |tmp| {
         img.save_with_format(tmp, image::ImageFormat::Png)
             .map_err(std::io::Error::other)
@@ -48,7 +49,10 @@ pub fn read_u16_png(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
 pub fn write_depth_exr(path: &Path, width: u32, height: u32, depth: &[f32]) -> Result<(), IoError> {
     use exr::prelude::*;
     if depth.len() != (width * height) as usize {
-        return Err(IoError::format(path, "pixel count does not match the image size"));
+        return Err(IoError::format(
+            path,
+            "pixel count does not match the image size",
+        ));
     }
     let channel = AnyChannel::new("Z", FlatSamples::F32(depth.to_vec()));
     let channels = AnyChannels::sort(SmallVec::from_vec(vec![channel]));

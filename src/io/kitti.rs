@@ -34,7 +34,10 @@ pub fn read_velodyne_bin(path: &Path) -> Result<Vec<[f32; 4]>, IoError> {
         let f = |k: usize| f32::from_le_bytes([c[4 * k], c[4 * k + 1], c[4 * k + 2], c[4 * k + 3]]);
         let p = [f(0), f(1), f(2), f(3)];
         if p.iter().any(|v| !v.is_finite()) {
-            return Err(IoError::format(path, format!("point {i} is not finite: {p:?}")));
+            return Err(IoError::format(
+                path,
+                format!("point {i} is not finite: {p:?}"),
+            ));
         }
         out.push(p);
     }
@@ -108,8 +111,17 @@ impl CalibFile {
     }
 
     pub fn to_text(&self, order: &[&str]) -> String {
-        let mut keys: Vec<&str> = order.iter().copied().filter(|k| self.entries.contains_key(*k)).collect();
-        keys.extend(self.entries.keys().map(|k| k.as_str()).filter(|k| !order.contains(k)));
+        let mut keys: Vec<&str> = order
+            .iter()
+            .copied()
+            .filter(|k| self.entries.contains_key(*k))
+            .collect();
+        keys.extend(
+            self.entries
+                .keys()
+                .map(|k| k.as_str())
+                .filter(|k| !order.contains(k)),
+        );
         let mut s = String::new();
         for k in keys {
             s.push_str(k);
@@ -142,7 +154,11 @@ pub fn write_poses(path: &Path, poses: &[Se3]) -> Result<(), IoError> {
 pub fn read_poses(path: &Path) -> Result<Vec<Se3>, IoError> {
     let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
     let mut out = vec![];
-    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
         let vals: Result<Vec<f64>, _> = line.split_whitespace().map(str::parse::<f64>).collect();
         let err = |reason: String| IoError::Line {
             path: path.into(),

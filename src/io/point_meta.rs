@@ -30,13 +30,19 @@ pub fn write_point_meta(path: &Path, meta: &[PointMeta]) -> Result<(), IoError> 
 pub fn read_point_meta(path: &Path) -> Result<Vec<PointMeta>, IoError> {
     let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
     if bytes.len() < 16 || &bytes[..8] != MAGIC {
-        return Err(IoError::format(path, "not a unicalib point side file (bad header)"));
+        return Err(IoError::format(
+            path,
+            "not a unicalib point side file (bad header)",
+        ));
     }
     let n = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
     if bytes.len() != 16 + n.saturating_mul(8) {
         return Err(IoError::format(
             path,
-            format!("header says {n} points but the file has {} bytes", bytes.len()),
+            format!(
+                "header says {n} points but the file has {} bytes",
+                bytes.len()
+            ),
         ));
     }
     Ok(bytes[16..]

@@ -12,7 +12,9 @@
 //! OUT/instance_2/NNNNNN.png    GT instance ids (u16, 0 = static or sky)
 //! OUT/sequence.json            rig, sensor config, per-frame poses and times, seed, scene, version
 //! ```
-use super::images::{read_depth_exr, read_rgb_png, read_u16_png, write_depth_exr, write_rgb_png, write_u16_png};
+use super::images::{
+    read_depth_exr, read_rgb_png, read_u16_png, write_depth_exr, write_rgb_png, write_u16_png,
+};
 use super::kitti::{read_velodyne_bin, write_velodyne_bin, CalibFile};
 use super::point_meta::{read_point_meta, write_point_meta, PointMeta};
 use crate::error::IoError;
@@ -110,7 +112,11 @@ impl SequenceInfo {
 }
 
 /// Writes `calib.txt` for a camera and an extrinsic (KITTI odometry keys).
-pub fn write_calib(layout: &SequenceLayout, camera: &PinholeCamera, cam_from_lidar: &Se3) -> Result<(), IoError> {
+pub fn write_calib(
+    layout: &SequenceLayout,
+    camera: &PinholeCamera,
+    cam_from_lidar: &Se3,
+) -> Result<(), IoError> {
     let mut c = CalibFile::default();
     for k in ["P0", "P1", "P2", "P3"] {
         c.set(k, &camera.p_matrix());
@@ -142,11 +148,25 @@ pub fn read_calib(path: &Path, width: u32, height: u32) -> Result<(PinholeCamera
 }
 
 /// Writes one frame's files.
-pub fn write_frame(layout: &SequenceLayout, index: u32, cam: &CameraFrame, scan: &LidarScan) -> Result<(), IoError> {
+pub fn write_frame(
+    layout: &SequenceLayout,
+    index: u32,
+    cam: &CameraFrame,
+    scan: &LidarScan,
+) -> Result<(), IoError> {
     write_rgb_png(&layout.image(index), cam.width, cam.height, &cam.rgb)?;
     write_depth_exr(&layout.depth(index), cam.width, cam.height, &cam.depth)?;
-    write_u16_png(&layout.instance(index), cam.width, cam.height, &cam.instance)?;
-    let pts: Vec<[f32; 4]> = scan.points.iter().map(|p| [p.x, p.y, p.z, p.intensity]).collect();
+    write_u16_png(
+        &layout.instance(index),
+        cam.width,
+        cam.height,
+        &cam.instance,
+    )?;
+    let pts: Vec<[f32; 4]> = scan
+        .points
+        .iter()
+        .map(|p| [p.x, p.y, p.z, p.intensity])
+        .collect();
     write_velodyne_bin(&layout.velodyne(index), &pts)?;
     let meta: Vec<PointMeta> = scan
         .points
@@ -195,7 +215,10 @@ pub fn read_frame(layout: &SequenceLayout, index: u32) -> Result<LoadedFrame, Io
     };
     let check = |p: &Path, w: u32, h: u32| {
         if (w, h) != (width, height) {
-            Err(IoError::format(p, format!("size {w}x{h} differs from the image's {width}x{height}")))
+            Err(IoError::format(
+                p,
+                format!("size {w}x{h} differs from the image's {width}x{height}"),
+            ))
         } else {
             Ok(())
         }

@@ -42,7 +42,10 @@ impl Default for Lighting {
 
 impl Lighting {
     pub fn sun_direction(&self) -> Vec3A {
-        let (az, el) = (self.sun_azimuth_deg.to_radians(), self.sun_elevation_deg.to_radians());
+        let (az, el) = (
+            self.sun_azimuth_deg.to_radians(),
+            self.sun_elevation_deg.to_radians(),
+        );
         Vec3A::new(
             (el.cos() * az.cos()) as f32,
             (el.cos() * az.sin()) as f32,
@@ -140,7 +143,11 @@ pub fn render_camera(
                     }
                 }
                 let c = color / spp as f32;
-                rgb_row[col] = [linear_to_srgb8(c.x), linear_to_srgb8(c.y), linear_to_srgb8(c.z)];
+                rgb_row[col] = [
+                    linear_to_srgb8(c.x),
+                    linear_to_srgb8(c.y),
+                    linear_to_srgb8(c.z),
+                ];
             }
         });
     CameraFrame {

@@ -42,7 +42,9 @@ pub fn render_sequence(
             index: i,
             sweep_start: rig.sweep_start(i),
             camera_time: tc,
-            world_from_lidar_at_sweep_start: rig.world_from_lidar(scene, rig.sweep_start(i)).to_row_major_3x4(),
+            world_from_lidar_at_sweep_start: rig
+                .world_from_lidar(scene, rig.sweep_start(i))
+                .to_row_major_3x4(),
             world_from_lidar_at_camera: rig.world_from_lidar(scene, tc).to_row_major_3x4(),
             world_from_cam: world_from_cam.to_row_major_3x4(),
             points: scan.points.len(),
@@ -67,7 +69,11 @@ pub fn render_sequence(
         cam_from_lidar: rig.cam_from_lidar.to_row_major_3x4(),
         vehicle_from_lidar: rig.vehicle_from_lidar.to_row_major_3x4(),
         frame_rate: rig.frame_rate,
-        instances: scene.instances.iter().map(|i| (i.id, i.name.clone())).collect(),
+        instances: scene
+            .instances
+            .iter()
+            .map(|i| (i.id, i.name.clone()))
+            .collect(),
         frames,
     };
     info.write(layout)?;

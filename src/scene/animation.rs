@@ -87,7 +87,11 @@ impl Channel {
                 v.len()
             }
         };
-        let per_key = if interpolation == Interpolation::CubicSpline { 3 } else { 1 };
+        let per_key = if interpolation == Interpolation::CubicSpline {
+            3
+        } else {
+            1
+        };
         if n != per_key * times.len() {
             return Err(format!(
                 "{} values for {} keys ({} per key expected)",
@@ -243,14 +247,24 @@ mod tests {
     fn linear_rotation_is_slerp() {
         let q0 = Quat::IDENTITY;
         let q1 = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2);
-        let c = Channel::new(0, Interpolation::Linear, vec![0.0, 1.0], Keys::Rotation(vec![q0, q1]))
-            .unwrap();
+        let c = Channel::new(
+            0,
+            Interpolation::Linear,
+            vec![0.0, 1.0],
+            Keys::Rotation(vec![q0, q1]),
+        )
+        .unwrap();
         let r = sample(&c, 0.5).rotation;
         let expect = Quat::from_rotation_z(std::f32::consts::FRAC_PI_4);
         assert!(r.angle_between(expect) < 1e-5, "{r:?}");
         // Shortest arc even when the second key is stored negated.
-        let c = Channel::new(0, Interpolation::Linear, vec![0.0, 1.0], Keys::Rotation(vec![q0, -q1]))
-            .unwrap();
+        let c = Channel::new(
+            0,
+            Interpolation::Linear,
+            vec![0.0, 1.0],
+            Keys::Rotation(vec![q0, -q1]),
+        )
+        .unwrap();
         assert!(sample(&c, 0.5).rotation.angle_between(expect) < 1e-5);
     }
 

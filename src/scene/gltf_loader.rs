@@ -72,10 +72,7 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
     for m in doc.materials() {
         let pbr = m.pbr_metallic_roughness();
         let f = pbr.base_color_factor();
-        let mut mat = Material::new(
-            m.name().unwrap_or("unnamed"),
-            Vec3::new(f[0], f[1], f[2]),
-        );
+        let mut mat = Material::new(m.name().unwrap_or("unnamed"), Vec3::new(f[0], f[1], f[2]));
         if let Some(info) = pbr.base_color_texture() {
             if info.tex_coord() != 0 {
                 b.warnings.push(format!(
@@ -125,8 +122,7 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
             rotation: Quat::from_array(r).normalize(),
             scale: Vec3::from(s),
         };
-        if !rest.translation.is_finite() || !rest.rotation.is_finite() || !rest.scale.is_finite()
-        {
+        if !rest.translation.is_finite() || !rest.rotation.is_finite() || !rest.scale.is_finite() {
             return Err(SceneError::Node {
                 node: node.index(),
                 reason: "non-finite transform".into(),
@@ -157,11 +153,7 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
                 channel: ci,
                 reason,
             };
-            let Some(node) = our_index
-                .get(ch.target().node().index())
-                .copied()
-                .flatten()
-            else {
+            let Some(node) = our_index.get(ch.target().node().index()).copied().flatten() else {
                 continue; // targets a node outside the rendered scene
             };
             let sampler = ch.sampler();
@@ -179,7 +171,9 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
                 .collect();
             use gltf::animation::util::ReadOutputs;
             let keys = match reader.read_outputs() {
-                Some(ReadOutputs::Translations(it)) => Keys::Translation(it.map(Vec3::from).collect()),
+                Some(ReadOutputs::Translations(it)) => {
+                    Keys::Translation(it.map(Vec3::from).collect())
+                }
                 Some(ReadOutputs::Scales(it)) => Keys::Scale(it.map(Vec3::from).collect()),
                 Some(ReadOutputs::Rotations(it)) => {
                     Keys::Rotation(it.into_f32().map(Quat::from_array).collect())
@@ -247,7 +241,10 @@ fn read_mesh(
     let mesh_name = mesh.name().map(str::to_string);
     for (pi, prim) in mesh.primitives().enumerate() {
         let mode = prim.mode();
-        if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+        if !matches!(
+            mode,
+            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+        ) {
             warnings.push(format!(
                 "mesh {:?} primitive {pi}: mode {mode:?} is not triangles, skipped",
                 mesh_name.as_deref().unwrap_or("unnamed")
@@ -255,7 +252,9 @@ fn read_mesh(
             continue;
         }
         let Some(pos_acc) = prim.get(&gltf::Semantic::Positions) else {
-            warnings.push(format!("mesh {mesh_name:?} primitive {pi}: no POSITION, skipped"));
+            warnings.push(format!(
+                "mesh {mesh_name:?} primitive {pi}: no POSITION, skipped"
+            ));
             continue;
         };
         let acc_err = |acc: &gltf::Accessor, reason: String| SceneError::Accessor {
@@ -299,7 +298,10 @@ fn read_mesh(
             ));
         }
         let corners: Vec<[u32; 3]> = match mode {
-            Mode::Triangles => indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            Mode::Triangles => indices
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect(),
             Mode::TriangleStrip => (2..indices.len())
                 .map(|i| {
                     if i % 2 == 0 {
@@ -313,16 +315,19 @@ fn read_mesh(
                 .map(|i| [indices[0], indices[i - 1], indices[i]])
                 .collect(),
         };
-        let material = prim.material().index().map_or(default_material, |i| i as u32);
+        let material = prim
+            .material()
+            .index()
+            .map_or(default_material, |i| i as u32);
         for c in corners {
             out.tris.push(Triangle {
                 v0: positions[c[0] as usize],
                 v1: positions[c[1] as usize],
                 v2: positions[c[2] as usize],
             });
-            let uv = uvs
-                .as_ref()
-                .map_or([Vec2::ZERO; 3], |u| [u[c[0] as usize], u[c[1] as usize], u[c[2] as usize]]);
+            let uv = uvs.as_ref().map_or([Vec2::ZERO; 3], |u| {
+                [u[c[0] as usize], u[c[1] as usize], u[c[2] as usize]]
+            });
             out.attrs.push(TriAttr { uv, material });
         }
     }
@@ -336,9 +341,7 @@ fn decode_image(
 ) -> Result<Texture, String> {
     let bytes: Vec<u8> = match image.source() {
         gltf::image::Source::View { view, .. } => {
-            let buf = buffers
-                .get(view.buffer().index())
-                .ok_or("buffer missing")?;
+            let buf = buffers.get(view.buffer().index()).ok_or("buffer missing")?;
             let end = view.offset() + view.length();
             if end > buf.len() {
                 return Err("image view lies outside its buffer".into());
@@ -347,7 +350,10 @@ fn decode_image(
         }
         gltf::image::Source::Uri { uri, .. } => {
             if let Some(rest) = uri.strip_prefix("data:") {
-                let b64 = rest.split_once(";base64,").ok_or("data URI is not base64")?.1;
+                let b64 = rest
+                    .split_once(";base64,")
+                    .ok_or("data URI is not base64")?
+                    .1;
                 use base64::Engine;
                 base64::engine::general_purpose::STANDARD
                     .decode(b64)

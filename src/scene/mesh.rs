@@ -57,8 +57,16 @@ impl TriangleMesh {
         let bvh = build_cwbvh_from_tris(&tris, params, &mut build_time);
         // Spatial splits may list a triangle in several leaves: primitive_indices can be
         // longer than `tris`, so the reordered arrays follow primitive_indices exactly.
-        let ordered_tris = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
-        let ordered_attrs = bvh.primitive_indices.iter().map(|&i| attrs[i as usize]).collect();
+        let ordered_tris = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| tris[i as usize])
+            .collect();
+        let ordered_attrs = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| attrs[i as usize])
+            .collect();
         let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
         for t in &tris {
             for v in [t.v0, t.v1, t.v2] {
@@ -127,8 +135,16 @@ mod tests {
             vec3a(-1.0, 1.0, z),
         );
         vec![
-            Triangle { v0: a, v1: b, v2: c },
-            Triangle { v0: a, v1: c, v2: d },
+            Triangle {
+                v0: a,
+                v1: b,
+                v2: c,
+            },
+            Triangle {
+                v0: a,
+                v1: c,
+                v2: d,
+            },
         ]
     }
 
@@ -143,7 +159,12 @@ mod tests {
             })
             .collect();
         let mesh = TriangleMesh::build(tris, attrs, BvhBuildParams::medium_build()).unwrap();
-        let ray = Ray::new(vec3a(0.1, 0.2, 0.0), vec3a(0.0, 0.0, 1.0), 0.0, f32::INFINITY);
+        let ray = Ray::new(
+            vec3a(0.1, 0.2, 0.0),
+            vec3a(0.0, 0.0, 1.0),
+            0.0,
+            f32::INFINITY,
+        );
         let hit = mesh.closest_hit(&ray).unwrap();
         assert!((hit.t - 3.0).abs() < 1e-6);
         assert_eq!(mesh.attr(hit.prim).material, 1);
@@ -151,7 +172,12 @@ mod tests {
         let short = Ray::new(vec3a(0.1, 0.2, 0.0), vec3a(0.0, 0.0, 1.0), 0.0, 2.5);
         assert!(!mesh.occluded(&short));
         assert!(mesh.closest_hit(&short).is_none());
-        let miss = Ray::new(vec3a(5.0, 0.0, 0.0), vec3a(0.0, 0.0, 1.0), 0.0, f32::INFINITY);
+        let miss = Ray::new(
+            vec3a(5.0, 0.0, 0.0),
+            vec3a(0.0, 0.0, 1.0),
+            0.0,
+            f32::INFINITY,
+        );
         assert!(mesh.closest_hit(&miss).is_none());
     }
 
@@ -159,10 +185,16 @@ mod tests {
     fn empty_and_degenerate_give_none() {
         assert!(TriangleMesh::build(vec![], vec![], BvhBuildParams::medium_build()).is_none());
         let z = vec3a(0.0, 0.0, 0.0);
-        let degenerate = vec![Triangle { v0: z, v1: z, v2: z }];
-        assert!(
-            TriangleMesh::build(degenerate, vec![TriAttr::default()], BvhBuildParams::medium_build())
-                .is_none()
-        );
+        let degenerate = vec![Triangle {
+            v0: z,
+            v1: z,
+            v2: z,
+        }];
+        assert!(TriangleMesh::build(
+            degenerate,
+            vec![TriAttr::default()],
+            BvhBuildParams::medium_build()
+        )
+        .is_none());
     }
 }

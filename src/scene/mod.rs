@@ -213,7 +213,10 @@ impl SceneBuilder {
         }
         let mut rest_world = vec![Affine3A::IDENTITY; n];
         for &i in &by_depth {
-            let parent = self.nodes[i].parent.map(|p| rest_world[p]).unwrap_or(self.root);
+            let parent = self.nodes[i]
+                .parent
+                .map(|p| rest_world[p])
+                .unwrap_or(self.root);
             rest_world[i] = parent * self.nodes[i].rest.to_affine();
         }
         let dynamic_order: Vec<usize> = by_depth.iter().copied().filter(|&i| dynamic[i]).collect();
@@ -253,7 +256,10 @@ impl SceneBuilder {
                 instances.push(Instance {
                     id,
                     node: root,
-                    name: self.nodes[root].name.clone().unwrap_or_else(|| format!("node{root}")),
+                    name: self.nodes[root]
+                        .name
+                        .clone()
+                        .unwrap_or_else(|| format!("node{root}")),
                 });
                 id
             });
@@ -314,10 +320,15 @@ impl Scene {
         self.static_mesh.as_ref().map_or(0, |m| m.triangle_count())
     }
     pub fn dynamic_triangle_count(&self) -> usize {
-        self.dynamic_meshes.iter().map(|m| m.mesh.triangle_count()).sum()
+        self.dynamic_meshes
+            .iter()
+            .map(|m| m.mesh.triangle_count())
+            .sum()
     }
     pub fn find_node(&self, name: &str) -> Option<usize> {
-        self.nodes.iter().position(|n| n.name.as_deref() == Some(name))
+        self.nodes
+            .iter()
+            .position(|n| n.name.as_deref() == Some(name))
     }
     pub fn is_dynamic(&self, node: usize) -> bool {
         self.dynamic_slot.get(node).copied().flatten().is_some()
@@ -365,7 +376,8 @@ impl Scene {
             .zip(&world_from_local)
             .map(|(d, m)| {
                 let (lo, hi) = d.mesh.bounds();
-                let (mut wlo, mut whi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+                let (mut wlo, mut whi) =
+                    (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
                 for i in 0..8 {
                     let c = Vec3A::new(
                         if i & 1 == 0 { lo.x } else { hi.x },
@@ -437,7 +449,11 @@ impl Scene {
                 (inv.transform_point3a(position), n.normalize_or_zero())
             }
         };
-        let normal = if normal.dot(ray.direction) > 0.0 { -normal } else { normal };
+        let normal = if normal.dot(ray.direction) > 0.0 {
+            -normal
+        } else {
+            normal
+        };
         let [b0, b1, b2] = barycentric(tri, local_pos);
         let uv = attr.uv[0] * b0 + attr.uv[1] * b1 + attr.uv[2] * b2;
         Some(Hit {

@@ -16,7 +16,14 @@ pub struct PinholeCamera {
 }
 
 impl PinholeCamera {
-    pub fn new(width: u32, height: u32, fx: f64, fy: f64, cx: f64, cy: f64) -> Result<Self, SensorError> {
+    pub fn new(
+        width: u32,
+        height: u32,
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+    ) -> Result<Self, SensorError> {
         let c = PinholeCamera {
             width,
             height,
@@ -32,14 +39,21 @@ impl PinholeCamera {
     /// From a KITTI 3x4 projection matrix P (row-major): K is its left 3x3 block. The fourth
     /// column (the stereo baseline term) is returned as the translation `cam_from_ref` that P
     /// folds in: P = K [I | t], t = K^-1 p4.
-    pub fn from_kitti_p(p: &[f64; 12], width: u32, height: u32) -> Result<(Self, DVec3), SensorError> {
+    pub fn from_kitti_p(
+        p: &[f64; 12],
+        width: u32,
+        height: u32,
+    ) -> Result<(Self, DVec3), SensorError> {
         if p[1].abs() > 1e-9 || p[4].abs() > 1e-9 || p[8].abs() > 1e-9 || p[9].abs() > 1e-9 {
             return Err(SensorError::Camera(
                 "P's left 3x3 block is not an upper-triangular K with zero skew".into(),
             ));
         }
         if (p[10] - 1.0).abs() > 1e-9 {
-            return Err(SensorError::Camera(format!("P[2][2] is {}, expected 1", p[10])));
+            return Err(SensorError::Camera(format!(
+                "P[2][2] is {}, expected 1",
+                p[10]
+            )));
         }
         let cam = PinholeCamera::new(width, height, p[0], p[5], p[2], p[6])?;
         let tz = p[11];
@@ -128,7 +142,17 @@ mod tests {
     #[test]
     fn kitti_p2_gives_k_and_baseline() {
         let p2 = [
-            718.856, 0.0, 607.1928, 45.38225, 0.0, 718.856, 185.2157, -0.1130887, 0.0, 0.0, 1.0,
+            718.856,
+            0.0,
+            607.1928,
+            45.38225,
+            0.0,
+            718.856,
+            185.2157,
+            -0.1130887,
+            0.0,
+            0.0,
+            1.0,
             0.003779761,
         ];
         let (c, t) = PinholeCamera::from_kitti_p(&p2, 1241, 376).unwrap();

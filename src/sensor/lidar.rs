@@ -114,7 +114,11 @@ impl SpinningLidarParams {
         if self.elevations_deg.is_empty() || self.elevations_deg.len() > u16::MAX as usize {
             return bad(format!("{} lasers", self.elevations_deg.len()));
         }
-        if self.elevations_deg.iter().any(|e| !e.is_finite() || e.abs() >= 90.0) {
+        if self
+            .elevations_deg
+            .iter()
+            .any(|e| !e.is_finite() || e.abs() >= 90.0)
+        {
             return bad("laser elevations must be finite and within (-90, 90) degrees".into());
         }
         if self.columns == 0 {
@@ -123,8 +127,12 @@ impl SpinningLidarParams {
         if !(self.rotation_hz > 0.0 && self.rotation_hz.is_finite()) {
             return bad(format!("rotation rate {} Hz", self.rotation_hz));
         }
-        if !(self.min_range >= 0.0 && self.max_range > self.min_range && self.max_range.is_finite()) {
-            return bad(format!("range window [{}, {}]", self.min_range, self.max_range));
+        if !(self.min_range >= 0.0 && self.max_range > self.min_range && self.max_range.is_finite())
+        {
+            return bad(format!(
+                "range window [{}, {}]",
+                self.min_range, self.max_range
+            ));
         }
         for (name, p) in [
             ("dropout_prob", self.dropout_prob),
@@ -134,7 +142,10 @@ impl SpinningLidarParams {
                 return bad(format!("{name} {p} outside [0, 1]"));
             }
         }
-        if !(self.range_noise_sigma >= 0.0 && self.attenuation_per_m >= 0.0 && self.low_intensity >= 0.0) {
+        if !(self.range_noise_sigma >= 0.0
+            && self.attenuation_per_m >= 0.0
+            && self.low_intensity >= 0.0)
+        {
             return bad("noise, attenuation and intensity thresholds must be non-negative".into());
         }
         Ok(())
@@ -186,7 +197,8 @@ impl SpinningLidar {
     /// Time after sweep start at which the head faces azimuth `az` (radians), e.g. 0 for
     /// forward: when the camera is triggered.
     pub fn time_facing(&self, az: f64) -> f64 {
-        let turn = (self.params.start_azimuth_deg.to_radians() - az).rem_euclid(std::f64::consts::TAU);
+        let turn =
+            (self.params.start_azimuth_deg.to_radians() - az).rem_euclid(std::f64::consts::TAU);
         turn / std::f64::consts::TAU / self.params.rotation_hz
     }
 
@@ -229,9 +241,19 @@ mod tests {
         assert!((h.elevations_deg[63] + 24.8).abs() < 1e-9);
         assert!(h.elevations_deg.windows(2).all(|w| w[1] < w[0]));
         assert_eq!(SpinningLidarParams::vlp16().elevations_deg.len(), 16);
-        assert_eq!(SpinningLidarParams::preset("HDL-32E").unwrap().elevations_deg.len(), 32);
+        assert_eq!(
+            SpinningLidarParams::preset("HDL-32E")
+                .unwrap()
+                .elevations_deg
+                .len(),
+            32
+        );
         assert!(SpinningLidarParams::preset("ouster").is_err());
-        for p in [h, SpinningLidarParams::vlp16(), SpinningLidarParams::hdl32e()] {
+        for p in [
+            h,
+            SpinningLidarParams::vlp16(),
+            SpinningLidarParams::hdl32e(),
+        ] {
             p.validate().unwrap();
         }
     }

@@ -46,11 +46,31 @@ pub fn add_static(b: &mut SceneBuilder, name: &str, m: &MeshBuilder) -> usize {
 }
 
 /// Adds a mesh on a node translated linearly from `from` (t = 0) to `to` (t = t1).
-pub fn add_moving(b: &mut SceneBuilder, name: &str, m: &MeshBuilder, from: Vec3, to: Vec3, t1: f32) -> usize {
-    let n = b.add_node(name, None, Trs { translation: from, ..Trs::default() });
+pub fn add_moving(
+    b: &mut SceneBuilder,
+    name: &str,
+    m: &MeshBuilder,
+    from: Vec3,
+    to: Vec3,
+    t1: f32,
+) -> usize {
+    let n = b.add_node(
+        name,
+        None,
+        Trs {
+            translation: from,
+            ..Trs::default()
+        },
+    );
     b.add_mesh(n, m.to_mesh_data(0));
     b.channels.push(
-        Channel::new(n, Interpolation::Linear, vec![0.0, t1], Keys::Translation(vec![from, to])).unwrap(),
+        Channel::new(
+            n,
+            Interpolation::Linear,
+            vec![0.0, t1],
+            Keys::Translation(vec![from, to]),
+        )
+        .unwrap(),
     );
     n
 }

@@ -24,7 +24,8 @@ impl MeshBuilder {
             self.normals.push(n);
             self.uvs.push(uv[i]);
         }
-        self.indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+        self.indices
+            .extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
     }
 
     /// An axis-aligned-in-its-own-frame box: centre of its bottom face, size (x, y, z), yaw
@@ -44,18 +45,43 @@ impl MeshBuilder {
         ];
         for ([(ax, ay), (bx, by)], len) in sides {
             self.quad(
-                [corner(ax, ay, 0.0), corner(bx, by, 0.0), corner(bx, by, 1.0), corner(ax, ay, 1.0)],
+                [
+                    corner(ax, ay, 0.0),
+                    corner(bx, by, 0.0),
+                    corner(bx, by, 1.0),
+                    corner(ax, ay, 1.0),
+                ],
                 [uv(0.0, size.z), uv(len, size.z), uv(len, 0.0), uv(0.0, 0.0)],
             );
         }
         self.quad(
-            [corner(-1.0, -1.0, 1.0), corner(1.0, -1.0, 1.0), corner(1.0, 1.0, 1.0), corner(-1.0, 1.0, 1.0)],
-            [uv(0.0, 0.0), uv(size.x, 0.0), uv(size.x, size.y), uv(0.0, size.y)],
+            [
+                corner(-1.0, -1.0, 1.0),
+                corner(1.0, -1.0, 1.0),
+                corner(1.0, 1.0, 1.0),
+                corner(-1.0, 1.0, 1.0),
+            ],
+            [
+                uv(0.0, 0.0),
+                uv(size.x, 0.0),
+                uv(size.x, size.y),
+                uv(0.0, size.y),
+            ],
         );
         if with_bottom {
             self.quad(
-                [corner(-1.0, -1.0, 0.0), corner(-1.0, 1.0, 0.0), corner(1.0, 1.0, 0.0), corner(1.0, -1.0, 0.0)],
-                [uv(0.0, 0.0), uv(0.0, size.y), uv(size.x, size.y), uv(size.x, 0.0)],
+                [
+                    corner(-1.0, -1.0, 0.0),
+                    corner(-1.0, 1.0, 0.0),
+                    corner(1.0, 1.0, 0.0),
+                    corner(1.0, -1.0, 0.0),
+                ],
+                [
+                    uv(0.0, 0.0),
+                    uv(0.0, size.y),
+                    uv(size.x, size.y),
+                    uv(size.x, 0.0),
+                ],
             );
         }
     }
@@ -73,7 +99,12 @@ impl MeshBuilder {
             let u1 = (i + 1) as f32 / segments as f32;
             self.quad(
                 [bottom + a, bottom + b, bottom + b + up, bottom + a + up],
-                [Vec2::new(u0, 1.0), Vec2::new(u1, 1.0), Vec2::new(u1, 0.0), Vec2::new(u0, 0.0)],
+                [
+                    Vec2::new(u0, 1.0),
+                    Vec2::new(u1, 1.0),
+                    Vec2::new(u1, 0.0),
+                    Vec2::new(u0, 0.0),
+                ],
             );
             let base = self.positions.len() as u32;
             let top = bottom + up;
@@ -95,14 +126,23 @@ impl MeshBuilder {
         };
         for r in 0..rings {
             for s in 0..segments {
-                let (a, b, c, d) = (point(r, s), point(r + 1, s), point(r + 1, s + 1), point(r, s + 1));
-                let uv = |r: u32, s: u32| Vec2::new(s as f32 / segments as f32, r as f32 / rings as f32);
+                let (a, b, c, d) = (
+                    point(r, s),
+                    point(r + 1, s),
+                    point(r + 1, s + 1),
+                    point(r, s + 1),
+                );
+                let uv =
+                    |r: u32, s: u32| Vec2::new(s as f32 / segments as f32, r as f32 / rings as f32);
                 if r == 0 {
                     self.tri([a, b, c], [uv(r, s), uv(r + 1, s), uv(r + 1, s + 1)]);
                 } else if r == rings - 1 {
                     self.tri([a, b, d], [uv(r, s), uv(r + 1, s), uv(r, s + 1)]);
                 } else {
-                    self.quad([a, b, c, d], [uv(r, s), uv(r + 1, s), uv(r + 1, s + 1), uv(r, s + 1)]);
+                    self.quad(
+                        [a, b, c, d],
+                        [uv(r, s), uv(r + 1, s), uv(r + 1, s + 1), uv(r, s + 1)],
+                    );
                 }
             }
         }
@@ -130,7 +170,12 @@ impl MeshBuilder {
                 let y1 = min.y + (max.y - min.y) * (j + 1) as f32 / ny as f32;
                 let uv = |x: f32, y: f32| Vec2::new(x / uv_scale, y / uv_scale);
                 self.quad(
-                    [Vec3::new(x0, y0, z), Vec3::new(x1, y0, z), Vec3::new(x1, y1, z), Vec3::new(x0, y1, z)],
+                    [
+                        Vec3::new(x0, y0, z),
+                        Vec3::new(x1, y0, z),
+                        Vec3::new(x1, y1, z),
+                        Vec3::new(x0, y1, z),
+                    ],
                     [uv(x0, y0), uv(x1, y0), uv(x1, y1), uv(x0, y1)],
                 );
             }
@@ -144,9 +189,17 @@ impl MeshBuilder {
         let mut out = crate::scene::MeshData::default();
         for c in self.indices.chunks_exact(3) {
             let p = |i: u32| glam::Vec3A::from(self.positions[i as usize]);
-            out.tris.push(obvhs::triangle::Triangle { v0: p(c[0]), v1: p(c[1]), v2: p(c[2]) });
+            out.tris.push(obvhs::triangle::Triangle {
+                v0: p(c[0]),
+                v1: p(c[1]),
+                v2: p(c[2]),
+            });
             out.attrs.push(crate::scene::mesh::TriAttr {
-                uv: [self.uvs[c[0] as usize], self.uvs[c[1] as usize], self.uvs[c[2] as usize]],
+                uv: [
+                    self.uvs[c[0] as usize],
+                    self.uvs[c[1] as usize],
+                    self.uvs[c[2] as usize],
+                ],
                 material,
             });
         }

@@ -16,7 +16,10 @@ pub fn generate_scene(kind: &str, seed: u64, out: &Path) -> Result<PathBuf, IoEr
         .map(|s| s.to_string_lossy().into_owned())
         .ok_or_else(|| IoError::format(out, "output path has no file name"))?;
     if out.extension().and_then(|e| e.to_str()) != Some("gltf") {
-        return Err(IoError::format(out, "the generator writes .gltf files (with a .bin beside)"));
+        return Err(IoError::format(
+            out,
+            "the generator writes .gltf files (with a .bin beside)",
+        ));
     }
     let writer = match kind {
         "urban" => urban::urban(seed, &stem),
@@ -27,7 +30,10 @@ pub fn generate_scene(kind: &str, seed: u64, out: &Path) -> Result<PathBuf, IoEr
             ))
         }
     };
-    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let extras = serde_json::json!({"unicalib": {"kind": kind, "seed": seed, "ego_node": "ego", "duration_s": urban::DURATION}});
     writer.write(dir, extras)
 }

@@ -58,7 +58,13 @@ fn srgb(c: [u8; 3]) -> [f32; 3] {
 /// A car body (with wheels) in its own frame: x forward, bottom at z = 0.
 fn car_meshes(length: f32, width: f32, height: f32) -> (MeshBuilder, MeshBuilder, MeshBuilder) {
     let mut body = MeshBuilder::default();
-    body.box_(Vec3::new(0.0, 0.0, 0.3), Vec3::new(length, width, height * 0.45), 0.0, 1.0, true);
+    body.box_(
+        Vec3::new(0.0, 0.0, 0.3),
+        Vec3::new(length, width, height * 0.45),
+        0.0,
+        1.0,
+        true,
+    );
     let mut glass = MeshBuilder::default();
     glass.box_(
         Vec3::new(-0.1 * length, 0.0, 0.3 + height * 0.45),
@@ -104,8 +110,16 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
 
     // Materials.
     let asphalt_tex = w.texture_png("asphalt", noise_texture(&mut rng, [70, 70, 72], 30.0, None));
-    let pave_tex = w.texture_png("paving", noise_texture(&mut rng, [170, 168, 160], 20.0, Some(16)));
-    let facade_colors = [[176, 120, 96], [210, 200, 180], [140, 140, 150], [190, 160, 120]];
+    let pave_tex = w.texture_png(
+        "paving",
+        noise_texture(&mut rng, [170, 168, 160], 20.0, Some(16)),
+    );
+    let facade_colors = [
+        [176, 120, 96],
+        [210, 200, 180],
+        [140, 140, 150],
+        [190, 160, 120],
+    ];
     let facade_tex: Vec<usize> = facade_colors
         .iter()
         .enumerate()
@@ -130,7 +144,14 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     let m_tyre = w.material("tyre", srgb([25, 25, 25]), None, 0.05);
     let m_skin = w.material("person", srgb([200, 150, 120]), None, 0.4);
     let m_cloth = w.material("clothes", srgb([50, 60, 140]), None, 0.3);
-    let paints = [[180, 30, 30], [230, 230, 235], [30, 40, 90], [20, 20, 22], [150, 150, 155], [200, 170, 40]];
+    let paints = [
+        [180, 30, 30],
+        [230, 230, 235],
+        [30, 40, 90],
+        [20, 20, 22],
+        [150, 150, 155],
+        [200, 170, 40],
+    ];
     let m_paints: Vec<usize> = paints
         .iter()
         .enumerate()
@@ -153,21 +174,39 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     }
     for y in [-5.0f32, 5.0] {
         let (a, b) = (Vec3::new(x0, y - 0.06, 0.01), Vec3::new(x1, y + 0.06, 0.01));
-        marks.quad([a, Vec3::new(b.x, a.y, a.z), b, Vec3::new(a.x, b.y, a.z)], [Vec2::ZERO; 4]);
+        marks.quad(
+            [a, Vec3::new(b.x, a.y, a.z), b, Vec3::new(a.x, b.y, a.z)],
+            [Vec2::ZERO; 4],
+        );
     }
     let mut walks = MeshBuilder::default();
     for s in [-1.0f32, 1.0] {
-        walks.box_(Vec3::new(0.0, s * 8.75, 0.0), Vec3::new(x1 - x0, 3.5, 0.15), 0.0, 2.0, false);
+        walks.box_(
+            Vec3::new(0.0, s * 8.75, 0.0),
+            Vec3::new(x1 - x0, 3.5, 0.15),
+            0.0,
+            2.0,
+            false,
+        );
     }
     let mut grass = MeshBuilder::default();
     for s in [-1.0f32, 1.0] {
-        let (lo, hi) = if s > 0.0 { (10.5, 60.0) } else { (-60.0, -10.5) };
+        let (lo, hi) = if s > 0.0 {
+            (10.5, 60.0)
+        } else {
+            (-60.0, -10.5)
+        };
         grass.ground(Vec2::new(x0, lo), Vec2::new(x1, hi), 0.0, 4.0, 13, 3);
     }
     let ground = w
         .mesh(
             "street",
-            &[(&road, m_asphalt), (&marks, m_marking), (&walks, m_paving), (&grass, m_grass)],
+            &[
+                (&road, m_asphalt),
+                (&marks, m_marking),
+                (&walks, m_paving),
+                (&grass, m_grass),
+            ],
         )
         .unwrap();
     w.node("street", Some(ground), Vec3::ZERO, Quat::IDENTITY, None);
@@ -192,9 +231,16 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
             x += len + rng.range(0.0, 3.5) as f32;
         }
     }
-    let parts: Vec<(&MeshBuilder, usize)> = per_facade.iter().zip(m_facades.iter().copied()).collect();
+    let parts: Vec<(&MeshBuilder, usize)> =
+        per_facade.iter().zip(m_facades.iter().copied()).collect();
     let buildings = w.mesh("buildings", &parts).unwrap();
-    w.node("buildings", Some(buildings), Vec3::ZERO, Quat::IDENTITY, None);
+    w.node(
+        "buildings",
+        Some(buildings),
+        Vec3::ZERO,
+        Quat::IDENTITY,
+        None,
+    );
 
     // Street furniture: poles with lamp arms, trees.
     let mut poles = MeshBuilder::default();
@@ -204,7 +250,13 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
         let mut x = x0 + 5.0 + rng.range(0.0, 5.0) as f32;
         while x < x1 - 5.0 {
             poles.cylinder(Vec3::new(x, s * 7.4, 0.15), 0.12, 6.5, 8);
-            poles.box_(Vec3::new(x, s * 6.6, 6.4), Vec3::new(0.25, 1.6, 0.15), 0.0, 1.0, true);
+            poles.box_(
+                Vec3::new(x, s * 6.6, 6.4),
+                Vec3::new(0.25, 1.6, 0.15),
+                0.0,
+                1.0,
+                true,
+            );
             x += 22.0;
         }
         let mut x = x0 + 9.0 + rng.range(0.0, 6.0) as f32;
@@ -212,22 +264,39 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
             let r = rng.range(1.3, 2.2) as f32;
             let hgt = rng.range(2.2, 3.2) as f32;
             trunks.cylinder(Vec3::new(x, s * 9.3, 0.15), 0.18, hgt + 0.5, 8);
-            crowns.sphere(Vec3::new(x, s * 9.3, 0.15 + hgt + r * 0.8), Vec3::new(r, r, r * 0.9), 6, 10);
+            crowns.sphere(
+                Vec3::new(x, s * 9.3, 0.15 + hgt + r * 0.8),
+                Vec3::new(r, r, r * 0.9),
+                6,
+                10,
+            );
             x += rng.range(9.0, 16.0) as f32;
         }
     }
     let furniture = w
-        .mesh("furniture", &[(&poles, m_pole), (&trunks, m_trunk), (&crowns, m_leaves)])
+        .mesh(
+            "furniture",
+            &[(&poles, m_pole), (&trunks, m_trunk), (&crowns, m_leaves)],
+        )
         .unwrap();
-    w.node("furniture", Some(furniture), Vec3::ZERO, Quat::IDENTITY, None);
+    w.node(
+        "furniture",
+        Some(furniture),
+        Vec3::ZERO,
+        Quat::IDENTITY,
+        None,
+    );
 
     // Parked cars in the parking strips (static), and the van beside the ego start.
     let (body, glass, wheels) = car_meshes(4.3, 1.8, 1.5);
     let mut car_mesh_for_paint = vec![];
     for (i, &m) in m_paints.iter().enumerate() {
         car_mesh_for_paint.push(
-            w.mesh(&format!("car{i}"), &[(&body, m), (&glass, m_glass), (&wheels, m_tyre)])
-                .unwrap(),
+            w.mesh(
+                &format!("car{i}"),
+                &[(&body, m), (&glass, m_glass), (&wheels, m_tyre)],
+            )
+            .unwrap(),
         );
     }
     let mut parked = 0;
@@ -236,7 +305,8 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
         while x < x1 - 10.0 {
             if rng.uniform() < 0.55 && (s > 0.0 || (x - EGO_START.x).abs() > 12.0) {
                 let m = car_mesh_for_paint[rng.below(car_mesh_for_paint.len() as u64) as usize];
-                let yaw = if s > 0.0 { std::f32::consts::PI } else { 0.0 } + rng.range(-0.05, 0.05) as f32;
+                let yaw = if s > 0.0 { std::f32::consts::PI } else { 0.0 }
+                    + rng.range(-0.05, 0.05) as f32;
                 w.node(
                     &format!("parked_car_{parked}"),
                     Some(m),
@@ -251,9 +321,22 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     }
     let (van_body, van_glass, van_wheels) = car_meshes(5.2, 2.1, 2.7);
     let van = w
-        .mesh("van", &[(&van_body, m_paints[1]), (&van_glass, m_glass), (&van_wheels, m_tyre)])
+        .mesh(
+            "van",
+            &[
+                (&van_body, m_paints[1]),
+                (&van_glass, m_glass),
+                (&van_wheels, m_tyre),
+            ],
+        )
         .unwrap();
-    w.node("near_occluder_van", Some(van), EGO_START + Vec3::new(7.5, -3.4, 0.0), Quat::IDENTITY, None);
+    w.node(
+        "near_occluder_van",
+        Some(van),
+        EGO_START + Vec3::new(7.5, -3.4, 0.0),
+        Quat::IDENTITY,
+        None,
+    );
 
     // Traffic: cars driving in both lanes (dynamic, one instance each).
     let mut channels = vec![];
@@ -265,8 +348,18 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     ];
     for (i, (start, speed, stop)) in traffic.into_iter().enumerate() {
         let m = car_mesh_for_paint[(i + 2) % car_mesh_for_paint.len()];
-        let yaw = if speed < 0.0 { std::f32::consts::PI } else { 0.0 };
-        let node = w.node(&format!("moving_car_{i}"), Some(m), start, Quat::from_rotation_z(yaw), None);
+        let yaw = if speed < 0.0 {
+            std::f32::consts::PI
+        } else {
+            0.0
+        };
+        let node = w.node(
+            &format!("moving_car_{i}"),
+            Some(m),
+            start,
+            Quat::from_rotation_z(yaw),
+            None,
+        );
         let (times, values) = drive_keys(start, speed, stop);
         channels.push(ChannelSpec {
             node,
@@ -280,20 +373,45 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     // A pedestrian crossing the road ahead of the ego and walking back (CUBICSPLINE
     // translation, STEP heading).
     let mut torso = MeshBuilder::default();
-    torso.box_(Vec3::new(0.0, 0.0, 0.85), Vec3::new(0.3, 0.45, 0.65), 0.0, 1.0, true);
+    torso.box_(
+        Vec3::new(0.0, 0.0, 0.85),
+        Vec3::new(0.3, 0.45, 0.65),
+        0.0,
+        1.0,
+        true,
+    );
     let mut legs = MeshBuilder::default();
     for sy in [-0.11f32, 0.11] {
-        legs.box_(Vec3::new(0.0, sy, 0.0), Vec3::new(0.18, 0.16, 0.85), 0.0, 1.0, true);
+        legs.box_(
+            Vec3::new(0.0, sy, 0.0),
+            Vec3::new(0.18, 0.16, 0.85),
+            0.0,
+            1.0,
+            true,
+        );
     }
     let mut head = MeshBuilder::default();
     head.sphere(Vec3::new(0.0, 0.0, 1.62), Vec3::splat(0.12), 5, 8);
     let person = w
-        .mesh("pedestrian", &[(&torso, m_cloth), (&legs, m_cloth), (&head, m_skin)])
+        .mesh(
+            "pedestrian",
+            &[(&torso, m_cloth), (&legs, m_cloth), (&head, m_skin)],
+        )
         .unwrap();
     let px = EGO_START.x + 28.0;
-    let ped = w.node("pedestrian", Some(person), Vec3::new(px, -9.0, 0.15), Quat::IDENTITY, None);
+    let ped = w.node(
+        "pedestrian",
+        Some(person),
+        Vec3::new(px, -9.0, 0.15),
+        Quat::IDENTITY,
+        None,
+    );
     let cross_t = 18.0 / 1.3;
-    let keys = [(0.0f32, -9.0f32), (cross_t, 9.0), (DURATION, 9.0 - 1.3 * (DURATION - cross_t))];
+    let keys = [
+        (0.0f32, -9.0f32),
+        (cross_t, 9.0),
+        (DURATION, 9.0 - 1.3 * (DURATION - cross_t)),
+    ];
     let mut values = vec![];
     for (k, &(_, y)) in keys.iter().enumerate() {
         // in-tangent, value, out-tangent (glTF order); walking speed as the tangent.
@@ -315,7 +433,11 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
         path: "rotation",
         interpolation: "STEP",
         times: vec![0.0, cross_t],
-        values: [face(std::f32::consts::FRAC_PI_2), face(-std::f32::consts::FRAC_PI_2)].concat(),
+        values: [
+            face(std::f32::consts::FRAC_PI_2),
+            face(-std::f32::consts::FRAC_PI_2),
+        ]
+        .concat(),
     });
 
     // The ego vehicle's path: accelerate 0 -> 8 m/s in 4 s, then cruise (keys every 0.25 s).
@@ -324,7 +446,11 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     let mut values = vec![];
     let mut t = 0.0f32;
     while t <= DURATION + 1e-3 {
-        let s = if t < 4.0 { 1.0 * t * t } else { 16.0 + 8.0 * (t - 4.0) };
+        let s = if t < 4.0 {
+            1.0 * t * t
+        } else {
+            16.0 + 8.0 * (t - 4.0)
+        };
         times.push(t);
         values.extend([EGO_START.x + s, EGO_START.y, EGO_START.z]);
         t += 0.25;

@@ -65,7 +65,14 @@ impl GltfWriter {
         self.buffer_views.len() - 1
     }
 
-    fn push_f32_accessor(&mut self, data: &[f32], comps: usize, ty: &str, target: Option<u32>, minmax: bool) -> usize {
+    fn push_f32_accessor(
+        &mut self,
+        data: &[f32],
+        comps: usize,
+        ty: &str,
+        target: Option<u32>,
+        minmax: bool,
+    ) -> usize {
         let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
         let view = self.push_view(&bytes, target);
         let mut acc = json!({"bufferView": view, "componentType": 5126, "count": data.len() / comps, "type": ty});
@@ -86,7 +93,13 @@ impl GltfWriter {
     }
 
     /// A material: linear base colour, optional texture, LiDAR reflectivity in `extras`.
-    pub fn material(&mut self, name: &str, color: [f32; 3], texture: Option<usize>, reflectivity: f32) -> usize {
+    pub fn material(
+        &mut self,
+        name: &str,
+        color: [f32; 3],
+        texture: Option<usize>,
+        reflectivity: f32,
+    ) -> usize {
         let mut pbr = json!({"baseColorFactor": [color[0], color[1], color[2], 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.9});
         if let Some(t) = texture {
             pbr["baseColorTexture"] = json!({"index": t});
@@ -106,7 +119,8 @@ impl GltfWriter {
         if self.textures.is_empty() {
             // sampler 0: linear filtering, repeat wrapping
         }
-        self.textures.push(json!({"source": self.images.len() - 1, "sampler": 0}));
+        self.textures
+            .push(json!({"source": self.images.len() - 1, "sampler": 0}));
         self.textures.len() - 1
     }
 
@@ -134,7 +148,14 @@ impl GltfWriter {
     }
 
     /// A node; `parent` None puts it under the scene root.
-    pub fn node(&mut self, name: &str, mesh: Option<usize>, translation: Vec3, rotation: Quat, parent: Option<usize>) -> usize {
+    pub fn node(
+        &mut self,
+        name: &str,
+        mesh: Option<usize>,
+        translation: Vec3,
+        rotation: Quat,
+        parent: Option<usize>,
+    ) -> usize {
         let mut n = json!({"name": name, "translation": translation.to_array(), "rotation": rotation.to_array()});
         if let Some(m) = mesh {
             n["mesh"] = json!(m);
@@ -166,14 +187,20 @@ impl GltfWriter {
             let input = self.push_f32_accessor(&c.times, 1, "SCALAR", None, true);
             let ty = if comps == 4 { "VEC4" } else { "VEC3" };
             let output = self.push_f32_accessor(&c.values, comps, ty, None, false);
-            samplers.push(json!({"input": input, "output": output, "interpolation": c.interpolation}));
+            samplers
+                .push(json!({"input": input, "output": output, "interpolation": c.interpolation}));
             chans.push(json!({"sampler": i, "target": {"node": c.node, "path": c.path}}));
         }
-        self.animations.push(json!({"name": name, "samplers": samplers, "channels": chans}));
+        self.animations
+            .push(json!({"name": name, "samplers": samplers, "channels": chans}));
     }
 
     /// Writes `<dir>/<stem>.gltf`, `<stem>.bin` and the textures. Returns the .gltf path.
-    pub fn write(mut self, dir: &Path, extras: Value) -> Result<std::path::PathBuf, crate::error::IoError> {
+    pub fn write(
+        mut self,
+        dir: &Path,
+        extras: Value,
+    ) -> Result<std::path::PathBuf, crate::error::IoError> {
         // Root: Z-up content to glTF's Y-up (-90 degrees about x).
         let root = json!({
             "name": "unicalib_zup_to_yup",
@@ -197,7 +224,8 @@ impl GltfWriter {
         if !self.textures.is_empty() {
             doc["images"] = json!(self.images);
             doc["textures"] = json!(self.textures);
-            doc["samplers"] = json!([{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]);
+            doc["samplers"] =
+                json!([{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]);
         }
         if !self.animations.is_empty() {
             doc["animations"] = json!(self.animations);
@@ -217,6 +245,7 @@ impl GltfWriter {
 pub fn png_bytes(width: u32, height: u32, rgb: Vec<u8>) -> Vec<u8> {
     let img = image::RgbImage::from_raw(width, height, rgb).expect("size matches");
     let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png).expect("PNG encodes to memory");
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .expect("PNG encodes to memory");
     out.into_inner()
 }

@@ -1,0 +1,262 @@
+//! Integration tests that run the built binary in temporary folders.
+mod common;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn unicalib(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("binary runs")
+}
+
+const TINY_RIG: &str = r#"
+seed = 3
+[camera]
+width = 160
+height = 48
+kitti_p = [90.0, 0, 79.5, 0, 0, 90.0, 23.5, 0, 0, 0, 1, 0]
+[lidar]
+preset = "vlp16"
+columns = 360
+"#;
+
+#[test]
+fn render_then_overlay() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("rig.toml"), TINY_RIG).unwrap();
+    let scene = common::bundled_scene();
+    let out = unicalib(
+        &[
+            "render",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--frames",
+            "2",
+            "--out",
+            "seq",
+            "--config",
+            "rig.toml",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let seq = dir.path().join("seq");
+    for f in [
+        "calib.txt",
+        "times.txt",
+        "poses.txt",
+        "sequence.json",
+        "image_2/000001.png",
+        "velodyne/000001.bin",
+        "velodyne_meta/000001.bin",
+        "depth_2/000001.exr",
+        "instance_2/000001.png",
+    ] {
+        assert!(seq.join(f).exists(), "missing {f}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(seq.join("times.txt"))
+            .unwrap()
+            .lines()
+            .count(),
+        2
+    );
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(seq.join("sequence.json")).unwrap()).unwrap();
+    assert_eq!(info["frames"].as_array().unwrap().len(), 2);
+    assert_eq!(info["lidar"]["name"], "VLP-16");
+    let out = unicalib(
+        &[
+            "overlay",
+            "--data",
+            "seq",
+            "--frame",
+            "1",
+            "--out",
+            "ov.png",
+            "--perturb",
+            "1,-1,2,0.05,0,-0.05",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(dir.path().join("ov.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (160, 48));
+}
+
+#[test]
+fn bench_prints_json() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("rig.toml"), TINY_RIG).unwrap();
+    let scene = common::bundled_scene();
+    let out = unicalib(
+        &[
+            "bench",
+            "render",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--config",
+            "rig.toml",
+            "--frames",
+            "1",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["lidar_mrays_per_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["lidar_rays_per_sweep"], 16 * 360);
+}
+
+#[test]
+fn scene_generate_and_info() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = unicalib(
+        &[
+            "scene",
+            "generate",
+            "--kind",
+            "urban",
+            "--seed",
+            "9",
+            "--out",
+            "s/nine.gltf",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = unicalib(&["scene", "info", "--scene", "s/nine.gltf"], dir.path());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("pedestrian"),
+        "{text}"
+    );
+}
+
+fn assert_fails(out: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, got success");
+    assert!(
+        err.contains("error:") && err.contains(needle),
+        "stderr: {err}"
+    );
+    assert!(!err.contains("panicked"), "stderr: {err}");
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    assert_fails(
+        &unicalib(&["render", "--scene", "nope.gltf", "--out", "o"], d),
+        "nope.gltf",
+    );
+    std::fs::write(d.join("bad.toml"), "[lidar]\ncolums = 5\n").unwrap();
+    let scene = common::bundled_scene();
+    let s = scene.to_str().unwrap();
+    assert_fails(
+        &unicalib(
+            &["render", "--scene", s, "--out", "o", "--config", "bad.toml"],
+            d,
+        ),
+        "colums",
+    );
+    std::fs::write(d.join("bad2.toml"), "[lidar]\npreset = 'ouster'\n").unwrap();
+    assert_fails(
+        &unicalib(
+            &[
+                "render",
+                "--scene",
+                s,
+                "--out",
+                "o",
+                "--config",
+                "bad2.toml",
+            ],
+            d,
+        ),
+        "ouster",
+    );
+    std::fs::write(d.join("bad3.toml"), "[camera]\nwidth = 0\n").unwrap();
+    assert_fails(
+        &unicalib(
+            &[
+                "render",
+                "--scene",
+                s,
+                "--out",
+                "o",
+                "--config",
+                "bad3.toml",
+            ],
+            d,
+        ),
+        "empty",
+    );
+    assert_fails(
+        &unicalib(&["render", "--scene", s, "--out", "o", "--frames", "0"], d),
+        "frames",
+    );
+    assert_fails(
+        &unicalib(&["overlay", "--data", "nowhere", "--out", "x.png"], d),
+        "nowhere",
+    );
+    // A sequence whose scan was truncated.
+    std::fs::write(d.join("rig.toml"), TINY_RIG).unwrap();
+    assert!(unicalib(
+        &["render", "--scene", s, "--out", "seq", "--config", "rig.toml"],
+        d
+    )
+    .status
+    .success());
+    let bin = d.join("seq/velodyne/000000.bin");
+    let bytes = std::fs::read(&bin).unwrap();
+    std::fs::write(&bin, &bytes[..bytes.len() - 5]).unwrap();
+    assert_fails(
+        &unicalib(&["overlay", "--data", "seq", "--out", "x.png"], d),
+        "000000.bin",
+    );
+    std::fs::write(&bin, []).unwrap();
+    assert_fails(
+        &unicalib(&["overlay", "--data", "seq", "--out", "x.png"], d),
+        "records for 0 points",
+    );
+    std::fs::remove_file(d.join("seq/velodyne_meta/000000.bin")).unwrap();
+    assert_fails(
+        &unicalib(&["overlay", "--data", "seq", "--out", "x.png"], d),
+        "empty",
+    );
+    assert_fails(
+        &unicalib(
+            &[
+                "overlay",
+                "--data",
+                "seq",
+                "--out",
+                "x.png",
+                "--perturb",
+                "1,2",
+            ],
+            d,
+        ),
+        "perturbation",
+    );
+}
