@@ -1,5 +1,6 @@
 //! `unicalib bench render`: ray-casting throughput on a scene, printed as JSON.
 use crate::config::RigConfig;
+use crate::render::camera::render_depth;
 use crate::render::{render_camera, scan_rig, CameraRenderOptions, Lighting};
 use serde::Serialize;
 use std::time::Instant;
@@ -18,9 +19,11 @@ pub struct RenderBench {
     pub lidar: String,
     pub lidar_rays_per_sweep: u64,
     pub frames: u32,
-    /// Primary rays only (depth + mask, no shading): the geometry figure comparable to Embree.
+    /// Closest-hit rays only (depth, no shading): the geometry figure comparable to Embree.
+    pub camera_geometry_mrays_per_s: f64,
+    /// Primary rays with shading and texturing but no shadow rays.
     pub camera_primary_mrays_per_s: f64,
-    /// Full camera frames (primary + shadow rays + texturing), Mrays/s counting primary rays.
+    /// Full camera frames (primary + shadow rays + texturing).
     pub camera_shaded_frame_ms: f64,
     pub lidar_mrays_per_s: f64,
     pub lidar_sweep_ms: f64,
@@ -48,11 +51,14 @@ pub fn bench_render(
         shadows: false,
         ..config.lighting.clone()
     };
-    let (mut prim, mut shaded, mut lidar) = (vec![], vec![], vec![]);
+    let (mut geom, mut prim, mut shaded, mut lidar) = (vec![], vec![], vec![], vec![]);
     for f in 0..frames.max(1) {
         let t = rig.camera_time(f);
         let state = scene.state_at(t);
         let pose = rig.world_from_cam(&scene, t);
+        let s = Instant::now();
+        let _ = render_depth(&scene, cam, &pose, &state, 1000.0);
+        geom.push(s.elapsed().as_secs_f64());
         let s = Instant::now();
         // Flat lighting without shadows: close to primary rays only.
         let _ = render_camera(
@@ -95,6 +101,7 @@ pub fn bench_render(
         lidar: rig.lidar.params.name.clone(),
         lidar_rays_per_sweep: lidar_rays,
         frames: frames.max(1),
+        camera_geometry_mrays_per_s: cam_rays / median(geom) / 1e6,
         camera_primary_mrays_per_s: cam_rays / p / 1e6,
         camera_shaded_frame_ms: sh * 1e3,
         lidar_mrays_per_s: lidar_rays as f64 / l / 1e6,

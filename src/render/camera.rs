@@ -159,6 +159,24 @@ pub fn render_camera(
     }
 }
 
+/// Planar depth only (no shading, no shadow rays): the geometry pass, e.g. for benchmarks
+/// against geometry-only ray casters.
+pub fn render_depth(scene: &Scene, camera: &PinholeCamera, world_from_cam: &Se3, state: &SceneState, max_depth: f32) -> Vec<f32> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let pose = world_from_cam.to_affine_f32();
+    let origin = Vec3A::from(pose.translation);
+    let mut depth = vec![0f32; w * h];
+    depth.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
+        for (col, d) in out.iter_mut().enumerate() {
+            let dir = pose.transform_vector3a(camera.generate_ray(col as f64, row as f64));
+            if let Some(hit) = scene.closest_hit(&Ray::new(origin, dir, 0.0, max_depth), state) {
+                *d = hit.t;
+            }
+        }
+    });
+    depth
+}
+
 fn shade(
     scene: &Scene,
     state: &SceneState,

@@ -6,6 +6,7 @@ use glam::{Vec2, Vec3A};
 use obvhs::{
     cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
     ray::{Ray, RayHit},
+    rt_triangle::RtTriangle,
     triangle::Triangle,
     BvhBuildParams,
 };
@@ -22,6 +23,8 @@ pub struct TriAttr {
 /// A mesh ready for ray queries.
 pub struct TriangleMesh {
     tris: Vec<Triangle>,
+    /// The same triangles in obvhs' precomputed (v0, edges, normal) form for fast tests.
+    rt: Vec<RtTriangle>,
     attrs: Vec<TriAttr>,
     bvh: CwBvh,
     bounds_min: Vec3A,
@@ -57,11 +60,12 @@ impl TriangleMesh {
         let bvh = build_cwbvh_from_tris(&tris, params, &mut build_time);
         // Spatial splits may list a triangle in several leaves: primitive_indices can be
         // longer than `tris`, so the reordered arrays follow primitive_indices exactly.
-        let ordered_tris = bvh
+        let ordered_tris: Vec<Triangle> = bvh
             .primitive_indices
             .iter()
             .map(|&i| tris[i as usize])
             .collect();
+        let rt = ordered_tris.iter().map(RtTriangle::from).collect();
         let ordered_attrs = bvh
             .primitive_indices
             .iter()
@@ -76,6 +80,7 @@ impl TriangleMesh {
         }
         Some(TriangleMesh {
             tris: ordered_tris,
+            rt,
             attrs: ordered_attrs,
             bvh,
             bounds_min: lo,
@@ -102,7 +107,7 @@ impl TriangleMesh {
         let mut hit = RayHit::none();
         if self
             .bvh
-            .ray_traverse(*ray, &mut hit, |r, id| self.tris[id].intersect(r))
+            .ray_traverse(*ray, &mut hit, |r, id| self.rt[id].intersect(r))
         {
             Some(MeshHit {
                 t: hit.t,
@@ -118,7 +123,7 @@ impl TriangleMesh {
     pub fn occluded(&self, ray: &Ray) -> bool {
         !self
             .bvh
-            .ray_traverse_miss(*ray, |r, id| self.tris[id].intersect(r))
+            .ray_traverse_miss(*ray, |r, id| self.rt[id].intersect(r))
     }
 }
 
