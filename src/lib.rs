@@ -33,7 +33,9 @@
 //! - **Randomness**: every draw is a pure function of (seed, stream, index) ([`hash`]), so
 //!   renders are bit-identical for a seed whatever the thread count.
 pub mod bench;
+pub mod calib;
 pub mod check;
+pub mod depth;
 pub mod config;
 pub mod error;
 pub mod geometry;
