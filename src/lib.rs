@@ -35,13 +35,14 @@
 pub mod bench;
 pub mod calib;
 pub mod check;
-pub mod depth;
 pub mod config;
+pub mod depth;
 pub mod error;
 pub mod geometry;
 pub mod hash;
 pub mod io;
 pub mod overlay;
+pub mod plot;
 pub mod render;
 pub mod scene;
 pub mod sensor;

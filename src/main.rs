@@ -9,6 +9,11 @@ use unicalib::io::sequence::{read_frame, SequenceLayout};
 use unicalib::overlay::{draw_overlay, parse_perturbation, project_points};
 use unicalib::render::sequence::{render_sequence, SequenceJob};
 
+// mimalloc keeps freed pages for reuse: image-sized scratch buffers (completion, rendering)
+// then cost no fresh page faults on every call, as they do with glibc's mmap threshold.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "unicalib",
@@ -73,12 +78,25 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         frames: u32,
     },
+    /// Calibrate frames of a sequence from a perturbed initial extrinsic; prints the estimate
+    /// and writes before/after overlays.
+    Calibrate(CalibrateArgs),
+    /// Run an evaluation protocol (fixed perturbation list) and print the paper's table.
+    Eval(EvalArgs),
     /// Check that the native libraries (libtorch) load and run.
     Doctor,
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Per-stage pipeline milliseconds (projection, completion, PnP) at 960x320 and 1241x376,
+    /// one thread, with completion accuracy against GT depth.
+    Pipeline {
+        #[arg(long, default_value = "scenes/urban.gltf")]
+        scene: PathBuf,
+        #[arg(long, default_value_t = 20)]
+        reps: usize,
+    },
     /// Ray-casting throughput: camera and LiDAR Mrays/s, frames/s.
     Render {
         #[arg(long, default_value = "scenes/urban.gltf")]
@@ -88,6 +106,99 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         frames: u32,
     },
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum FlowSource {
+    /// Ground-truth flow (optionally with --noise-px and --outliers): everything but the network.
+    Oracle,
+}
+
+#[derive(clap::Args)]
+struct FlowArgs {
+    #[arg(long, value_enum, default_value = "oracle")]
+    flow: FlowSource,
+    /// Gaussian noise added to oracle flow, pixels (1 sigma per component).
+    #[arg(long, default_value_t = 0.0)]
+    noise_px: f64,
+    /// Fraction of oracle correspondences replaced by outliers (+-30 px).
+    #[arg(long, default_value_t = 0.0)]
+    outliers: f64,
+    /// RANSAC inlier threshold, pixels.
+    #[arg(long, default_value_t = 3.0)]
+    threshold_px: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+impl FlowArgs {
+    fn noise(&self) -> Result<unicalib::calib::oracle::OracleNoise> {
+        if !(0.0..=1.0).contains(&self.outliers) || !(self.noise_px >= 0.0) {
+            bail!("--outliers must be in [0, 1] and --noise-px non-negative");
+        }
+        Ok(unicalib::calib::oracle::OracleNoise {
+            noise_px: self.noise_px,
+            outlier_fraction: self.outliers,
+            outlier_px: 30.0,
+            seed: self.seed,
+        })
+    }
+    fn pnp(&self) -> unicalib::calib::pnp::PnpParams {
+        unicalib::calib::pnp::PnpParams {
+            threshold_px: self.threshold_px,
+            seed: self.seed,
+            ..Default::default()
+        }
+    }
+}
+
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// Sequence folder (image_2/, velodyne/, calib.txt with the ground truth).
+    #[arg(long)]
+    data: PathBuf,
+    /// Frame to calibrate.
+    #[arg(long, default_value_t = 0)]
+    frame: u32,
+    /// Calibrate every frame of the sequence instead.
+    #[arg(long)]
+    all: bool,
+    /// Initial extrinsic as a perturbation of the ground truth, "roll,pitch,yaw,x,y,z" in
+    /// degrees and metres: T_init = dT^-1 T_gt.
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        default_value = "3,-2,4,0.08,-0.05,0.06"
+    )]
+    init: String,
+    #[command(flatten)]
+    flow: FlowArgs,
+    /// Folder for the before/after overlay pictures.
+    #[arg(long, default_value = "out/calibrate")]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct EvalArgs {
+    #[arg(long)]
+    data: PathBuf,
+    /// exp1 (5 deg, 0.10 m), exp2 (10 deg, 0.25 m), or custom (--rot-deg, --trans-m).
+    #[arg(long, default_value = "exp2")]
+    protocol: String,
+    #[arg(long)]
+    rot_deg: Option<f64>,
+    #[arg(long)]
+    trans_m: Option<f64>,
+    /// Perturbations per frame.
+    #[arg(long, default_value_t = 4)]
+    per_frame: usize,
+    #[arg(long)]
+    max_frames: Option<u32>,
+    #[command(flatten)]
+    flow: FlowArgs,
+    /// Folder for report.json and error_cdf.png.
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
 }
 
 #[derive(Subcommand)]
@@ -146,6 +257,12 @@ fn run() -> Result<()> {
             overlay(&data, frame, perturb.as_deref(), &out, max_depth)?;
         }
         Command::Bench {
+            what: BenchCommand::Pipeline { scene, reps },
+        } => {
+            let r = unicalib::bench::bench_pipeline(&scene, reps)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        }
+        Command::Bench {
             what:
                 BenchCommand::Render {
                     scene,
@@ -197,6 +314,8 @@ fn run() -> Result<()> {
                 bad.display()
             );
         }
+        Command::Calibrate(a) => calibrate(&a)?,
+        Command::Eval(a) => eval(&a)?,
         Command::Doctor => {
             let v = unicalib::libtorch_check().context("running a tensor op through libtorch")?;
             println!(
@@ -298,5 +417,137 @@ fn overlay(
         proj.len(),
         f.points.len()
     );
+    Ok(())
+}
+
+fn calibrate(a: &CalibrateArgs) -> Result<()> {
+    use unicalib::calib::oracle::calibrate_with_oracle;
+    let delta = parse_perturbation(&a.init).map_err(anyhow::Error::msg)?;
+    let (roll, pitch, yaw) = delta.euler_xyz();
+    let p = unicalib::calib::perturb::Perturbation {
+        roll_deg: roll.to_degrees(),
+        pitch_deg: pitch.to_degrees(),
+        yaw_deg: yaw.to_degrees(),
+        x_m: delta.translation.x,
+        y_m: delta.translation.y,
+        z_m: delta.translation.z,
+    };
+    let layout = SequenceLayout::new(&a.data);
+    let frames: Vec<u32> = if a.all {
+        (0..unicalib::calib::eval::frame_count(&layout)?).collect()
+    } else {
+        vec![a.frame]
+    };
+    let (noise, pnp) = (a.flow.noise()?, a.flow.pnp());
+    let mut errors = vec![];
+    for &i in &frames {
+        let f = read_frame(&layout, i)
+            .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
+        if f.points.is_empty() {
+            bail!("frame {i} has an empty point cloud");
+        }
+        let r = calibrate_with_oracle(
+            &f.points,
+            &f.camera,
+            &f.cam_from_lidar,
+            &p,
+            &noise,
+            &pnp,
+            i as u64,
+        )
+        .with_context(|| format!("calibrating frame {i}"))?;
+        let e = &r.error;
+        let m = r.cam_from_lidar.to_row_major_3x4();
+        let q = r.cam_from_lidar.rotation;
+        let t = r.cam_from_lidar.translation;
+        println!(
+            "frame {i}: {} correspondences, {} inliers",
+            r.correspondences, r.inliers
+        );
+        println!("  estimated cam_from_lidar (3x4, row-major):");
+        for row in m.chunks(4) {
+            println!(
+                "    {:>12.8} {:>12.8} {:>12.8} {:>12.8}",
+                row[0], row[1], row[2], row[3]
+            );
+        }
+        println!(
+            "  xyz [m] = ({:.5}, {:.5}, {:.5}), quaternion xyzw = ({:.6}, {:.6}, {:.6}, {:.6})",
+            t.x, t.y, t.z, q.x, q.y, q.z, q.w
+        );
+        println!(
+            "  error: translation {:.4} cm (x {:.4}, y {:.4}, z {:.4}), rotation {:.5} deg (roll {:.5}, pitch {:.5}, yaw {:.5})",
+            e.trans_mean_cm, e.trans_cm[0], e.trans_cm[1], e.trans_cm[2], e.rot_mean_deg, e.rot_deg[0], e.rot_deg[1], e.rot_deg[2]
+        );
+        for (name, ext) in [("before", r.t_init), ("after", r.cam_from_lidar)] {
+            let proj = project_points(&f.points, &f.camera, &ext);
+            let mut rgb = f.rgb.clone();
+            draw_overlay(&mut rgb, f.width, f.height, &proj, 60.0, 1);
+            let path = a.out.join(format!("{i:06}_{name}.png"));
+            write_rgb_png(&path, f.width, f.height, &rgb)?;
+            println!("  overlay {name}: {}", path.display());
+        }
+        errors.push(r.error);
+    }
+    if frames.len() > 1 {
+        print!(
+            "{}",
+            unicalib::calib::metrics::summarize(&errors).table("calibrate")
+        );
+    }
+    Ok(())
+}
+
+fn eval(a: &EvalArgs) -> Result<()> {
+    use unicalib::calib::eval::{evaluate_oracle, plot_errors, EvalConfig};
+    use unicalib::calib::perturb::PerturbRange;
+    let range = match (a.protocol.as_str(), a.rot_deg, a.trans_m) {
+        ("custom", Some(r), Some(t)) => PerturbRange {
+            rot_deg: r,
+            trans_m: t,
+        },
+        ("custom", _, _) => bail!("--protocol custom needs --rot-deg and --trans-m"),
+        (p, None, None) => PerturbRange::protocol(p)
+            .with_context(|| format!("unknown protocol {p:?} (exp1, exp2, custom)"))?,
+        _ => bail!("--rot-deg / --trans-m only go with --protocol custom"),
+    };
+    if a.per_frame == 0 {
+        bail!("--per-frame must be at least 1");
+    }
+    let cfg = EvalConfig {
+        protocol: a.protocol.clone(),
+        range,
+        per_frame: a.per_frame,
+        max_frames: a.max_frames,
+        noise: a.flow.noise()?,
+        pnp: a.flow.pnp(),
+        list_seed: 0x5EED_0000 + a.protocol.len() as u64,
+    };
+    let layout = SequenceLayout::new(&a.data);
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("eval [{bar:30}] {pos}/{len} samples {elapsed}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let report = evaluate_oracle(&layout, &cfg, |i, n| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+    })?;
+    bar.finish_and_clear();
+    let label = format!("{} ({:?} flow)", a.protocol, a.flow.flow);
+    println!("{}", report.flow);
+    print!("{}", report.summary.table(&label));
+    println!(
+        "failures: {} of {}; {:.2} ms per sample",
+        report.failures,
+        report.samples.len(),
+        report.mean_ms_per_sample
+    );
+    let json = a.out.join("report.json");
+    unicalib::io::atomic::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let png = a.out.join("error_cdf.png");
+    plot_errors(&report, &png)?;
+    println!("wrote {} and {}", json.display(), png.display());
     Ok(())
 }

@@ -25,7 +25,11 @@ pub fn calib_error(gt: &Se3, pred: &Se3) -> CalibError {
     let t = e.translation * 100.0;
     let (r, p, y) = e.euler_xyz();
     let trans_cm = [t.x.abs(), t.y.abs(), t.z.abs()];
-    let rot_deg = [r.to_degrees().abs(), p.to_degrees().abs(), y.to_degrees().abs()];
+    let rot_deg = [
+        r.to_degrees().abs(),
+        p.to_degrees().abs(),
+        y.to_degrees().abs(),
+    ];
     CalibError {
         trans_cm,
         rot_deg,
@@ -85,9 +89,17 @@ pub fn summarize(errors: &[CalibError]) -> ErrorSummary {
     ErrorSummary {
         count: errors.len(),
         trans_mean_cm: axis(&|e| e.trans_mean_cm),
-        trans_axes_cm: [axis(&|e| e.trans_cm[0]), axis(&|e| e.trans_cm[1]), axis(&|e| e.trans_cm[2])],
+        trans_axes_cm: [
+            axis(&|e| e.trans_cm[0]),
+            axis(&|e| e.trans_cm[1]),
+            axis(&|e| e.trans_cm[2]),
+        ],
         rot_mean_deg: axis(&|e| e.rot_mean_deg),
-        rot_axes_deg: [axis(&|e| e.rot_deg[0]), axis(&|e| e.rot_deg[1]), axis(&|e| e.rot_deg[2])],
+        rot_axes_deg: [
+            axis(&|e| e.rot_deg[0]),
+            axis(&|e| e.rot_deg[1]),
+            axis(&|e| e.rot_deg[2]),
+        ],
         trans_mean_stats: stats(&col(&|e| e.trans_mean_cm)),
         rot_mean_stats: stats(&col(&|e| e.rot_mean_deg)),
         trans_norm_cm: stats(&col(&|e| e.trans_norm_cm)),

@@ -26,7 +26,12 @@ pub struct OracleNoise {
 
 impl Default for OracleNoise {
     fn default() -> Self {
-        OracleNoise { noise_px: 0.0, outlier_fraction: 0.0, outlier_px: 30.0, seed: 0 }
+        OracleNoise {
+            noise_px: 0.0,
+            outlier_fraction: 0.0,
+            outlier_px: 30.0,
+            seed: 0,
+        }
     }
 }
 
@@ -43,7 +48,11 @@ pub struct FrameCalibration {
 }
 
 /// Correspondences from a flow field at the sample's valid LiDAR pixels.
-pub fn correspondences(sample: &FlowSample, flow: &[[f32; 2]], weights: Option<&[f32]>) -> Vec<Correspondence> {
+pub fn correspondences(
+    sample: &FlowSample,
+    flow: &[[f32; 2]],
+    weights: Option<&[f32]>,
+) -> Vec<Correspondence> {
     let mut out = Vec::with_capacity(sample.valid_count());
     for k in 0..sample.valid.len() {
         if !sample.valid[k] {
@@ -75,7 +84,10 @@ pub fn oracle_flow(sample: &FlowSample, noise: &OracleNoise, frame: u64) -> Vec<
                 let o = noise.outlier_px;
                 [f[0] + r.range(-o, o) as f32, f[1] + r.range(-o, o) as f32]
             } else {
-                [f[0] + (noise.noise_px * r.normal()) as f32, f[1] + (noise.noise_px * r.normal()) as f32]
+                [
+                    f[0] + (noise.noise_px * r.normal()) as f32,
+                    f[1] + (noise.noise_px * r.normal()) as f32,
+                ]
             }
         })
         .collect()
@@ -95,7 +107,14 @@ pub fn calibrate_with_oracle(
     let sample = ground_truth_flow(points, camera, cam_from_lidar_gt, &delta);
     let flow = oracle_flow(&sample, noise, frame);
     let corr = correspondences(&sample, &flow, None);
-    let r = solve_pnp_ransac(&corr, camera, &PnpParams { seed: pnp.seed ^ frame, ..*pnp })?;
+    let r = solve_pnp_ransac(
+        &corr,
+        camera,
+        &PnpParams {
+            seed: pnp.seed ^ frame,
+            ..*pnp
+        },
+    )?;
     let t_init = perturbation.initial_extrinsic(cam_from_lidar_gt);
     Ok(FrameCalibration {
         t_init,

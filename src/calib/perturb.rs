@@ -18,9 +18,15 @@ pub struct PerturbRange {
 
 impl PerturbRange {
     /// Exp1 (DXQ-Net's setting): 5 deg, 0.10 m.
-    pub const EXP1: PerturbRange = PerturbRange { rot_deg: 5.0, trans_m: 0.10 };
+    pub const EXP1: PerturbRange = PerturbRange {
+        rot_deg: 5.0,
+        trans_m: 0.10,
+    };
     /// Exp2 (CalibFormer's setting): 10 deg, 0.25 m.
-    pub const EXP2: PerturbRange = PerturbRange { rot_deg: 10.0, trans_m: 0.25 };
+    pub const EXP2: PerturbRange = PerturbRange {
+        rot_deg: 10.0,
+        trans_m: 0.25,
+    };
 
     pub fn protocol(name: &str) -> Option<PerturbRange> {
         match name {
@@ -87,7 +93,8 @@ pub fn load_or_create_list(
 ) -> Result<Vec<Perturbation>, crate::error::IoError> {
     if path.exists() {
         let text = std::fs::read_to_string(path).map_err(|e| crate::error::IoError::io(path, e))?;
-        return serde_json::from_str(&text).map_err(|e| crate::error::IoError::format(path, e.to_string()));
+        return serde_json::from_str(&text)
+            .map_err(|e| crate::error::IoError::format(path, e.to_string()));
     }
     let list = range.test_list(seed, n);
     let text = serde_json::to_string_pretty(&list).expect("serialises");

@@ -87,14 +87,18 @@ impl MonoDepthErrorModel {
             let r = self.edge_blur_px as isize;
             let is_edge = |x: usize, y: usize| -> bool {
                 let d = gt[y * w + x];
-                [(1isize, 0isize), (0, 1), (-1, 0), (0, -1)].iter().any(|&(dx, dy)| {
-                    let (xx, yy) = (x as isize + dx, y as isize + dy);
-                    if xx < 0 || yy < 0 || xx >= w as isize || yy >= h as isize {
-                        return false;
-                    }
-                    let e = gt[yy as usize * w + xx as usize];
-                    (d > 0.0) != (e > 0.0) || (d - e).abs() as f64 > self.edge_threshold * d.min(e).max(1e-3) as f64
-                })
+                [(1isize, 0isize), (0, 1), (-1, 0), (0, -1)]
+                    .iter()
+                    .any(|&(dx, dy)| {
+                        let (xx, yy) = (x as isize + dx, y as isize + dy);
+                        if xx < 0 || yy < 0 || xx >= w as isize || yy >= h as isize {
+                            return false;
+                        }
+                        let e = gt[yy as usize * w + xx as usize];
+                        (d > 0.0) != (e > 0.0)
+                            || (d - e).abs() as f64
+                                > self.edge_threshold * d.min(e).max(1e-3) as f64
+                    })
             };
             let mut near_edge = vec![false; w * h];
             for y in 0..h {
@@ -142,7 +146,9 @@ impl MonoDepthErrorModel {
                 }
                 let warp: f64 = waves
                     .iter()
-                    .map(|&(fx, fy, ph, a)| a * (std::f64::consts::TAU * (fx * x as f64 + fy * y as f64) + ph).cos())
+                    .map(|&(fx, fy, ph, a)| {
+                        a * (std::f64::consts::TAU * (fx * x as f64 + fy * y as f64) + ph).cos()
+                    })
                     .sum::<f64>()
                     / norm;
                 let mut pr = Rng::for_index(seed ^ 0x6E01_5E, frame as u64, (y * w + x) as u64);
@@ -191,7 +197,10 @@ fn check_size(path: &Path, got: (u32, u32), want: (u32, u32)) -> Result<(), IoEr
     if got != want {
         return Err(IoError::format(
             path,
-            format!("depth map is {}x{}, the image is {}x{}", got.0, got.1, want.0, want.1),
+            format!(
+                "depth map is {}x{}, the image is {}x{}",
+                got.0, got.1, want.0, want.1
+            ),
         ));
     }
     Ok(())
@@ -206,15 +215,29 @@ pub fn read_depth_file(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
             Ok((w, h, v.iter().map(|&x| x as f32 / 256.0).collect()))
         }
         "npy" => read_npy_2d(path),
-        other => Err(IoError::format(path, format!("unknown depth file type {other:?} (exr, png, npy)"))),
+        other => Err(IoError::format(
+            path,
+            format!("unknown depth file type {other:?} (exr, png, npy)"),
+        )),
     }
 }
 
 /// Writes a depth map as KITTI depth-completion 16-bit PNG (depth x 256, 0 = invalid).
-pub fn write_depth_png16(path: &Path, width: u32, height: u32, depth: &[f32]) -> Result<(), IoError> {
+pub fn write_depth_png16(
+    path: &Path,
+    width: u32,
+    height: u32,
+    depth: &[f32],
+) -> Result<(), IoError> {
     let v: Vec<u16> = depth
         .iter()
-        .map(|&d| if d > 0.0 && d.is_finite() { (d * 256.0).round().min(65535.0) as u16 } else { 0 })
+        .map(|&d| {
+            if d > 0.0 && d.is_finite() {
+                (d * 256.0).round().min(65535.0) as u16
+            } else {
+                0
+            }
+        })
         .collect();
     crate::io::images::write_u16_png(path, width, height, &v)
 }
@@ -228,11 +251,18 @@ pub fn read_npy_2d(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
     }
     let (hlen, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, 12),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize,
+            12,
+        ),
         _ => return Err(bad("unknown version")),
     };
-    let header = std::str::from_utf8(bytes.get(start..start + hlen).ok_or_else(|| bad("short header"))?)
-        .map_err(|_| bad("header not UTF-8"))?;
+    let header = std::str::from_utf8(
+        bytes
+            .get(start..start + hlen)
+            .ok_or_else(|| bad("short header"))?,
+    )
+    .map_err(|_| bad("header not UTF-8"))?;
     let size = if header.contains("'<f4'") {
         4
     } else if header.contains("'<f8'") {
@@ -249,19 +279,29 @@ pub fn read_npy_2d(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
         .and_then(|s| s.split('(').nth(1))
         .and_then(|s| s.split(')').next())
         .ok_or_else(|| bad("no shape"))?;
-    let dims: Vec<usize> = shape.split(',').filter_map(|s| s.trim().parse().ok()).collect();
+    let dims: Vec<usize> = shape
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
     if dims.len() != 2 {
         return Err(bad("array is not 2-D"));
     }
     let (h, w) = (dims[0], dims[1]);
     let data = &bytes[start + hlen..];
     if data.len() != w * h * size {
-        return Err(bad(&format!("{} data bytes for shape ({h}, {w})", data.len())));
+        return Err(bad(&format!(
+            "{} data bytes for shape ({h}, {w})",
+            data.len()
+        )));
     }
     let v = if size == 4 {
-        data.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()
+        data.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect()
     } else {
-        data.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32).collect()
+        data.chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32)
+            .collect()
     };
     Ok((w as u32, h as u32, v))
 }
@@ -272,10 +312,23 @@ mod tests {
     #[test]
     fn perfect_model_is_identity_and_default_has_bounded_error() {
         let (w, h) = (40u32, 20u32);
-        let gt: Vec<f32> = (0..w * h).map(|i| if i < 40 { 0.0 } else { 5.0 + (i % 40) as f32 * 0.5 }).collect();
+        let gt: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if i < 40 {
+                    0.0
+                } else {
+                    5.0 + (i % 40) as f32 * 0.5
+                }
+            })
+            .collect();
         assert_eq!(MonoDepthErrorModel::perfect().apply(&gt, w, h, 1, 0), gt);
         let est = MonoDepthErrorModel::default().apply(&gt, w, h, 1, 0);
-        let rel: Vec<f64> = gt.iter().zip(&est).filter(|(g, _)| **g > 0.0).map(|(g, e)| ((e - g) / g).abs() as f64).collect();
+        let rel: Vec<f64> = gt
+            .iter()
+            .zip(&est)
+            .filter(|(g, _)| **g > 0.0)
+            .map(|(g, e)| ((e - g) / g).abs() as f64)
+            .collect();
         let mean = rel.iter().sum::<f64>() / rel.len() as f64;
         assert!(mean > 0.001 && mean < 0.3, "mean relative error {mean}");
         assert!(est[..40].iter().all(|&d| d == 0.0), "sky stays invalid");
@@ -301,7 +354,10 @@ mod tests {
         bytes.extend(vals.iter().flat_map(|v| v.to_le_bytes()));
         let p = dir.path().join("000000.npy");
         std::fs::write(&p, &bytes).unwrap();
-        assert_eq!(read_depth_file(&p).unwrap(), (w as u32, h as u32, vals.clone()));
+        assert_eq!(
+            read_depth_file(&p).unwrap(),
+            (w as u32, h as u32, vals.clone())
+        );
         std::fs::write(&p, &bytes[..bytes.len() - 4]).unwrap();
         assert!(read_depth_file(&p).is_err());
         let q = dir.path().join("000000.png");
@@ -310,7 +366,10 @@ mod tests {
         for (a, b) in vals.iter().zip(&back) {
             assert!((a - b).abs() <= 0.5 / 256.0);
         }
-        let files = DepthFiles { dir: dir.path().into(), extension: "png".into() };
+        let files = DepthFiles {
+            dir: dir.path().into(),
+            extension: "png".into(),
+        };
         assert!(files.depth(0, 7, 3).is_err(), "wrong size is an error");
     }
 }

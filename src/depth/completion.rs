@@ -19,7 +19,11 @@ pub struct DepthImage {
 impl DepthImage {
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Self {
         assert_eq!(data.len(), width * height, "pixel count matches the size");
-        DepthImage { width, height, data }
+        DepthImage {
+            width,
+            height,
+            data,
+        }
     }
 }
 
@@ -120,8 +124,47 @@ fn invert(img: &mut [f32], max_depth: f32) {
     }
 }
 
+/// Rows above the first row with a valid depth, less a margin wider than every kernel's reach
+/// (diamond 2 + close 2 + fill 3 + median 2, or multiscale's 3 + 2 + 4 + 2): without
+/// extrapolation they come out empty, so the work can start below them. A LiDAR covers only
+/// the lower part of a camera image, so this skips a third to a half of the frame.
+fn empty_top_rows(d: &[f32], w: usize, h: usize) -> usize {
+    const MARGIN: usize = 16;
+    let top = (0..h)
+        .find(|&r| d[r * w..(r + 1) * w].iter().any(|&v| v > VALID))
+        .unwrap_or(h);
+    top.saturating_sub(MARGIN)
+}
+
+/// Runs `f` on the rows below `skip` and pads the result with empty rows above.
+fn below_rows(
+    sparse: &DepthImage,
+    skip: usize,
+    f: impl FnOnce(&DepthImage) -> DepthImage,
+) -> DepthImage {
+    let (w, h) = (sparse.width, sparse.height);
+    if skip == 0 || skip >= h {
+        return f(sparse);
+    }
+    let sub = DepthImage::new(w, h - skip, sparse.data[skip * w..].to_vec());
+    let out = f(&sub);
+    let mut data = vec![0.0; w * h];
+    data[skip * w..].copy_from_slice(&out.data);
+    DepthImage::new(w, h, data)
+}
+
 /// IP-Basic `fill_in_fast`.
 pub fn fill_in_fast(sparse: &DepthImage, o: &FastOptions) -> DepthImage {
+    if !o.extrapolate {
+        let skip = empty_top_rows(&sparse.data, sparse.width, sparse.height);
+        if skip > 0 {
+            return below_rows(sparse, skip, |s| fill_in_fast_full(s, o));
+        }
+    }
+    fill_in_fast_full(sparse, o)
+}
+
+fn fill_in_fast_full(sparse: &DepthImage, o: &FastOptions) -> DepthImage {
     let (w, h) = (sparse.width, sparse.height);
     let mut d = sparse.data.clone();
     invert(&mut d, o.max_depth);
@@ -153,6 +196,16 @@ pub fn fill_in_fast(sparse: &DepthImage, o: &FastOptions) -> DepthImage {
 
 /// IP-Basic `fill_in_multiscale`.
 pub fn fill_in_multiscale(sparse: &DepthImage, o: &MultiscaleOptions) -> DepthImage {
+    if !o.extrapolate {
+        let skip = empty_top_rows(&sparse.data, sparse.width, sparse.height);
+        if skip > 0 {
+            return below_rows(sparse, skip, |s| fill_in_multiscale_full(s, o));
+        }
+    }
+    fill_in_multiscale_full(sparse, o)
+}
+
+fn fill_in_multiscale_full(sparse: &DepthImage, o: &MultiscaleOptions) -> DepthImage {
     let (w, h) = (sparse.width, sparse.height);
     let src = &sparse.data;
     let mut inv = src.clone();
@@ -255,37 +308,77 @@ fn extend_to_top(d: &mut [f32], w: usize, h: usize) {
 }
 
 /// Sliding max (or min) over a window of `k` along rows (`horizontal`) or columns; pixels
-/// outside the image are ignored (OpenCV's default morphology border).
+/// outside the image are ignored (OpenCV's default morphology border). Written as whole-row
+/// operations on shifted slices so the compiler vectorises them.
 fn line_filter(src: &[f32], w: usize, h: usize, k: usize, horizontal: bool, max: bool) -> Vec<f32> {
-    let r = (k / 2) as isize;
-    let mut out = vec![0.0; w * h];
-    let pick = |a: f32, b: f32| if max { a.max(b) } else { a.min(b) };
+    let r = k / 2;
+    if k > 9 && horizontal && max {
+        return van_herk_rows_max(src, w, h, r);
+    }
+    let mut out = src.to_vec();
+    // Plain comparisons (no NaN handling: depth maps hold none) compile to vmaxps / vminps.
+    #[inline(always)]
+    fn combine(o: &mut [f32], s: &[f32], max: bool) {
+        if max {
+            o.iter_mut()
+                .zip(s)
+                .for_each(|(a, &b)| *a = if b > *a { b } else { *a });
+        } else {
+            o.iter_mut()
+                .zip(s)
+                .for_each(|(a, &b)| *a = if b < *a { b } else { *a });
+        }
+    }
     if horizontal {
         for y in 0..h {
             let row = &src[y * w..(y + 1) * w];
             let o = &mut out[y * w..(y + 1) * w];
-            for x in 0..w {
-                let lo = (x as isize - r).max(0) as usize;
-                let hi = ((x as isize + r) as usize).min(w - 1);
-                let mut v = row[lo];
-                for &s in &row[lo + 1..=hi] {
-                    v = pick(v, s);
-                }
-                o[x] = v;
+            for d in 1..=r.min(w - 1) {
+                combine(&mut o[d..], &row[..w - d], max);
+                combine(&mut o[..w - d], &row[d..], max);
             }
         }
     } else {
         for y in 0..h {
-            let lo = (y as isize - r).max(0) as usize;
-            let hi = ((y as isize + r) as usize).min(h - 1);
-            let o = &mut out[y * w..(y + 1) * w];
-            o.copy_from_slice(&src[lo * w..(lo + 1) * w]);
-            for yy in lo + 1..=hi {
-                let s = &src[yy * w..(yy + 1) * w];
-                for (a, &b) in o.iter_mut().zip(s) {
-                    *a = pick(*a, b);
-                }
+            let lo = y.saturating_sub(r);
+            let hi = (y + r).min(h - 1);
+            let (before, rest) = out.split_at_mut(y * w);
+            let _ = before;
+            let o = &mut rest[..w];
+            for yy in (lo..=hi).filter(|&yy| yy != y) {
+                combine(o, &src[yy * w..(yy + 1) * w], max);
             }
+        }
+    }
+    out
+}
+
+/// Row-wise sliding max over [x - r, x + r] in O(1) per pixel (van Herk / Gil-Werman):
+/// prefix maxima within blocks of 2r + 1 from the left, suffix maxima from the right.
+fn van_herk_rows_max(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+    let k = 2 * r + 1;
+    let n = w + 2 * r;
+    let mut out = vec![0.0f32; w * h];
+    let (mut g, mut hh, mut pad) = (vec![0.0f32; n], vec![0.0f32; n], vec![f32::NEG_INFINITY; n]);
+    for y in 0..h {
+        pad[r..r + w].copy_from_slice(&src[y * w..(y + 1) * w]);
+        for i in 0..n {
+            g[i] = if i % k == 0 {
+                pad[i]
+            } else {
+                g[i - 1].max(pad[i])
+            };
+        }
+        for i in (0..n).rev() {
+            hh[i] = if i % k == k - 1 || i == n - 1 {
+                pad[i]
+            } else {
+                hh[i + 1].max(pad[i])
+            };
+        }
+        for x in 0..w {
+            // Window [x, x + 2r] in padded coordinates.
+            out[y * w + x] = hh[x].max(g[x + 2 * r]);
         }
     }
     out
@@ -319,88 +412,119 @@ pub fn dilate_diamond5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
     dilate_cross(&once, w, h, 1)
 }
 
-/// Comparators of Batcher's odd-even merge sort on 32 inputs, pruned to those that the
-/// element of rank 12 (the median of 25 real inputs padded with +inf) depends on.
-fn median25_network() -> &'static [(u8, u8)] {
-    static NET: std::sync::OnceLock<Vec<(u8, u8)>> = std::sync::OnceLock::new();
-    NET.get_or_init(|| {
-        let n = 32usize;
-        let mut net = vec![];
-        let mut p = 1;
-        while p < n {
-            let mut k = p;
-            while k >= 1 {
-                let mut j = k % p;
-                while j + k < n {
-                    for i in 0..k.min(n - j - k) {
-                        if (i + j) / (2 * p) == (i + j + k) / (2 * p) {
-                            net.push(((i + j) as u8, (i + j + k) as u8));
-                        }
-                    }
-                    j += 2 * k;
-                }
-                k /= 2;
+/// Median-of-25 selection network: Batcher's odd-even merge sort on 32 wires with the 7
+/// padding wires (+inf) propagated away and pruned to the comparators output 12 depends on
+/// (113 comparators; generated, then written out so every index is a constant and the 25
+/// vectors stay in registers).
+macro_rules! median25_network {
+    ($v:ident; $(($a:literal, $b:literal))*) => {
+        $( {
+            let (p, q) = ($v[$a], $v[$b]);
+            let (mut lo, mut hi) = ([0.0f32; LANES], [0.0f32; LANES]);
+            for l in 0..LANES {
+                lo[l] = if p[l] < q[l] { p[l] } else { q[l] };
+                hi[l] = if p[l] < q[l] { q[l] } else { p[l] };
             }
-            p *= 2;
-        }
-        let mut needed = [false; 32];
-        needed[12] = true;
-        let mut kept = vec![];
-        for &(a, b) in net.iter().rev() {
-            if needed[a as usize] || needed[b as usize] {
-                needed[a as usize] = true;
-                needed[b as usize] = true;
-                kept.push((a, b));
-            }
-        }
-        kept.reverse();
-        kept
-    })
+            $v[$a] = lo;
+            $v[$b] = hi;
+        } )*
+    };
 }
 
-/// 5x5 median with replicated borders (OpenCV's medianBlur), 8 pixels per network pass.
+const LANES: usize = 16;
+
+/// The same network on AVX registers: 8 pixels per pass, all 25 vectors as locals.
+#[cfg(target_arch = "x86_64")]
+macro_rules! median25_network_avx {
+    ($v:ident; $(($a:literal, $b:literal))*) => {
+        $( {
+            let (p, q) = ($v[$a], $v[$b]);
+            $v[$a] = _mm256_min_ps(p, q);
+            $v[$b] = _mm256_max_ps(p, q);
+        } )*
+    };
+}
+
+/// One output row of the 5x5 median from padded rows (`pad` row y is output row y - 2).
+///
+/// # Safety
+/// The CPU must support AVX; `pad` rows must extend at least 8 floats past `w + 4`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn median5_row_avx(pad: &[f32], pw: usize, y: usize, w: usize, out: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let mut x0 = 0;
+    while x0 < w {
+        let mut v = [_mm256_setzero_ps(); 25];
+        for dy in 0..5 {
+            let base = (y + dy) * pw + x0;
+            debug_assert!(base + 4 + 8 <= pad.len());
+            for dx in 0..5 {
+                v[dy * 5 + dx] = _mm256_loadu_ps(pad.as_ptr().add(base + dx));
+            }
+        }
+        median25_network_avx!(v; (0,1) (2,3) (4,5) (6,7) (8,9) (10,11) (12,13) (14,15) (16,17) (18,19) (20,21) (22,23) (0,2) (1,3) (4,6) (5,7) (8,10) (9,11) (12,14) (13,15) (16,18) (17,19) (20,22) (21,23) (1,2) (5,6) (9,10) (13,14) (17,18) (21,22) (0,4) (1,5) (2,6) (3,7) (8,12) (9,13) (10,14) (11,15) (16,20) (17,21) (18,22) (19,23) (2,4) (3,5) (10,12) (11,13) (18,20) (19,21) (1,2) (3,4) (5,6) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (0,8) (1,9) (2,10) (3,11) (4,12) (5,13) (6,14) (7,15) (16,24) (4,8) (5,9) (6,10) (7,11) (20,24) (2,4) (3,5) (6,8) (7,9) (10,12) (11,13) (18,20) (19,21) (22,24) (1,2) (3,4) (5,6) (7,8) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (23,24) (0,16) (1,17) (2,18) (3,19) (4,20) (5,21) (6,22) (7,23) (8,24) (8,16) (9,17) (10,18) (11,19) (12,20) (13,21) (6,10) (7,11) (12,16) (13,17) (10,12) (11,13) (11,12));
+        let lanes = 8.min(w - x0);
+        if lanes == 8 {
+            _mm256_storeu_ps(out.as_mut_ptr().add(x0), v[12]);
+        } else {
+            let mut tmp = [0.0f32; 8];
+            _mm256_storeu_ps(tmp.as_mut_ptr(), v[12]);
+            out[x0..x0 + lanes].copy_from_slice(&tmp[..lanes]);
+        }
+        x0 += 8;
+    }
+}
+
+/// 5x5 median with replicated borders (OpenCV's medianBlur), 16 pixels per network pass.
+/// Rows whose whole 5-row band holds one value (the empty top of a LiDAR depth map) are that
+/// value: the network is skipped there.
 pub fn median5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
-    const L: usize = 8;
-    let net = median25_network();
-    let pw = w + 4;
+    // Padded rows: 2 replicated pixels left, 2 + LANES right (so full-width loads stay inside).
+    let pw = w + 4 + LANES;
     let mut pad = vec![0.0f32; pw * (h + 4)];
     for y in 0..h + 4 {
         let sy = (y as isize - 2).clamp(0, h as isize - 1) as usize;
-        for x in 0..pw {
-            let sx = (x as isize - 2).clamp(0, w as isize - 1) as usize;
-            pad[y * pw + x] = src[sy * w + sx];
-        }
+        let row = &src[sy * w..(sy + 1) * w];
+        let dst = &mut pad[y * pw..(y + 1) * pw];
+        dst[..2].fill(row[0]);
+        dst[2..2 + w].copy_from_slice(row);
+        dst[2 + w..].fill(row[w - 1]);
     }
+    let row_constant: Vec<Option<f32>> = (0..h)
+        .map(|y| {
+            let v = src[y * w];
+            src[y * w..(y + 1) * w].iter().all(|&x| x == v).then_some(v)
+        })
+        .collect();
     let mut out = vec![0.0f32; w * h];
-    let mut v = [[f32::INFINITY; L]; 32];
     for y in 0..h {
+        let band = |k: isize| row_constant[(y as isize + k - 2).clamp(0, h as isize - 1) as usize];
+        if let Some(c) = band(0) {
+            if (1..5).all(|k| band(k) == Some(c)) {
+                out[y * w..(y + 1) * w].fill(c);
+                continue;
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: AVX is present and every padded row has LANES (>= 8) spare floats.
+            unsafe { median5_row_avx(&pad, pw, y, w, &mut out[y * w..(y + 1) * w]) };
+            continue;
+        }
         let mut x0 = 0;
         while x0 < w {
-            let lanes = L.min(w - x0);
+            let mut v = [[0.0f32; LANES]; 25];
             for dy in 0..5 {
-                let row = &pad[(y + dy) * pw..];
+                let base = (y + dy) * pw + x0;
                 for dx in 0..5 {
-                    let slot = &mut v[dy * 5 + dx];
-                    for l in 0..lanes {
-                        slot[l] = row[x0 + l + dx];
-                    }
+                    v[dy * 5 + dx].copy_from_slice(&pad[base + dx..base + dx + LANES]);
                 }
             }
-            for s in v.iter_mut().skip(25) {
-                *s = [f32::INFINITY; L];
-            }
-            for &(a, b) in net {
-                let (a, b) = (a as usize, b as usize);
-                let (lo, hi) = v.split_at_mut(b);
-                let (va, vb) = (&mut lo[a], &mut hi[0]);
-                for l in 0..L {
-                    let (p, q) = (va[l], vb[l]);
-                    va[l] = p.min(q);
-                    vb[l] = p.max(q);
-                }
-            }
+            median25_network!(v; (0,1) (2,3) (4,5) (6,7) (8,9) (10,11) (12,13) (14,15) (16,17) (18,19) (20,21) (22,23) (0,2) (1,3) (4,6) (5,7) (8,10) (9,11) (12,14) (13,15) (16,18) (17,19) (20,22) (21,23) (1,2) (5,6) (9,10) (13,14) (17,18) (21,22) (0,4) (1,5) (2,6) (3,7) (8,12) (9,13) (10,14) (11,15) (16,20) (17,21) (18,22) (19,23) (2,4) (3,5) (10,12) (11,13) (18,20) (19,21) (1,2) (3,4) (5,6) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (0,8) (1,9) (2,10) (3,11) (4,12) (5,13) (6,14) (7,15) (16,24) (4,8) (5,9) (6,10) (7,11) (20,24) (2,4) (3,5) (6,8) (7,9) (10,12) (11,13) (18,20) (19,21) (22,24) (1,2) (3,4) (5,6) (7,8) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (23,24) (0,16) (1,17) (2,18) (3,19) (4,20) (5,21) (6,22) (7,23) (8,24) (8,16) (9,17) (10,18) (11,19) (12,20) (13,21) (6,10) (7,11) (12,16) (13,17) (10,12) (11,13) (11,12));
+            let lanes = LANES.min(w - x0);
             out[y * w + x0..y * w + x0 + lanes].copy_from_slice(&v[12][..lanes]);
-            x0 += L;
+            x0 += LANES;
         }
     }
     out
@@ -418,27 +542,32 @@ fn reflect101(i: isize, n: usize) -> usize {
     i as usize
 }
 
-/// 5x5 Gaussian (OpenCV's fixed kernel [1 4 6 4 1] / 16, reflect-101 borders).
+/// 5x5 Gaussian (OpenCV's fixed kernel [1 4 6 4 1] / 16, reflect-101 borders), as weighted
+/// sums of shifted rows.
 pub fn gaussian5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
     const K: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
-    let mut tmp = vec![0.0; w * h];
+    let pw = w + 4;
+    let mut tmp = vec![0.0f32; w * h];
+    let mut pad = vec![0.0f32; pw];
     for y in 0..h {
-        for x in 0..w {
-            let mut s = 0.0;
-            for (k, &c) in K.iter().enumerate() {
-                s += c * src[y * w + reflect101(x as isize + k as isize - 2, w)];
-            }
-            tmp[y * w + x] = s;
+        for x in 0..pw {
+            pad[x] = src[y * w + reflect101(x as isize - 2, w)];
+        }
+        let o = &mut tmp[y * w..(y + 1) * w];
+        for (k, &c) in K.iter().enumerate() {
+            o.iter_mut()
+                .zip(&pad[k..k + w])
+                .for_each(|(a, &b)| *a += c * b);
         }
     }
-    let mut out = vec![0.0; w * h];
+    let mut out = vec![0.0f32; w * h];
     for y in 0..h {
-        for x in 0..w {
-            let mut s = 0.0;
-            for (k, &c) in K.iter().enumerate() {
-                s += c * tmp[reflect101(y as isize + k as isize - 2, h) * w + x];
-            }
-            out[y * w + x] = s;
+        let o = &mut out[y * w..(y + 1) * w];
+        for (k, &c) in K.iter().enumerate() {
+            let sy = reflect101(y as isize + k as isize - 2, h);
+            o.iter_mut()
+                .zip(&tmp[sy * w..(sy + 1) * w])
+                .for_each(|(a, &b)| *a += c * b);
         }
     }
     out
@@ -455,15 +584,35 @@ pub fn bilateral5(src: &[f32], w: usize, h: usize, sigma_color: f32, sigma_space
             }
         }
     }
-    let cc = -1.0 / (2.0 * sigma_color * sigma_color);
+    // Range weights from a table over the squared difference (step 1/256 of sigma^2),
+    // zero past 9 sigma^2 (exp(-4.5) is below 1.2%).
+    let s2 = sigma_color * sigma_color;
+    let step = s2 / 256.0;
+    let lut: Vec<f32> = (0..=(9 * 256))
+        .map(|i| (-(i as f32 * step) / (2.0 * s2)).exp())
+        .collect();
+    let range_w = |d2: f32| lut.get((d2 / step) as usize).copied().unwrap_or(0.0);
+    let pw = w + 4;
+    let mut pad = vec![0.0f32; pw * (h + 4)];
+    for y in 0..h + 4 {
+        for x in 0..pw {
+            pad[y * pw + x] =
+                src[reflect101(y as isize - 2, h) * w + reflect101(x as isize - 2, w)];
+        }
+    }
+    let offsets: Vec<(usize, f32)> = taps
+        .iter()
+        .map(|&(dx, dy, sw)| (((dy + 2) as usize) * pw + (dx + 2) as usize, sw))
+        .collect();
     let mut out = vec![0.0; w * h];
     for y in 0..h {
         for x in 0..w {
-            let c = src[y * w + x];
+            let base = y * pw + x;
+            let c = pad[base + 2 * pw + 2];
             let (mut s, mut ws) = (0.0, 0.0);
-            for &(dx, dy, sw) in &taps {
-                let v = src[reflect101(y as isize + dy, h) * w + reflect101(x as isize + dx, w)];
-                let wgt = sw * (cc * (v - c) * (v - c)).exp();
+            for &(off, sw) in &offsets {
+                let v = pad[base + off];
+                let wgt = sw * range_w((v - c) * (v - c));
                 s += wgt * v;
                 ws += wgt;
             }
@@ -498,7 +647,56 @@ mod tests {
                 assert_eq!(fast[y * w + x], win[12], "({x},{y})");
             }
         }
-        assert!(median25_network().len() < 191);
+    }
+
+    #[test]
+    fn skipping_empty_top_rows_changes_nothing() {
+        let (w, h) = (61, 80);
+        let mut r = Rng::new(5);
+        let img: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if i > 40 * w && r.uniform() < 0.1 {
+                    r.range(1.0, 70.0) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let sparse = DepthImage::new(w, h, img);
+        for blur in [Blur::None, Blur::Gaussian, Blur::Bilateral] {
+            let o = FastOptions {
+                blur,
+                ..FastOptions::ip_basic()
+            };
+            assert_eq!(fill_in_fast(&sparse, &o), fill_in_fast_full(&sparse, &o));
+            let m = MultiscaleOptions {
+                blur,
+                ..MultiscaleOptions::default()
+            };
+            assert_eq!(
+                fill_in_multiscale(&sparse, &m),
+                fill_in_multiscale_full(&sparse, &m)
+            );
+        }
+    }
+
+    #[test]
+    fn van_herk_matches_direct_max() {
+        let (w, h) = (53, 4);
+        let mut r = Rng::new(11);
+        let img: Vec<f32> = (0..w * h).map(|_| r.uniform() as f32).collect();
+        let fast = van_herk_rows_max(&img, w, h, 15);
+        for y in 0..h {
+            for x in 0..w {
+                let lo = x.saturating_sub(15);
+                let hi = (x + 15).min(w - 1);
+                let m = img[y * w + lo..=y * w + hi]
+                    .iter()
+                    .cloned()
+                    .fold(f32::MIN, f32::max);
+                assert_eq!(fast[y * w + x], m);
+            }
+        }
     }
 
     #[test]
@@ -533,7 +731,11 @@ mod tests {
         ] {
             for y in 10..h {
                 for x in 0..w {
-                    assert!((out[y * w + x] - 12.5).abs() < 1e-4, "({x},{y}) = {}", out[y * w + x]);
+                    assert!(
+                        (out[y * w + x] - 12.5).abs() < 1e-4,
+                        "({x},{y}) = {}",
+                        out[y * w + x]
+                    );
                 }
             }
         }

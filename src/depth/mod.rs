@@ -8,6 +8,10 @@ pub mod projection;
 /// [-1, 1]. Invalid (0) depth maps to -1.
 #[inline]
 pub fn normalize_log_depth(d: f32) -> f32 {
-    let d = if d.is_finite() { d.clamp(0.0, 100.0) } else { 0.0 };
+    let d = if d.is_finite() {
+        d.clamp(0.0, 100.0)
+    } else {
+        0.0
+    };
     2.0 * (d + 1.0).ln() / 101f32.ln() - 1.0
 }

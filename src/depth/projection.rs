@@ -46,8 +46,12 @@ pub fn project_to_sparse_depth(
             m[4] * x + m[5] * y + m[6] * z + m[7],
             m[8] * x + m[9] * y + m[10] * z + m[11],
         );
-        let Some(uv) = camera.project(pc, min_depth) else { continue };
-        let Some((c, r)) = camera.pixel_of(uv) else { continue };
+        let Some(uv) = camera.project(pc, min_depth) else {
+            continue;
+        };
+        let Some((c, r)) = camera.pixel_of(uv) else {
+            continue;
+        };
         let k = (r * w + c) as usize;
         let d = pc.z as f32;
         if d < depth[k] {
@@ -75,7 +79,12 @@ mod tests {
     fn nearest_point_wins_and_behind_is_dropped() {
         let cam = PinholeCamera::new(10, 10, 10.0, 10.0, 4.5, 4.5).unwrap();
         // Identity extrinsic: LiDAR frame = camera frame here.
-        let pts = [[0.0, 0.0, 5.0, 0.0], [0.0, 0.0, 3.0, 0.0], [0.0, 0.0, -3.0, 0.0], [100.0, 0.0, 1.0, 0.0]];
+        let pts = [
+            [0.0, 0.0, 5.0, 0.0],
+            [0.0, 0.0, 3.0, 0.0],
+            [0.0, 0.0, -3.0, 0.0],
+            [100.0, 0.0, 1.0, 0.0],
+        ];
         let s = project_to_sparse_depth(&pts, &cam, &Se3::IDENTITY, 0.1);
         let k = (4 * 10 + 4) as usize; // (4.5, 4.5) rounds to pixel (5, 5)? floor(4.5 + 0.5) = 5
         let k5 = (5 * 10 + 5) as usize;

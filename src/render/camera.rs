@@ -161,7 +161,13 @@ pub fn render_camera(
 
 /// Planar depth only (no shading, no shadow rays): the geometry pass, e.g. for benchmarks
 /// against geometry-only ray casters.
-pub fn render_depth(scene: &Scene, camera: &PinholeCamera, world_from_cam: &Se3, state: &SceneState, max_depth: f32) -> Vec<f32> {
+pub fn render_depth(
+    scene: &Scene,
+    camera: &PinholeCamera,
+    world_from_cam: &Se3,
+    state: &SceneState,
+    max_depth: f32,
+) -> Vec<f32> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let pose = world_from_cam.to_affine_f32();
     let origin = Vec3A::from(pose.translation);

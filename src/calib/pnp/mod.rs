@@ -29,7 +29,10 @@ pub enum PnpError {
     #[error("degenerate configuration: {0}")]
     Degenerate(String),
     #[error("no consensus: the best model had {best_inliers} inliers, {required} required")]
-    NoConsensus { best_inliers: usize, required: usize },
+    NoConsensus {
+        best_inliers: usize,
+        required: usize,
+    },
 }
 
 /// PnP + RANSAC parameters (OpenCV's solvePnPRansac defaults where they apply).
@@ -79,7 +82,11 @@ impl Estimator<Correspondence> for P3pEstimator<'_> {
     }
     fn fit(&self, data: &[Correspondence], s: &[usize]) -> Vec<Se3> {
         p3p::p3p(
-            &[self.bearings[s[0]], self.bearings[s[1]], self.bearings[s[2]]],
+            &[
+                self.bearings[s[0]],
+                self.bearings[s[1]],
+                self.bearings[s[2]],
+            ],
             &[data[s[0]].point, data[s[1]].point, data[s[2]].point],
         )
     }
@@ -122,41 +129,82 @@ impl Consensus<Correspondence, Se3> for ReprojectionConsensus<'_> {
 }
 
 /// Solves for `cam_from_points` given pixel matches of 3D points.
-pub fn solve_pnp_ransac(corr: &[Correspondence], camera: &PinholeCamera, p: &PnpParams) -> Result<PnpResult, PnpError> {
+pub fn solve_pnp_ransac(
+    corr: &[Correspondence],
+    camera: &PinholeCamera,
+    p: &PnpParams,
+) -> Result<PnpResult, PnpError> {
     const REQUIRED: usize = 4;
     if corr.len() < REQUIRED {
-        return Err(PnpError::InsufficientCorrespondences { required: REQUIRED, actual: corr.len() });
+        return Err(PnpError::InsufficientCorrespondences {
+            required: REQUIRED,
+            actual: corr.len(),
+        });
     }
-    if let Some(index) = corr.iter().position(|c| !c.point.is_finite() || !c.pixel.is_finite() || !c.weight.is_finite()) {
+    if let Some(index) = corr
+        .iter()
+        .position(|c| !c.point.is_finite() || !c.pixel.is_finite() || !c.weight.is_finite())
+    {
         return Err(PnpError::NonFinite { index });
     }
     check_spread(corr)?;
     let bearings: Vec<DVec3> = corr
         .iter()
-        .map(|c| DVec3::new((c.pixel.x - camera.cx) / camera.fx, (c.pixel.y - camera.cy) / camera.fy, 1.0).normalize())
+        .map(|c| {
+            DVec3::new(
+                (c.pixel.x - camera.cx) / camera.fx,
+                (c.pixel.y - camera.cy) / camera.fy,
+                1.0,
+            )
+            .normalize()
+        })
         .collect();
-    let est = P3pEstimator { bearings: &bearings };
-    let cons = ReprojectionConsensus { camera, threshold_px: p.threshold_px };
+    let est = P3pEstimator {
+        bearings: &bearings,
+    };
+    let cons = ReprojectionConsensus {
+        camera,
+        threshold_px: p.threshold_px,
+    };
     let mut sampler = UniformSampler::new(p.seed);
-    let rp = RansacParams { max_iterations: p.max_iterations, confidence: p.confidence };
+    let rp = RansacParams {
+        max_iterations: p.max_iterations,
+        confidence: p.confidence,
+    };
     let required = ((p.min_inlier_ratio * corr.len() as f64).ceil() as usize).max(REQUIRED);
     let Some(best) = ransac(corr, &est, &cons, &mut sampler, &rp) else {
-        return Err(PnpError::NoConsensus { best_inliers: 0, required });
+        return Err(PnpError::NoConsensus {
+            best_inliers: 0,
+            required,
+        });
     };
     if best.inliers.len() < required {
-        return Err(PnpError::NoConsensus { best_inliers: best.inliers.len(), required });
+        return Err(PnpError::NoConsensus {
+            best_inliers: best.inliers.len(),
+            required,
+        });
     }
     let mut pose = best.model;
     let mut inliers = best.inliers;
-    let rparams = RefineParams { huber_px: p.threshold_px, ..RefineParams::default() };
+    let rparams = RefineParams {
+        huber_px: p.threshold_px,
+        ..RefineParams::default()
+    };
     for _ in 0..p.refine_rounds {
         pose = refine_pose(&pose, corr, &inliers, camera, &rparams);
         cons.score(&pose, corr, &mut inliers);
         if inliers.len() < REQUIRED {
-            return Err(PnpError::NoConsensus { best_inliers: inliers.len(), required });
+            return Err(PnpError::NoConsensus {
+                best_inliers: inliers.len(),
+                required,
+            });
         }
     }
-    Ok(PnpResult { pose, inliers, ransac_iterations: best.iterations })
+    Ok(PnpResult {
+        pose,
+        inliers,
+        ransac_iterations: best.iterations,
+    })
 }
 
 /// Rejects point sets that are (nearly) collinear or coincident: no pose is determined.
@@ -185,16 +233,31 @@ mod tests {
     use super::*;
     use crate::hash::Rng;
 
-    fn scene(rng: &mut Rng, n: usize, pose: &Se3, cam: &PinholeCamera, noise: f64, outliers: f64) -> Vec<Correspondence> {
+    fn scene(
+        rng: &mut Rng,
+        n: usize,
+        pose: &Se3,
+        cam: &PinholeCamera,
+        noise: f64,
+        outliers: f64,
+    ) -> Vec<Correspondence> {
         (0..n)
             .map(|_| {
-                let pc = DVec3::new(rng.range(-15.0, 15.0), rng.range(-3.0, 2.0), rng.range(5.0, 60.0));
+                let pc = DVec3::new(
+                    rng.range(-15.0, 15.0),
+                    rng.range(-3.0, 2.0),
+                    rng.range(5.0, 60.0),
+                );
                 let uv = cam.project(pc, 0.1).unwrap();
                 let mut px = uv + DVec2::new(rng.normal(), rng.normal()) * noise;
                 if rng.uniform() < outliers {
                     px += DVec2::new(rng.range(-40.0, 40.0), rng.range(-40.0, 40.0));
                 }
-                Correspondence { point: pose.inverse().transform_point(pc), pixel: px, weight: 1.0 }
+                Correspondence {
+                    point: pose.inverse().transform_point(pc),
+                    pixel: px,
+                    weight: 1.0,
+                }
             })
             .collect()
     }
@@ -204,7 +267,16 @@ mod tests {
         let cam = crate::sensor::rig::kitti_00_camera().0;
         let mut rng = Rng::new(2);
         for _ in 0..10 {
-            let pose = Se3::from_euler_xyz(rng.range(-0.2, 0.2), rng.range(-0.2, 0.2), rng.range(-0.2, 0.2), DVec3::new(rng.range(-0.3, 0.3), rng.range(-0.3, 0.3), rng.range(-0.3, 0.3)));
+            let pose = Se3::from_euler_xyz(
+                rng.range(-0.2, 0.2),
+                rng.range(-0.2, 0.2),
+                rng.range(-0.2, 0.2),
+                DVec3::new(
+                    rng.range(-0.3, 0.3),
+                    rng.range(-0.3, 0.3),
+                    rng.range(-0.3, 0.3),
+                ),
+            );
             let c = scene(&mut rng, 2000, &pose, &cam, 0.0, 0.0);
             let r = solve_pnp_ransac(&c, &cam, &PnpParams::default()).unwrap();
             assert!((r.pose.inverse() * pose).angle() < 1e-9, "{:?}", r.pose);
@@ -227,24 +299,49 @@ mod tests {
     #[test]
     fn degenerate_input_is_a_typed_error() {
         let cam = crate::sensor::rig::kitti_00_camera().0;
-        let c = |x: f64| Correspondence { point: DVec3::new(x, 0.0, 10.0), pixel: DVec2::new(600.0 + x, 185.0), weight: 1.0 };
+        let c = |x: f64| Correspondence {
+            point: DVec3::new(x, 0.0, 10.0),
+            pixel: DVec2::new(600.0 + x, 185.0),
+            weight: 1.0,
+        };
         assert_eq!(
             solve_pnp_ransac(&[c(0.0), c(1.0)], &cam, &PnpParams::default()),
-            Err(PnpError::InsufficientCorrespondences { required: 4, actual: 2 })
+            Err(PnpError::InsufficientCorrespondences {
+                required: 4,
+                actual: 2
+            })
         );
         let line: Vec<_> = (0..10).map(|i| c(i as f64)).collect();
-        assert!(matches!(solve_pnp_ransac(&line, &cam, &PnpParams::default()), Err(PnpError::Degenerate(_))));
+        assert!(matches!(
+            solve_pnp_ransac(&line, &cam, &PnpParams::default()),
+            Err(PnpError::Degenerate(_))
+        ));
         let mut nan = line.clone();
         nan[3].pixel.x = f64::NAN;
-        assert_eq!(solve_pnp_ransac(&nan, &cam, &PnpParams::default()), Err(PnpError::NonFinite { index: 3 }));
+        assert_eq!(
+            solve_pnp_ransac(&nan, &cam, &PnpParams::default()),
+            Err(PnpError::NonFinite { index: 3 })
+        );
         // All outliers: random pixels for random points.
         let mut rng = Rng::new(1);
-        let junk: Vec<_> = (0..200).map(|_| Correspondence {
-            point: DVec3::new(rng.range(-10.0, 10.0), rng.range(-2.0, 2.0), rng.range(5.0, 50.0)),
-            pixel: DVec2::new(rng.range(0.0, 1241.0), rng.range(0.0, 376.0)),
-            weight: 1.0,
-        }).collect();
-        let p = PnpParams { min_inlier_ratio: 0.5, ..PnpParams::default() };
-        assert!(matches!(solve_pnp_ransac(&junk, &cam, &p), Err(PnpError::NoConsensus { .. })));
+        let junk: Vec<_> = (0..200)
+            .map(|_| Correspondence {
+                point: DVec3::new(
+                    rng.range(-10.0, 10.0),
+                    rng.range(-2.0, 2.0),
+                    rng.range(5.0, 50.0),
+                ),
+                pixel: DVec2::new(rng.range(0.0, 1241.0), rng.range(0.0, 376.0)),
+                weight: 1.0,
+            })
+            .collect();
+        let p = PnpParams {
+            min_inlier_ratio: 0.5,
+            ..PnpParams::default()
+        };
+        assert!(matches!(
+            solve_pnp_ransac(&junk, &cam, &p),
+            Err(PnpError::NoConsensus { .. })
+        ));
     }
 }

@@ -57,7 +57,9 @@ fn real_quartic_roots(c: [f64; 5]) -> Vec<f64> {
         return vec![];
     }
     let (b, cc, d, e) = (c[1] / c[0], c[2] / c[0], c[3] / c[0], c[4] / c[0]);
-    let m = nalgebra::Matrix4::new(-b, -cc, -d, -e, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+    let m = nalgebra::Matrix4::new(
+        -b, -cc, -d, -e, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+    );
     let f = |x: f64| (((x + b) * x + cc) * x + d) * x + e;
     let df = |x: f64| ((4.0 * x + 3.0 * b) * x + 2.0 * cc) * x + d;
     m.complex_eigenvalues()
@@ -84,13 +86,15 @@ pub fn absolute_orientation(p: &[DVec3], q: &[DVec3]) -> Option<Se3> {
     let mut h = nalgebra::Matrix3::<f64>::zeros();
     for (a, b) in p.iter().zip(q) {
         let (a, b) = (*a - pc, *b - qc);
-        h += nalgebra::Vector3::new(a.x, a.y, a.z) * nalgebra::Vector3::new(b.x, b.y, b.z).transpose();
+        h += nalgebra::Vector3::new(a.x, a.y, a.z)
+            * nalgebra::Vector3::new(b.x, b.y, b.z).transpose();
     }
     let svd = h.svd(true, true);
     let (u, vt) = (svd.u?, svd.v_t?);
     let v = vt.transpose();
     let d = (v * u.transpose()).determinant().signum();
-    let r = v * nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, d)) * u.transpose();
+    let r =
+        v * nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, d)) * u.transpose();
     let m = DMat3::from_cols(
         DVec3::new(r[(0, 0)], r[(1, 0)], r[(2, 0)]),
         DVec3::new(r[(0, 1)], r[(1, 1)], r[(2, 1)]),
@@ -114,14 +118,36 @@ mod tests {
         let mut rng = Rng::new(9);
         let mut found = 0;
         for _ in 0..200 {
-            let pose = Se3::from_euler_xyz(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5), rng.range(-3.0, 3.0),
-                DVec3::new(rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), rng.range(-2.0, 2.0)));
+            let pose = Se3::from_euler_xyz(
+                rng.range(-0.5, 0.5),
+                rng.range(-0.5, 0.5),
+                rng.range(-3.0, 3.0),
+                DVec3::new(
+                    rng.range(-2.0, 2.0),
+                    rng.range(-2.0, 2.0),
+                    rng.range(-2.0, 2.0),
+                ),
+            );
             // Points in front of the camera, expressed in the world frame.
-            let pc: Vec<DVec3> = (0..3).map(|_| DVec3::new(rng.range(-5.0, 5.0), rng.range(-3.0, 3.0), rng.range(4.0, 40.0))).collect();
-            let pw: Vec<DVec3> = pc.iter().map(|p| pose.inverse().transform_point(*p)).collect();
+            let pc: Vec<DVec3> = (0..3)
+                .map(|_| {
+                    DVec3::new(
+                        rng.range(-5.0, 5.0),
+                        rng.range(-3.0, 3.0),
+                        rng.range(4.0, 40.0),
+                    )
+                })
+                .collect();
+            let pw: Vec<DVec3> = pc
+                .iter()
+                .map(|p| pose.inverse().transform_point(*p))
+                .collect();
             let b = [pc[0].normalize(), pc[1].normalize(), pc[2].normalize()];
             let sols = p3p(&b, &[pw[0], pw[1], pw[2]]);
-            let best = sols.iter().map(|s| (s.inverse() * pose).angle() + (s.translation - pose.translation).length()).fold(f64::INFINITY, f64::min);
+            let best = sols
+                .iter()
+                .map(|s| (s.inverse() * pose).angle() + (s.translation - pose.translation).length())
+                .fold(f64::INFINITY, f64::min);
             if best < 1e-6 {
                 found += 1;
             }

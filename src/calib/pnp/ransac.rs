@@ -28,7 +28,9 @@ pub struct UniformSampler {
 
 impl UniformSampler {
     pub fn new(seed: u64) -> Self {
-        UniformSampler { rng: Rng::for_index(seed, 0x5A3D, 0) }
+        UniformSampler {
+            rng: Rng::for_index(seed, 0x5A3D, 0),
+        }
     }
 }
 
@@ -58,7 +60,13 @@ pub struct RansacResult<M> {
     pub iterations: usize,
 }
 
-pub fn ransac<D, E, C, S>(data: &[D], est: &E, cons: &C, sampler: &mut S, p: &RansacParams) -> Option<RansacResult<E::Model>>
+pub fn ransac<D, E, C, S>(
+    data: &[D],
+    est: &E,
+    cons: &C,
+    sampler: &mut S,
+    p: &RansacParams,
+) -> Option<RansacResult<E::Model>>
 where
     E: Estimator<D>,
     C: Consensus<D, E::Model>,
@@ -93,5 +101,9 @@ where
             }
         }
     }
-    best.map(|(_, model, inliers)| RansacResult { model, inliers, iterations: it })
+    best.map(|(_, model, inliers)| RansacResult {
+        model,
+        inliers,
+        iterations: it,
+    })
 }

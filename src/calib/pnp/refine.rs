@@ -16,12 +16,22 @@ pub struct RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { max_iterations: 30, huber_px: 2.0, tolerance: 1e-10 }
+        RefineParams {
+            max_iterations: 30,
+            huber_px: 2.0,
+            tolerance: 1e-10,
+        }
     }
 }
 
 /// Weighted robust cost and the 6x6 normal equations at a pose.
-fn linearize(pose: &Se3, corr: &[Correspondence], idx: &[usize], cam: &PinholeCamera, huber: f64) -> (f64, Matrix6<f64>, Vector6<f64>) {
+fn linearize(
+    pose: &Se3,
+    corr: &[Correspondence],
+    idx: &[usize],
+    cam: &PinholeCamera,
+    huber: f64,
+) -> (f64, Matrix6<f64>, Vector6<f64>) {
     let mut h = Matrix6::zeros();
     let mut g = Vector6::zeros();
     let mut cost = 0.0;
@@ -39,11 +49,30 @@ fn linearize(pose: &Se3, corr: &[Correspondence], idx: &[usize], cam: &PinholeCa
         // Huber as iteratively reweighted least squares.
         let hw = if r <= huber { 1.0 } else { huber / r };
         let w = c.weight * hw;
-        cost += c.weight * if r <= huber { 0.5 * r * r } else { huber * (r - 0.5 * huber) };
+        cost += c.weight
+            * if r <= huber {
+                0.5 * r * r
+            } else {
+                huber * (r - 0.5 * huber)
+            };
         // d(u,v)/dp, then dp/d(rho, phi) = [I | -[p]x].
         let (a, b) = (cam.fx * iz, cam.fy * iz);
-        let ju = [a, 0.0, -a * p.x * iz, -a * p.x * p.y * iz, a * (p.z + p.x * p.x * iz), -a * p.y];
-        let jv = [0.0, b, -b * p.y * iz, -b * (p.z + p.y * p.y * iz), b * p.x * p.y * iz, b * p.x];
+        let ju = [
+            a,
+            0.0,
+            -a * p.x * iz,
+            -a * p.x * p.y * iz,
+            a * (p.z + p.x * p.x * iz),
+            -a * p.y,
+        ];
+        let jv = [
+            0.0,
+            b,
+            -b * p.y * iz,
+            -b * (p.z + p.y * p.y * iz),
+            b * p.x * p.y * iz,
+            b * p.x,
+        ];
         let ju = Vector6::from_row_slice(&ju);
         let jv = Vector6::from_row_slice(&jv);
         h += w * (ju * ju.transpose() + jv * jv.transpose());
@@ -53,7 +82,13 @@ fn linearize(pose: &Se3, corr: &[Correspondence], idx: &[usize], cam: &PinholeCa
 }
 
 /// Refines `pose` (cam_from_points) on the correspondences `idx`.
-pub fn refine_pose(pose: &Se3, corr: &[Correspondence], idx: &[usize], cam: &PinholeCamera, p: &RefineParams) -> Se3 {
+pub fn refine_pose(
+    pose: &Se3,
+    corr: &[Correspondence],
+    idx: &[usize],
+    cam: &PinholeCamera,
+    p: &RefineParams,
+) -> Se3 {
     let mut pose = *pose;
     let mut lambda = 1e-4;
     let (mut cost, mut h, mut g) = linearize(&pose, corr, idx, cam, p.huber_px);
