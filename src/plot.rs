@@ -149,7 +149,7 @@ pub fn line_panel(
     series: &[(&str, Vec<(f64, f64)>)],
     log_y: bool,
 ) {
-    let (l, r, t, b) = (ox + 60, ox + w - 15, oy + 30, oy + h - 45);
+    let (l, r, t, b) = (ox + 60, ox + w - 15, oy + 44, oy + h - 45);
     let pts = series
         .iter()
         .flat_map(|s| s.1.iter())
@@ -199,7 +199,7 @@ pub fn line_panel(
     }
     c.line(l as f64, b as f64, r as f64, b as f64, [0, 0, 0]);
     c.line(l as f64, t as f64, l as f64, b as f64, [0, 0, 0]);
-    c.text(l, oy + 6, title, 3, [0, 0, 0]);
+    c.text(l, oy + 4, title, 3, [0, 0, 0]);
     c.text(
         l + (r - l) / 2 - 4 * xlabel.len() as i64,
         b + 24,
@@ -207,7 +207,7 @@ pub fn line_panel(
         2,
         [60, 60, 60],
     );
-    c.text(ox + 4, t - 14, ylabel, 2, [60, 60, 60]);
+    c.text(ox + 4, oy + 26, ylabel, 2, [60, 60, 60]);
     for (i, (name, s)) in series.iter().enumerate() {
         let col = PALETTE[i % PALETTE.len()];
         let mut prev: Option<(f64, f64)> = None;

@@ -260,3 +260,119 @@ fn bad_input_gives_clear_errors() {
         "perturbation",
     );
 }
+
+#[test]
+fn calibrate_and_eval_with_oracle_flow() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("rig.toml"),
+        TINY_RIG
+            .replace("vlp16", "hdl64e")
+            .replace("columns = 360", "columns = 1024"),
+    )
+    .unwrap();
+    let scene = common::bundled_scene();
+    assert!(unicalib(
+        &[
+            "render",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--frames",
+            "2",
+            "--out",
+            "seq",
+            "--config",
+            "rig.toml"
+        ],
+        d
+    )
+    .status
+    .success());
+    let out = unicalib(
+        &[
+            "calibrate",
+            "--data",
+            "seq",
+            "--frame",
+            "1",
+            "--init",
+            "3,-2,1,0.05,0.05,-0.05",
+            "--out",
+            "cal",
+        ],
+        d,
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("quaternion") && d.join("cal/000001_after.png").exists(),
+        "{text}"
+    );
+    let out = unicalib(
+        &[
+            "eval",
+            "--data",
+            "seq",
+            "--protocol",
+            "exp1",
+            "--per-frame",
+            "3",
+            "--out",
+            "ev",
+        ],
+        d,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("ev/report.json")).unwrap()).unwrap();
+    assert_eq!(report["samples"].as_array().unwrap().len(), 6);
+    assert!(
+        report["summary"]["trans_mean_cm"].as_f64().unwrap() < 0.01,
+        "{}",
+        report["summary"]
+    );
+    assert!(d.join("ev/error_cdf.png").exists() && d.join("seq/perturbations_exp1.json").exists());
+    // The stored list is reused: a second run gives the same perturbations.
+    let first = std::fs::read_to_string(d.join("seq/perturbations_exp1.json")).unwrap();
+    assert!(unicalib(
+        &[
+            "eval",
+            "--data",
+            "seq",
+            "--protocol",
+            "exp1",
+            "--per-frame",
+            "3",
+            "--out",
+            "ev2"
+        ],
+        d
+    )
+    .status
+    .success());
+    assert_eq!(
+        first,
+        std::fs::read_to_string(d.join("seq/perturbations_exp1.json")).unwrap()
+    );
+    assert_fails(
+        &unicalib(&["eval", "--data", "seq", "--protocol", "exp9"], d),
+        "exp9",
+    );
+    assert_fails(
+        &unicalib(&["eval", "--data", "seq", "--protocol", "custom"], d),
+        "custom",
+    );
+    assert_fails(
+        &unicalib(&["calibrate", "--data", "seq", "--outliers", "2"], d),
+        "outliers",
+    );
+}
