@@ -4,8 +4,9 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use unicalib::config::RigConfig;
+use unicalib::io::frame::{read_frame, Layout};
 use unicalib::io::images::write_rgb_png;
-use unicalib::io::sequence::{read_frame, SequenceLayout};
+use unicalib::io::sequence::SequenceLayout;
 use unicalib::overlay::{draw_overlay, parse_perturbation, project_points};
 use unicalib::render::sequence::{render_sequence, SequenceJob};
 
@@ -44,9 +45,15 @@ enum Command {
     },
     /// Draw LiDAR points, coloured by depth, on a rendered or KITTI frame's image.
     Overlay {
-        /// Sequence folder (image_2/, velodyne/, calib.txt).
+        /// Dataset folder: a sequence (odometry), a drive (raw), a split (object) or the
+        /// KITTI-360 root.
         #[arg(long)]
         data: PathBuf,
+        #[arg(long, value_enum, default_value = "odometry")]
+        layout: Layout,
+        /// KITTI-360 sequence name (2013_05_28_drive_NNNN_sync).
+        #[arg(long)]
+        sequence: Option<String>,
         #[arg(long, default_value_t = 0)]
         frame: u32,
         /// Perturb the extrinsic: "roll,pitch,yaw,x,y,z" in degrees and metres, applied in the
@@ -58,6 +65,18 @@ enum Command {
         /// Depth mapped to the end of the colour scale, metres.
         #[arg(long, default_value_t = 60.0)]
         max_depth: f64,
+    },
+    /// Export a rendered scan as PLY or PCD (x, y, z, intensity, ring, time, instance).
+    Export {
+        /// Sequence folder written by `unicalib render`.
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        frame: u32,
+        #[arg(long, value_enum)]
+        format: ExportFormat,
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Benchmarks (JSON on stdout).
     Bench {
@@ -85,6 +104,12 @@ enum Command {
     Eval(EvalArgs),
     /// Check that the native libraries (libtorch) load and run.
     Doctor,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum ExportFormat {
+    Ply,
+    Pcd,
 }
 
 #[derive(Subcommand)]
@@ -249,12 +274,22 @@ fn run() -> Result<()> {
         }
         Command::Overlay {
             data,
+            layout,
+            sequence,
             frame,
             perturb,
             out,
             max_depth,
         } => {
-            overlay(&data, frame, perturb.as_deref(), &out, max_depth)?;
+            overlay(
+                &data,
+                layout,
+                sequence.as_deref(),
+                frame,
+                perturb.as_deref(),
+                &out,
+                max_depth,
+            )?;
         }
         Command::Bench {
             what: BenchCommand::Pipeline { scene, reps },
@@ -305,15 +340,29 @@ fn run() -> Result<()> {
             let config = RigConfig::default();
             render(&scene, frames, &out, &config)?;
             let png = out.join("overlay_000000.png");
-            overlay(&out, 0, None, &png, 60.0)?;
+            overlay(&out, Layout::Odometry, None, 0, None, &png, 60.0)?;
             let bad = out.join("overlay_000000_perturbed.png");
-            overlay(&out, 0, Some("2,-2,3,0.1,-0.1,0.1"), &bad, 60.0)?;
+            overlay(
+                &out,
+                Layout::Odometry,
+                None,
+                0,
+                Some("2,-2,3,0.1,-0.1,0.1"),
+                &bad,
+                60.0,
+            )?;
             println!("overlay with the ground-truth extrinsic: {}", png.display());
             println!(
                 "overlay with a perturbed extrinsic (2 deg, 10 cm): {}",
                 bad.display()
             );
         }
+        Command::Export {
+            data,
+            frame,
+            format,
+            out,
+        } => export(&data, frame, format, &out)?,
         Command::Calibrate(a) => calibrate(&a)?,
         Command::Eval(a) => eval(&a)?,
         Command::Doctor => {
@@ -388,6 +437,8 @@ fn render(scene_path: &Path, frames: u32, out: &Path, config: &RigConfig) -> Res
 
 fn overlay(
     data: &Path,
+    layout: Layout,
+    sequence: Option<&str>,
     frame: u32,
     perturb: Option<&str>,
     out: &Path,
@@ -397,15 +448,17 @@ fn overlay(
         .map(parse_perturbation)
         .transpose()
         .map_err(anyhow::Error::msg)?;
-    let layout = SequenceLayout::new(data);
-    let f = read_frame(&layout, frame)
+    let f = read_frame(layout, data, frame, sequence)
         .with_context(|| format!("reading frame {frame} of {}", data.display()))?;
     if f.points.is_empty() {
         bail!("frame {frame} has an empty point cloud: nothing to overlay");
     }
+    let base = f
+        .cam_from_lidar
+        .context("the frame has no extrinsic to draw with")?;
     let ext = match delta {
-        Some(d) => d * f.cam_from_lidar,
-        None => f.cam_from_lidar,
+        Some(d) => d * base,
+        None => base,
     };
     let proj = project_points(&f.points, &f.camera, &ext);
     let mut rgb = f.rgb.clone();
@@ -441,7 +494,7 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
     let (noise, pnp) = (a.flow.noise()?, a.flow.pnp());
     let mut errors = vec![];
     for &i in &frames {
-        let f = read_frame(&layout, i)
+        let f = read_frame(Layout::Odometry, &a.data, i, None)
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
         if f.points.is_empty() {
             bail!("frame {i} has an empty point cloud");
@@ -449,7 +502,8 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
         let r = calibrate_with_oracle(
             &f.points,
             &f.camera,
-            &f.cam_from_lidar,
+            &f.cam_from_lidar
+                .context("the sequence's calib.txt gives no ground truth")?,
             &p,
             &noise,
             &pnp,
@@ -549,5 +603,47 @@ fn eval(a: &EvalArgs) -> Result<()> {
     let png = a.out.join("error_cdf.png");
     plot_errors(&report, &png)?;
     println!("wrote {} and {}", json.display(), png.display());
+    Ok(())
+}
+
+fn export(data: &Path, frame: u32, format: ExportFormat, out: &Path) -> Result<()> {
+    let layout = SequenceLayout::new(data);
+    let pts = unicalib::io::kitti::read_velodyne_bin(&layout.velodyne(frame))?;
+    let meta_path = layout.velodyne_meta(frame);
+    let meta = if meta_path.exists() {
+        let m = unicalib::io::point_meta::read_point_meta(&meta_path)?;
+        if m.len() != pts.len() {
+            bail!(
+                "{}: {} records for {} points",
+                meta_path.display(),
+                m.len(),
+                pts.len()
+            );
+        }
+        Some(m)
+    } else {
+        None
+    };
+    let points: Vec<unicalib::render::LidarPoint> = pts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let m = meta.as_ref().map(|m| m[i]);
+            unicalib::render::LidarPoint {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+                intensity: p[3],
+                ring: m.map_or(0, |m| m.ring),
+                time: m.map_or(0.0, |m| m.time),
+                instance: m.map_or(0, |m| m.instance),
+            }
+        })
+        .collect();
+    match format {
+        ExportFormat::Ply => unicalib::io::export::write_ply(out, &points)?,
+        ExportFormat::Pcd => unicalib::io::export::write_pcd(out, &points)?,
+    }
+    println!("wrote {} ({} points)", out.display(), points.len());
     Ok(())
 }

@@ -90,6 +90,24 @@ fn render_then_overlay() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let out = unicalib(
+        &[
+            "export", "--data", "seq", "--frame", "1", "--format", "pcd", "--out", "scan.pcd",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let pts = unicalib::io::export::read_points(&dir.path().join("scan.pcd")).unwrap();
+    assert_eq!(
+        pts.len() * 16,
+        std::fs::metadata(seq.join("velodyne/000001.bin"))
+            .unwrap()
+            .len() as usize
+    );
     let img = image::open(dir.path().join("ov.png")).unwrap();
     assert_eq!((img.width(), img.height()), (160, 48));
 }
@@ -236,10 +254,23 @@ fn bad_input_gives_clear_errors() {
     );
     std::fs::write(&bin, []).unwrap();
     assert_fails(
-        &unicalib(&["overlay", "--data", "seq", "--out", "x.png"], d),
+        &unicalib(
+            &[
+                "export", "--data", "seq", "--format", "ply", "--out", "x.ply",
+            ],
+            d,
+        ),
         "records for 0 points",
     );
-    std::fs::remove_file(d.join("seq/velodyne_meta/000000.bin")).unwrap();
+    assert_fails(
+        &unicalib(
+            &[
+                "overlay", "--data", "seq", "--layout", "kitti360", "--out", "x.png",
+            ],
+            d,
+        ),
+        "sequence",
+    );
     assert_fails(
         &unicalib(&["overlay", "--data", "seq", "--out", "x.png"], d),
         "empty",

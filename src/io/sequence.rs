@@ -12,11 +12,9 @@
 //! OUT/instance_2/NNNNNN.png    GT instance ids (u16, 0 = static or sky)
 //! OUT/sequence.json            rig, sensor config, per-frame poses and times, seed, scene, version
 //! ```
-use super::images::{
-    read_depth_exr, read_rgb_png, read_u16_png, write_depth_exr, write_rgb_png, write_u16_png,
-};
-use super::kitti::{read_velodyne_bin, write_velodyne_bin, CalibFile};
-use super::point_meta::{read_point_meta, write_point_meta, PointMeta};
+use super::images::{write_depth_exr, write_rgb_png, write_u16_png};
+use super::kitti::{write_velodyne_bin, CalibFile};
+use super::point_meta::{write_point_meta, PointMeta};
 use crate::error::IoError;
 use crate::geometry::Se3;
 use crate::render::{CameraFrame, LidarScan};
@@ -133,15 +131,7 @@ pub fn read_calib(path: &Path, width: u32, height: u32) -> Result<(PinholeCamera
     let tr = c.get_3x4("Tr", path)?;
     let (cam, t) = PinholeCamera::from_kitti_p(&p2, width, height)
         .map_err(|e| IoError::format(path, e.to_string()))?;
-    if !(0.0..=width as f64).contains(&cam.cx) || !(0.0..=height as f64).contains(&cam.cy) {
-        return Err(IoError::format(
-            path,
-            format!(
-                "principal point ({}, {}) lies outside the {width}x{height} image: image and calibration do not match",
-                cam.cx, cam.cy
-            ),
-        ));
-    }
+    super::frame::check_principal_point(&cam, path)?;
     let cam0_from_velo = Se3::from_row_major_3x4(&tr)
         .ok_or_else(|| IoError::format(path, "Tr is not a rigid transform"))?;
     Ok((cam, Se3::from_translation(t) * cam0_from_velo))
@@ -178,76 +168,4 @@ pub fn write_frame(
         })
         .collect();
     write_point_meta(&layout.velodyne_meta(index), &meta)
-}
-
-/// One frame read back from disk.
-#[derive(Clone, Debug)]
-pub struct LoadedFrame {
-    pub width: u32,
-    pub height: u32,
-    pub rgb: Vec<[u8; 3]>,
-    /// x, y, z, reflectance in the LiDAR frame.
-    pub points: Vec<[f32; 4]>,
-    pub meta: Option<Vec<PointMeta>>,
-    pub depth: Option<Vec<f32>>,
-    pub instance: Option<Vec<u16>>,
-    pub camera: PinholeCamera,
-    pub cam_from_lidar: Se3,
-}
-
-/// Reads frame i of a sequence folder; ground-truth extras are read when present.
-pub fn read_frame(layout: &SequenceLayout, index: u32) -> Result<LoadedFrame, IoError> {
-    let (width, height, rgb) = read_rgb_png(&layout.image(index))?;
-    let points = read_velodyne_bin(&layout.velodyne(index))?;
-    let (camera, cam_from_lidar) = read_calib(&layout.calib(), width, height)?;
-    let meta = match layout.velodyne_meta(index) {
-        p if p.exists() => {
-            let m = read_point_meta(&p)?;
-            if m.len() != points.len() {
-                return Err(IoError::format(
-                    &p,
-                    format!("{} records for {} points", m.len(), points.len()),
-                ));
-            }
-            Some(m)
-        }
-        _ => None,
-    };
-    let check = |p: &Path, w: u32, h: u32| {
-        if (w, h) != (width, height) {
-            Err(IoError::format(
-                p,
-                format!("size {w}x{h} differs from the image's {width}x{height}"),
-            ))
-        } else {
-            Ok(())
-        }
-    };
-    let depth = match layout.depth(index) {
-        p if p.exists() => {
-            let (w, h, d) = read_depth_exr(&p)?;
-            check(&p, w, h)?;
-            Some(d)
-        }
-        _ => None,
-    };
-    let instance = match layout.instance(index) {
-        p if p.exists() => {
-            let (w, h, d) = read_u16_png(&p)?;
-            check(&p, w, h)?;
-            Some(d)
-        }
-        _ => None,
-    };
-    Ok(LoadedFrame {
-        width,
-        height,
-        rgb,
-        points,
-        meta,
-        depth,
-        instance,
-        camera,
-        cam_from_lidar,
-    })
 }

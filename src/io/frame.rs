@@ -1,0 +1,377 @@
+//! One `Frame` type out of every supported layout: unicalib's own sequences (KITTI odometry
+//! layout), KITTI odometry, KITTI raw, KITTI object and KITTI-360 perspective cameras.
+//!
+//! Every reader folds the rectification into `cam_from_lidar`, so projecting with K and
+//! `cam_from_lidar` is exactly KITTI's `P_rect * R_rect * Tr_velo_to_cam`:
+//! - odometry: `cam2_from_velo = [P2 baseline] * Tr`;
+//! - raw: `[P_rect_02 baseline] * R_rect_00 * [R | T]` of `calib_velo_to_cam.txt`;
+//! - object: `[P2 baseline] * R0_rect * Tr_velo_to_cam`;
+//! - KITTI-360: `[P_rect_00 baseline] * R_rect_00 * inv(cam0_to_velo)`.
+use super::images::read_rgb_png;
+use super::kitti::{read_velodyne_bin, CalibFile};
+use crate::error::IoError;
+use crate::geometry::Se3;
+use crate::sensor::PinholeCamera;
+use glam::{DMat3, DQuat};
+use std::path::{Path, PathBuf};
+
+/// An image, a LiDAR cloud and the calibration between them.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<[u8; 3]>,
+    /// x, y, z, reflectance in the LiDAR frame.
+    pub points: Vec<[f32; 4]>,
+    pub camera: PinholeCamera,
+    /// Ground-truth (or dataset-provided) extrinsic, when known.
+    pub cam_from_lidar: Option<Se3>,
+    /// Camera timestamp in seconds, when the layout has one.
+    pub timestamp: Option<f64>,
+    pub image_path: PathBuf,
+    pub velodyne_path: PathBuf,
+}
+
+/// Supported layouts.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+pub enum Layout {
+    /// `SEQ/{image_2, velodyne, calib.txt, times.txt}` (also what `unicalib render` writes).
+    Odometry,
+    /// `DATE/{calib_cam_to_cam.txt, calib_velo_to_cam.txt}`, `DATE/DRIVE/{image_02, velodyne_points}/data`.
+    Raw,
+    /// `SPLIT/{image_2, velodyne, calib}/NNNNNN.*`.
+    Object,
+    /// `ROOT/{calibration, data_2d_raw/SEQ/image_00/data_rect, data_3d_raw/SEQ/velodyne_points/data}`.
+    Kitti360,
+}
+
+/// A principal point outside the image means the image and the calibration do not belong
+/// together (a KITTI calib file carries no image size).
+pub fn check_principal_point(camera: &PinholeCamera, calib_path: &Path) -> Result<(), IoError> {
+    let (w, h) = (camera.width, camera.height);
+    if !(0.0..=w as f64).contains(&camera.cx) || !(0.0..=h as f64).contains(&camera.cy) {
+        return Err(IoError::format(
+            calib_path,
+            format!("principal point ({:.1}, {:.1}) lies outside the {w}x{h} image: image and calibration do not match", camera.cx, camera.cy),
+        ));
+    }
+    Ok(())
+}
+
+fn rotation_from_rows(m: &[f64], path: &Path) -> Result<Se3, IoError> {
+    let full = [
+        m[0], m[1], m[2], 0.0, m[3], m[4], m[5], 0.0, m[6], m[7], m[8], 0.0,
+    ];
+    Se3::from_row_major_3x4(&full)
+        .ok_or_else(|| IoError::format(path, "rectifying rotation is not a rotation"))
+}
+
+fn rigid(m: &[f64; 12], path: &Path, key: &str) -> Result<Se3, IoError> {
+    Se3::from_row_major_3x4(m)
+        .ok_or_else(|| IoError::format(path, format!("{key} is not a rigid transform")))
+}
+
+fn load(
+    image: PathBuf,
+    velodyne: PathBuf,
+    camera_p: &[f64; 12],
+    cam0_from_velo: Se3,
+    timestamp: Option<f64>,
+    calib_path: &Path,
+) -> Result<Frame, IoError> {
+    let (width, height, rgb) = read_rgb_png(&image)?;
+    let points = read_velodyne_bin(&velodyne)?;
+    let (camera, baseline) = PinholeCamera::from_kitti_p(camera_p, width, height)
+        .map_err(|e| IoError::format(calib_path, e.to_string()))?;
+    check_principal_point(&camera, calib_path)?;
+    Ok(Frame {
+        width,
+        height,
+        rgb,
+        points,
+        camera,
+        cam_from_lidar: Some(Se3::from_translation(baseline) * cam0_from_velo),
+        timestamp,
+        image_path: image,
+        velodyne_path: velodyne,
+    })
+}
+
+fn times(path: &Path) -> Result<Vec<f64>, IoError> {
+    let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            l.trim().parse::<f64>().map_err(|_| IoError::Line {
+                path: path.into(),
+                line: i + 1,
+                reason: format!("not a time: {l:?}"),
+            })
+        })
+        .collect()
+}
+
+/// Parses KITTI raw's "2011-09-26 13:02:25.964389445" into seconds of the day.
+fn raw_timestamp(line: &str) -> Option<f64> {
+    let t = line.split_whitespace().nth(1)?;
+    let mut it = t.split(':');
+    let (h, m, s) = (
+        it.next()?.parse::<f64>().ok()?,
+        it.next()?.parse::<f64>().ok()?,
+        it.next()?.parse::<f64>().ok()?,
+    );
+    Some(h * 3600.0 + m * 60.0 + s)
+}
+
+/// Reads frame `index` of a dataset folder in `layout`.
+///
+/// `root` is: the sequence folder (odometry), the drive folder `DATE/DATE_drive_NNNN_sync`
+/// (raw; calibration files in its parent), the split folder, e.g. `training` (object), or the
+/// KITTI-360 root with `sequence` naming `2013_05_28_drive_NNNN_sync` (KITTI-360).
+pub fn read_frame(
+    layout: Layout,
+    root: &Path,
+    index: u32,
+    sequence: Option<&str>,
+) -> Result<Frame, IoError> {
+    match layout {
+        Layout::Odometry => {
+            let calib_path = root.join("calib.txt");
+            let c = CalibFile::read(&calib_path)?;
+            let p2 = c.get_3x4("P2", &calib_path)?;
+            let tr = rigid(&c.get_3x4("Tr", &calib_path)?, &calib_path, "Tr")?;
+            let ts = root.join("times.txt");
+            let t = if ts.exists() {
+                times(&ts)?.get(index as usize).copied()
+            } else {
+                None
+            };
+            load(
+                root.join(format!("image_2/{index:06}.png")),
+                root.join(format!("velodyne/{index:06}.bin")),
+                &p2,
+                tr,
+                t,
+                &calib_path,
+            )
+        }
+        Layout::Raw => {
+            let date = root.parent().ok_or_else(|| {
+                IoError::format(root, "a raw drive folder sits inside its date folder")
+            })?;
+            let cc_path = date.join("calib_cam_to_cam.txt");
+            let vc_path = date.join("calib_velo_to_cam.txt");
+            let cc = CalibFile::read(&cc_path)?;
+            let vc = CalibFile::read(&vc_path)?;
+            let p2 = cc.get_3x4("P_rect_02", &cc_path)?;
+            let r_rect = rotation_from_rows(cc.get("R_rect_00", 9, &cc_path)?, &cc_path)?;
+            let r = vc.get("R", 9, &vc_path)?;
+            let t = vc.get("T", 3, &vc_path)?;
+            let m = [
+                r[0], r[1], r[2], t[0], r[3], r[4], r[5], t[1], r[6], r[7], r[8], t[2],
+            ];
+            let velo = rigid(&m, &vc_path, "R|T")?;
+            let ts_path = root.join("image_02/timestamps.txt");
+            let ts = if ts_path.exists() {
+                let text =
+                    std::fs::read_to_string(&ts_path).map_err(|e| IoError::io(&ts_path, e))?;
+                text.lines().nth(index as usize).and_then(raw_timestamp)
+            } else {
+                None
+            };
+            load(
+                root.join(format!("image_02/data/{index:010}.png")),
+                root.join(format!("velodyne_points/data/{index:010}.bin")),
+                &p2,
+                r_rect * velo,
+                ts,
+                &cc_path,
+            )
+        }
+        Layout::Object => {
+            let calib_path = root.join(format!("calib/{index:06}.txt"));
+            let c = CalibFile::read(&calib_path)?;
+            let p2 = c.get_3x4("P2", &calib_path)?;
+            let r0 = rotation_from_rows(c.get("R0_rect", 9, &calib_path)?, &calib_path)?;
+            let tr = rigid(
+                &c.get_3x4("Tr_velo_to_cam", &calib_path)?,
+                &calib_path,
+                "Tr_velo_to_cam",
+            )?;
+            load(
+                root.join(format!("image_2/{index:06}.png")),
+                root.join(format!("velodyne/{index:06}.bin")),
+                &p2,
+                r0 * tr,
+                None,
+                &calib_path,
+            )
+        }
+        Layout::Kitti360 => {
+            let seq = sequence.ok_or_else(|| {
+                IoError::format(
+                    root,
+                    "KITTI-360 needs a sequence name (e.g. 2013_05_28_drive_0000_sync)",
+                )
+            })?;
+            let persp = root.join("calibration/perspective.txt");
+            let c2v_path = root.join("calibration/calib_cam_to_velo.txt");
+            let c = CalibFile::read(&persp)?;
+            let p0 = c.get_3x4("P_rect_00", &persp)?;
+            let r_rect = rotation_from_rows(c.get("R_rect_00", 9, &persp)?, &persp)?;
+            let text = std::fs::read_to_string(&c2v_path).map_err(|e| IoError::io(&c2v_path, e))?;
+            let v: Vec<f64> = text
+                .split_whitespace()
+                .filter_map(|t| t.parse().ok())
+                .collect();
+            if v.len() != 12 {
+                return Err(IoError::format(
+                    &c2v_path,
+                    format!("{} values, expected 12 (3x4 cam0 -> velo)", v.len()),
+                ));
+            }
+            let m: [f64; 12] = std::array::from_fn(|i| v[i]);
+            let velo_from_cam0 = rigid(&m, &c2v_path, "cam_to_velo")?;
+            load(
+                root.join(format!(
+                    "data_2d_raw/{seq}/image_00/data_rect/{index:010}.png"
+                )),
+                root.join(format!(
+                    "data_3d_raw/{seq}/velodyne_points/data/{index:010}.bin"
+                )),
+                &p0,
+                r_rect * velo_from_cam0.inverse(),
+                None,
+                &persp,
+            )
+        }
+    }
+}
+
+/// A rectifying rotation as the 9 row-major values KITTI stores.
+pub fn rotation_rows(r: &Se3) -> [f64; 9] {
+    let m = DMat3::from_quat(r.rotation);
+    [
+        m.x_axis.x, m.y_axis.x, m.z_axis.x, m.x_axis.y, m.y_axis.y, m.z_axis.y, m.x_axis.z,
+        m.y_axis.z, m.z_axis.z,
+    ]
+}
+
+/// A small rectifying rotation for tests and writers (R_rect of KITTI is about 0.5 deg).
+pub fn small_rotation(roll: f64, pitch: f64, yaw: f64) -> Se3 {
+    Se3::new(
+        DQuat::from_euler(glam::EulerRot::ZYX, yaw, pitch, roll),
+        glam::DVec3::ZERO,
+    )
+}
+
+/// Writes a frame in `layout` under `root` (same arguments as [`read_frame`]), splitting
+/// `cam_from_lidar` into the layout's rectifying rotation `r_rect` and extrinsic so that
+/// reading it back gives the same projection. The camera's P has no baseline column.
+pub fn write_frame(
+    layout: Layout,
+    root: &Path,
+    index: u32,
+    sequence: Option<&str>,
+    frame: &Frame,
+    r_rect: &Se3,
+) -> Result<(), IoError> {
+    use super::images::write_rgb_png;
+    use super::kitti::write_velodyne_bin;
+    let ext = frame
+        .cam_from_lidar
+        .ok_or_else(|| IoError::format(root, "frame has no extrinsic to write"))?;
+    let unrect = r_rect.inverse() * ext; // cam0 (unrectified) from velo
+    let p = frame.camera.p_matrix();
+    let rr = rotation_rows(r_rect);
+    let mut c = CalibFile::default();
+    let (image, velodyne) = match layout {
+        Layout::Odometry => {
+            for k in ["P0", "P1", "P2", "P3"] {
+                c.set(k, &p);
+            }
+            c.set("Tr", &ext.to_row_major_3x4());
+            c.write(&root.join("calib.txt"), &["P0", "P1", "P2", "P3", "Tr"])?;
+            (
+                root.join(format!("image_2/{index:06}.png")),
+                root.join(format!("velodyne/{index:06}.bin")),
+            )
+        }
+        Layout::Raw => {
+            let date = root.parent().ok_or_else(|| {
+                IoError::format(root, "a raw drive folder sits inside its date folder")
+            })?;
+            c.set("P_rect_02", &p);
+            c.set("R_rect_00", &rr);
+            c.write(
+                &date.join("calib_cam_to_cam.txt"),
+                &["R_rect_00", "P_rect_02"],
+            )?;
+            let m = unrect.to_row_major_3x4();
+            let mut v = CalibFile::default();
+            v.set(
+                "R",
+                &[m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]],
+            );
+            v.set("T", &[m[3], m[7], m[11]]);
+            v.write(&date.join("calib_velo_to_cam.txt"), &["R", "T"])?;
+            (
+                root.join(format!("image_02/data/{index:010}.png")),
+                root.join(format!("velodyne_points/data/{index:010}.bin")),
+            )
+        }
+        Layout::Object => {
+            for k in ["P0", "P1", "P2", "P3"] {
+                c.set(k, &p);
+            }
+            c.set("R0_rect", &rr);
+            c.set("Tr_velo_to_cam", &unrect.to_row_major_3x4());
+            c.set("Tr_imu_to_velo", &Se3::IDENTITY.to_row_major_3x4());
+            c.write(
+                &root.join(format!("calib/{index:06}.txt")),
+                &[
+                    "P0",
+                    "P1",
+                    "P2",
+                    "P3",
+                    "R0_rect",
+                    "Tr_velo_to_cam",
+                    "Tr_imu_to_velo",
+                ],
+            )?;
+            (
+                root.join(format!("image_2/{index:06}.png")),
+                root.join(format!("velodyne/{index:06}.bin")),
+            )
+        }
+        Layout::Kitti360 => {
+            let seq =
+                sequence.ok_or_else(|| IoError::format(root, "KITTI-360 needs a sequence name"))?;
+            c.set("P_rect_00", &p);
+            c.set("R_rect_00", &rr);
+            c.write(
+                &root.join("calibration/perspective.txt"),
+                &["P_rect_00", "R_rect_00"],
+            )?;
+            let m = unrect.inverse().to_row_major_3x4();
+            let text: Vec<String> = m.iter().map(|v| format!("{v:.12e}")).collect();
+            super::atomic::write_atomic(
+                &root.join("calibration/calib_cam_to_velo.txt"),
+                (text.join(" ") + "\n").as_bytes(),
+            )?;
+            (
+                root.join(format!(
+                    "data_2d_raw/{seq}/image_00/data_rect/{index:010}.png"
+                )),
+                root.join(format!(
+                    "data_3d_raw/{seq}/velodyne_points/data/{index:010}.bin"
+                )),
+            )
+        }
+    };
+    write_rgb_png(&image, frame.width, frame.height, &frame.rgb)?;
+    write_velodyne_bin(&velodyne, &frame.points)
+}

@@ -1,0 +1,133 @@
+//! Real-data layouts: KITTI odometry, raw, object and KITTI-360 written and read back into one
+//! Frame type; PLY / PCD export; and the consistency check through the files.
+mod common;
+use std::path::Path;
+use unicalib::config::RigConfig;
+use unicalib::io::frame::{read_frame, small_rotation, write_frame, Frame, Layout};
+use unicalib::render::sequence::{render_sequence, SequenceJob};
+
+fn rendered(dir: &Path) -> Frame {
+    let scene = unicalib::scene::load_gltf(&common::bundled_scene()).unwrap();
+    let cfg: RigConfig = toml::from_str("[camera]\nwidth = 620\nheight = 188\nkitti_p = [359.428, 0, 303.5964, 0, 0, 359.428, 92.60785, 0, 0, 0, 1, 0]\n[lidar]\nrange_noise_sigma = 0.0\n[trajectory]\nkind = 'static'\nposition = [-80.0, -2.5, 0.0]").unwrap();
+    let rig = cfg.build_rig(&scene).unwrap();
+    let job = SequenceJob {
+        scene: &scene,
+        scene_name: "urban".into(),
+        rig: &rig,
+        lighting: &cfg.lighting,
+        options: &cfg.render,
+        seed: 1,
+        frames: 1,
+    };
+    render_sequence(
+        &job,
+        &unicalib::io::sequence::SequenceLayout::new(dir),
+        |_| {},
+    )
+    .unwrap();
+    read_frame(Layout::Odometry, dir, 0, None).unwrap()
+}
+
+#[test]
+fn every_layout_round_trips_the_projection() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("seq");
+    let f = rendered(&seq);
+    let ext = f.cam_from_lidar.unwrap();
+    let rect = small_rotation(0.004, -0.006, 0.003);
+    let cases = [
+        (Layout::Odometry, dir.path().join("odo/sequences/00"), None),
+        (
+            Layout::Raw,
+            dir.path().join("raw/2011_09_26/2011_09_26_drive_0001_sync"),
+            None,
+        ),
+        (Layout::Object, dir.path().join("object/training"), None),
+        (
+            Layout::Kitti360,
+            dir.path().join("k360"),
+            Some("2013_05_28_drive_0000_sync"),
+        ),
+    ];
+    for (layout, root, s) in cases {
+        write_frame(layout, &root, 7, s, &f, &rect).unwrap();
+        let g = read_frame(layout, &root, 7, s).unwrap();
+        let e = g.cam_from_lidar.unwrap();
+        assert!(
+            (e.inverse() * ext).angle() < 1e-9 && (e.translation - ext.translation).length() < 1e-9,
+            "{layout:?}"
+        );
+        assert_eq!(
+            (g.camera.fx, g.camera.cx, g.camera.cy, g.width),
+            (f.camera.fx, f.camera.cx, f.camera.cy, f.width),
+            "{layout:?}"
+        );
+        assert_eq!(g.points, f.points, "{layout:?}");
+        assert_eq!(g.rgb, f.rgb);
+    }
+    // Missing keys and mismatched image sizes name the file.
+    let obj = dir.path().join("object/training/calib/000007.txt");
+    let text = std::fs::read_to_string(&obj)
+        .unwrap()
+        .replace("R0_rect", "R9_rect");
+    std::fs::write(&obj, text).unwrap();
+    let e = read_frame(Layout::Object, &dir.path().join("object/training"), 7, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("000007.txt") && e.contains("R0_rect"), "{e}");
+    assert!(read_frame(Layout::Kitti360, &dir.path().join("k360"), 7, None).is_err());
+}
+
+#[test]
+fn consistency_holds_through_the_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = rendered(dir.path());
+    let (_, _, depth) =
+        unicalib::io::images::read_depth_exr(&dir.path().join("depth_2/000000.exr")).unwrap();
+    let (_, _, mask) =
+        unicalib::io::images::read_u16_png(&dir.path().join("instance_2/000000.png")).unwrap();
+    let meta =
+        unicalib::io::point_meta::read_point_meta(&dir.path().join("velodyne_meta/000000.bin"))
+            .unwrap();
+    let ids: Vec<u16> = meta.iter().map(|m| m.instance).collect();
+    let r = unicalib::check::depth_consistency(
+        &f.points,
+        &ids,
+        &f.camera,
+        &f.cam_from_lidar.unwrap(),
+        &depth,
+        &mask,
+        0.01,
+        1,
+    );
+    // Without the parallax visibility filter of tests/consistency.rs, so slightly lower.
+    assert!(r.agree_fraction() > 0.97, "{r:?}");
+}
+
+#[test]
+fn ply_and_pcd_round_trip() {
+    let scene = unicalib::scene::load_gltf(&common::bundled_scene()).unwrap();
+    let cfg: RigConfig = toml::from_str("[lidar]\npreset = 'vlp16'\ncolumns = 200").unwrap();
+    let rig = cfg.build_rig(&scene).unwrap();
+    let scan = unicalib::render::scan_rig(&scene, &rig, 2, 0);
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["a.ply", "a.pcd"] {
+        let p = dir.path().join(name);
+        if name.ends_with("ply") {
+            unicalib::io::export::write_ply(&p, &scan.points).unwrap();
+        } else {
+            unicalib::io::export::write_pcd(&p, &scan.points).unwrap();
+        }
+        assert_eq!(
+            unicalib::io::export::read_points(&p).unwrap(),
+            scan.points,
+            "{name}"
+        );
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 7]).unwrap();
+        assert!(unicalib::io::export::read_points(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("truncated"));
+    }
+}
