@@ -92,4 +92,4 @@ fn golden_hashes_of_tiny_renders() {
     assert_eq!(got, GOLDEN_FRAME_30, "tiny render changed: {got:#018x}");
 }
 
-const GOLDEN_FRAME_30: u64 = 0x30a21aad5b67b239;
+const GOLDEN_FRAME_30: u64 = 0x141dfcfe97f8efb0;

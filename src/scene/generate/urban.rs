@@ -161,7 +161,7 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     // Static ground: road, markings, sidewalks, grass behind the buildings.
     let (x0, x1) = (-130.0f32, 130.0f32);
     let mut road = MeshBuilder::default();
-    road.ground(Vec2::new(x0, -7.0), Vec2::new(x1, 7.0), 0.0, 4.0, 26, 2);
+    road.ground(Vec2::new(x0, -7.0), Vec2::new(x1, 7.0), 0.0, 4.0, 26, 4);
     let mut marks = MeshBuilder::default();
     let mut x = x0;
     while x < x1 {
@@ -172,22 +172,35 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
         );
         x += 9.0;
     }
+    // Long features are cut into 10 m pieces: street-long slivers would have bounding boxes
+    // spanning the whole scene and slow every ray down.
+    const PIECE: f32 = 10.0;
+    let pieces = ((x1 - x0) / PIECE) as usize;
     for y in [-5.0f32, 5.0] {
-        let (a, b) = (Vec3::new(x0, y - 0.06, 0.01), Vec3::new(x1, y + 0.06, 0.01));
-        marks.quad(
-            [a, Vec3::new(b.x, a.y, a.z), b, Vec3::new(a.x, b.y, a.z)],
-            [Vec2::ZERO; 4],
-        );
+        for i in 0..pieces {
+            let xa = x0 + i as f32 * PIECE;
+            let (a, b) = (
+                Vec3::new(xa, y - 0.06, 0.01),
+                Vec3::new(xa + PIECE, y + 0.06, 0.01),
+            );
+            marks.quad(
+                [a, Vec3::new(b.x, a.y, a.z), b, Vec3::new(a.x, b.y, a.z)],
+                [Vec2::ZERO; 4],
+            );
+        }
     }
     let mut walks = MeshBuilder::default();
     for s in [-1.0f32, 1.0] {
-        walks.box_(
-            Vec3::new(0.0, s * 8.75, 0.0),
-            Vec3::new(x1 - x0, 3.5, 0.15),
-            0.0,
-            2.0,
-            false,
-        );
+        for i in 0..pieces {
+            let xc = x0 + (i as f32 + 0.5) * PIECE;
+            walks.box_(
+                Vec3::new(xc, s * 8.75, 0.0),
+                Vec3::new(PIECE, 3.5, 0.15),
+                0.0,
+                2.0,
+                false,
+            );
+        }
     }
     let mut grass = MeshBuilder::default();
     for s in [-1.0f32, 1.0] {
@@ -196,7 +209,14 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
         } else {
             (-60.0, -10.5)
         };
-        grass.ground(Vec2::new(x0, lo), Vec2::new(x1, hi), 0.0, 4.0, 13, 3);
+        grass.ground(
+            Vec2::new(x0, lo),
+            Vec2::new(x1, hi),
+            0.0,
+            4.0,
+            pieces as u32,
+            5,
+        );
     }
     let ground = w
         .mesh(
