@@ -36,6 +36,7 @@ pub mod bench;
 pub mod calib;
 pub mod check;
 pub mod config;
+pub mod dataset;
 pub mod depth;
 pub mod error;
 pub mod geometry;

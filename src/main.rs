@@ -83,6 +83,11 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Datasets: render many sequences from a recipe; statistics.
+    Dataset {
+        #[command(subcommand)]
+        what: DatasetCommand,
+    },
     /// Scene tools.
     Scene {
         #[command(subcommand)]
@@ -227,6 +232,28 @@ struct EvalArgs {
 }
 
 #[derive(Subcommand)]
+enum DatasetCommand {
+    /// Render the recipe's sequences (KITTI odometry layout + ground truth). Resumable: finished
+    /// frames are skipped. With --shard i/n, renders only sequences i, i+n, i+2n, ...
+    Make {
+        #[arg(long)]
+        recipe: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "0/1")]
+        shard: unicalib::dataset::Shard,
+    },
+    /// Points per sweep, rings, range histogram, dynamic fractions and camera/LiDAR
+    /// consistency of a dataset or sequence folder.
+    Stats {
+        dir: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum SceneCommand {
     /// Write a procedural scene as glTF 2.0 (.gltf + .bin + textures).
     Generate {
@@ -236,6 +263,15 @@ enum SceneCommand {
         seed: u64,
         #[arg(long)]
         out: PathBuf,
+        /// Moving vehicles per 100 m of lane (suburban, highway, parking).
+        #[arg(long)]
+        traffic_density: Option<f32>,
+        /// Crossing pedestrians (suburban, parking).
+        #[arg(long)]
+        pedestrians: Option<u32>,
+        /// Ego cruising speed, m/s.
+        #[arg(long)]
+        ego_speed: Option<f32>,
     },
     /// Print what a glTF scene holds (triangles, dynamic objects, warnings).
     Info {
@@ -310,9 +346,27 @@ fn run() -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Command::Scene {
-            what: SceneCommand::Generate { kind, seed, out },
+            what:
+                SceneCommand::Generate {
+                    kind,
+                    seed,
+                    out,
+                    traffic_density,
+                    pedestrians,
+                    ego_speed,
+                },
         } => {
-            let path = unicalib::scene::generate::generate_scene(&kind, seed, &out)?;
+            let mut params = unicalib::scene::generate::kinds::WorldParams::for_kind(&kind);
+            if let Some(d) = traffic_density {
+                params.traffic_density = d;
+            }
+            if let Some(p) = pedestrians {
+                params.pedestrians = p;
+            }
+            if let Some(v) = ego_speed {
+                params.ego_speed = v;
+            }
+            let path = unicalib::scene::generate::generate_scene_with(&kind, seed, &out, &params)?;
             let scene =
                 unicalib::scene::load_gltf(&path).context("re-loading the generated scene")?;
             println!(
@@ -363,6 +417,69 @@ fn run() -> Result<()> {
             format,
             out,
         } => export(&data, frame, format, &out)?,
+        Command::Dataset {
+            what: DatasetCommand::Make { recipe, out, shard },
+        } => {
+            let r = unicalib::dataset::Recipe::load(&recipe)?;
+            let bar = ProgressBar::new(0);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "dataset [{bar:30}] {pos}/{len} frames {elapsed} (eta {eta})",
+                )
+                .unwrap()
+                .progress_chars("=> "),
+            );
+            let t = std::time::Instant::now();
+            let m = unicalib::dataset::make_dataset(&r, &out, shard, |d, n| {
+                bar.set_length(n);
+                bar.set_position(d);
+            })?;
+            bar.finish();
+            let mine = m
+                .sequences
+                .iter()
+                .filter(|e| e.index % shard.count == shard.index);
+            let frames: u32 = mine.map(|e| e.frames).sum();
+            println!(
+                "dataset {}: {} sequences ({} in shard {}/{}), {frames} frames in {:.1} s, in {}",
+                r.name,
+                m.sequences.len(),
+                m.sequences
+                    .iter()
+                    .filter(|e| e.index % shard.count == shard.index)
+                    .count(),
+                shard.index,
+                shard.count,
+                t.elapsed().as_secs_f64(),
+                out.display()
+            );
+        }
+        Command::Dataset {
+            what: DatasetCommand::Stats { dir, json },
+        } => {
+            let mut all = vec![];
+            for f in unicalib::dataset::sequence_folders(&dir)? {
+                all.push(unicalib::dataset::sequence_stats(&f)?);
+            }
+            if json {
+                println!("{}", serde_json::to_string_pretty(&all)?);
+            } else {
+                println!("| sequence | frames | points/sweep (mean, min-max) | rings | dynamic points | dynamic pixels | agree | edge | disagree |");
+                println!("|---|---|---|---|---|---|---|---|---|");
+                for s in &all {
+                    println!(
+                        "| {} | {} | {:.0} ({}-{}) | {} | {:.2}% | {:.2}% | {:.2}% | {:.2}% | {:.2}% |",
+                        s.folder, s.frames, s.points_per_sweep_mean, s.points_per_sweep_min, s.points_per_sweep_max, s.rings,
+                        100.0 * s.dynamic_point_fraction, 100.0 * s.dynamic_pixel_fraction,
+                        100.0 * s.consistency_agree, 100.0 * s.consistency_edge, 100.0 * s.consistency_disagree
+                    );
+                }
+                println!("range histogram (returns per 10 m bin, last bin > 100 m):");
+                for s in &all {
+                    println!("  {}: {:?}", s.folder, s.range_histogram);
+                }
+            }
+        }
         Command::Calibrate(a) => calibrate(&a)?,
         Command::Eval(a) => eval(&a)?,
         Command::Doctor => {

@@ -31,13 +31,38 @@ pub fn render_sequence(
     let mut cam_poses = vec![];
     let mut times = vec![];
     for i in 0..job.frames {
-        let cam = render_rig_camera(scene, rig, i, job.lighting, job.options, job.seed);
-        let scan = scan_rig(scene, rig, i, job.seed);
-        write_frame(layout, i, &cam, &scan)?;
+        // Resume: a frame whose files all exist was finished (each is written atomically).
+        let files = [
+            layout.image(i),
+            layout.velodyne(i),
+            layout.velodyne_meta(i),
+            layout.depth(i),
+            layout.instance(i),
+        ];
+        let (points, dyn_pts, dyn_px, px) = if files.iter().all(|p| p.exists()) {
+            let meta = crate::io::point_meta::read_point_meta(&layout.velodyne_meta(i))?;
+            let (_, _, mask) = crate::io::images::read_u16_png(&layout.instance(i))?;
+            let d = meta.iter().filter(|m| m.instance != 0).count();
+            (
+                meta.len(),
+                d,
+                mask.iter().filter(|&&v| v != 0).count(),
+                mask.len(),
+            )
+        } else {
+            let cam = render_rig_camera(scene, rig, i, job.lighting, job.options, job.seed);
+            let scan = scan_rig(scene, rig, i, job.seed);
+            write_frame(layout, i, &cam, &scan)?;
+            let d = scan.points.iter().filter(|p| p.instance != 0).count();
+            (
+                scan.points.len(),
+                d,
+                cam.instance.iter().filter(|&&v| v != 0).count(),
+                cam.instance.len(),
+            )
+        };
         let tc = rig.camera_time(i);
         let world_from_cam = rig.world_from_cam(scene, tc);
-        let dyn_pts = scan.points.iter().filter(|p| p.instance != 0).count();
-        let dyn_px = cam.instance.iter().filter(|&&v| v != 0).count();
         frames.push(FrameInfo {
             index: i,
             sweep_start: rig.sweep_start(i),
@@ -47,9 +72,9 @@ pub fn render_sequence(
                 .to_row_major_3x4(),
             world_from_lidar_at_camera: rig.world_from_lidar(scene, tc).to_row_major_3x4(),
             world_from_cam: world_from_cam.to_row_major_3x4(),
-            points: scan.points.len(),
-            dynamic_point_fraction: dyn_pts as f64 / scan.points.len().max(1) as f64,
-            dynamic_pixel_fraction: dyn_px as f64 / cam.instance.len().max(1) as f64,
+            points,
+            dynamic_point_fraction: dyn_pts as f64 / points.max(1) as f64,
+            dynamic_pixel_fraction: dyn_px as f64 / px.max(1) as f64,
         });
         cam_poses.push(world_from_cam);
         times.push(tc);

@@ -1,5 +1,6 @@
 //! Procedural scene generation: seeded worlds written as ordinary glTF 2.0 files.
 pub mod builder;
+pub mod kinds;
 pub mod urban;
 pub mod writer;
 
@@ -7,10 +8,22 @@ use crate::error::IoError;
 use std::path::{Path, PathBuf};
 
 /// Scene kinds the generator knows.
-pub const KINDS: &[&str] = &["urban"];
+pub const KINDS: &[&str] = &["urban", "suburban", "highway", "parking"];
 
-/// Writes a scene of `kind` for `seed` to `out` (a `.gltf` path; `.bin` and textures beside it).
+/// Writes a scene of `kind` for `seed` to `out` (a `.gltf` path; `.bin` and textures beside it),
+/// with the kind's default world parameters.
 pub fn generate_scene(kind: &str, seed: u64, out: &Path) -> Result<PathBuf, IoError> {
+    generate_scene_with(kind, seed, out, &kinds::WorldParams::for_kind(kind))
+}
+
+/// [`generate_scene`] with explicit traffic density, pedestrians, occluders and ego speed
+/// (the curated `urban` street ignores them).
+pub fn generate_scene_with(
+    kind: &str,
+    seed: u64,
+    out: &Path,
+    params: &kinds::WorldParams,
+) -> Result<PathBuf, IoError> {
     let stem = out
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -22,18 +35,20 @@ pub fn generate_scene(kind: &str, seed: u64, out: &Path) -> Result<PathBuf, IoEr
         ));
     }
     let writer = match kind {
-        "urban" => urban::urban(seed, &stem),
-        other => {
-            return Err(IoError::format(
-                out,
-                format!("unknown scene kind {other:?} (known: {})", KINDS.join(", ")),
-            ))
-        }
+        "urban" => Some(urban::urban(seed, &stem)),
+        other => kinds::world(other, seed, &stem, params),
     };
+    let Some(writer) = writer else {
+        return Err(IoError::format(
+            out,
+            format!("unknown scene kind {kind:?} (known: {})", KINDS.join(", ")),
+        ));
+    };
+
     let dir = out
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let extras = serde_json::json!({"unicalib": {"kind": kind, "seed": seed, "ego_node": "ego", "duration_s": urban::DURATION}});
+    let extras = serde_json::json!({"unicalib": {"kind": kind, "seed": seed, "ego_node": "ego", "duration_s": urban::DURATION, "params": params}});
     writer.write(dir, extras)
 }

@@ -12,7 +12,7 @@ pub const DURATION: f32 = 20.0;
 /// Ego start position (x) and lane (y).
 pub const EGO_START: Vec3 = Vec3::new(-80.0, -2.5, 0.0);
 
-fn facade_texture(rng: &mut Rng, wall: [u8; 3]) -> Vec<u8> {
+pub(crate) fn facade_texture(rng: &mut Rng, wall: [u8; 3]) -> Vec<u8> {
     let (w, h) = (64u32, 64u32);
     let mut px = Vec::with_capacity((w * h * 3) as usize);
     for y in 0..h {
@@ -34,7 +34,7 @@ fn facade_texture(rng: &mut Rng, wall: [u8; 3]) -> Vec<u8> {
     png_bytes(w, h, px)
 }
 
-fn noise_texture(rng: &mut Rng, base: [u8; 3], amp: f64, grid: Option<u32>) -> Vec<u8> {
+pub(crate) fn noise_texture(rng: &mut Rng, base: [u8; 3], amp: f64, grid: Option<u32>) -> Vec<u8> {
     let (w, h) = (64u32, 64u32);
     let mut px = Vec::with_capacity((w * h * 3) as usize);
     for y in 0..h {
@@ -51,12 +51,16 @@ fn noise_texture(rng: &mut Rng, base: [u8; 3], amp: f64, grid: Option<u32>) -> V
     png_bytes(w, h, px)
 }
 
-fn srgb(c: [u8; 3]) -> [f32; 3] {
+pub(crate) fn srgb(c: [u8; 3]) -> [f32; 3] {
     c.map(|v| crate::scene::material::srgb_to_linear(v as f32 / 255.0))
 }
 
 /// A car body (with wheels) in its own frame: x forward, bottom at z = 0.
-fn car_meshes(length: f32, width: f32, height: f32) -> (MeshBuilder, MeshBuilder, MeshBuilder) {
+pub(crate) fn car_meshes(
+    length: f32,
+    width: f32,
+    height: f32,
+) -> (MeshBuilder, MeshBuilder, MeshBuilder) {
     let mut body = MeshBuilder::default();
     body.box_(
         Vec3::new(0.0, 0.0, 0.3),
@@ -87,7 +91,11 @@ fn car_meshes(length: f32, width: f32, height: f32) -> (MeshBuilder, MeshBuilder
 }
 
 /// Translation keys of constant speed along x from `x0`, with an optional stop [t0, t1].
-fn drive_keys(start: Vec3, speed: f32, stop: Option<(f32, f32)>) -> (Vec<f32>, Vec<f32>) {
+pub(crate) fn drive_keys(
+    start: Vec3,
+    speed: f32,
+    stop: Option<(f32, f32)>,
+) -> (Vec<f32>, Vec<f32>) {
     let mut times = vec![0.0];
     let mut xs = vec![start.x];
     if let Some((t0, t1)) = stop {

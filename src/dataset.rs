@@ -1,0 +1,319 @@
+//! Datasets in the field's layout: many rendered sequences from a recipe, resumable and
+//! shardable, plus statistics.
+//!
+//! ```text
+//! OUT/manifest.json                 the recipe, the unicalib version, the sequences
+//! OUT/scenes/<kind>_<seed>.gltf     the generated worlds (with .bin and textures)
+//! OUT/sequences/NN/...              one KITTI odometry sequence each (see io::sequence), with
+//!                                   unicalib's ground truth beside it
+//! OUT/poses/NN.txt                  KITTI's pose files
+//! ```
+use crate::config::RigConfig;
+use crate::io::sequence::SequenceLayout;
+use crate::render::sequence::{render_sequence, SequenceJob};
+use crate::scene::generate::kinds::WorldParams;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A recipe: which worlds and rigs make up a dataset.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Recipe {
+    pub name: String,
+    /// Frames per sequence unless a sequence says otherwise.
+    pub frames: u32,
+    /// Also write KITTI depth-completion style 16-bit depth PNGs (depth x 256).
+    #[serde(default)]
+    pub depth_png: bool,
+    /// The rig shared by all sequences (same keys as a rig config file).
+    #[serde(default)]
+    pub rig: RigConfig,
+    #[serde(rename = "sequence")]
+    pub sequences: Vec<SequenceSpec>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SequenceSpec {
+    pub kind: String,
+    pub seed: u64,
+    pub frames: Option<u32>,
+    /// LiDAR preset for this sequence (e.g. a different sensor for a generalisation split).
+    pub lidar: Option<String>,
+    /// World parameters (traffic density, pedestrians, occluders, ego speed).
+    pub world: Option<WorldParams>,
+    /// Scene time of the first frame, seconds.
+    pub start_time: Option<f64>,
+}
+
+impl Recipe {
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading recipe {}", path.display()))?;
+        let r: Recipe =
+            toml::from_str(&text).with_context(|| format!("parsing recipe {}", path.display()))?;
+        if r.sequences.is_empty() {
+            bail!("recipe {} lists no sequences", path.display());
+        }
+        Ok(r)
+    }
+}
+
+/// "i/n": this machine renders the sequences whose index is i modulo n.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (a, b) = s
+            .split_once('/')
+            .ok_or_else(|| format!("shard {s:?}: expected i/n"))?;
+        let (index, count) = (
+            a.trim()
+                .parse::<usize>()
+                .map_err(|e| format!("shard {s:?}: {e}"))?,
+            b.trim()
+                .parse::<usize>()
+                .map_err(|e| format!("shard {s:?}: {e}"))?,
+        );
+        if count == 0 || index >= count {
+            return Err(format!("shard {s:?}: need 0 <= i < n"));
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Manifest {
+    pub unicalib_version: String,
+    pub recipe: Recipe,
+    pub sequences: Vec<ManifestEntry>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ManifestEntry {
+    pub index: usize,
+    pub folder: String,
+    pub scene: String,
+    pub kind: String,
+    pub seed: u64,
+    pub frames: u32,
+}
+
+/// Renders the recipe's sequences of this shard into `out`. Finished frames are skipped, so
+/// an interrupted run resumes; `on_frame(done, total)` reports progress.
+pub fn make_dataset(
+    recipe: &Recipe,
+    out: &Path,
+    shard: Shard,
+    mut on_frame: impl FnMut(u64, u64),
+) -> Result<Manifest> {
+    let mine: Vec<usize> = (0..recipe.sequences.len())
+        .filter(|i| i % shard.count == shard.index)
+        .collect();
+    let total: u64 = mine
+        .iter()
+        .map(|&i| recipe.sequences[i].frames.unwrap_or(recipe.frames) as u64)
+        .sum();
+    let mut done = 0u64;
+    let mut entries = vec![];
+    for (i, spec) in recipe.sequences.iter().enumerate() {
+        let frames = spec.frames.unwrap_or(recipe.frames);
+        let scene_path = out
+            .join("scenes")
+            .join(format!("{}_{}.gltf", spec.kind, spec.seed));
+        let folder = format!("sequences/{i:02}");
+        entries.push(ManifestEntry {
+            index: i,
+            folder: folder.clone(),
+            scene: scene_path.display().to_string(),
+            kind: spec.kind.clone(),
+            seed: spec.seed,
+            frames,
+        });
+        if i % shard.count != shard.index {
+            continue;
+        }
+        if !scene_path.exists() {
+            let params = spec
+                .world
+                .clone()
+                .unwrap_or_else(|| WorldParams::for_kind(&spec.kind));
+            crate::scene::generate::generate_scene_with(
+                &spec.kind,
+                spec.seed,
+                &scene_path,
+                &params,
+            )
+            .with_context(|| format!("generating sequence {i}'s scene"))?;
+        }
+        let scene = crate::scene::load_gltf(&scene_path)?;
+        let mut cfg = recipe.rig.clone();
+        if let Some(l) = &spec.lidar {
+            cfg.lidar.preset = Some(l.clone());
+        }
+        if let Some(t) = spec.start_time {
+            cfg.timing.start_time = t;
+        }
+        cfg.seed = crate::hash::hash4(recipe.rig.seed, i as u64, spec.seed, 0);
+        let rig = cfg
+            .build_rig(&scene)
+            .with_context(|| format!("building sequence {i}'s rig"))?;
+        let layout = SequenceLayout::new(out.join(&folder));
+        let job = SequenceJob {
+            scene: &scene,
+            scene_name: scene_path.display().to_string(),
+            rig: &rig,
+            lighting: &cfg.lighting,
+            options: &cfg.render,
+            seed: cfg.seed,
+            frames,
+        };
+        render_sequence(&job, &layout, |_| {
+            done += 1;
+            on_frame(done, total);
+        })?;
+        if recipe.depth_png {
+            for f in 0..frames {
+                let png = layout.root.join(format!("depth_2_png16/{f:06}.png"));
+                if !png.exists() {
+                    let (w, h, d) = crate::io::images::read_depth_exr(&layout.depth(f))?;
+                    crate::depth::camera_depth::write_depth_png16(&png, w, h, &d)?;
+                }
+            }
+        }
+        let poses = std::fs::read(layout.poses())
+            .with_context(|| format!("reading {}", layout.poses().display()))?;
+        crate::io::atomic::write_atomic(&out.join(format!("poses/{i:02}.txt")), &poses)?;
+    }
+    let manifest = Manifest {
+        unicalib_version: env!("CARGO_PKG_VERSION").into(),
+        recipe: recipe.clone(),
+        sequences: entries,
+    };
+    crate::io::atomic::write_atomic(
+        &out.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest)?.as_bytes(),
+    )?;
+    Ok(manifest)
+}
+
+/// Statistics of one sequence.
+#[derive(Clone, Debug, Serialize)]
+pub struct SequenceStats {
+    pub folder: String,
+    pub frames: u32,
+    pub points_per_sweep_mean: f64,
+    pub points_per_sweep_min: usize,
+    pub points_per_sweep_max: usize,
+    pub rings: usize,
+    /// Counts of returns by range: 0-10, 10-20, ..., 90-100, >100 m.
+    pub range_histogram: [u64; 11],
+    pub dynamic_point_fraction: f64,
+    pub dynamic_pixel_fraction: f64,
+    /// Of the points that land on a camera pixel with depth: agree with the GT depth under
+    /// them, lie on a silhouette, or disagree (moving objects, parallax occlusion).
+    pub consistency_agree: f64,
+    pub consistency_edge: f64,
+    pub consistency_disagree: f64,
+}
+
+/// Sequence folders under a dataset root (or the folder itself if it is a sequence).
+pub fn sequence_folders(dir: &Path) -> Result<Vec<PathBuf>> {
+    if dir.join("velodyne").is_dir() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let seqs = dir.join("sequences");
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&seqs)
+        .with_context(|| {
+            format!(
+                "{} is neither a sequence nor a dataset (no sequences/)",
+                dir.display()
+            )
+        })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("velodyne").is_dir())
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        bail!("{} holds no sequences", seqs.display());
+    }
+    Ok(v)
+}
+
+pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
+    use crate::io::{
+        images::read_depth_exr, images::read_u16_png, kitti::read_velodyne_bin,
+        point_meta::read_point_meta,
+    };
+    let layout = SequenceLayout::new(folder);
+    let n = crate::calib::eval::frame_count(&layout)?;
+    let (mut counts, mut hist, mut rings) = (vec![], [0u64; 11], std::collections::BTreeSet::new());
+    let (mut dyn_pts, mut all_pts, mut dyn_px, mut all_px) = (0u64, 0u64, 0u64, 0u64);
+    let (mut agree, mut edge, mut vis, mut dis) = (0usize, 0usize, 0usize, 0usize);
+    for f in 0..n {
+        let frame =
+            crate::io::frame::read_frame(crate::io::frame::Layout::Odometry, folder, f, None)?;
+        let pts = read_velodyne_bin(&layout.velodyne(f))?;
+        counts.push(pts.len());
+        for p in &pts {
+            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            hist[((r / 10.0) as usize).min(10)] += 1;
+        }
+        let meta = if layout.velodyne_meta(f).exists() {
+            Some(read_point_meta(&layout.velodyne_meta(f))?)
+        } else {
+            None
+        };
+        let ids: Vec<u16> = meta.as_ref().map_or(vec![0; pts.len()], |m| {
+            m.iter().map(|x| x.instance).collect()
+        });
+        if let Some(m) = &meta {
+            rings.extend(m.iter().map(|x| x.ring));
+            dyn_pts += m.iter().filter(|x| x.instance != 0).count() as u64;
+        }
+        all_pts += pts.len() as u64;
+        if layout.depth(f).exists() && layout.instance(f).exists() {
+            let (_, _, depth) = read_depth_exr(&layout.depth(f))?;
+            let (_, _, mask) = read_u16_png(&layout.instance(f))?;
+            dyn_px += mask.iter().filter(|&&v| v != 0).count() as u64;
+            all_px += mask.len() as u64;
+            if let Some(ext) = frame.cam_from_lidar {
+                let r = crate::check::depth_consistency(
+                    &pts,
+                    &ids,
+                    &frame.camera,
+                    &ext,
+                    &depth,
+                    &mask,
+                    0.01,
+                    1,
+                );
+                agree += r.agree;
+                edge += r.edge;
+                vis += r.visible;
+                dis += r.disagree_dynamic + r.disagree_static;
+            }
+        }
+    }
+    let v = vis.max(1) as f64;
+    Ok(SequenceStats {
+        folder: folder.display().to_string(),
+        frames: n,
+        points_per_sweep_mean: counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64,
+        points_per_sweep_min: counts.iter().copied().min().unwrap_or(0),
+        points_per_sweep_max: counts.iter().copied().max().unwrap_or(0),
+        rings: rings.len(),
+        range_histogram: hist,
+        dynamic_point_fraction: dyn_pts as f64 / all_pts.max(1) as f64,
+        dynamic_pixel_fraction: dyn_px as f64 / all_px.max(1) as f64,
+        consistency_agree: agree as f64 / v,
+        consistency_edge: edge as f64 / v,
+        consistency_disagree: dis as f64 / v,
+    })
+}

@@ -1,0 +1,147 @@
+//! Datasets from recipes: shards, resume, determinism through resume, stats, and every scene
+//! kind generating a loadable world with traffic and an ego path.
+use std::path::Path;
+use unicalib::dataset::{make_dataset, sequence_folders, sequence_stats, Recipe, Shard};
+use unicalib::scene::generate::{generate_scene, generate_scene_with, kinds::WorldParams, KINDS};
+
+const RECIPE: &str = r#"
+name = "tiny"
+frames = 2
+depth_png = true
+[rig]
+seed = 5
+[rig.camera]
+width = 160
+height = 48
+kitti_p = [90.0, 0, 79.5, 0, 0, 90.0, 23.5, 0, 0, 0, 1, 0]
+[rig.lidar]
+preset = "vlp16"
+columns = 300
+[[sequence]]
+kind = "urban"
+seed = 0
+[[sequence]]
+kind = "highway"
+seed = 3
+lidar = "hdl32e"
+frames = 3
+"#;
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = vec![];
+    for e in walk(dir) {
+        out.push((
+            e.strip_prefix(dir).unwrap().display().to_string(),
+            std::fs::read(&e).unwrap(),
+        ));
+    }
+    out.sort();
+    out
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut v = vec![];
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            v.extend(walk(&p));
+        } else {
+            v.push(p);
+        }
+    }
+    v
+}
+
+#[test]
+fn shards_cover_the_recipe_and_resume_is_exact() {
+    let recipe: Recipe = toml::from_str(RECIPE).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    make_dataset(&recipe, &out, Shard { index: 0, count: 2 }, |_, _| {}).unwrap();
+    assert!(out.join("sequences/00/velodyne/000001.bin").exists());
+    assert!(
+        !out.join("sequences/01").exists(),
+        "shard 0/2 renders only sequence 0"
+    );
+    make_dataset(&recipe, &out, Shard { index: 1, count: 2 }, |_, _| {}).unwrap();
+    for f in [
+        "sequences/01/velodyne/000002.bin",
+        "sequences/01/depth_2_png16/000002.png",
+        "poses/01.txt",
+        "manifest.json",
+        "scenes/highway_3.gltf",
+    ] {
+        assert!(out.join(f).exists(), "missing {f}");
+    }
+    let info: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("sequences/01/sequence.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(info["lidar"]["name"], "HDL-32E");
+    let before = files(&out.join("sequences"));
+    // Interrupted run: one frame's image lost. Resuming renders it again, bit for bit.
+    std::fs::remove_file(out.join("sequences/00/image_2/000001.png")).unwrap();
+    let mut rendered = 0;
+    make_dataset(&recipe, &out, "0/1".parse().unwrap(), |_, _| rendered += 1).unwrap();
+    assert_eq!(files(&out.join("sequences")), before);
+    let stats = sequence_stats(&out.join("sequences/01")).unwrap();
+    assert_eq!((stats.frames, stats.rings), (3, 32));
+    assert!(stats.points_per_sweep_mean > 1000.0);
+    assert_eq!(sequence_folders(&out).unwrap().len(), 2);
+    assert!("2/2".parse::<Shard>().is_err() && "1".parse::<Shard>().is_err());
+}
+
+#[test]
+fn bad_recipes_are_errors() {
+    assert!(toml::from_str::<Recipe>("name = 'x'\nframes = 1\nsequence = []\nbogus = 1").is_err());
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("r.toml");
+    std::fs::write(&p, "name = 'x'\nframes = 1\nsequence = []\n").unwrap();
+    assert!(Recipe::load(&p)
+        .unwrap_err()
+        .to_string()
+        .contains("no sequences"));
+    let r: Recipe =
+        toml::from_str("name = 'x'\nframes = 1\n[[sequence]]\nkind = 'moon'\nseed = 1\n").unwrap();
+    let e = make_dataset(&r, &dir.path().join("o"), "0/1".parse().unwrap(), |_, _| {}).unwrap_err();
+    assert!(format!("{e:#}").contains("moon"), "{e:#}");
+}
+
+#[test]
+fn every_kind_generates_a_world_with_traffic_and_an_ego() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in KINDS {
+        let p = generate_scene(kind, 7, &dir.path().join(format!("{kind}.gltf"))).unwrap();
+        let s = unicalib::scene::load_gltf(&p).unwrap();
+        assert!(s.warnings.is_empty(), "{kind}: {:?}", s.warnings);
+        assert!(
+            s.instances.len() >= 3,
+            "{kind}: {} moving objects",
+            s.instances.len()
+        );
+        assert!(s.find_node("ego").is_some(), "{kind}");
+        assert!(s.static_triangle_count() > 1000, "{kind}");
+    }
+    let dense = WorldParams {
+        traffic_density: 3.0,
+        ..WorldParams::for_kind("highway")
+    };
+    let sparse = WorldParams {
+        traffic_density: 0.2,
+        ..WorldParams::for_kind("highway")
+    };
+    let a = unicalib::scene::load_gltf(
+        &generate_scene_with("highway", 1, &dir.path().join("d.gltf"), &dense).unwrap(),
+    )
+    .unwrap();
+    let b = unicalib::scene::load_gltf(
+        &generate_scene_with("highway", 1, &dir.path().join("s.gltf"), &sparse).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        a.instances.len() > 2 * b.instances.len(),
+        "{} vs {}",
+        a.instances.len(),
+        b.instances.len()
+    );
+}
