@@ -218,6 +218,10 @@ pub struct SequenceStats {
     pub dynamic_pixel_fraction: f64,
     /// Of the points that land on a camera pixel with depth: agree with the GT depth under
     /// them, lie on a silhouette, or disagree (moving objects, parallax occlusion).
+    /// Fraction of the LiDAR points inside the camera's field of view that the camera cannot
+    /// see at its exposure (hidden by parallax or by something that moved): measured by ray
+    /// casting in the sequence's scene, when `sequence.json` names one that still loads.
+    pub hidden_from_camera_fraction: Option<f64>,
     pub consistency_agree: f64,
     pub consistency_edge: f64,
     pub consistency_disagree: f64,
@@ -302,6 +306,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         }
     }
     let v = vis.max(1) as f64;
+    let hidden = hidden_from_camera(&layout, n).ok().flatten();
     Ok(SequenceStats {
         folder: folder.display().to_string(),
         frames: n,
@@ -312,8 +317,63 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         range_histogram: hist,
         dynamic_point_fraction: dyn_pts as f64 / all_pts.max(1) as f64,
         dynamic_pixel_fraction: dyn_px as f64 / all_px.max(1) as f64,
+        hidden_from_camera_fraction: hidden,
         consistency_agree: agree as f64 / v,
         consistency_edge: edge as f64 / v,
         consistency_disagree: dis as f64 / v,
     })
+}
+
+/// Ray-cast visibility of each in-view LiDAR point from the camera at exposure time.
+fn hidden_from_camera(layout: &SequenceLayout, frames: u32) -> Result<Option<f64>> {
+    use crate::geometry::Se3;
+    use crate::io::sequence::SequenceInfo;
+    use glam::DVec3;
+    let info = SequenceInfo::read(layout)?;
+    let Ok(scene) = crate::scene::load_gltf(Path::new(&info.scene)) else {
+        return Ok(None);
+    };
+    let (mut hidden, mut total) = (0usize, 0usize);
+    for f in info.frames.iter().take(frames as usize) {
+        let pts = crate::io::kitti::read_velodyne_bin(&layout.velodyne(f.index))?;
+        let meta = crate::io::point_meta::read_point_meta(&layout.velodyne_meta(f.index))?;
+        let state = scene.state_at(f.camera_time);
+        let world_from_cam =
+            Se3::from_row_major_3x4(&f.world_from_cam).context("world_from_cam")?;
+        let cam_from_world = world_from_cam.inverse();
+        let w0 = Se3::from_row_major_3x4(&f.world_from_lidar_at_sweep_start).context("pose")?;
+        let wc = Se3::from_row_major_3x4(&f.world_from_lidar_at_camera).context("pose")?;
+        for (p, m) in pts.iter().zip(&meta) {
+            // The LiDAR pose at the point's firing time, linear in time through the two stored
+            // poses (sweep start, exposure): exact at constant velocity, within millimetres for
+            // the generator's gentle accelerations over one 0.1 s sweep.
+            let tc = (f.camera_time - f.sweep_start).max(1e-9);
+            let a = m.time as f64 / tc;
+            let pose = Se3::new(
+                w0.rotation.slerp(wc.rotation, a),
+                w0.translation.lerp(wc.translation, a),
+            );
+            let w = pose.transform_point(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            let pc = cam_from_world.transform_point(w);
+            let Some(uv) = info.camera.project(pc, 0.1) else {
+                continue;
+            };
+            if info.camera.pixel_of(uv).is_none() {
+                continue;
+            }
+            total += 1;
+            let d = w - world_from_cam.translation;
+            let dist = d.length();
+            let ray = obvhs::ray::Ray::new(
+                world_from_cam.translation.as_vec3a(),
+                (d / dist).as_vec3a(),
+                0.0,
+                (dist - 0.05) as f32,
+            );
+            if scene.occluded(&ray, &state) {
+                hidden += 1;
+            }
+        }
+    }
+    Ok((total > 0).then(|| hidden as f64 / total as f64))
 }

@@ -464,13 +464,14 @@ fn run() -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&all)?);
             } else {
-                println!("| sequence | frames | points/sweep (mean, min-max) | rings | dynamic points | dynamic pixels | agree | edge | disagree |");
-                println!("|---|---|---|---|---|---|---|---|---|");
+                println!("| sequence | frames | points/sweep (mean, min-max) | rings | dynamic points | dynamic pixels | in-view points hidden from camera | agree | edge | disagree |");
+                println!("|---|---|---|---|---|---|---|---|---|---|");
                 for s in &all {
                     println!(
-                        "| {} | {} | {:.0} ({}-{}) | {} | {:.2}% | {:.2}% | {:.2}% | {:.2}% | {:.2}% |",
+                        "| {} | {} | {:.0} ({}-{}) | {} | {:.2}% | {:.2}% | {} | {:.2}% | {:.2}% | {:.2}% |",
                         s.folder, s.frames, s.points_per_sweep_mean, s.points_per_sweep_min, s.points_per_sweep_max, s.rings,
                         100.0 * s.dynamic_point_fraction, 100.0 * s.dynamic_pixel_fraction,
+                        s.hidden_from_camera_fraction.map_or("n/a".to_string(), |h| format!("{:.2}%", 100.0 * h)),
                         100.0 * s.consistency_agree, 100.0 * s.consistency_edge, 100.0 * s.consistency_disagree
                     );
                 }
