@@ -5,7 +5,10 @@
 //! pedestrians cross, near-sensor occluders can be placed around the ego start, and the
 //! `ego` node follows a speed profile (accelerate, cruise, brake to a stop).
 use super::builder::MeshBuilder;
-use super::urban::{car_meshes, drive_keys, facade_texture, noise_texture, srgb, DURATION};
+use super::urban::{
+    car_meshes, cyclist_parts, drive_keys, facade_texture, noise_texture, person_parts, srgb,
+    DURATION,
+};
 use super::writer::{ChannelSpec, GltfWriter};
 use crate::hash::Rng;
 use glam::{Quat, Vec2, Vec3};
@@ -204,23 +207,7 @@ fn traffic(
 ) {
     let (car_b, car_g, car_w) = car_meshes(4.3, 1.8, 1.5);
     let (van_b, van_g, van_w) = car_meshes(5.5, 2.1, 2.6);
-    let mut bike = MeshBuilder::default();
-    bike.box_(
-        Vec3::new(0.0, 0.0, 0.0),
-        Vec3::new(1.7, 0.12, 0.9),
-        0.0,
-        1.0,
-        true,
-    );
-    let mut rider = MeshBuilder::default();
-    rider.box_(
-        Vec3::new(-0.1, 0.0, 0.9),
-        Vec3::new(0.4, 0.4, 0.8),
-        0.0,
-        1.0,
-        true,
-    );
-    rider.sphere(Vec3::new(-0.05, 0.0, 1.85), Vec3::splat(0.13), 5, 8);
+    let (bike, rider) = cyclist_parts();
     let mut n = 0;
     for &(y, dir) in lanes {
         let count = ((X1 - X0) / 100.0 * density).round() as usize;
@@ -280,26 +267,7 @@ fn traffic(
 }
 
 fn person_mesh(w: &mut GltfWriter, m: &Mats) -> usize {
-    let mut torso = MeshBuilder::default();
-    torso.box_(
-        Vec3::new(0.0, 0.0, 0.85),
-        Vec3::new(0.3, 0.45, 0.65),
-        0.0,
-        1.0,
-        true,
-    );
-    let mut legs = MeshBuilder::default();
-    for sy in [-0.11f32, 0.11] {
-        legs.box_(
-            Vec3::new(0.0, sy, 0.0),
-            Vec3::new(0.18, 0.16, 0.85),
-            0.0,
-            1.0,
-            true,
-        );
-    }
-    let mut head = MeshBuilder::default();
-    head.sphere(Vec3::new(0.0, 0.0, 1.62), Vec3::splat(0.12), 5, 8);
+    let (torso, legs, head) = person_parts();
     w.mesh(
         "pedestrian",
         &[(&torso, m.cloth), (&legs, m.cloth), (&head, m.skin)],
@@ -449,16 +417,7 @@ fn occluders(
                 });
             }
             Occluder::Cyclist { ahead } => {
-                let mut bike = MeshBuilder::default();
-                bike.box_(Vec3::ZERO, Vec3::new(1.7, 0.12, 0.9), 0.0, 1.0, true);
-                let mut rider = MeshBuilder::default();
-                rider.box_(
-                    Vec3::new(-0.1, 0.0, 0.9),
-                    Vec3::new(0.4, 0.4, 0.8),
-                    0.0,
-                    1.0,
-                    true,
-                );
+                let (bike, rider) = cyclist_parts();
                 let mesh = w
                     .mesh("occluder_cyclist", &[(&bike, m.pole), (&rider, m.cloth)])
                     .unwrap();

@@ -90,6 +90,47 @@ pub(crate) fn car_meshes(
     (body, glass, wheels)
 }
 
+/// A standing person (torso, legs, head) in its own frame, feet at z = 0.
+pub(crate) fn person_parts() -> (MeshBuilder, MeshBuilder, MeshBuilder) {
+    let mut torso = MeshBuilder::default();
+    torso.box_(
+        Vec3::new(0.0, 0.0, 0.85),
+        Vec3::new(0.3, 0.45, 0.65),
+        0.0,
+        1.0,
+        true,
+    );
+    let mut legs = MeshBuilder::default();
+    for sy in [-0.11f32, 0.11] {
+        legs.box_(
+            Vec3::new(0.0, sy, 0.0),
+            Vec3::new(0.18, 0.16, 0.85),
+            0.0,
+            1.0,
+            true,
+        );
+    }
+    let mut head = MeshBuilder::default();
+    head.sphere(Vec3::new(0.0, 0.0, 1.62), Vec3::splat(0.12), 5, 8);
+    (torso, legs, head)
+}
+
+/// A bicycle and its rider in their own frame, x forward.
+pub(crate) fn cyclist_parts() -> (MeshBuilder, MeshBuilder) {
+    let mut bike = MeshBuilder::default();
+    bike.box_(Vec3::ZERO, Vec3::new(1.7, 0.12, 0.9), 0.0, 1.0, true);
+    let mut rider = MeshBuilder::default();
+    rider.box_(
+        Vec3::new(-0.1, 0.0, 0.9),
+        Vec3::new(0.4, 0.4, 0.8),
+        0.0,
+        1.0,
+        true,
+    );
+    rider.sphere(Vec3::new(-0.05, 0.0, 1.85), Vec3::splat(0.13), 5, 8);
+    (bike, rider)
+}
+
 /// Translation keys of constant speed along x from `x0`, with an optional stop [t0, t1].
 pub(crate) fn drive_keys(
     start: Vec3,
@@ -400,26 +441,7 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
 
     // A pedestrian crossing the road ahead of the ego and walking back (CUBICSPLINE
     // translation, STEP heading).
-    let mut torso = MeshBuilder::default();
-    torso.box_(
-        Vec3::new(0.0, 0.0, 0.85),
-        Vec3::new(0.3, 0.45, 0.65),
-        0.0,
-        1.0,
-        true,
-    );
-    let mut legs = MeshBuilder::default();
-    for sy in [-0.11f32, 0.11] {
-        legs.box_(
-            Vec3::new(0.0, sy, 0.0),
-            Vec3::new(0.18, 0.16, 0.85),
-            0.0,
-            1.0,
-            true,
-        );
-    }
-    let mut head = MeshBuilder::default();
-    head.sphere(Vec3::new(0.0, 0.0, 1.62), Vec3::splat(0.12), 5, 8);
+    let (torso, legs, head) = person_parts();
     let person = w
         .mesh(
             "pedestrian",
