@@ -255,3 +255,24 @@ fn generated_scenes_depend_on_the_seed_and_reload() {
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
+
+/// The committed scenes are exactly what the generator writes (they cannot go stale).
+#[test]
+fn bundled_scenes_match_the_generator() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenes = common::bundled_scene().parent().unwrap().to_path_buf();
+    for (kind, seed) in [
+        ("urban", 0u64),
+        ("suburban", 1),
+        ("highway", 1),
+        ("parking", 1),
+    ] {
+        let out = dir.path().join(format!("{kind}.gltf"));
+        unicalib::scene::generate::generate_scene(kind, seed, &out).unwrap();
+        for ext in ["gltf", "bin"] {
+            let a = std::fs::read(dir.path().join(format!("{kind}.{ext}"))).unwrap();
+            let b = std::fs::read(scenes.join(format!("{kind}.{ext}"))).unwrap();
+            assert!(a == b, "scenes/{kind}.{ext} differs from the generator: run `unicalib scene generate --kind {kind} --seed {seed} --out scenes/{kind}.gltf`");
+        }
+    }
+}
