@@ -49,6 +49,10 @@ pub fn generate_scene_with(
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let extras = serde_json::json!({"unicalib": {"kind": kind, "seed": seed, "ego_node": "ego", "duration_s": urban::DURATION, "params": params}});
+    let mut extras = serde_json::json!({"unicalib": {"kind": kind, "seed": seed, "ego_node": "ego", "duration_s": urban::DURATION}});
+    if kind != "urban" {
+        // The curated urban street ignores the world parameters.
+        extras["unicalib"]["params"] = serde_json::to_value(params).expect("serialises");
+    }
     writer.write(dir, extras)
 }
