@@ -83,7 +83,11 @@ fn shards_cover_the_recipe_and_resume_is_exact() {
     std::fs::remove_file(out.join("sequences/00/image_2/000001.png")).unwrap();
     let mut rendered = 0;
     make_dataset(&recipe, &out, "0/1".parse().unwrap(), |_, _| rendered += 1).unwrap();
-    assert_eq!(files(&out.join("sequences")), before);
+    let after = files(&out.join("sequences"));
+    assert_eq!(after.len(), before.len());
+    for ((name, a), (_, b)) in before.iter().zip(&after) {
+        assert!(a == b, "{name} differs after resuming");
+    }
     let stats = sequence_stats(&out.join("sequences/01")).unwrap();
     assert_eq!((stats.frames, stats.rings), (3, 32));
     assert!(stats.points_per_sweep_mean > 1000.0);

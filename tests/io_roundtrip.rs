@@ -156,6 +156,27 @@ fn depth_exr_and_png_round_trip_bit_exact() {
 }
 
 #[test]
+fn depth_exr_bytes_are_deterministic() {
+    // Large enough for many compressed chunks: written in parallel they could land in any
+    // order, and datasets must be bit-identical for a seed.
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (640u32, 480u32);
+    let depth: Vec<f32> = (0..w * h)
+        .map(|i| ((i * 7919) % 10007) as f32 * 0.01)
+        .collect();
+    let mut first = None;
+    for k in 0..6 {
+        let p = dir.path().join(format!("d{k}.exr"));
+        write_depth_exr(&p, w, h, &depth).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        match &first {
+            None => first = Some(bytes),
+            Some(f) => assert!(f == &bytes, "EXR bytes differ between writes"),
+        }
+    }
+}
+
+#[test]
 fn libtorch_runs_a_tensor_op() {
     // [[1,2],[3,4]] x its transpose = [[5,11],[11,25]]: sum 52.
     assert_eq!(unicalib::libtorch_check().unwrap(), 52.0);

@@ -406,10 +406,26 @@ pub fn dilate_cross(src: &[f32], w: usize, h: usize, arm: usize) -> Vec<f32> {
     a.iter().zip(&b).map(|(x, y)| x.max(*y)).collect()
 }
 
-/// Dilation with the 5x5 diamond: the 3x3 cross applied twice (their Minkowski sum).
+/// Dilation with the 5x5 diamond (|dx| + |dy| <= 2): row y takes the 5-wide max of itself,
+/// the 3-wide max of rows y +- 1 and rows y +- 2 as they are.
 pub fn dilate_diamond5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
-    let once = dilate_cross(src, w, h, 1);
-    dilate_cross(&once, w, h, 1)
+    let h2 = line_filter(src, w, h, 5, true, true);
+    let h1 = line_filter(src, w, h, 3, true, true);
+    let mut out = h2;
+    for y in 0..h {
+        let o = &mut out[y * w..(y + 1) * w];
+        for (dy, plane) in [(-1isize, &h1[..]), (1, &h1[..]), (-2, src), (2, src)] {
+            let yy = y as isize + dy;
+            if yy < 0 || yy >= h as isize {
+                continue;
+            }
+            let r = &plane[yy as usize * w..(yy as usize + 1) * w];
+            o.iter_mut()
+                .zip(r)
+                .for_each(|(a, &b)| *a = if b > *a { b } else { *a });
+        }
+    }
+    out
 }
 
 /// Median-of-25 selection network: Batcher's odd-even merge sort on 32 wires with the 7

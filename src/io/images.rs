@@ -58,7 +58,13 @@ pub fn write_depth_exr(path: &Path, width: u32, height: u32, depth: &[f32]) -> R
     let channels = AnyChannels::sort(SmallVec::from_vec(vec![channel]));
     let image = Image::from_channels((width as usize, height as usize), channels);
     write_atomic_with(path, |tmp| {
-        image.write().to_file(tmp).map_err(std::io::Error::other)
+        // Sequential writing: parallel compression may store chunks in any order, and a
+        // dataset must be bit-identical for a seed.
+        image
+            .write()
+            .non_parallel()
+            .to_file(tmp)
+            .map_err(std::io::Error::other)
     })
 }
 
