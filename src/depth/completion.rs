@@ -461,6 +461,49 @@ macro_rules! median25_network_avx {
     };
 }
 
+/// The network on AVX-512 registers: 16 pixels per pass, all 25 vectors in the 32 registers.
+#[cfg(target_arch = "x86_64")]
+macro_rules! median25_network_avx512 {
+    ($v:ident; $(($a:literal, $b:literal))*) => {
+        $( {
+            let (p, q) = ($v[$a], $v[$b]);
+            $v[$a] = _mm512_min_ps(p, q);
+            $v[$b] = _mm512_max_ps(p, q);
+        } )*
+    };
+}
+
+/// [`median5_row_avx`] on AVX-512.
+///
+/// # Safety
+/// The CPU must support AVX-512F; `pad` rows must extend at least 16 floats past `w + 4`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn median5_row_avx512(pad: &[f32], pw: usize, y: usize, w: usize, out: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let mut x0 = 0;
+    while x0 < w {
+        let mut v = [_mm512_setzero_ps(); 25];
+        for dy in 0..5 {
+            let base = (y + dy) * pw + x0;
+            debug_assert!(base + 4 + 16 <= pad.len());
+            for dx in 0..5 {
+                v[dy * 5 + dx] = _mm512_loadu_ps(pad.as_ptr().add(base + dx));
+            }
+        }
+        median25_network_avx512!(v; (0,1) (2,3) (4,5) (6,7) (8,9) (10,11) (12,13) (14,15) (16,17) (18,19) (20,21) (22,23) (0,2) (1,3) (4,6) (5,7) (8,10) (9,11) (12,14) (13,15) (16,18) (17,19) (20,22) (21,23) (1,2) (5,6) (9,10) (13,14) (17,18) (21,22) (0,4) (1,5) (2,6) (3,7) (8,12) (9,13) (10,14) (11,15) (16,20) (17,21) (18,22) (19,23) (2,4) (3,5) (10,12) (11,13) (18,20) (19,21) (1,2) (3,4) (5,6) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (0,8) (1,9) (2,10) (3,11) (4,12) (5,13) (6,14) (7,15) (16,24) (4,8) (5,9) (6,10) (7,11) (20,24) (2,4) (3,5) (6,8) (7,9) (10,12) (11,13) (18,20) (19,21) (22,24) (1,2) (3,4) (5,6) (7,8) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (23,24) (0,16) (1,17) (2,18) (3,19) (4,20) (5,21) (6,22) (7,23) (8,24) (8,16) (9,17) (10,18) (11,19) (12,20) (13,21) (6,10) (7,11) (12,16) (13,17) (10,12) (11,13) (11,12));
+        let lanes = 16.min(w - x0);
+        if lanes == 16 {
+            _mm512_storeu_ps(out.as_mut_ptr().add(x0), v[12]);
+        } else {
+            let mut tmp = [0.0f32; 16];
+            _mm512_storeu_ps(tmp.as_mut_ptr(), v[12]);
+            out[x0..x0 + lanes].copy_from_slice(&tmp[..lanes]);
+        }
+        x0 += 16;
+    }
+}
+
 /// One output row of the 5x5 median from padded rows (`pad` row y is output row y - 2).
 ///
 /// # Safety
@@ -496,6 +539,21 @@ unsafe fn median5_row_avx(pad: &[f32], pw: usize, y: usize, w: usize, out: &mut 
 /// Rows whose whole 5-row band holds one value (the empty top of a LiDAR depth map) are that
 /// value: the network is skipped there.
 pub fn median5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
+    median5_with(src, w, h, SimdLevel::Best)
+}
+
+/// Which vector unit the median network runs on (tests compare them all).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SimdLevel {
+    /// The widest the CPU has.
+    Best,
+    /// AVX (8 lanes) if present.
+    Avx,
+    /// Portable code.
+    Portable,
+}
+
+pub fn median5_with(src: &[f32], w: usize, h: usize, level: SimdLevel) -> Vec<f32> {
     // Padded rows: 2 replicated pixels left, 2 + LANES right (so full-width loads stay inside).
     let pw = w + 4 + LANES;
     let mut pad = vec![0.0f32; pw * (h + 4)];
@@ -523,7 +581,13 @@ pub fn median5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
             }
         }
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx") {
+        if level == SimdLevel::Best && std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: AVX-512F is present and every padded row has LANES (16) spare floats.
+            unsafe { median5_row_avx512(&pad, pw, y, w, &mut out[y * w..(y + 1) * w]) };
+            continue;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if level != SimdLevel::Portable && std::arch::is_x86_feature_detected!("avx") {
             // SAFETY: AVX is present and every padded row has LANES (>= 8) spare floats.
             unsafe { median5_row_avx(&pad, pw, y, w, &mut out[y * w..(y + 1) * w]) };
             continue;
@@ -649,6 +713,8 @@ mod tests {
         let mut r = Rng::new(3);
         let img: Vec<f32> = (0..w * h).map(|_| r.uniform() as f32 * 50.0).collect();
         let fast = median5(&img, w, h);
+        assert_eq!(fast, median5_with(&img, w, h, SimdLevel::Avx));
+        assert_eq!(fast, median5_with(&img, w, h, SimdLevel::Portable));
         for y in 0..h {
             for x in 0..w {
                 let mut win = vec![];

@@ -3,7 +3,6 @@
 //! index of its 3D point, so flow at that pixel can be turned back into a 2D-3D match.
 use crate::geometry::Se3;
 use crate::sensor::PinholeCamera;
-use glam::DVec3;
 
 /// Marks a pixel without a LiDAR point in [`SparseDepth::index`].
 pub const NO_POINT: u32 = u32::MAX;
@@ -39,21 +38,25 @@ pub fn project_to_sparse_depth(
     let mut index = vec![NO_POINT; n];
     // The transform as a 3x4 matrix: one multiply-add chain per point.
     let m = cam_from_lidar.to_row_major_3x4();
+    let (fx, fy, cx, cy) = (camera.fx, camera.fy, camera.cx, camera.cy);
+    let (wf, hf) = (w as f64, h as f64);
     for (i, p) in points.iter().enumerate() {
         let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-        let pc = DVec3::new(
-            m[0] * x + m[1] * y + m[2] * z + m[3],
-            m[4] * x + m[5] * y + m[6] * z + m[7],
-            m[8] * x + m[9] * y + m[10] * z + m[11],
-        );
-        let Some(uv) = camera.project(pc, min_depth) else {
+        // Depth first: about half of a spinning LiDAR's points are behind the camera.
+        let zc = m[8] * x + m[9] * y + m[10] * z + m[11];
+        if !(zc > min_depth) {
             continue;
-        };
-        let Some((c, r)) = camera.pixel_of(uv) else {
+        }
+        let inv = 1.0 / zc;
+        let u = fx * (m[0] * x + m[1] * y + m[2] * z + m[3]) * inv + cx;
+        let v = fy * (m[4] * x + m[5] * y + m[6] * z + m[7]) * inv + cy;
+        // Pixel (c, r) covers [c - 0.5, c + 0.5) x [r - 0.5, r + 0.5) (see PinholeCamera::pixel_of).
+        let (c, r) = ((u + 0.5).floor(), (v + 0.5).floor());
+        if !(c >= 0.0 && r >= 0.0 && c < wf && r < hf) {
             continue;
-        };
-        let k = (r * w + c) as usize;
-        let d = pc.z as f32;
+        }
+        let k = r as usize * w as usize + c as usize;
+        let d = zc as f32;
         if d < depth[k] {
             depth[k] = d;
             index[k] = i as u32;

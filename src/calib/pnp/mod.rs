@@ -111,7 +111,13 @@ impl ReprojectionConsensus<'_> {
 }
 
 impl Consensus<Correspondence, Se3> for ReprojectionConsensus<'_> {
-    fn score(&self, pose: &Se3, data: &[Correspondence], inliers: &mut Vec<usize>) -> f64 {
+    fn score(
+        &self,
+        pose: &Se3,
+        data: &[Correspondence],
+        inliers: &mut Vec<usize>,
+        bound: f64,
+    ) -> f64 {
         let t2 = self.threshold_px * self.threshold_px;
         inliers.clear();
         let mut cost = 0.0;
@@ -122,6 +128,9 @@ impl Consensus<Correspondence, Se3> for ReprojectionConsensus<'_> {
                 cost += e;
             } else {
                 cost += t2;
+            }
+            if cost >= bound {
+                return cost;
             }
         }
         cost
@@ -192,12 +201,16 @@ pub fn solve_pnp_ransac(
     };
     for _ in 0..p.refine_rounds {
         pose = refine_pose(&pose, corr, &inliers, camera, &rparams);
-        cons.score(&pose, corr, &mut inliers);
+        let before = inliers.len();
+        cons.score(&pose, corr, &mut inliers, f64::INFINITY);
         if inliers.len() < REQUIRED {
             return Err(PnpError::NoConsensus {
                 best_inliers: inliers.len(),
                 required,
             });
+        }
+        if inliers.len() == before {
+            break; // the inlier set is settled: another round would refit the same data
         }
     }
     Ok(PnpResult {

@@ -11,9 +11,12 @@ pub trait Estimator<D> {
     fn fit(&self, data: &[D], sample: &[usize]) -> Vec<Self::Model>;
 }
 
-/// Scores a model on all data; lower cost is better. Writes the inlier indices.
+/// Scores a model on all data; lower cost is better. Writes the inlier indices. Costs only
+/// grow as data is added, so scoring may stop (returning a cost >= `bound`) as soon as the
+/// model cannot beat `bound`, the best cost so far: most minimal-sample models are wrong and
+/// are dropped after a fraction of the data.
 pub trait Consensus<D, M> {
-    fn score(&self, model: &M, data: &[D], inliers: &mut Vec<usize>) -> f64;
+    fn score(&self, model: &M, data: &[D], inliers: &mut Vec<usize>, bound: f64) -> f64;
 }
 
 /// Draws distinct sample indices.
@@ -85,7 +88,8 @@ where
         it += 1;
         sampler.sample(data.len(), k, &mut sample);
         for model in est.fit(data, &sample) {
-            let cost = cons.score(&model, data, &mut inliers);
+            let bound = best.as_ref().map_or(f64::INFINITY, |b| b.0);
+            let cost = cons.score(&model, data, &mut inliers, bound);
             if best.as_ref().is_none_or(|b| cost < b.0) {
                 let ratio = inliers.len() as f64 / data.len() as f64;
                 best = Some((cost, model, inliers.clone()));

@@ -19,7 +19,7 @@ impl Default for RefineParams {
         RefineParams {
             max_iterations: 30,
             huber_px: 2.0,
-            tolerance: 1e-10,
+            tolerance: 1e-8,
         }
     }
 }
@@ -102,16 +102,20 @@ pub fn refine_pose(
         let step = Se3::exp([delta[0], delta[1], delta[2], delta[3], delta[4], delta[5]]);
         let candidate = step * pose;
         let (c2, h2, g2) = linearize(&candidate, corr, idx, cam, p.huber_px);
+        // Converged when the step is tiny or no longer lowers the cost measurably (at the
+        // minimum, rounding makes the cost flicker and only raises lambda).
+        let tiny = delta.norm() < p.tolerance;
         if c2 <= cost {
+            let gain = cost - c2;
             pose = candidate;
             (cost, h, g) = (c2, h2, g2);
             lambda = (lambda * 0.3).max(1e-10);
-            if delta.norm() < p.tolerance {
+            if tiny || gain <= 1e-12 * cost {
                 break;
             }
         } else {
             lambda *= 10.0;
-            if lambda > 1e8 {
+            if tiny || lambda > 1e8 {
                 break;
             }
         }
