@@ -125,11 +125,11 @@ fn invert(img: &mut [f32], max_depth: f32) {
 }
 
 /// Rows above the first row with a valid depth, less a margin wider than every kernel's reach
-/// (diamond 2 + close 2 + fill 3 + median 2, or multiscale's 3 + 2 + 4 + 2): without
+/// (diamond 2 + close 2 + fill 3 + median 2 = 9, or multiscale's 3 + 2 + 4 + 2 = 11): without
 /// extrapolation they come out empty, so the work can start below them. A LiDAR covers only
 /// the lower part of a camera image, so this skips a third to a half of the frame.
 fn empty_top_rows(d: &[f32], w: usize, h: usize) -> usize {
-    const MARGIN: usize = 16;
+    const MARGIN: usize = 12;
     let top = (0..h)
         .find(|&r| d[r * w..(r + 1) * w].iter().any(|&v| v > VALID))
         .unwrap_or(h);
