@@ -155,6 +155,9 @@ fn below_rows(
 
 /// IP-Basic `fill_in_fast`.
 pub fn fill_in_fast(sparse: &DepthImage, o: &FastOptions) -> DepthImage {
+    if sparse.width == 0 || sparse.height == 0 {
+        return sparse.clone();
+    }
     if !o.extrapolate {
         let skip = empty_top_rows(&sparse.data, sparse.width, sparse.height);
         if skip > 0 {
@@ -196,6 +199,9 @@ fn fill_in_fast_full(sparse: &DepthImage, o: &FastOptions) -> DepthImage {
 
 /// IP-Basic `fill_in_multiscale`.
 pub fn fill_in_multiscale(sparse: &DepthImage, o: &MultiscaleOptions) -> DepthImage {
+    if sparse.width == 0 || sparse.height == 0 {
+        return sparse.clone();
+    }
     if !o.extrapolate {
         let skip = empty_top_rows(&sparse.data, sparse.width, sparse.height);
         if skip > 0 {
@@ -554,6 +560,9 @@ pub enum SimdLevel {
 }
 
 pub fn median5_with(src: &[f32], w: usize, h: usize, level: SimdLevel) -> Vec<f32> {
+    if w == 0 || h == 0 {
+        return src.to_vec();
+    }
     // Padded rows: 2 replicated pixels left, 2 + LANES right (so full-width loads stay inside).
     let pw = w + 4 + LANES;
     let mut pad = vec![0.0f32; pw * (h + 4)];
@@ -793,6 +802,21 @@ mod tests {
                 assert_eq!(d[y * w + x], if l1 <= 2 { 1.0 } else { 0.0 }, "({x},{y})");
             }
         }
+    }
+
+    #[test]
+    fn empty_images_are_returned_unchanged() {
+        let e = DepthImage::new(0, 0, vec![]);
+        assert_eq!(fill_in_fast(&e, &FastOptions::ip_basic_timed()), e);
+        assert_eq!(fill_in_multiscale(&e, &MultiscaleOptions::default()), e);
+        let row = DepthImage::new(7, 1, vec![0.0, 3.0, 0.0, 0.0, 5.0, 0.0, 0.0]);
+        assert_eq!(fill_in_fast(&row, &FastOptions::ip_basic()).data.len(), 7);
+        assert_eq!(
+            fill_in_multiscale(&row, &MultiscaleOptions::default())
+                .data
+                .len(),
+            7
+        );
     }
 
     #[test]
