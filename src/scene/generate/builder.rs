@@ -86,6 +86,31 @@ impl MeshBuilder {
         }
     }
 
+    /// A street-long kerb, sidewalk or barrier along x from `x0`, cut into `count` boxes of
+    /// `piece` metres (one long box would be a sliver whose bounds span the whole scene).
+    #[allow(clippy::too_many_arguments)]
+    pub fn boxes_along_x(
+        &mut self,
+        x0: f32,
+        piece: f32,
+        count: u32,
+        y: f32,
+        width: f32,
+        height: f32,
+        uv_scale: f32,
+    ) {
+        for i in 0..count {
+            let xc = x0 + (i as f32 + 0.5) * piece;
+            self.box_(
+                Vec3::new(xc, y, 0.0),
+                Vec3::new(piece, width, height),
+                0.0,
+                uv_scale,
+                false,
+            );
+        }
+    }
+
     /// A vertical cylinder (with a top cap) standing on `bottom`.
     pub fn cylinder(&mut self, bottom: Vec3, radius: f32, height: f32, segments: u32) {
         let ring = |i: u32| {

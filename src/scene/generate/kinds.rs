@@ -474,16 +474,7 @@ pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfW
             for s in [-1.0f32, 1.0] {
                 let (lo, hi) = if s > 0.0 { (4.0, 60.0) } else { (-60.0, -4.0) };
                 ground.ground(Vec2::new(X0, lo), Vec2::new(X1, hi), 0.0, 4.0, pieces, 6);
-                for i in 0..pieces {
-                    let xc = X0 + (i as f32 + 0.5) * PIECE;
-                    paving.box_(
-                        Vec3::new(xc, s * 5.0, 0.0),
-                        Vec3::new(PIECE, 2.0, 0.12),
-                        0.0,
-                        2.0,
-                        false,
-                    );
-                }
+                paving.boxes_along_x(X0, PIECE, pieces, s * 5.0, 2.0, 0.12, 2.0);
                 let mut x = X0 + rng.range(0.0, 8.0) as f32;
                 while x < X1 - 12.0 {
                     let (len, depth, h) = (
@@ -555,16 +546,7 @@ pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfW
                     tree(&mut trunks, &mut crowns, &mut rng, at);
                 }
             }
-            for i in 0..pieces {
-                let xc = X0 + (i as f32 + 0.5) * PIECE;
-                concrete.box_(
-                    Vec3::new(xc, 0.0, 0.0),
-                    Vec3::new(PIECE, 0.6, 0.85),
-                    0.0,
-                    1.0,
-                    false,
-                );
-            }
+            concrete.boxes_along_x(X0, PIECE, pieces, 0.0, 0.6, 0.85, 1.0);
             let mut x = X0 + 40.0 + rng.range(0.0, 30.0) as f32;
             while x < X1 - 20.0 {
                 for s in [-1.0f32, 1.0] {

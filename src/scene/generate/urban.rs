@@ -240,16 +240,7 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
     }
     let mut walks = MeshBuilder::default();
     for s in [-1.0f32, 1.0] {
-        for i in 0..pieces {
-            let xc = x0 + (i as f32 + 0.5) * PIECE;
-            walks.box_(
-                Vec3::new(xc, s * 8.75, 0.0),
-                Vec3::new(PIECE, 3.5, 0.15),
-                0.0,
-                2.0,
-                false,
-            );
-        }
+        walks.boxes_along_x(x0, PIECE, pieces as u32, s * 8.75, 3.5, 0.15, 2.0);
     }
     let mut grass = MeshBuilder::default();
     for s in [-1.0f32, 1.0] {
