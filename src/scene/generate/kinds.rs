@@ -6,7 +6,7 @@
 //! `ego` node follows a speed profile (accelerate, cruise, brake to a stop).
 use super::builder::MeshBuilder;
 use super::urban::{
-    car_meshes, cyclist_parts, drive_keys, facade_texture, noise_texture, person_parts, srgb,
+    car_meshes, cyclist_parts, drive_channel, facade_texture, noise_texture, person_parts, srgb,
     DURATION,
 };
 use super::writer::{ChannelSpec, GltfWriter};
@@ -253,14 +253,7 @@ fn traffic(
                 let t0 = rng.range(2.0, 12.0) as f32;
                 (t0, t0 + rng.range(1.0, 4.0) as f32)
             });
-            let (times, values) = drive_keys(start, dir * v, stop);
-            channels.push(ChannelSpec {
-                node,
-                path: "translation",
-                interpolation: "LINEAR",
-                times,
-                values,
-            });
+            channels.push(drive_channel(node, start, dir * v, stop));
             n += 1;
         }
     }
@@ -407,14 +400,7 @@ fn occluders(
                     Quat::IDENTITY,
                     None,
                 );
-                let (times, values) = drive_keys(s, ego_v * 0.9, None);
-                channels.push(ChannelSpec {
-                    node,
-                    path: "translation",
-                    interpolation: "LINEAR",
-                    times,
-                    values,
-                });
+                channels.push(drive_channel(node, s, ego_v * 0.9, None));
             }
             Occluder::Cyclist { ahead } => {
                 let (bike, rider) = cyclist_parts();
@@ -429,14 +415,7 @@ fn occluders(
                     Quat::IDENTITY,
                     None,
                 );
-                let (times, values) = drive_keys(s, ego_v.min(7.0), None);
-                channels.push(ChannelSpec {
-                    node,
-                    path: "translation",
-                    interpolation: "LINEAR",
-                    times,
-                    values,
-                });
+                channels.push(drive_channel(node, s, ego_v.min(7.0), None));
             }
         }
     }

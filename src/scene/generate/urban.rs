@@ -131,12 +131,14 @@ pub(crate) fn cyclist_parts() -> (MeshBuilder, MeshBuilder) {
     (bike, rider)
 }
 
-/// Translation keys of constant speed along x from `x0`, with an optional stop [t0, t1].
-pub(crate) fn drive_keys(
+/// A LINEAR translation channel for `node`: constant speed along x from `start`, with an
+/// optional stop [t0, t1].
+pub(crate) fn drive_channel(
+    node: usize,
     start: Vec3,
     speed: f32,
     stop: Option<(f32, f32)>,
-) -> (Vec<f32>, Vec<f32>) {
+) -> ChannelSpec {
     let mut times = vec![0.0];
     let mut xs = vec![start.x];
     if let Some((t0, t1)) = stop {
@@ -149,7 +151,13 @@ pub(crate) fn drive_keys(
         xs.push(start.x + speed * DURATION);
     }
     let values = xs.iter().flat_map(|&x| [x, start.y, start.z]).collect();
-    (times, values)
+    ChannelSpec {
+        node,
+        path: "translation",
+        interpolation: "LINEAR",
+        times,
+        values,
+    }
 }
 
 /// Builds the urban scene for a seed.
@@ -420,14 +428,7 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
             Quat::from_rotation_z(yaw),
             None,
         );
-        let (times, values) = drive_keys(start, speed, stop);
-        channels.push(ChannelSpec {
-            node,
-            path: "translation",
-            interpolation: "LINEAR",
-            times,
-            values,
-        });
+        channels.push(drive_channel(node, start, speed, stop));
     }
 
     // A pedestrian crossing the road ahead of the ego and walking back (CUBICSPLINE
