@@ -42,13 +42,14 @@ pub mod error;
 pub mod geometry;
 pub mod hash;
 pub mod io;
+pub mod net;
 pub mod overlay;
 pub mod plot;
 pub mod render;
 pub mod scene;
 pub mod sensor;
 
-pub use error::{IoError, SceneError, SensorError};
+pub use error::{IoError, NetError, SceneError, SensorError};
 pub use geometry::Se3;
 
 /// A tensor op through libtorch, to check that the native libraries load (used by tests and

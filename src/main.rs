@@ -10,6 +10,8 @@ use unicalib::io::sequence::SequenceLayout;
 use unicalib::overlay::{draw_overlay, parse_perturbation, project_points};
 use unicalib::render::sequence::{render_sequence, SequenceJob};
 
+mod cmd_net;
+
 // mimalloc keeps freed pages for reuse: image-sized scratch buffers (completion, rendering)
 // then cost no fresh page faults on every call, as they do with glibc's mmap threshold.
 #[global_allocator]
@@ -107,6 +109,8 @@ enum Command {
     Calibrate(CalibrateArgs),
     /// Run an evaluation protocol (fixed perturbation list) and print the paper's table.
     Eval(EvalArgs),
+    /// Train the UniCalib network on rendered datasets (checkpoints, resumable).
+    Train(cmd_net::TrainArgs),
     /// Check that the native libraries (libtorch) load and run.
     Doctor,
 }
@@ -483,6 +487,7 @@ fn run() -> Result<()> {
         }
         Command::Calibrate(a) => calibrate(&a)?,
         Command::Eval(a) => eval(&a)?,
+        Command::Train(a) => cmd_net::train_cmd(&a)?,
         Command::Doctor => {
             let v = unicalib::libtorch_check().context("running a tensor op through libtorch")?;
             println!(

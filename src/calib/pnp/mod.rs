@@ -20,7 +20,7 @@ pub struct Correspondence {
     pub weight: f64,
 }
 
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Clone, Debug, thiserror::Error, PartialEq)]
 pub enum PnpError {
     #[error("PnP needs at least {required} correspondences, got {actual}")]
     InsufficientCorrespondences { required: usize, actual: usize },

@@ -1,0 +1,138 @@
+//! Checkpoints and weights as safetensors files, written atomically (temp file + rename).
+//!
+//! A file holds the model's variables under their var-store names, a `__meta__` tensor with
+//! the JSON [`CheckpointMeta`] (config, step, seed, ...), and, in a training checkpoint, the
+//! optimizer's moments (`optim.m.*`, `optim.v.*`). Loading is strict: a missing, unexpected or
+//! mis-shaped tensor, or a file that is not a unicalib checkpoint, is an error naming it.
+use super::config::Config;
+use super::model::UniCalibNet;
+use super::optim::AdamW;
+use crate::error::NetError;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::Path;
+use tch::{nn, Device, Kind, Tensor};
+
+const META: &str = "__meta__";
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    pub unicalib_version: String,
+    pub config: Config,
+    /// Training steps done.
+    pub step: u64,
+    /// Seconds of training so far (over all resumed runs).
+    pub train_seconds: f64,
+    /// Training data folder, for the record.
+    pub data: String,
+}
+
+fn err(path: &Path, reason: impl Into<String>) -> NetError {
+    NetError::Checkpoint {
+        path: path.into(),
+        reason: reason.into(),
+    }
+}
+
+/// Writes model (and optionally optimizer) state atomically.
+pub fn save(
+    path: &Path,
+    vs: &nn::VarStore,
+    optim: Option<&AdamW>,
+    meta: &CheckpointMeta,
+) -> Result<(), NetError> {
+    let json = serde_json::to_vec(meta).map_err(|e| err(path, e.to_string()))?;
+    let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+    if let Some(o) = optim {
+        named.extend(o.state());
+    }
+    named.push((META.into(), Tensor::from_slice(&json)));
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| err(path, e.to_string()))?;
+    }
+    // safetensors by extension: keep it on the temporary name.
+    let tmp = path.with_extension("tmp.safetensors");
+    Tensor::write_safetensors(&named, &tmp).map_err(|e| err(path, e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(path, e.to_string()))?;
+    Ok(())
+}
+
+/// All tensors of a file, and its metadata.
+pub fn read(path: &Path) -> Result<(CheckpointMeta, HashMap<String, Tensor>), NetError> {
+    if !path.exists() {
+        return Err(err(path, "no such file"));
+    }
+    let tensors: HashMap<String, Tensor> = Tensor::read_safetensors(path)
+        .map_err(|e| err(path, format!("not a readable safetensors file ({e})")))?
+        .into_iter()
+        .collect();
+    let meta = tensors
+        .get(META)
+        .ok_or_else(|| err(path, "no __meta__ entry: not a unicalib checkpoint"))?;
+    if meta.kind() != Kind::Uint8 {
+        return Err(err(path, "__meta__ is not a byte string"));
+    }
+    let bytes: Vec<u8> =
+        Vec::<u8>::try_from(meta).map_err(|e: tch::TchError| err(path, e.to_string()))?;
+    let meta: CheckpointMeta =
+        serde_json::from_slice(&bytes).map_err(|e| err(path, format!("__meta__: {e}")))?;
+    Ok((meta, tensors))
+}
+
+/// Copies the model variables strictly from `tensors`.
+pub fn load_model(
+    path: &Path,
+    vs: &mut nn::VarStore,
+    tensors: &HashMap<String, Tensor>,
+) -> Result<(), NetError> {
+    let vars = vs.variables();
+    let mut missing: Vec<&String> = vars.keys().filter(|k| !tensors.contains_key(*k)).collect();
+    missing.sort();
+    if !missing.is_empty() {
+        return Err(err(path, format!("missing tensors: {missing:?}")));
+    }
+    let mut unexpected: Vec<&String> = tensors
+        .keys()
+        .filter(|k| *k != META && !k.starts_with("optim.") && !vars.contains_key(*k))
+        .collect();
+    unexpected.sort();
+    if !unexpected.is_empty() {
+        return Err(err(path, format!("unexpected tensors: {unexpected:?}")));
+    }
+    tch::no_grad(|| {
+        for (name, mut dst) in vars {
+            let src = &tensors[&name];
+            if src.size() != dst.size() || src.kind() != dst.kind() {
+                return Err(err(
+                    path,
+                    format!(
+                        "{name}: {:?} {:?} in the file, {:?} {:?} in the model",
+                        src.size(),
+                        src.kind(),
+                        dst.size(),
+                        dst.kind()
+                    ),
+                ));
+            }
+            dst.copy_(&src.to_device(dst.device()));
+        }
+        Ok(())
+    })
+}
+
+/// A trained network ready for inference.
+pub struct LoadedNet {
+    pub vs: nn::VarStore,
+    pub net: UniCalibNet,
+    pub meta: CheckpointMeta,
+}
+
+/// Builds the network from the file's own config and loads its weights strictly.
+pub fn load_weights(path: &Path, device: Device) -> Result<LoadedNet, NetError> {
+    let (meta, tensors) = read(path)?;
+    let mut vs = nn::VarStore::new(device);
+    let net = UniCalibNet::new(&vs.root(), &meta.config.model);
+    load_model(path, &mut vs, &tensors)?;
+    Ok(LoadedNet { vs, net, meta })
+}

@@ -1,0 +1,158 @@
+//! Network and training configuration, one file per training stage (`configs/*.toml`), chosen
+//! by name (`--config cpu`) or by path. Unknown keys are rejected, so a typo is an error, not a
+//! silently ignored setting.
+use super::loss::LossKind;
+use crate::calib::perturb::PerturbRange;
+use crate::depth::camera_depth::MonoDepthErrorModel;
+use crate::error::{IoError, NetError};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The configs shipped with unicalib, by name.
+pub const BUNDLED: &[(&str, &str)] = &[
+    ("cpu", include_str!("../../configs/cpu.toml")),
+    ("paper", include_str!("../../configs/paper.toml")),
+    ("tiny", include_str!("../../configs/tiny.toml")),
+];
+
+/// The architecture. Field names follow SEA-RAFT's / the authors' options.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetConfig {
+    /// Residual blocks in each of the three encoder stages (ResNet-34: [3, 4, 6]).
+    pub encoder_blocks: [usize; 3],
+    /// Channels of the stem and of the three encoder stages (the stem has the first's width).
+    pub encoder_widths: [i64; 3],
+    /// Width of the matching features at 1/8 resolution.
+    pub feature_dim: i64,
+    /// Hidden-state and context widths of the update block.
+    pub hidden_dim: i64,
+    pub context_dim: i64,
+    /// Correlation pyramid levels and lookup radius (SEA-RAFT: 4 and 4).
+    pub corr_levels: i64,
+    pub corr_radius: i64,
+    /// ConvNeXt blocks in the update block.
+    pub update_blocks: usize,
+    /// Refinement iterations after the context's initial flow, in training and at inference.
+    pub iters: usize,
+    /// One feature encoder for both depth maps (the paper's "U"); false gives two encoders.
+    pub unified_encoder: bool,
+    /// Multiply the LiDAR features by a reliability map from the sparse depth ("R").
+    pub reliability_map: bool,
+    /// Clamp of the predicted log-variance (log sigma^2).
+    pub log_var_min: f64,
+    pub log_var_max: f64,
+}
+
+/// How training samples are made from rendered frames.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// The network sees the camera downscaled by this integer factor (intrinsics scaled).
+    pub downscale: u32,
+    /// Crop at the network's resolution (multiples of 8).
+    pub crop_width: u32,
+    pub crop_height: u32,
+    /// Complete the LiDAR depth with IP-Basic ("D"); false feeds the sparse depth.
+    pub completion: bool,
+    /// Probability of a horizontal flip in training.
+    pub flip_probability: f64,
+    /// Perturbation range of the training samples (degrees, metres).
+    pub perturbation: PerturbRange,
+    /// The emulated monocular depth estimator's error model.
+    #[serde(default)]
+    pub mono_depth: MonoDepthErrorModel,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub steps: u64,
+    pub batch_size: usize,
+    /// AdamW with a one-cycle schedule (peak lr, warm-up fraction).
+    pub lr: f64,
+    pub weight_decay: f64,
+    pub pct_start: f64,
+    /// Gradient clipping on the global norm.
+    pub clip_grad_norm: f64,
+    pub loss: LossKind,
+    /// Weight of iteration i of N is gamma^(N - i).
+    pub gamma: f64,
+    pub seed: u64,
+    /// Validate and write a checkpoint every this many steps.
+    pub validate_every: u64,
+    pub checkpoint_every: u64,
+    /// Validation samples (from held-out sequences) per validation.
+    pub validation_samples: usize,
+    /// Libtorch threads (0: leave libtorch's default).
+    pub threads: usize,
+}
+
+/// A whole config file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub name: String,
+    pub model: NetConfig,
+    pub data: DataConfig,
+    pub train: TrainConfig,
+}
+
+impl Config {
+    pub fn parse(text: &str, origin: &str) -> Result<Config, NetError> {
+        let c: Config = toml::from_str(text).map_err(|e| NetError::Config {
+            origin: origin.into(),
+            reason: e.to_string(),
+        })?;
+        c.validate(origin)?;
+        Ok(c)
+    }
+
+    /// A bundled config by name, or a TOML file by path.
+    pub fn load(name_or_path: &str) -> Result<Config, NetError> {
+        if let Some((_, text)) = BUNDLED.iter().find(|(n, _)| *n == name_or_path) {
+            return Config::parse(text, &format!("configs/{name_or_path}.toml"));
+        }
+        let path = Path::new(name_or_path);
+        let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
+        Config::parse(&text, name_or_path)
+    }
+
+    fn validate(&self, origin: &str) -> Result<(), NetError> {
+        let bad = |m: String| {
+            Err(NetError::Config {
+                origin: origin.into(),
+                reason: m,
+            })
+        };
+        let d = &self.data;
+        if d.crop_width % 8 != 0
+            || d.crop_height % 8 != 0
+            || d.crop_width == 0
+            || d.crop_height == 0
+        {
+            return bad(format!(
+                "crop {}x{} must be a non-zero multiple of 8",
+                d.crop_width, d.crop_height
+            ));
+        }
+        if d.downscale == 0 {
+            return bad("downscale must be at least 1".into());
+        }
+        let m = &self.model;
+        if m.corr_levels < 1 || m.corr_radius < 1 {
+            return bad("corr_levels and corr_radius must be at least 1".into());
+        }
+        if m.encoder_blocks.iter().any(|&b| b == 0) {
+            return bad("every encoder stage needs at least one block".into());
+        }
+        let t = &self.train;
+        if t.batch_size == 0 || t.steps == 0 {
+            return bad("batch_size and steps must be at least 1".into());
+        }
+        if !(0.0..1.0).contains(&t.pct_start) {
+            return bad("pct_start must be in [0, 1)".into());
+        }
+        Ok(())
+    }
+}

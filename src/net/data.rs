@@ -1,0 +1,341 @@
+//! Training and evaluation samples from rendered frames (paper section 3.2 and 4.1).
+//!
+//! A [`FrameData`] is one frame at the network's resolution: the LiDAR points, the camera
+//! depth source (ground truth to emulate a monocular estimator from, or a real estimator's
+//! map) and the calibration. [`make_sample`] perturbs the extrinsic, projects and completes the
+//! LiDAR depth under T_init, builds the camera depth, crops (intrinsics adjusted), optionally
+//! flips, and computes the ground-truth flow at the LiDAR pixels.
+use super::config::DataConfig;
+use super::model::NetInput;
+use crate::calib::flow::{
+    crop_camera, crop_map, flip_flow, flip_map, ground_truth_flow, FlowSample,
+};
+use crate::calib::perturb::Perturbation;
+use crate::depth::completion::{fill_in_fast, DepthImage, FastOptions};
+use crate::depth::normalize_log_depth;
+use crate::depth::projection::NO_POINT;
+use crate::error::NetError;
+use crate::geometry::Se3;
+use crate::hash::Rng;
+use crate::io::images::read_depth_exr;
+use crate::io::kitti::read_velodyne_bin;
+use crate::io::sequence::{read_calib, SequenceLayout};
+use crate::sensor::PinholeCamera;
+use std::path::Path;
+use std::time::Instant;
+use tch::Tensor;
+
+/// Where a frame's camera depth comes from.
+#[derive(Clone, Debug)]
+pub enum CameraDepthSource {
+    /// Ground truth; the config's monocular error model is applied per sample.
+    Emulate(Vec<f32>),
+    /// A depth map used as is (a real estimator's output).
+    Given(Vec<f32>),
+}
+
+/// One frame at the network's resolution.
+#[derive(Clone, Debug)]
+pub struct FrameData {
+    /// A name for reports: `<sequence folder>/<frame>`.
+    pub name: String,
+    pub points: Vec<[f32; 4]>,
+    /// The camera at the network's resolution (downscaled intrinsics).
+    pub camera: PinholeCamera,
+    pub cam_from_lidar: Se3,
+    pub depth: CameraDepthSource,
+    /// Stream index for the emulator's draws.
+    pub index: u32,
+}
+
+/// Intrinsics of an image downscaled by an integer factor (pixel centres at integers:
+/// u' = (u + 0.5) / k - 0.5).
+pub fn downscale_camera(cam: &PinholeCamera, k: u32) -> PinholeCamera {
+    let kf = k as f64;
+    PinholeCamera {
+        width: cam.width / k,
+        height: cam.height / k,
+        fx: cam.fx / kf,
+        fy: cam.fy / kf,
+        cx: (cam.cx + 0.5) / kf - 0.5,
+        cy: (cam.cy + 0.5) / kf - 0.5,
+    }
+}
+
+/// Downscales a depth map by an integer factor: the nearest valid depth of each k x k block
+/// (foreground wins, as it would in an estimator run at the lower resolution); 0 if none.
+pub fn downscale_depth(depth: &[f32], width: u32, height: u32, k: u32) -> Vec<f32> {
+    if k == 1 {
+        return depth.to_vec();
+    }
+    let (w2, h2) = (width / k, height / k);
+    let mut out = vec![0f32; (w2 * h2) as usize];
+    for r in 0..h2 {
+        for c in 0..w2 {
+            let mut best = f32::INFINITY;
+            for dr in 0..k {
+                let row = ((r * k + dr) * width) as usize;
+                for dc in 0..k {
+                    let d = depth[row + (c * k + dc) as usize];
+                    if d > 0.0 && d < best {
+                        best = d;
+                    }
+                }
+            }
+            out[(r * w2 + c) as usize] = if best.is_finite() { best } else { 0.0 };
+        }
+    }
+    out
+}
+
+impl FrameData {
+    /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR, calib).
+    pub fn from_sequence(
+        layout: &SequenceLayout,
+        i: u32,
+        downscale: u32,
+    ) -> Result<Self, NetError> {
+        let points = read_velodyne_bin(&layout.velodyne(i))?;
+        let (w, h, depth) = read_depth_exr(&layout.depth(i))?;
+        let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h)?;
+        let depth = downscale_depth(&depth, w, h, downscale);
+        Ok(FrameData {
+            name: format!("{}/{i:06}", layout.root.display()),
+            points,
+            camera: downscale_camera(&camera, downscale),
+            cam_from_lidar,
+            depth: CameraDepthSource::Emulate(depth),
+            index: i,
+        })
+    }
+}
+
+/// Every frame of every sequence under `dir` (a dataset or one sequence), at most
+/// `max_per_sequence` per sequence (evenly spaced).
+pub fn load_frames(
+    dir: &Path,
+    downscale: u32,
+    max_per_sequence: Option<u32>,
+    mut progress: impl FnMut(usize, usize),
+) -> anyhow::Result<Vec<FrameData>> {
+    let seqs = crate::dataset::sequence_folders(dir)?;
+    let mut jobs = vec![];
+    for s in &seqs {
+        let layout = SequenceLayout::new(s);
+        let n = crate::calib::eval::frame_count(&layout)?;
+        let take = max_per_sequence.unwrap_or(n).min(n).max(1);
+        for j in 0..take {
+            jobs.push((s.clone(), (j as u64 * n as u64 / take as u64) as u32));
+        }
+    }
+    let mut out = Vec::with_capacity(jobs.len());
+    for (k, (s, i)) in jobs.iter().enumerate() {
+        out.push(FrameData::from_sequence(
+            &SequenceLayout::new(s),
+            *i,
+            downscale,
+        )?);
+        progress(k + 1, jobs.len());
+    }
+    Ok(out)
+}
+
+/// The crop window and flip of one sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct View {
+    pub x0: u32,
+    pub y0: u32,
+    pub flip: bool,
+}
+
+impl View {
+    /// The evaluation view: horizontally centred, at the bottom (where the LiDAR sees).
+    pub fn centre_bottom(camera: &PinholeCamera, cfg: &DataConfig) -> Result<View, NetError> {
+        check_fits(camera, cfg)?;
+        Ok(View {
+            x0: (camera.width - cfg.crop_width) / 2,
+            y0: camera.height - cfg.crop_height,
+            flip: false,
+        })
+    }
+
+    pub fn random(
+        camera: &PinholeCamera,
+        cfg: &DataConfig,
+        rng: &mut Rng,
+    ) -> Result<View, NetError> {
+        check_fits(camera, cfg)?;
+        Ok(View {
+            x0: rng.below((camera.width - cfg.crop_width + 1) as u64) as u32,
+            y0: rng.below((camera.height - cfg.crop_height + 1) as u64) as u32,
+            flip: rng.uniform() < cfg.flip_probability,
+        })
+    }
+}
+
+fn check_fits(camera: &PinholeCamera, cfg: &DataConfig) -> Result<(), NetError> {
+    if camera.width < cfg.crop_width || camera.height < cfg.crop_height {
+        return Err(NetError::Shape {
+            expected: format!(
+                "an image of at least {}x{} at the network's scale",
+                cfg.crop_width, cfg.crop_height
+            ),
+            actual: format!("{}x{}", camera.width, camera.height),
+        });
+    }
+    Ok(())
+}
+
+/// Milliseconds of each depth-generation stage of one sample.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct DepthTimes {
+    pub projection_ms: f64,
+    pub completion_ms: f64,
+    pub camera_depth_ms: f64,
+}
+
+/// One sample: network inputs (normalised), target flow and what PnP needs afterwards.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    pub width: u32,
+    pub height: u32,
+    pub lidar_dense: Vec<f32>,
+    pub lidar_sparse: Vec<f32>,
+    pub camera_depth: Vec<f32>,
+    pub flow: Vec<[f32; 2]>,
+    /// 1 at LiDAR pixels with a ground-truth flow.
+    pub valid: Vec<f32>,
+    /// The cropped camera (before any flip) and the projection with its point indices.
+    pub camera: PinholeCamera,
+    pub flow_sample: FlowSample,
+    pub times: DepthTimes,
+}
+
+/// Builds one sample under perturbation `p` (T_init = dT^-1 T_gt).
+pub fn make_sample(
+    frame: &FrameData,
+    p: &Perturbation,
+    view: View,
+    cfg: &DataConfig,
+    mono_seed: u64,
+) -> Result<Sample, NetError> {
+    check_fits(&frame.camera, cfg)?;
+    let (w, h) = (cfg.crop_width, cfg.crop_height);
+    let cam = crop_camera(&frame.camera, view.x0, view.y0, w, h);
+    let t = Instant::now();
+    let fs = ground_truth_flow(&frame.points, &cam, &frame.cam_from_lidar, &p.to_se3());
+    let projection_ms = t.elapsed().as_secs_f64() * 1e3;
+
+    let t = Instant::now();
+    let dense = if cfg.completion {
+        fill_in_fast(
+            &DepthImage::new(w as usize, h as usize, fs.sparse.depth.clone()),
+            &FastOptions::unicalib(),
+        )
+        .data
+    } else {
+        fs.sparse.depth.clone()
+    };
+    let completion_ms = t.elapsed().as_secs_f64() * 1e3;
+
+    let t = Instant::now();
+    let (fw, fh) = (frame.camera.width, frame.camera.height);
+    let full = match &frame.depth {
+        CameraDepthSource::Emulate(gt) => cfg.mono_depth.apply(gt, fw, fh, mono_seed, frame.index),
+        CameraDepthSource::Given(d) => d.clone(),
+    };
+    if full.len() != (fw * fh) as usize {
+        return Err(NetError::Shape {
+            expected: format!("camera depth of {fw}x{fh}"),
+            actual: format!("{} values", full.len()),
+        });
+    }
+    let camera_depth = crop_map(&full, fw, view.x0, view.y0, w, h);
+    let camera_depth_ms = t.elapsed().as_secs_f64() * 1e3;
+
+    let norm = |v: &[f32]| {
+        v.iter()
+            .map(|&d| normalize_log_depth(d))
+            .collect::<Vec<f32>>()
+    };
+    let valid: Vec<f32> = fs.valid.iter().map(|&v| v as u8 as f32).collect();
+    let (mut ld, mut ls, mut cd, mut flow, mut valid) = (
+        norm(&dense),
+        norm(&fs.sparse.depth),
+        norm(&camera_depth),
+        fs.flow.clone(),
+        valid,
+    );
+    if view.flip {
+        ld = flip_map(&ld, w);
+        ls = flip_map(&ls, w);
+        cd = flip_map(&cd, w);
+        flow = flip_flow(&flow, w);
+        valid = flip_map(&valid, w);
+    }
+    Ok(Sample {
+        width: w,
+        height: h,
+        lidar_dense: ld,
+        lidar_sparse: ls,
+        camera_depth: cd,
+        flow,
+        valid,
+        camera: cam,
+        flow_sample: fs,
+        times: DepthTimes {
+            projection_ms,
+            completion_ms,
+            camera_depth_ms,
+        },
+    })
+}
+
+/// A batch as tensors.
+#[derive(Debug)]
+pub struct Batch {
+    pub input: NetInput,
+    pub flow: Tensor,
+    pub valid: Tensor,
+}
+
+/// Stacks samples of one size into tensors on `device`.
+pub fn collate(samples: &[Sample], device: tch::Device) -> Batch {
+    let (b, h, w) = (
+        samples.len() as i64,
+        samples[0].height as i64,
+        samples[0].width as i64,
+    );
+    let stack = |f: &dyn Fn(&Sample) -> &[f32], c: i64| {
+        let v: Vec<f32> = samples.iter().flat_map(|s| f(s).iter().copied()).collect();
+        Tensor::from_slice(&v).view([b, c, h, w]).to_device(device)
+    };
+    let flow: Vec<f32> = samples
+        .iter()
+        .flat_map(|s| {
+            let (u, v): (Vec<f32>, Vec<f32>) = s.flow.iter().map(|f| (f[0], f[1])).unzip();
+            u.into_iter().chain(v)
+        })
+        .collect();
+    Batch {
+        input: NetInput {
+            lidar_dense: stack(&|s| &s.lidar_dense, 1),
+            lidar_sparse: stack(&|s| &s.lidar_sparse, 1),
+            camera: stack(&|s| &s.camera_depth, 1),
+        },
+        flow: Tensor::from_slice(&flow)
+            .view([b, 2, h, w])
+            .to_device(device),
+        valid: stack(&|s| &s.valid, 1),
+    }
+}
+
+/// Pixels of a sample that carry a LiDAR point (known without ground truth).
+pub fn lidar_pixels(s: &Sample) -> Vec<bool> {
+    s.flow_sample
+        .sparse
+        .index
+        .iter()
+        .map(|&i| i != NO_POINT)
+        .collect()
+}

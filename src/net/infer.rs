@@ -1,0 +1,274 @@
+//! From the network's flow to an extrinsic, and the evaluation protocol with the network.
+//!
+//! Each LiDAR pixel p (point X in the T_init camera frame) gives the match (X, pi(X) + mu(p)).
+//! Matches are filtered by the predicted outlier probability and weighted by the inverse of
+//! the predicted Laplace scale in the refinement (the authors' code uses neither; the paper's
+//! distribution makes both natural). PnP + RANSAC then gives the correction dT.
+use super::config::DataConfig;
+use super::data::{collate, make_sample, FrameData, Sample, View};
+use super::metrics::{flow_metrics, FlowMetrics};
+use super::model::{Prediction, UniCalibNet};
+use crate::calib::metrics::{calib_error, summarize, CalibError, ErrorSummary};
+use crate::calib::oracle::FrameCalibration;
+use crate::calib::perturb::Perturbation;
+use crate::calib::pnp::{solve_pnp_ransac, Correspondence, PnpError, PnpParams};
+use crate::depth::projection::NO_POINT;
+use crate::error::NetError;
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+use tch::{Device, Tensor};
+
+/// How the predicted distribution selects and weights matches.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatchFilter {
+    /// Drop matches whose predicted outlier probability is above this (1 keeps all).
+    pub max_alpha: f64,
+    /// Weight matches by 1 / b (b = sqrt(sigma^2 / 2), the Laplace scale) in the refinement.
+    pub variance_weights: bool,
+}
+
+impl Default for MatchFilter {
+    fn default() -> Self {
+        MatchFilter {
+            max_alpha: 1.0,
+            variance_weights: true,
+        }
+    }
+}
+
+/// One prediction as plain per-pixel vectors (batch element 0).
+#[derive(Clone, Debug)]
+pub struct PixelPrediction {
+    pub flow: Vec<[f32; 2]>,
+    pub log_var: Vec<f32>,
+    pub alpha: Vec<f32>,
+}
+
+impl PixelPrediction {
+    pub fn from_prediction(p: &Prediction, log_var_range: (f64, f64)) -> Self {
+        let to_vec = |t: &Tensor| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap_or_default();
+        let f = p.flow.get(0);
+        let (u, v) = (to_vec(&f.get(0)), to_vec(&f.get(1)));
+        PixelPrediction {
+            flow: u.into_iter().zip(v).map(|(a, b)| [a, b]).collect(),
+            log_var: to_vec(&p.log_var(log_var_range.0, log_var_range.1).get(0)),
+            alpha: to_vec(&p.alpha_logit().sigmoid().get(0)),
+        }
+    }
+}
+
+/// Matches from a predicted flow at every LiDAR pixel of an (unflipped) sample.
+pub fn model_correspondences(
+    s: &Sample,
+    pred: &PixelPrediction,
+    filter: &MatchFilter,
+) -> Vec<Correspondence> {
+    let fs = &s.flow_sample;
+    let mut out = vec![];
+    for (k, &i) in fs.sparse.index.iter().enumerate() {
+        if i == NO_POINT || f64::from(pred.alpha[k]) > filter.max_alpha {
+            continue;
+        }
+        let x = fs.points_init[i as usize];
+        let Some(a) = s.camera.project(x, 0.1) else {
+            continue;
+        };
+        let f = pred.flow[k];
+        let weight = if filter.variance_weights {
+            // b = sqrt(sigma^2 / 2); weight 1 / b, relative to the fixed component's b = 1.
+            (-0.5 * (f64::from(pred.log_var[k]) - std::f64::consts::LN_2)).exp()
+        } else {
+            1.0
+        };
+        out.push(Correspondence {
+            point: x,
+            pixel: a + DVec2::new(f[0] as f64, f[1] as f64),
+            weight: weight.clamp(1e-3, 1e3),
+        });
+    }
+    out
+}
+
+/// Milliseconds per stage of one calibration.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct StageTimes {
+    pub projection_ms: f64,
+    pub completion_ms: f64,
+    pub camera_depth_ms: f64,
+    pub network_ms: f64,
+    pub pnp_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The outcome of calibrating one sample with the network.
+#[derive(Clone, Debug)]
+pub struct ModelCalibration {
+    pub result: Result<FrameCalibration, PnpError>,
+    pub flow: FlowMetrics,
+    pub times: StageTimes,
+    pub sample: Sample,
+    pub prediction: PixelPrediction,
+}
+
+/// Runs the network on a sample (eval mode, no gradients); the last iteration's prediction.
+pub fn predict(
+    net: &UniCalibNet,
+    s: &Sample,
+    device: Device,
+) -> Result<(Prediction, FlowMetrics), NetError> {
+    let batch = collate(std::slice::from_ref(s), device);
+    UniCalibNet::check_input(&batch.input)?;
+    let mut preds = tch::no_grad(|| net.forward_t(&batch.input, net.config.iters, false));
+    let last = preds.pop().expect("at least one prediction");
+    let m = flow_metrics(&last.flow, &batch.flow, &batch.valid);
+    Ok((last, m))
+}
+
+/// Calibrates one frame under a perturbation: depth generation, network, PnP.
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate_frame(
+    net: &UniCalibNet,
+    data: &DataConfig,
+    frame: &FrameData,
+    p: &Perturbation,
+    pnp: &PnpParams,
+    filter: &MatchFilter,
+    seed: u64,
+    device: Device,
+) -> Result<ModelCalibration, NetError> {
+    let t0 = Instant::now();
+    let view = View::centre_bottom(&frame.camera, data)?;
+    let s = make_sample(frame, p, view, data, seed)?;
+    let t = Instant::now();
+    let (pred, flow) = predict(net, &s, device)?;
+    let m = &net.config;
+    let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
+    let network_ms = t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let corr = model_correspondences(&s, &pp, filter);
+    let delta = p.to_se3();
+    let result = solve_pnp_ransac(
+        &corr,
+        &s.camera,
+        &PnpParams {
+            seed: pnp.seed ^ seed,
+            ..*pnp
+        },
+    )
+    .map(|r| {
+        let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
+        FrameCalibration {
+            t_init,
+            correction: r.pose,
+            cam_from_lidar: r.pose * t_init,
+            error: calib_error(&delta, &r.pose),
+            correspondences: corr.len(),
+            inliers: r.inliers.len(),
+        }
+    });
+    let pnp_ms = t.elapsed().as_secs_f64() * 1e3;
+    Ok(ModelCalibration {
+        result,
+        flow,
+        times: StageTimes {
+            projection_ms: s.times.projection_ms,
+            completion_ms: s.times.completion_ms,
+            camera_depth_ms: s.times.camera_depth_ms,
+            network_ms,
+            pnp_ms,
+            total_ms: t0.elapsed().as_secs_f64() * 1e3,
+        },
+        sample: s,
+        prediction: pp,
+    })
+}
+
+/// One evaluated sample.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ModelSampleResult {
+    pub frame: String,
+    pub perturbation: Perturbation,
+    pub error: Option<CalibError>,
+    pub failure: Option<String>,
+    pub correspondences: usize,
+    pub inliers: usize,
+    pub flow: FlowMetrics,
+    pub initial_epe: f64,
+    pub times: StageTimes,
+}
+
+/// Summary of a set of evaluated samples.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ModelSummary {
+    pub label: String,
+    pub summary: ErrorSummary,
+    pub failures: usize,
+    pub flow: FlowMetrics,
+    pub mean_times: StageTimes,
+}
+
+pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSummary {
+    let errors: Vec<CalibError> = samples.iter().filter_map(|s| s.error).collect();
+    let n = samples.len().max(1) as f64;
+    let mean = |f: fn(&StageTimes) -> f64| samples.iter().map(|s| f(&s.times)).sum::<f64>() / n;
+    ModelSummary {
+        label: label.into(),
+        summary: summarize(&errors),
+        failures: samples.len() - errors.len(),
+        flow: super::metrics::combine(&samples.iter().map(|s| s.flow).collect::<Vec<_>>()),
+        mean_times: StageTimes {
+            projection_ms: mean(|t| t.projection_ms),
+            completion_ms: mean(|t| t.completion_ms),
+            camera_depth_ms: mean(|t| t.camera_depth_ms),
+            network_ms: mean(|t| t.network_ms),
+            pnp_ms: mean(|t| t.pnp_ms),
+            total_ms: mean(|t| t.total_ms),
+        },
+    }
+}
+
+/// Evaluates frames, each under its perturbations (`list[i]` for frame i / per_frame).
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_frames(
+    net: &UniCalibNet,
+    data: &DataConfig,
+    frames: &[FrameData],
+    list: &[Perturbation],
+    per_frame: usize,
+    pnp: &PnpParams,
+    filter: &MatchFilter,
+    device: Device,
+    mut on_sample: impl FnMut(usize, &ModelCalibration),
+) -> Result<Vec<ModelSampleResult>, NetError> {
+    let mut out = vec![];
+    for (fi, frame) in frames.iter().enumerate() {
+        for k in 0..per_frame {
+            let i = fi * per_frame + k;
+            let p = list[i % list.len()];
+            let c = calibrate_frame(net, data, frame, &p, pnp, filter, i as u64, device)?;
+            let fs = &c.sample.flow_sample;
+            let (mut e0, mut n0) = (0.0, 0usize);
+            for (k, f) in fs.flow.iter().enumerate() {
+                if fs.valid[k] {
+                    e0 += (f[0] as f64).hypot(f[1] as f64);
+                    n0 += 1;
+                }
+            }
+            out.push(ModelSampleResult {
+                frame: frame.name.clone(),
+                perturbation: p,
+                error: c.result.as_ref().ok().map(|r| r.error),
+                failure: c.result.as_ref().err().map(|e| e.to_string()),
+                correspondences: c.result.as_ref().map_or(0, |r| r.correspondences),
+                inliers: c.result.as_ref().map_or(0, |r| r.inliers),
+                flow: c.flow,
+                initial_epe: e0 / n0.max(1) as f64,
+                times: c.times,
+            });
+            on_sample(i, &c);
+        }
+    }
+    Ok(out)
+}

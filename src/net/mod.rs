@@ -1,0 +1,31 @@
+//! The UniCalib network in tch (paper sections 3.3 and 3.4), one module per idea:
+//!
+//! - [`extractor`]: the ResNet-FPN depth encoders (unified feature encoder, context encoder);
+//! - [`reliability`]: the reliability map from the sparse LiDAR depth;
+//! - [`corr`]: the all-pairs correlation pyramid and its lookups;
+//! - [`update`]: motion encoder, ConvNeXt refinement, flow / distribution and mask heads;
+//! - [`model`]: the whole network; its forward pass returns every iteration's prediction;
+//! - [`loss`]: PWSF, L1, Laplace NLL and the Laplace mixture, over iterations;
+//! - [`metrics`]: EPE / 1px / 3px, shared by trainer and evaluator;
+//! - [`data`]: samples from rendered frames (perturbation, depth generation, crop, flip);
+//! - [`optim`], [`checkpoint`], [`train`]: AdamW + one-cycle, atomic strict checkpoints, the
+//!   trainer; [`infer`]: flow from the network into PnP, and the evaluation protocol.
+//!
+//! The flow is defined on the LiDAR depth image under T_init: at a LiDAR pixel p the network
+//! predicts where p's point appears in the camera depth (`p + mu(p)`), as in the paper.
+pub mod checkpoint;
+pub mod config;
+pub mod corr;
+pub mod data;
+pub mod extractor;
+pub mod infer;
+pub mod loss;
+pub mod metrics;
+pub mod model;
+pub mod optim;
+pub mod reliability;
+pub mod train;
+pub mod update;
+
+pub use config::Config;
+pub use model::{NetInput, Prediction, UniCalibNet};
