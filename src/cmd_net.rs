@@ -1,8 +1,8 @@
 //! The network's commands: `train`, and the model side of `eval` and `selftest`.
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
-use tch::Device;
+use tch::{Device, Tensor};
 use unicalib::net::data::{load_frames, FrameData};
 use unicalib::net::train::{train, TrainOptions};
 use unicalib::net::Config;
@@ -180,5 +180,499 @@ pub fn train_cmd(a: &TrainArgs) -> Result<()> {
         out.train_seconds / 60.0,
         a.out.join(unicalib::net::train::WEIGHTS).display()
     );
+    Ok(())
+}
+
+/// Everything `eval --flow model` needs.
+pub struct ModelEvalArgs<'a> {
+    pub data: &'a std::path::Path,
+    pub protocol: &'a str,
+    pub range: unicalib::calib::perturb::PerturbRange,
+    pub per_frame: usize,
+    pub max_frames: Option<u32>,
+    pub weights: &'a std::path::Path,
+    pub pnp: unicalib::calib::pnp::PnpParams,
+    pub filter: unicalib::net::infer::InferOptions,
+    pub device: Device,
+    pub out: &'a std::path::Path,
+    pub list_seed: u64,
+    /// Overlay pictures for the first this many samples of each sequence.
+    pub overlays: usize,
+}
+
+fn load_net(
+    weights: &std::path::Path,
+    device: Device,
+) -> Result<unicalib::net::checkpoint::LoadedNet> {
+    let l = unicalib::net::checkpoint::load_weights(weights, device)
+        .with_context(|| format!("loading the network weights {}", weights.display()))?;
+    eprintln!(
+        "weights {}: config {:?}, trained {} steps ({:.1} min) on {}",
+        weights.display(),
+        l.meta.config.name,
+        l.meta.step,
+        l.meta.train_seconds / 60.0,
+        l.meta.data
+    );
+    Ok(l)
+}
+
+/// Writes the initial / estimated / ground-truth overlay figure of one sample.
+pub fn write_sample_overlay(
+    seq: &std::path::Path,
+    frame: u32,
+    c: &unicalib::calib::oracle::FrameCalibration,
+    gt: &unicalib::Se3,
+    path: &std::path::Path,
+) -> Result<()> {
+    let f =
+        unicalib::io::frame::read_frame(unicalib::io::frame::Layout::Odometry, seq, frame, None)?;
+    let canvas = unicalib::overlay::overlay_panels(
+        &f.rgb,
+        &f.camera,
+        &f.points,
+        &[
+            ("initial", c.t_init),
+            ("estimated", c.cam_from_lidar),
+            ("ground truth", *gt),
+        ],
+    );
+    canvas.save(path)?;
+    Ok(())
+}
+
+pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
+    use unicalib::calib::perturb::load_or_create_list;
+    use unicalib::net::infer::{evaluate_frames, summarize_samples};
+    let loaded = load_net(a.weights, a.device)?;
+    let cfg = &loaded.meta.config;
+    let seqs = unicalib::dataset::sequence_folders(a.data)?;
+    let mut all = vec![];
+    let mut per_seq = vec![];
+    let pb = bar(0, "eval {bar:30} {pos}/{len} samples {elapsed} (eta {eta})");
+    for seq in &seqs {
+        let layout = unicalib::io::sequence::SequenceLayout::new(seq);
+        let n = unicalib::calib::eval::frame_count(&layout)?.min(a.max_frames.unwrap_or(u32::MAX));
+        let frames: Vec<FrameData> = (0..n)
+            .map(|i| FrameData::from_sequence(&layout, i, cfg.data.downscale))
+            .collect::<Result<_, _>>()?;
+        let total = n as usize * a.per_frame;
+        pb.inc_length(total as u64);
+        let list_path = seq.join(format!("perturbations_{}.json", a.protocol));
+        let list = load_or_create_list(&list_path, &a.range, a.list_seed, total)?;
+        if list.len() < total {
+            bail!(
+                "{} holds {} perturbations, {total} needed: delete it to regenerate",
+                list_path.display(),
+                list.len()
+            );
+        }
+        std::fs::create_dir_all(a.out)?;
+        let name = seq
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .to_string();
+        let mut overlay_err = None;
+        let r = evaluate_frames(
+            &loaded.net,
+            &cfg.data,
+            &frames,
+            &list,
+            a.per_frame,
+            &a.pnp,
+            &a.filter,
+            a.device,
+            |i, c| {
+                pb.inc(1);
+                if i < a.overlays {
+                    if let Ok(r) = &c.result {
+                        let f = (i / a.per_frame) as u32;
+                        let path = a.out.join(format!("overlay_{name}_{i:03}.png"));
+                        if let Err(e) = write_sample_overlay(
+                            seq,
+                            f,
+                            r,
+                            &frames[f as usize].cam_from_lidar,
+                            &path,
+                        ) {
+                            overlay_err = Some(e);
+                        }
+                    }
+                }
+            },
+        )?;
+        if let Some(e) = overlay_err {
+            return Err(e.context("writing an overlay"));
+        }
+        per_seq.push(summarize_samples(&name, &r));
+        all.extend(r);
+    }
+    pb.finish_and_clear();
+    let overall = summarize_samples("all", &all);
+    let label = format!("{} (network {})", a.protocol, cfg.name);
+    for s in per_seq.iter().chain(std::iter::once(&overall)) {
+        print!("{}", s.summary.table(&format!("{label}, {}", s.label)));
+        println!(
+            "  EPE {:.3} px (1px {:.1}%, 3px {:.1}%), failures {} of {}",
+            s.flow.epe,
+            100.0 * s.flow.px1,
+            100.0 * s.flow.px3,
+            s.failures,
+            s.summary.count + s.failures
+        );
+    }
+    let t = &overall.mean_times;
+    println!(
+        "per frame: projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, total {:.1} ms ({:.2} frames/s)",
+        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.total_ms, 1e3 / t.total_ms
+    );
+    let report = serde_json::json!({
+        "data": a.data.display().to_string(),
+        "weights": a.weights.display().to_string(),
+        "protocol": a.protocol,
+        "range": a.range,
+        "pnp": a.pnp,
+        "filter": a.filter,
+        "sequences": per_seq,
+        "overall": overall,
+        "samples": all,
+    });
+    let json = a.out.join("report.json");
+    unicalib::io::atomic::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    let png = a.out.join("error_cdf.png");
+    let as_oracle = unicalib::calib::eval::EvalReport {
+        data: a.data.display().to_string(),
+        flow: format!("network {}", cfg.name),
+        config: unicalib::calib::eval::EvalConfig {
+            protocol: a.protocol.into(),
+            range: a.range,
+            per_frame: a.per_frame,
+            max_frames: a.max_frames,
+            noise: Default::default(),
+            pnp: a.pnp,
+            list_seed: a.list_seed,
+        },
+        summary: overall.summary.clone(),
+        failures: overall.failures,
+        mean_ms_per_sample: t.total_ms,
+        samples: all
+            .iter()
+            .map(|s| unicalib::calib::eval::SampleResult {
+                frame: 0,
+                perturbation: s.perturbation,
+                error: s.error,
+                failure: s.failure.clone(),
+                correspondences: s.correspondences,
+                inliers: s.inliers,
+                ms: s.times.total_ms,
+            })
+            .collect(),
+    };
+    unicalib::calib::eval::plot_errors(&as_oracle, &png)?;
+    println!(
+        "wrote {}, {} and overlays in {}",
+        json.display(),
+        png.display(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// `calibrate --flow model`: one frame or all, printing the estimate and writing overlays.
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate_model(
+    data: &std::path::Path,
+    frames: &[u32],
+    p: &unicalib::calib::perturb::Perturbation,
+    weights: &std::path::Path,
+    pnp: &unicalib::calib::pnp::PnpParams,
+    filter: &unicalib::net::infer::InferOptions,
+    camera_depth: Option<&std::path::Path>,
+    device: Device,
+) -> Result<Vec<unicalib::calib::oracle::FrameCalibration>> {
+    use unicalib::net::data::CameraDepthSource;
+    let loaded = load_net(weights, device)?;
+    let cfg = &loaded.meta.config;
+    let layout = unicalib::io::sequence::SequenceLayout::new(data);
+    let mut out = vec![];
+    for &i in frames {
+        let f =
+            unicalib::io::frame::read_frame(unicalib::io::frame::Layout::Odometry, data, i, None)
+                .with_context(|| format!("reading frame {i} of {}", data.display()))?;
+        let gt = f
+            .cam_from_lidar
+            .context("the sequence's calib.txt gives no ground truth")?;
+        let depth = match camera_depth {
+            Some(dir) => {
+                let files = unicalib::depth::camera_depth::DepthFiles {
+                    dir: dir.into(),
+                    extension: ["exr", "png", "npy"]
+                        .into_iter()
+                        .find(|e| dir.join(format!("{i:06}.{e}")).exists())
+                        .with_context(|| format!("{} has no {i:06}.exr/.png/.npy", dir.display()))?
+                        .into(),
+                };
+                use unicalib::depth::camera_depth::CameraDepth;
+                CameraDepthSource::Given(files.depth(i, f.width, f.height)?)
+            }
+            None => {
+                let path = layout.depth(i);
+                if !path.exists() {
+                    bail!(
+                        "{} does not exist: the network needs camera depth; pass --camera-depth DIR with a monocular estimator's maps",
+                        path.display()
+                    );
+                }
+                let (w, h, d) = unicalib::io::images::read_depth_exr(&path)?;
+                if (w, h) != (f.width, f.height) {
+                    bail!(
+                        "{}: {w}x{h}, the image is {}x{}",
+                        path.display(),
+                        f.width,
+                        f.height
+                    );
+                }
+                CameraDepthSource::Emulate(d)
+            }
+        };
+        let fd = FrameData::new(
+            format!("{}/{i:06}", data.display()),
+            i,
+            f.points.clone(),
+            &f.camera,
+            gt,
+            depth,
+            cfg.data.downscale,
+        )?;
+        let c = unicalib::net::infer::calibrate_frame(
+            &loaded.net,
+            &cfg.data,
+            &fd,
+            p,
+            pnp,
+            filter,
+            i as u64,
+            device,
+        )?;
+        let t = c.times;
+        println!(
+            "frame {i}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms",
+            c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms
+        );
+        out.push(c.result.with_context(|| format!("calibrating frame {i}"))?);
+    }
+    Ok(out)
+}
+
+#[derive(clap::Args)]
+pub struct SelftestArgs {
+    /// The bundled scene (no training sequence uses it: training uses other seeds).
+    #[arg(long, default_value = "scenes/urban.gltf")]
+    pub scene: PathBuf,
+    #[arg(long, default_value = "weights/unicalib-cpu.safetensors")]
+    pub weights: PathBuf,
+    #[arg(long, default_value = "out/selftest")]
+    pub out: PathBuf,
+    /// Frames to render (one every 0.5 s of driving).
+    #[arg(long, default_value_t = 4)]
+    pub frames: u32,
+    /// Known perturbations per frame, from a fixed list (Exp2 range: +-10 deg, +-0.25 m).
+    #[arg(long, default_value_t = 3)]
+    pub per_frame: usize,
+    /// PASS needs the mean translation error (mean of axes, over samples) under this, cm.
+    #[arg(long, default_value_t = SELFTEST_MAX_TRANS_CM)]
+    pub max_trans_cm: f64,
+    /// PASS needs the mean rotation error under this, degrees.
+    #[arg(long, default_value_t = SELFTEST_MAX_ROT_DEG)]
+    pub max_rot_deg: f64,
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Network + PnP passes.
+    #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_PASSES)]
+    pub passes: usize,
+}
+
+/// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach).
+pub const SELFTEST_MAX_TRANS_CM: f64 = 5.0;
+pub const SELFTEST_MAX_ROT_DEG: f64 = 0.5;
+
+/// The fixed list of known perturbations of the selftest.
+pub fn selftest_perturbations(n: usize) -> Vec<unicalib::calib::perturb::Perturbation> {
+    unicalib::calib::perturb::PerturbRange::EXP2.test_list(0x5E1F_7E57, n)
+}
+
+/// Calibrates the rendered sequence `seq` under the fixed perturbations and prints the
+/// recovered-vs-true table with PASS/FAIL. Returns whether it passed.
+pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
+    use unicalib::net::infer::{calibrate_frame, InferOptions};
+    let device = parse_device(&a.device)?;
+    let loaded = load_net(&a.weights, device)?;
+    let cfg = &loaded.meta.config;
+    let layout = unicalib::io::sequence::SequenceLayout::new(seq);
+    let n = unicalib::calib::eval::frame_count(&layout)?;
+    let list = selftest_perturbations(n as usize * a.per_frame);
+    let pnp = unicalib::calib::pnp::PnpParams::default();
+    println!(
+        "{:>3} {:>5} | {:>38} | {:>38} | {:>8} {:>8} | {:>8} {:>8}",
+        "#",
+        "frame",
+        "true dT: roll pitch yaw deg, x y z cm",
+        "recovered dT",
+        "err cm",
+        "err deg",
+        "init cm",
+        "init deg"
+    );
+    let fmt = |s: &unicalib::Se3| {
+        let (r, p, y) = s.euler_xyz();
+        let t = s.translation * 100.0;
+        format!(
+            "{:>6.2} {:>6.2} {:>6.2} {:>6.1} {:>6.1} {:>6.1}",
+            r.to_degrees(),
+            p.to_degrees(),
+            y.to_degrees(),
+            t.x,
+            t.y,
+            t.z
+        )
+    };
+    let (mut errors, mut failures, mut times) = (vec![], 0, vec![]);
+    std::fs::create_dir_all(&a.out)?;
+    for i in 0..n {
+        let frame = FrameData::from_sequence(&layout, i, cfg.data.downscale)?;
+        for k in 0..a.per_frame {
+            let idx = i as usize * a.per_frame + k;
+            let p = list[idx];
+            let delta = p.to_se3();
+            let init = unicalib::calib::metrics::calib_error(&delta, &unicalib::Se3::IDENTITY);
+            let opts = InferOptions {
+                passes: a.passes.max(1),
+                ..Default::default()
+            };
+            let c = calibrate_frame(
+                &loaded.net,
+                &cfg.data,
+                &frame,
+                &p,
+                &pnp,
+                &opts,
+                idx as u64,
+                device,
+            )?;
+            times.push(c.times);
+            match &c.result {
+                Ok(r) => {
+                    println!(
+                        "{idx:>3} {i:>5} | {} | {} | {:>8.3} {:>8.4} | {:>8.2} {:>8.3}",
+                        fmt(&delta),
+                        fmt(&r.correction),
+                        r.error.trans_mean_cm,
+                        r.error.rot_mean_deg,
+                        init.trans_mean_cm,
+                        init.rot_mean_deg
+                    );
+                    write_sample_overlay(
+                        seq,
+                        i,
+                        r,
+                        &frame.cam_from_lidar,
+                        &a.out.join(format!("overlay_{idx:03}.png")),
+                    )?;
+                    errors.push(r.error);
+                }
+                Err(e) => {
+                    println!("{idx:>3} {i:>5} | {} | FAILED: {e}", fmt(&delta));
+                    failures += 1;
+                }
+            }
+        }
+    }
+    let s = unicalib::calib::metrics::summarize(&errors);
+    print!(
+        "{}",
+        s.table("selftest (bundled weights, unseen scene, Exp2 range)")
+    );
+    let mean = |f: fn(&unicalib::net::infer::StageTimes) -> f64| {
+        times.iter().map(f).sum::<f64>() / times.len().max(1) as f64
+    };
+    println!(
+        "per sample: depth generation {:.1} ms, network {:.1} ms, PnP {:.1} ms, total {:.1} ms",
+        mean(|t| t.projection_ms + t.completion_ms + t.camera_depth_ms),
+        mean(|t| t.network_ms),
+        mean(|t| t.pnp_ms),
+        mean(|t| t.total_ms)
+    );
+    let pass = failures == 0
+        && s.count > 0
+        && s.trans_mean_cm < a.max_trans_cm
+        && s.rot_mean_deg < a.max_rot_deg;
+    println!(
+        "{}: mean error {:.3} cm / {:.4} deg over {} samples, {} failures (thresholds {} cm / {} deg); overlays (initial / estimated / ground truth) in {}",
+        if pass { "PASS" } else { "FAIL" },
+        s.trans_mean_cm,
+        s.rot_mean_deg,
+        s.count,
+        failures,
+        a.max_trans_cm,
+        a.max_rot_deg,
+        a.out.display()
+    );
+    Ok(pass)
+}
+
+/// `bench network`: forward milliseconds of each config on one 960x320 frame (the network
+/// sees it at its config's downscale), eval mode, no gradients.
+pub fn bench_network(
+    configs: &[String],
+    weights: Option<&std::path::Path>,
+    reps: usize,
+) -> Result<()> {
+    let mut rows = vec![];
+    let mut items: Vec<(Config, tch::nn::VarStore, unicalib::net::UniCalibNet)> = vec![];
+    for name in configs {
+        let cfg = Config::load(name)?;
+        let vs = tch::nn::VarStore::new(Device::Cpu);
+        let net = unicalib::net::UniCalibNet::new(&vs.root(), &cfg.model);
+        items.push((cfg, vs, net));
+    }
+    if let Some(w) = weights {
+        let l = load_net(w, Device::Cpu)?;
+        items.push((l.meta.config.clone(), l.vs, l.net));
+    }
+    for (cfg, vs, net) in &items {
+        let (w, h) = (
+            960 / cfg.data.downscale as i64,
+            320 / cfg.data.downscale as i64,
+        );
+        let (w, h) = (w / 8 * 8, h / 8 * 8);
+        let x = || Tensor::rand([1, 1, h, w], (tch::Kind::Float, Device::Cpu)) * 2.0 - 1.0;
+        let input = unicalib::net::NetInput {
+            lidar_dense: x(),
+            lidar_sparse: x(),
+            camera: x(),
+        };
+        let mut ms = vec![];
+        for i in 0..reps + 1 {
+            let t = std::time::Instant::now();
+            let p = tch::no_grad(|| net.forward_t(&input, cfg.model.iters, false));
+            let _ = p.last().unwrap().flow.double_value(&[0, 0, 0, 0]);
+            if i > 0 {
+                ms.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        ms.sort_by(f64::total_cmp);
+        rows.push(serde_json::json!({
+            "config": cfg.name,
+            "weights": if weights.is_some() && std::ptr::eq(cfg, &items.last().unwrap().0) { "loaded" } else { "random" },
+            "parameters": unicalib::net::model::parameter_count(vs),
+            "input": [w, h],
+            "iters": cfg.model.iters,
+            "threads": tch::get_num_threads(),
+            "forward_ms_median": ms[ms.len() / 2],
+            "forward_ms_min": ms[0],
+        }));
+    }
+    println!("{}", serde_json::to_string_pretty(&rows)?);
     Ok(())
 }

@@ -109,6 +109,9 @@ enum Command {
     Calibrate(CalibrateArgs),
     /// Run an evaluation protocol (fixed perturbation list) and print the paper's table.
     Eval(EvalArgs),
+    /// The main job: render the bundled scene, apply known perturbations, recover them with
+    /// the bundled network weights (depth generation, network, PnP) and print PASS/FAIL.
+    Selftest(cmd_net::SelftestArgs),
     /// Train the UniCalib network on rendered datasets (checkpoints, resumable).
     Train(cmd_net::TrainArgs),
     /// Check that the native libraries (libtorch) load and run.
@@ -123,6 +126,16 @@ enum ExportFormat {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Network forward milliseconds per 960x320 frame for each config (random weights).
+    Network {
+        #[arg(long, value_delimiter = ',', default_value = "cpu,paper")]
+        configs: Vec<String>,
+        /// Also time these trained weights.
+        #[arg(long)]
+        weights: Option<PathBuf>,
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+    },
     /// Per-stage pipeline milliseconds (projection, completion, PnP) at 960x320 and 1241x376,
     /// one thread, with completion accuracy against GT depth.
     Pipeline {
@@ -146,6 +159,8 @@ enum BenchCommand {
 enum FlowSource {
     /// Ground-truth flow (optionally with --noise-px and --outliers): everything but the network.
     Oracle,
+    /// The UniCalib network (--weights).
+    Model,
 }
 
 #[derive(clap::Args)]
@@ -163,9 +178,37 @@ struct FlowArgs {
     threshold_px: f64,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Network weights for --flow model.
+    #[arg(long, default_value = "weights/unicalib-cpu.safetensors")]
+    weights: PathBuf,
+    /// Drop matches whose predicted outlier probability is above this (1 keeps all).
+    #[arg(long, default_value_t = 1.0)]
+    max_alpha: f64,
+    /// Do not weight matches by the predicted variance in the refinement.
+    #[arg(long)]
+    no_variance_weights: bool,
+    /// Network + PnP passes (each re-projects with the previous estimate).
+    #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_PASSES)]
+    passes: usize,
+    /// cpu or cuda.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 impl FlowArgs {
+    fn filter(&self) -> Result<unicalib::net::infer::InferOptions> {
+        if !(0.0..=1.0).contains(&self.max_alpha) {
+            bail!("--max-alpha must be in [0, 1]");
+        }
+        if self.passes == 0 {
+            bail!("--passes must be at least 1");
+        }
+        Ok(unicalib::net::infer::InferOptions {
+            max_alpha: self.max_alpha,
+            variance_weights: !self.no_variance_weights,
+            passes: self.passes,
+        })
+    }
     fn noise(&self) -> Result<unicalib::calib::oracle::OracleNoise> {
         if !(0.0..=1.0).contains(&self.outliers) || !(self.noise_px >= 0.0) {
             bail!("--outliers must be in [0, 1] and --noise-px non-negative");
@@ -207,6 +250,10 @@ struct CalibrateArgs {
     init: String,
     #[command(flatten)]
     flow: FlowArgs,
+    /// Camera depth maps (NNNNNN.exr/.png/.npy) for --flow model; default: the sequence's
+    /// ground truth (depth_2/) through the emulated monocular estimator.
+    #[arg(long)]
+    camera_depth: Option<PathBuf>,
     /// Folder for the before/after overlay pictures.
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
@@ -331,6 +378,14 @@ fn run() -> Result<()> {
                 max_depth,
             )?;
         }
+        Command::Bench {
+            what:
+                BenchCommand::Network {
+                    configs,
+                    weights,
+                    reps,
+                },
+        } => cmd_net::bench_network(&configs, weights.as_deref(), reps.max(1))?,
         Command::Bench {
             what: BenchCommand::Pipeline { scene, reps },
         } => {
@@ -488,6 +543,20 @@ fn run() -> Result<()> {
         Command::Calibrate(a) => calibrate(&a)?,
         Command::Eval(a) => eval(&a)?,
         Command::Train(a) => cmd_net::train_cmd(&a)?,
+        Command::Selftest(a) => {
+            let seq = a.out.join("sequence");
+            let config = RigConfig {
+                timing: unicalib::config::TimingConfig {
+                    frame_rate: Some(2.0),
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            render(&a.scene, a.frames, &seq, &config)?;
+            if !cmd_net::selftest(&a, &seq)? {
+                std::process::exit(1);
+            }
+        }
         Command::Doctor => {
             let v = unicalib::libtorch_check().context("running a tensor op through libtorch")?;
             println!(
@@ -615,24 +684,41 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
         vec![a.frame]
     };
     let (noise, pnp) = (a.flow.noise()?, a.flow.pnp());
+    let from_model = match a.flow.flow {
+        FlowSource::Model => Some(cmd_net::calibrate_model(
+            &a.data,
+            &frames,
+            &p,
+            &a.flow.weights,
+            &pnp,
+            &a.flow.filter()?,
+            a.camera_depth.as_deref(),
+            cmd_net::parse_device(&a.flow.device)?,
+        )?),
+        FlowSource::Oracle => None,
+    };
     let mut errors = vec![];
-    for &i in &frames {
+    for (k, &i) in frames.iter().enumerate() {
         let f = read_frame(Layout::Odometry, &a.data, i, None)
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
         if f.points.is_empty() {
             bail!("frame {i} has an empty point cloud");
         }
-        let r = calibrate_with_oracle(
-            &f.points,
-            &f.camera,
-            &f.cam_from_lidar
-                .context("the sequence's calib.txt gives no ground truth")?,
-            &p,
-            &noise,
-            &pnp,
-            i as u64,
-        )
-        .with_context(|| format!("calibrating frame {i}"))?;
+        let r = if let Some(v) = &from_model {
+            v[k].clone()
+        } else {
+            calibrate_with_oracle(
+                &f.points,
+                &f.camera,
+                &f.cam_from_lidar
+                    .context("the sequence's calib.txt gives no ground truth")?,
+                &p,
+                &noise,
+                &pnp,
+                i as u64,
+            )
+            .with_context(|| format!("calibrating frame {i}"))?
+        };
         let e = &r.error;
         let m = r.cam_from_lidar.to_row_major_3x4();
         let q = r.cam_from_lidar.rotation;
@@ -691,6 +777,23 @@ fn eval(a: &EvalArgs) -> Result<()> {
     if a.per_frame == 0 {
         bail!("--per-frame must be at least 1");
     }
+    let list_seed = 0x5EED_0000 + a.protocol.len() as u64;
+    if let FlowSource::Model = a.flow.flow {
+        return cmd_net::eval_model(&cmd_net::ModelEvalArgs {
+            data: &a.data,
+            protocol: &a.protocol,
+            range,
+            per_frame: a.per_frame,
+            max_frames: a.max_frames,
+            weights: &a.flow.weights,
+            pnp: a.flow.pnp(),
+            filter: a.flow.filter()?,
+            device: cmd_net::parse_device(&a.flow.device)?,
+            out: &a.out,
+            list_seed,
+            overlays: 2,
+        });
+    }
     let cfg = EvalConfig {
         protocol: a.protocol.clone(),
         range,
@@ -698,7 +801,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
         max_frames: a.max_frames,
         noise: a.flow.noise()?,
         pnp: a.flow.pnp(),
-        list_seed: 0x5EED_0000 + a.protocol.len() as u64,
+        list_seed,
     };
     let layout = SequenceLayout::new(&a.data);
     let bar = ProgressBar::new(0);

@@ -98,3 +98,36 @@ pub fn parse_perturbation(s: &str) -> Result<Se3, String> {
         DVec3::new(v[3], v[4], v[5]),
     ))
 }
+
+/// The paper's qualitative figure: the image with the LiDAR drawn under each labelled
+/// extrinsic (e.g. initial / estimated / ground truth), stacked top to bottom.
+pub fn overlay_panels(
+    rgb: &[[u8; 3]],
+    camera: &PinholeCamera,
+    points: &[[f32; 4]],
+    panels: &[(&str, Se3)],
+) -> crate::plot::Canvas {
+    let (w, h) = (camera.width, camera.height);
+    let mut canvas = crate::plot::Canvas::new(w, h * panels.len() as u32);
+    for (i, (label, ext)) in panels.iter().enumerate() {
+        let mut img = rgb.to_vec();
+        draw_overlay(
+            &mut img,
+            w,
+            h,
+            &project_points(points, camera, ext),
+            60.0,
+            1,
+        );
+        let off = (i as u32 * h * w) as usize;
+        canvas.rgb[off..off + img.len()].copy_from_slice(&img);
+        let y = (i as u32 * h) as i64;
+        for dy in 0..18 {
+            for dx in 0..(label.len() as i64 * 12 + 8) {
+                canvas.set(dx, y + dy, [0, 0, 0]);
+            }
+        }
+        canvas.text(4, y + 3, &label.to_uppercase(), 2, [255, 255, 255]);
+    }
+    canvas
+}

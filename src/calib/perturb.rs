@@ -69,6 +69,19 @@ pub struct Perturbation {
 }
 
 impl Perturbation {
+    /// The perturbation of a transform (Euler angles in degrees, translation in metres).
+    pub fn from_se3(t: &Se3) -> Perturbation {
+        let (r, p, y) = t.euler_xyz();
+        Perturbation {
+            roll_deg: r.to_degrees(),
+            pitch_deg: p.to_degrees(),
+            yaw_deg: y.to_degrees(),
+            x_m: t.translation.x,
+            y_m: t.translation.y,
+            z_m: t.translation.z,
+        }
+    }
+
     pub fn to_se3(&self) -> Se3 {
         Se3::from_euler_xyz(
             self.roll_deg.to_radians(),
@@ -84,7 +97,9 @@ impl Perturbation {
     }
 }
 
-/// Reads a stored perturbation list, or creates it (atomically) from the range and seed.
+/// Reads a stored perturbation list, or creates it (atomically) from the range and seed. A
+/// stored list shorter than `n` is extended with the same draws (the list is a prefix-stable
+/// sequence), unless its entries are not the seed's draws (edited by hand): then it is kept.
 pub fn load_or_create_list(
     path: &std::path::Path,
     range: &PerturbRange,
@@ -93,8 +108,11 @@ pub fn load_or_create_list(
 ) -> Result<Vec<Perturbation>, crate::error::IoError> {
     if path.exists() {
         let text = std::fs::read_to_string(path).map_err(|e| crate::error::IoError::io(path, e))?;
-        return serde_json::from_str(&text)
-            .map_err(|e| crate::error::IoError::format(path, e.to_string()));
+        let stored: Vec<Perturbation> = serde_json::from_str(&text)
+            .map_err(|e| crate::error::IoError::format(path, e.to_string()))?;
+        if stored.len() >= n || stored != range.test_list(seed, stored.len()) {
+            return Ok(stored);
+        }
     }
     let list = range.test_list(seed, n);
     let text = serde_json::to_string_pretty(&list).expect("serialises");

@@ -89,7 +89,49 @@ pub fn downscale_depth(depth: &[f32], width: u32, height: u32, k: u32) -> Vec<f3
 }
 
 impl FrameData {
-    /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR, calib).
+    /// A frame from full-resolution parts; `depth` (full resolution) is downscaled here.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        name: String,
+        index: u32,
+        points: Vec<[f32; 4]>,
+        camera: &PinholeCamera,
+        cam_from_lidar: Se3,
+        depth: CameraDepthSource,
+        downscale: u32,
+    ) -> Result<Self, NetError> {
+        let (w, h) = (camera.width, camera.height);
+        let down = |d: &[f32]| -> Result<Vec<f32>, NetError> {
+            if d.len() != (w * h) as usize {
+                return Err(NetError::Shape {
+                    expected: format!("camera depth of {w}x{h} (the image size)"),
+                    actual: format!("{} values", d.len()),
+                });
+            }
+            Ok(downscale_depth(d, w, h, downscale))
+        };
+        if points.is_empty() {
+            return Err(NetError::Data(format!("{name}: empty point cloud")));
+        }
+        if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(NetError::Data(format!("{name}: point {i} is not finite")));
+        }
+        let depth = match depth {
+            CameraDepthSource::Emulate(d) => CameraDepthSource::Emulate(down(&d)?),
+            CameraDepthSource::Given(d) => CameraDepthSource::Given(down(&d)?),
+        };
+        Ok(FrameData {
+            name,
+            points,
+            camera: downscale_camera(camera, downscale),
+            cam_from_lidar,
+            depth,
+            index,
+        })
+    }
+
+    /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR to emulate the
+    /// monocular estimator from, calib).
     pub fn from_sequence(
         layout: &SequenceLayout,
         i: u32,
@@ -98,15 +140,15 @@ impl FrameData {
         let points = read_velodyne_bin(&layout.velodyne(i))?;
         let (w, h, depth) = read_depth_exr(&layout.depth(i))?;
         let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h)?;
-        let depth = downscale_depth(&depth, w, h, downscale);
-        Ok(FrameData {
-            name: format!("{}/{i:06}", layout.root.display()),
+        FrameData::new(
+            format!("{}/{i:06}", layout.root.display()),
+            i,
             points,
-            camera: downscale_camera(&camera, downscale),
+            &camera,
             cam_from_lidar,
-            depth: CameraDepthSource::Emulate(depth),
-            index: i,
-        })
+            CameraDepthSource::Emulate(depth),
+            downscale,
+        )
     }
 }
 

@@ -19,21 +19,28 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use tch::{Device, Tensor};
 
-/// How the predicted distribution selects and weights matches.
+/// Passes used by the commands unless told otherwise (see docs/results.md for 1 vs 2 vs 3).
+pub const DEFAULT_PASSES: usize = 2;
+
+/// How predictions become an extrinsic: which matches, weighted how, in how many passes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct MatchFilter {
+pub struct InferOptions {
     /// Drop matches whose predicted outlier probability is above this (1 keeps all).
     pub max_alpha: f64,
     /// Weight matches by 1 / b (b = sqrt(sigma^2 / 2), the Laplace scale) in the refinement.
     pub variance_weights: bool,
+    /// Network + PnP passes: each pass re-projects the LiDAR with the previous estimate and
+    /// corrects what is left (the residual is smaller, so the network sees easier flow).
+    pub passes: usize,
 }
 
-impl Default for MatchFilter {
+impl Default for InferOptions {
     fn default() -> Self {
-        MatchFilter {
+        InferOptions {
             max_alpha: 1.0,
             variance_weights: true,
+            passes: 1,
         }
     }
 }
@@ -63,7 +70,7 @@ impl PixelPrediction {
 pub fn model_correspondences(
     s: &Sample,
     pred: &PixelPrediction,
-    filter: &MatchFilter,
+    filter: &InferOptions,
 ) -> Vec<Correspondence> {
     let fs = &s.flow_sample;
     let mut out = vec![];
@@ -134,54 +141,77 @@ pub fn calibrate_frame(
     frame: &FrameData,
     p: &Perturbation,
     pnp: &PnpParams,
-    filter: &MatchFilter,
+    opts: &InferOptions,
     seed: u64,
     device: Device,
 ) -> Result<ModelCalibration, NetError> {
     let t0 = Instant::now();
     let view = View::centre_bottom(&frame.camera, data)?;
-    let s = make_sample(frame, p, view, data, seed)?;
-    let t = Instant::now();
-    let (pred, flow) = predict(net, &s, device)?;
-    let m = &net.config;
-    let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
-    let network_ms = t.elapsed().as_secs_f64() * 1e3;
-    let t = Instant::now();
-    let corr = model_correspondences(&s, &pp, filter);
     let delta = p.to_se3();
-    let result = solve_pnp_ransac(
-        &corr,
-        &s.camera,
-        &PnpParams {
-            seed: pnp.seed ^ seed,
-            ..*pnp
-        },
-    )
-    .map(|r| {
-        let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
-        FrameCalibration {
-            t_init,
-            correction: r.pose,
-            cam_from_lidar: r.pose * t_init,
-            error: calib_error(&delta, &r.pose),
-            correspondences: corr.len(),
-            inliers: r.inliers.len(),
+    let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
+    let m = &net.config;
+    let mut times = StageTimes::default();
+    // The residual perturbation of the current estimate (the true correction still to find).
+    let mut residual = *p;
+    let mut first: Option<(Sample, PixelPrediction, FlowMetrics)> = None;
+    let mut result: Result<FrameCalibration, PnpError> =
+        Err(PnpError::Degenerate("no pass ran".into()));
+    for pass in 0..opts.passes.max(1) {
+        let s = make_sample(frame, &residual, view, data, seed)?;
+        times.projection_ms += s.times.projection_ms;
+        times.completion_ms += s.times.completion_ms;
+        times.camera_depth_ms += s.times.camera_depth_ms;
+        let t = Instant::now();
+        let (pred, flow) = predict(net, &s, device)?;
+        let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
+        times.network_ms += t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        let corr = model_correspondences(&s, &pp, opts);
+        let r = solve_pnp_ransac(
+            &corr,
+            &s.camera,
+            &PnpParams {
+                seed: pnp.seed ^ seed ^ (pass as u64) << 32,
+                ..*pnp
+            },
+        );
+        times.pnp_ms += t.elapsed().as_secs_f64() * 1e3;
+        if first.is_none() {
+            first = Some((s, pp, flow));
         }
-    });
-    let pnp_ms = t.elapsed().as_secs_f64() * 1e3;
+        match r {
+            Ok(r) => {
+                // This pass's estimate of the residual; the total correction composes them.
+                let est = r.pose * residual.initial_extrinsic(&frame.cam_from_lidar);
+                let correction = est * t_init.inverse();
+                result = Ok(FrameCalibration {
+                    t_init,
+                    correction,
+                    cam_from_lidar: est,
+                    error: calib_error(&delta, &correction),
+                    correspondences: corr.len(),
+                    inliers: r.inliers.len(),
+                });
+                // est = residual'^-1 T_gt.
+                residual = Perturbation::from_se3(&(frame.cam_from_lidar * est.inverse()));
+            }
+            Err(e) => {
+                // A later pass that fails keeps the earlier estimate.
+                if result.is_err() {
+                    result = Err(e);
+                }
+                break;
+            }
+        }
+    }
+    times.total_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let (sample, prediction, flow) = first.expect("at least one pass");
     Ok(ModelCalibration {
         result,
         flow,
-        times: StageTimes {
-            projection_ms: s.times.projection_ms,
-            completion_ms: s.times.completion_ms,
-            camera_depth_ms: s.times.camera_depth_ms,
-            network_ms,
-            pnp_ms,
-            total_ms: t0.elapsed().as_secs_f64() * 1e3,
-        },
-        sample: s,
-        prediction: pp,
+        times,
+        sample,
+        prediction,
     })
 }
 
@@ -238,7 +268,7 @@ pub fn evaluate_frames(
     list: &[Perturbation],
     per_frame: usize,
     pnp: &PnpParams,
-    filter: &MatchFilter,
+    filter: &InferOptions,
     device: Device,
     mut on_sample: impl FnMut(usize, &ModelCalibration),
 ) -> Result<Vec<ModelSampleResult>, NetError> {

@@ -9,7 +9,7 @@
 use super::checkpoint::{self, CheckpointMeta};
 use super::config::Config;
 use super::data::{collate, make_sample, FrameData, Sample, View};
-use super::infer::{evaluate_frames, summarize_samples, MatchFilter, ModelSummary};
+use super::infer::{evaluate_frames, summarize_samples, InferOptions, ModelSummary};
 use super::loss::sequence_loss;
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{parameter_count, UniCalibNet};
@@ -124,7 +124,7 @@ pub fn validate(
         &list,
         1,
         &PnpParams::default(),
-        &MatchFilter::default(),
+        &InferOptions::default(),
         device,
         |_, _| {},
     )?;

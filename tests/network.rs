@@ -1,0 +1,505 @@
+//! The network: shapes, module behaviour on tiny inputs, losses against hand values,
+//! overfitting one tiny batch, exact checkpoint round trips, strict loading, bit-for-bit
+//! resume, and the bundled weights recovering perturbations on a scene they never saw.
+mod common;
+use std::path::Path;
+use std::process::Command;
+use tch::{nn, Device, Kind, Tensor};
+use unicalib::net::checkpoint::{self, CheckpointMeta};
+use unicalib::net::config::Config;
+use unicalib::net::corr::CorrPyramid;
+use unicalib::net::data::{make_sample, FrameData, View};
+use unicalib::net::loss::{pixel_loss, sequence_loss, LossKind};
+use unicalib::net::model::{convex_upsample, coords_grid, parameter_count, NetInput, Prediction};
+use unicalib::net::optim::{AdamW, OneCycle};
+use unicalib::net::train::{train, TrainOptions};
+use unicalib::net::UniCalibNet;
+
+fn tiny() -> Config {
+    Config::load("tiny").unwrap()
+}
+
+fn random_input(b: i64, h: i64, w: i64) -> NetInput {
+    tch::manual_seed(3);
+    let r = || Tensor::rand([b, 1, h, w], (Kind::Float, Device::Cpu)) * 2.0 - 1.0;
+    NetInput {
+        lidar_dense: r(),
+        lidar_sparse: r(),
+        camera: r(),
+    }
+}
+
+fn meta(cfg: &Config, step: u64) -> CheckpointMeta {
+    CheckpointMeta {
+        unicalib_version: "test".into(),
+        config: cfg.clone(),
+        step,
+        train_seconds: 0.0,
+        data: "none".into(),
+    }
+}
+
+/// A rendered two-frame sequence of the bundled scene (through the binary).
+fn rendered_sequence(dir: &Path) -> std::path::PathBuf {
+    let seq = dir.join("seq");
+    let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .args(["render", "--frames", "2", "--out"])
+        .arg(&seq)
+        .arg("--scene")
+        .arg(common::bundled_scene())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    seq
+}
+
+#[test]
+fn forward_returns_every_iteration_at_full_resolution() {
+    let cfg = tiny();
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = UniCalibNet::new(&vs.root(), &cfg.model);
+    let x = random_input(2, 32, 64);
+    UniCalibNet::check_input(&x).unwrap();
+    let preds = net.forward_t(&x, 3, false);
+    assert_eq!(preds.len(), 4, "initial prediction + 3 iterations");
+    for p in &preds {
+        assert_eq!(p.flow.size(), [2, 2, 32, 64]);
+        assert_eq!(p.info.size(), [2, 2, 32, 64]);
+        assert!(bool::try_from(p.flow.isfinite().all()).unwrap());
+    }
+    // The zero-initialised head starts from zero flow.
+    assert_eq!(preds[0].flow.abs().max().double_value(&[]), 0.0);
+    // Wrong sizes are an error, not a libtorch abort.
+    assert!(UniCalibNet::check_input(&random_input(1, 30, 64)).is_err());
+}
+
+#[test]
+fn paper_config_has_about_the_papers_parameter_count() {
+    let cfg = Config::load("paper").unwrap();
+    let vs = nn::VarStore::new(Device::Cpu);
+    let _net = UniCalibNet::new(&vs.root(), &cfg.model);
+    let n = parameter_count(&vs);
+    println!("paper config: {n} parameters");
+    assert!((12_000_000..26_000_000).contains(&n), "{n}");
+    let vs = nn::VarStore::new(Device::Cpu);
+    let _net = UniCalibNet::new(&vs.root(), &Config::load("cpu").unwrap().model);
+    println!("cpu config: {} parameters", parameter_count(&vs));
+}
+
+#[test]
+fn ablation_switches_change_the_architecture() {
+    let mut cfg = tiny();
+    let count = |c: &Config| {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = UniCalibNet::new(&vs.root(), &c.model);
+        let p = net.forward_t(&random_input(1, 32, 64), 1, false);
+        assert_eq!(p.len(), 2);
+        parameter_count(&vs)
+    };
+    let base = count(&cfg);
+    cfg.model.unified_encoder = false;
+    assert!(
+        count(&cfg) > base,
+        "separate encoders add a second feature encoder"
+    );
+    cfg.model.unified_encoder = true;
+    cfg.model.reliability_map = false;
+    assert!(count(&cfg) < base, "no reliability map removes its conv");
+}
+
+#[test]
+fn correlation_lookup_at_zero_flow_is_the_scaled_dot_product() {
+    tch::manual_seed(5);
+    let (b, c, h, w) = (1, 8, 4, 6);
+    let f1 = Tensor::randn([b, c, h, w], (Kind::Float, Device::Cpu));
+    let f2 = Tensor::randn([b, c, h, w], (Kind::Float, Device::Cpu));
+    let corr = CorrPyramid::new(&f1, &f2, 2, 1);
+    let out = corr.lookup(&coords_grid(b, h, w, Device::Cpu));
+    assert_eq!(out.size(), [b, CorrPyramid::channels(2, 1), h, w]);
+    // Channel 4 of level 0 is the window's centre (dx = dy = 0).
+    let dot = (&f1 * &f2).sum_dim_intlist(1, false, Kind::Float) / (c as f64).sqrt();
+    let centre = out.select(1, 4);
+    let diff = (centre - dot).abs().max().double_value(&[]);
+    assert!(diff < 1e-5, "{diff}");
+    // Channel 5 is dx = +1: the camera feature one pixel to the right.
+    let right =
+        (&f1.narrow(3, 0, w - 1) * &f2.narrow(3, 1, w - 1)).sum_dim_intlist(1, false, Kind::Float)
+            / (c as f64).sqrt();
+    let d = (out.select(1, 5).narrow(2, 0, w - 1) - right)
+        .abs()
+        .max()
+        .double_value(&[]);
+    assert!(d < 1e-5, "{d}");
+}
+
+#[test]
+fn convex_upsampling_of_constant_flow_is_eight_times_it_inside() {
+    let (h, w) = (4, 5);
+    let flow8 = Tensor::ones([1, 2, h, w], (Kind::Float, Device::Cpu)) * 1.5;
+    let info8 = Tensor::ones([1, 2, h, w], (Kind::Float, Device::Cpu)) * -2.0;
+    tch::manual_seed(1);
+    let mask = Tensor::randn([1, 64 * 9, h, w], (Kind::Float, Device::Cpu));
+    let p = convex_upsample(&flow8, &info8, &mask);
+    assert_eq!(p.flow.size(), [1, 2, 8 * h, 8 * w]);
+    // Away from the zero-padded border every output is a convex combination of equal values.
+    let inner = p.flow.narrow(2, 8, 8 * (h - 2)).narrow(3, 8, 8 * (w - 2));
+    assert!((inner - 12.0).abs().max().double_value(&[]) < 1e-4);
+    let inner = p.info.narrow(2, 8, 8 * (h - 2)).narrow(3, 8, 8 * (w - 2));
+    assert!((inner + 2.0).abs().max().double_value(&[]) < 1e-4);
+}
+
+#[test]
+fn losses_match_hand_computed_values() {
+    let ln2 = std::f64::consts::LN_2;
+    let gt = Tensor::from_slice(&[1.0f32, -2.0]).view([1, 2, 1, 1]);
+    let pred = |log_var: f32, alpha_logit: f32| Prediction {
+        flow: Tensor::from_slice(&[0.0f32, 0.0]).view([1, 2, 1, 1]),
+        info: Tensor::from_slice(&[log_var, alpha_logit]).view([1, 2, 1, 1]),
+    };
+    let v = |k, p: &Prediction| pixel_loss(k, p, &gt, (-4.0, 10.0)).double_value(&[0, 0, 0, 0]);
+    // |err|_1 = 3.
+    assert!((v(LossKind::L1, &pred(0.0, 0.0)) - 3.0).abs() < 1e-6);
+    // NLL at sigma^2 = 2 is L1 + log 4; at sigma^2 = 8: log 16 + 3 / 2.
+    assert!((v(LossKind::Nll, &pred(2f32.ln(), 0.0)) - (3.0 + 2.0 * ln2)).abs() < 1e-5);
+    assert!((v(LossKind::Nll, &pred(8f32.ln(), 0.0)) - (16f64.ln() + 1.5)).abs() < 1e-5);
+    // PWSF at alpha = 0.5 is the average of the two.
+    let pw = v(LossKind::Pwsf, &pred(8f32.ln(), 0.0));
+    assert!((pw - 0.5 * ((3.0 + 2.0 * ln2) + (16f64.ln() + 1.5))).abs() < 1e-5);
+    // Mixture: -log(0.5 e^-L(2) + 0.5 e^-L(8)).
+    let mix = v(LossKind::Mixture, &pred(8f32.ln(), 0.0));
+    let want = -(0.5 * (-(3.0 + 2.0 * ln2)).exp() + 0.5 * (-(16f64.ln() + 1.5)).exp()).ln();
+    assert!((mix - want).abs() < 1e-5, "{mix} {want}");
+    // Iteration weights gamma^(N - i) and the valid mask.
+    let valid = Tensor::ones([1, 1, 1, 1], (Kind::Float, Device::Cpu));
+    let ps = [pred(0.0, 0.0), pred(0.0, 0.0)];
+    let l = sequence_loss(LossKind::L1, &ps, &gt, &valid, 0.8, (-4.0, 10.0)).double_value(&[]);
+    assert!((l - 3.0 * 1.8).abs() < 1e-5);
+    let none = Tensor::zeros([1, 1, 1, 1], (Kind::Float, Device::Cpu));
+    assert_eq!(
+        sequence_loss(LossKind::L1, &ps, &gt, &none, 0.8, (-4.0, 10.0)).double_value(&[]),
+        0.0
+    );
+}
+
+#[test]
+fn one_cycle_rises_then_anneals() {
+    let s = OneCycle::new(1e-3, 100, 0.1);
+    assert!((s.lr(0) - 1e-3 / 25.0).abs() < 1e-12);
+    assert!((s.lr(10) - 1e-3).abs() < 1e-12);
+    assert!(s.lr(50) < 1e-3 && s.lr(50) > s.lr(90));
+    assert!(s.lr(100) < 1e-7);
+}
+
+#[test]
+fn overfitting_one_tiny_batch_lowers_the_loss() {
+    let cfg = tiny();
+    tch::manual_seed(0);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = UniCalibNet::new(&vs.root(), &cfg.model);
+    let x = random_input(2, 32, 64);
+    // A smooth target flow at a random 20% of pixels.
+    let gt = Tensor::cat(
+        &[
+            Tensor::ones([2, 1, 32, 64], (Kind::Float, Device::Cpu)) * 2.0,
+            Tensor::ones([2, 1, 32, 64], (Kind::Float, Device::Cpu)) * -1.0,
+        ],
+        1,
+    );
+    let valid = Tensor::rand([2, 1, 32, 64], (Kind::Float, Device::Cpu))
+        .lt(0.2)
+        .to_kind(Kind::Float);
+    let mut opt = AdamW::new(&vs, 0.0);
+    let mut losses = vec![];
+    for _ in 0..40 {
+        let preds = net.forward_t(&x, 2, true);
+        let loss = sequence_loss(LossKind::Pwsf, &preds, &gt, &valid, 0.8, (-4.0, 10.0));
+        losses.push(loss.double_value(&[]));
+        opt.zero_grad();
+        loss.backward();
+        opt.clip_grad_norm(1.0);
+        opt.step(3e-3);
+    }
+    println!("losses {:?}", losses);
+    assert!(
+        losses[39] < 0.5 * losses[0],
+        "{} -> {}",
+        losses[0],
+        losses[39]
+    );
+}
+
+#[test]
+fn checkpoints_round_trip_exactly_and_load_strictly() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = tiny();
+    tch::manual_seed(11);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = UniCalibNet::new(&vs.root(), &cfg.model);
+    // Take one optimizer step so the moments are not zero.
+    let mut opt = AdamW::new(&vs, 1e-5);
+    let preds = net.forward_t(&random_input(1, 32, 64), 1, true);
+    let loss =
+        preds[1].flow.square().mean(Kind::Float) + preds[1].info.square().mean(Kind::Float) + 1.0;
+    loss.backward();
+    opt.step(1e-3);
+    let path = dir.path().join("ck.safetensors");
+    checkpoint::save(&path, &vs, Some(&opt), &meta(&cfg, 7)).unwrap();
+    assert!(
+        !dir.path().join("ck.tmp.safetensors").exists(),
+        "no temp file left"
+    );
+
+    let loaded = checkpoint::load_weights(&path, Device::Cpu).unwrap();
+    assert_eq!(loaded.meta.step, 7);
+    assert_eq!(loaded.meta.config, cfg);
+    let (a, b) = (vs.variables(), loaded.vs.variables());
+    assert_eq!(a.len(), b.len());
+    for (k, t) in &a {
+        assert!(t.equal(&b[k]), "{k} differs after the round trip");
+    }
+    let (_, tensors) = checkpoint::read(&path).unwrap();
+    let mut opt2 = AdamW::new(&loaded.vs, 1e-5);
+    opt2.load_state(&tensors, 7).unwrap();
+    for ((ka, ta), (kb, tb)) in opt.state().iter().zip(opt2.state().iter()) {
+        assert_eq!(ka, kb);
+        assert!(ta.equal(tb), "{ka}");
+    }
+
+    // A different architecture is refused, naming what is wrong.
+    let mut other = cfg.clone();
+    other.model.hidden_dim = 24;
+    let mut vs2 = nn::VarStore::new(Device::Cpu);
+    let _n = UniCalibNet::new(&vs2.root(), &other.model);
+    let e = checkpoint::load_model(&path, &mut vs2, &tensors)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("in the file") || e.contains("missing") || e.contains("unexpected"),
+        "{e}"
+    );
+    // Corrupt and truncated files are clear errors.
+    let bad = dir.path().join("bad.safetensors");
+    std::fs::write(&bad, b"this is not a checkpoint").unwrap();
+    let e = checkpoint::load_weights(&bad, Device::Cpu)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("not a readable safetensors"), "{e}");
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&bad, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(checkpoint::load_weights(&bad, Device::Cpu).is_err());
+    let e = checkpoint::load_weights(&dir.path().join("none.safetensors"), Device::Cpu)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("no such file"), "{e}");
+}
+
+#[test]
+fn configs_reject_unknown_keys_and_bad_values() {
+    let text = include_str!("../configs/tiny.toml");
+    assert!(Config::parse(text, "tiny").is_ok());
+    let e = Config::parse(&text.replace("iters = 2", "iters = 2\nitres = 3"), "x")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("itres"), "{e}");
+    let e = Config::parse(&text.replace("crop_width = 64", "crop_width = 60"), "x")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("multiple of 8"), "{e}");
+    assert!(Config::load("no-such-config").is_err());
+}
+
+#[test]
+fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let cfg = tiny();
+    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let frames: Vec<FrameData> = (0..2)
+        .map(|i| FrameData::from_sequence(&layout, i, cfg.data.downscale).unwrap())
+        .collect();
+    // A sample's flow at its LiDAR pixels is the reprojection under the true extrinsic, and a
+    // flip mirrors it.
+    let p = cfg.data.perturbation.test_list(1, 1)[0];
+    let f = &frames[0];
+    let view = View::centre_bottom(&f.camera, &cfg.data).unwrap();
+    let s = make_sample(f, &p, view, &cfg.data, 1).unwrap();
+    assert!(
+        s.valid.iter().sum::<f32>() > 50.0,
+        "LiDAR pixels in the crop"
+    );
+    let flipped = make_sample(f, &p, View { flip: true, ..view }, &cfg.data, 1).unwrap();
+    let w = s.width as usize;
+    for k in 0..s.valid.len() {
+        if s.valid[k] > 0.0 {
+            let (r, c) = (k / w, k % w);
+            let m = r * w + (w - 1 - c);
+            assert_eq!(flipped.valid[m], 1.0);
+            assert_eq!(flipped.flow[m], [-s.flow[k][0], s.flow[k][1]]);
+        }
+    }
+    let run = |out: &Path, stop: Option<u64>, resume: bool| {
+        train(
+            TrainOptions {
+                config: cfg.clone(),
+                train_frames: frames.clone(),
+                val_frames: frames[..1].to_vec(),
+                out: out.to_path_buf(),
+                resume,
+                device: Device::Cpu,
+                stop_after: stop,
+                data_name: "test".into(),
+            },
+            |_| {},
+            |_, _| {},
+        )
+        .unwrap()
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    assert_eq!(run(&a, None, false).step, 4);
+    assert_eq!(run(&b, Some(2), false).step, 2);
+    // Without --resume an existing run is refused.
+    let refused = train(
+        TrainOptions {
+            config: cfg.clone(),
+            train_frames: frames.clone(),
+            val_frames: vec![],
+            out: b.clone(),
+            resume: false,
+            device: Device::Cpu,
+            stop_after: None,
+            data_name: "test".into(),
+        },
+        |_| {},
+        |_, _| {},
+    );
+    assert!(refused.is_err());
+    assert_eq!(run(&b, None, true).step, 4);
+    let wa = checkpoint::load_weights(&a.join("weights.safetensors"), Device::Cpu).unwrap();
+    let wb = checkpoint::load_weights(&b.join("weights.safetensors"), Device::Cpu).unwrap();
+    for (k, t) in wa.vs.variables() {
+        assert!(
+            t.equal(&wb.vs.variables()[&k]),
+            "{k} differs between straight and resumed runs"
+        );
+    }
+    let log = |d: &Path| std::fs::read_to_string(d.join("train.csv")).unwrap();
+    let strip = |s: String| {
+        s.lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        strip(log(&a)),
+        strip(log(&b)),
+        "same losses, step by step (times aside)"
+    );
+    assert!(a.join("curves.png").exists() && a.join("val.csv").exists());
+}
+
+#[test]
+fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let weights = root.join("weights/unicalib-cpu.safetensors");
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .current_dir(root)
+        .args(["selftest", "--frames", "2", "--per-frame", "2", "--weights"])
+        .arg(&weights)
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    println!("{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success() && text.contains("PASS"),
+        "selftest failed"
+    );
+    assert!(dir.path().join("overlay_000.png").exists());
+}
+
+/// Diagnostic (run with --ignored --nocapture): overfit four fixed real samples.
+#[test]
+#[ignore]
+fn overfit_fixed_real_samples() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let mut cfg =
+        Config::load(&std::env::var("NET_CONFIG").unwrap_or("/tmp/tiny-l1.toml".into())).unwrap();
+    cfg.train.batch_size = 4;
+    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let frames: Vec<FrameData> = (0..2)
+        .map(|i| FrameData::from_sequence(&layout, i, cfg.data.downscale).unwrap())
+        .collect();
+    let samples = unicalib::net::train::step_samples(&frames, &cfg, 0).unwrap();
+    let batch = unicalib::net::data::collate(&samples, Device::Cpu);
+    tch::manual_seed(0);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = UniCalibNet::new(&vs.root(), &cfg.model);
+    let mut opt = AdamW::new(&vs, 0.0);
+    for i in 0..300 {
+        let preds = net.forward_t(&batch.input, cfg.model.iters, true);
+        let loss = sequence_loss(
+            cfg.train.loss,
+            &preds,
+            &batch.flow,
+            &batch.valid,
+            0.8,
+            (-4.0, 10.0),
+        );
+        opt.zero_grad();
+        loss.backward();
+        opt.clip_grad_norm(1.0);
+        opt.step(cfg.train.lr);
+        if i % 25 == 0 {
+            let e: Vec<f64> = preds
+                .iter()
+                .map(|p| {
+                    unicalib::net::metrics::flow_metrics(&p.flow, &batch.flow, &batch.valid).epe
+                })
+                .collect();
+            println!(
+                "step {i}: loss {:.3} epe per iteration {:?}",
+                loss.double_value(&[]),
+                e
+            );
+        }
+    }
+}
+
+/// Diagnostic (run with --ignored --nocapture): forward time on real vs random input.
+#[test]
+#[ignore]
+fn forward_time_real_vs_random() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let l = checkpoint::load_weights(Path::new("/tmp/ck.safetensors"), Device::Cpu).unwrap();
+    let cfg = l.meta.config.clone();
+    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let f = FrameData::from_sequence(&layout, 0, cfg.data.downscale).unwrap();
+    let p = cfg.data.perturbation.test_list(1, 1)[0];
+    let s = make_sample(
+        &f,
+        &p,
+        View::centre_bottom(&f.camera, &cfg.data).unwrap(),
+        &cfg.data,
+        1,
+    )
+    .unwrap();
+    let b = unicalib::net::data::collate(std::slice::from_ref(&s), Device::Cpu);
+    let r = random_input(1, 160, 480);
+    for (name, x) in [("real", &b.input), ("random", &r), ("real", &b.input)] {
+        for _ in 0..2 {
+            let t = std::time::Instant::now();
+            let preds = tch::no_grad(|| l.net.forward_t(x, cfg.model.iters, false));
+            let _ = preds.last().unwrap().flow.double_value(&[0, 0, 0, 0]);
+            println!("{name}: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+}
