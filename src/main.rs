@@ -165,22 +165,25 @@ enum FlowSource {
 
 #[derive(clap::Args)]
 struct FlowArgs {
-    #[arg(long, value_enum, default_value = "oracle")]
-    flow: FlowSource,
+    /// Where the flow comes from (default: model if --weights is given, else oracle).
+    #[arg(long, value_enum)]
+    flow: Option<FlowSource>,
     /// Gaussian noise added to oracle flow, pixels (1 sigma per component).
     #[arg(long, default_value_t = 0.0)]
     noise_px: f64,
     /// Fraction of oracle correspondences replaced by outliers (+-30 px).
     #[arg(long, default_value_t = 0.0)]
     outliers: f64,
-    /// RANSAC inlier threshold, pixels.
-    #[arg(long, default_value_t = 3.0)]
-    threshold_px: f64,
+    /// RANSAC inlier threshold, pixels (default: 3 with oracle flow; with the network, its
+    /// own default at the network's resolution, see net::infer::model_pnp_params).
+    #[arg(long)]
+    threshold_px: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Network weights for --flow model.
-    #[arg(long, default_value = "weights/unicalib-cpu.safetensors")]
-    weights: PathBuf,
+    /// Network weights for --flow model (default: the bundled weights/unicalib-cpu.safetensors).
+    #[arg(long)]
+    weights: Option<PathBuf>,
     /// Drop matches whose predicted outlier probability is above this (1 keeps all).
     #[arg(long, default_value_t = 1.0)]
     max_alpha: f64,
@@ -196,6 +199,18 @@ struct FlowArgs {
 }
 
 impl FlowArgs {
+    fn source(&self) -> FlowSource {
+        self.flow.unwrap_or(if self.weights.is_some() {
+            FlowSource::Model
+        } else {
+            FlowSource::Oracle
+        })
+    }
+    fn weights(&self) -> PathBuf {
+        self.weights
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("weights/unicalib-cpu.safetensors"))
+    }
     fn filter(&self) -> Result<unicalib::net::infer::InferOptions> {
         if !(0.0..=1.0).contains(&self.max_alpha) {
             bail!("--max-alpha must be in [0, 1]");
@@ -221,10 +236,14 @@ impl FlowArgs {
         })
     }
     fn pnp(&self) -> unicalib::calib::pnp::PnpParams {
+        let base = match self.source() {
+            FlowSource::Model => unicalib::net::infer::model_pnp_params(),
+            FlowSource::Oracle => unicalib::calib::pnp::PnpParams::default(),
+        };
         unicalib::calib::pnp::PnpParams {
-            threshold_px: self.threshold_px,
+            threshold_px: self.threshold_px.unwrap_or(base.threshold_px),
             seed: self.seed,
-            ..Default::default()
+            ..base
         }
     }
 }
@@ -684,12 +703,12 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
         vec![a.frame]
     };
     let (noise, pnp) = (a.flow.noise()?, a.flow.pnp());
-    let from_model = match a.flow.flow {
+    let from_model = match a.flow.source() {
         FlowSource::Model => Some(cmd_net::calibrate_model(
             &a.data,
             &frames,
             &p,
-            &a.flow.weights,
+            &a.flow.weights(),
             &pnp,
             &a.flow.filter()?,
             a.camera_depth.as_deref(),
@@ -778,14 +797,14 @@ fn eval(a: &EvalArgs) -> Result<()> {
         bail!("--per-frame must be at least 1");
     }
     let list_seed = 0x5EED_0000 + a.protocol.len() as u64;
-    if let FlowSource::Model = a.flow.flow {
+    if let FlowSource::Model = a.flow.source() {
         return cmd_net::eval_model(&cmd_net::ModelEvalArgs {
             data: &a.data,
             protocol: &a.protocol,
             range,
             per_frame: a.per_frame,
             max_frames: a.max_frames,
-            weights: &a.flow.weights,
+            weights: &a.flow.weights(),
             pnp: a.flow.pnp(),
             filter: a.flow.filter()?,
             device: cmd_net::parse_device(&a.flow.device)?,
@@ -815,7 +834,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
         bar.set_position(i as u64);
     })?;
     bar.finish_and_clear();
-    let label = format!("{} ({:?} flow)", a.protocol, a.flow.flow);
+    let label = format!("{} ({:?} flow)", a.protocol, a.flow.source());
     println!("{}", report.flow);
     print!("{}", report.summary.table(&label));
     println!(

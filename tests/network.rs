@@ -409,7 +409,7 @@ fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
-        .args(["selftest", "--frames", "2", "--per-frame", "2", "--weights"])
+        .args(["selftest", "--weights"])
         .arg(&weights)
         .arg("--out")
         .arg(dir.path())
@@ -424,14 +424,14 @@ fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     assert!(dir.path().join("overlay_000.png").exists());
 }
 
-/// Diagnostic (run with --ignored --nocapture): overfit four fixed real samples.
+/// Diagnostic (run with --ignored --nocapture; NET_CONFIG picks the config): overfit four
+/// fixed real samples, printing the EPE of every iteration.
 #[test]
 #[ignore]
 fn overfit_fixed_real_samples() {
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
-    let mut cfg =
-        Config::load(&std::env::var("NET_CONFIG").unwrap_or("/tmp/tiny-l1.toml".into())).unwrap();
+    let mut cfg = Config::load(&std::env::var("NET_CONFIG").unwrap_or("tiny".into())).unwrap();
     cfg.train.batch_size = 4;
     let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
@@ -469,37 +469,6 @@ fn overfit_fixed_real_samples() {
                 loss.double_value(&[]),
                 e
             );
-        }
-    }
-}
-
-/// Diagnostic (run with --ignored --nocapture): forward time on real vs random input.
-#[test]
-#[ignore]
-fn forward_time_real_vs_random() {
-    let dir = tempfile::tempdir().unwrap();
-    let seq = rendered_sequence(dir.path());
-    let l = checkpoint::load_weights(Path::new("/tmp/ck.safetensors"), Device::Cpu).unwrap();
-    let cfg = l.meta.config.clone();
-    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
-    let f = FrameData::from_sequence(&layout, 0, cfg.data.downscale).unwrap();
-    let p = cfg.data.perturbation.test_list(1, 1)[0];
-    let s = make_sample(
-        &f,
-        &p,
-        View::centre_bottom(&f.camera, &cfg.data).unwrap(),
-        &cfg.data,
-        1,
-    )
-    .unwrap();
-    let b = unicalib::net::data::collate(std::slice::from_ref(&s), Device::Cpu);
-    let r = random_input(1, 160, 480);
-    for (name, x) in [("real", &b.input), ("random", &r), ("real", &b.input)] {
-        for _ in 0..2 {
-            let t = std::time::Instant::now();
-            let preds = tch::no_grad(|| l.net.forward_t(x, cfg.model.iters, false));
-            let _ = preds.last().unwrap().flow.double_value(&[0, 0, 0, 0]);
-            println!("{name}: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
         }
     }
 }

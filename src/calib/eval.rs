@@ -63,6 +63,27 @@ pub fn frame_count(layout: &SequenceLayout) -> Result<u32> {
     Ok(n)
 }
 
+/// The sequence's stored perturbation list for a protocol (`perturbations_<protocol>.json`
+/// in the sequence folder), created or extended to `total` entries.
+pub fn sequence_perturbations(
+    layout: &SequenceLayout,
+    protocol: &str,
+    range: &PerturbRange,
+    seed: u64,
+    total: usize,
+) -> Result<Vec<Perturbation>> {
+    let path = layout.root.join(format!("perturbations_{protocol}.json"));
+    let list = load_or_create_list(&path, range, seed, total)?;
+    if list.len() < total {
+        bail!(
+            "{} holds {} perturbations (edited by hand?), {total} needed: delete it to regenerate",
+            path.display(),
+            list.len()
+        );
+    }
+    Ok(list)
+}
+
 /// Runs the protocol with oracle flow.
 pub fn evaluate_oracle(
     layout: &SequenceLayout,
@@ -71,17 +92,7 @@ pub fn evaluate_oracle(
 ) -> Result<EvalReport> {
     let n_frames = frame_count(layout)?.min(cfg.max_frames.unwrap_or(u32::MAX));
     let total = n_frames as usize * cfg.per_frame;
-    let list_path = layout
-        .root
-        .join(format!("perturbations_{}.json", cfg.protocol));
-    let list = load_or_create_list(&list_path, &cfg.range, cfg.list_seed, total)?;
-    if list.len() < total {
-        bail!(
-            "{} holds {} perturbations, {total} needed: delete it to regenerate",
-            list_path.display(),
-            list.len()
-        );
-    }
+    let list = sequence_perturbations(layout, &cfg.protocol, &cfg.range, cfg.list_seed, total)?;
     let (w, h) = crate::io::images::read_rgb_png(&layout.image(0)).map(|(w, h, _)| (w, h))?;
     let (camera, gt) = read_calib(&layout.calib(), w, h)?;
     let mut samples = vec![];

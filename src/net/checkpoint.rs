@@ -46,6 +46,11 @@ pub fn save(
     if let Some(o) = optim {
         named.extend(o.state());
     }
+    // safetensors are written from host memory.
+    let mut named: Vec<(String, Tensor)> = named
+        .into_iter()
+        .map(|(k, t)| (k, t.to_device(Device::Cpu)))
+        .collect();
     named.push((META.into(), Tensor::from_slice(&json)));
     named.sort_by(|a, b| a.0.cmp(&b.0));
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -19,8 +19,19 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use tch::{Device, Tensor};
 
+/// PnP + RANSAC settings for the network's matches: a 3 px inlier threshold at the network's
+/// resolution (the authors' 8 px, OpenCV's default, measured worse here: docs/results.md) and
+/// a lower minimum inlier ratio, since a learned flow has far more gross errors than the oracle.
+pub fn model_pnp_params() -> PnpParams {
+    PnpParams {
+        threshold_px: 3.0,
+        min_inlier_ratio: 0.05,
+        ..PnpParams::default()
+    }
+}
+
 /// Passes used by the commands unless told otherwise (see docs/results.md for 1 vs 2 vs 3).
-pub const DEFAULT_PASSES: usize = 2;
+pub const DEFAULT_PASSES: usize = 1;
 
 /// How predictions become an extrinsic: which matches, weighted how, in how many passes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -55,7 +66,9 @@ pub struct PixelPrediction {
 
 impl PixelPrediction {
     pub fn from_prediction(p: &Prediction, log_var_range: (f64, f64)) -> Self {
-        let to_vec = |t: &Tensor| Vec::<f32>::try_from(t.flatten(0, -1)).unwrap_or_default();
+        let to_vec = |t: &Tensor| {
+            Vec::<f32>::try_from(t.flatten(0, -1).to_device(Device::Cpu)).unwrap_or_default()
+        };
         let f = p.flow.get(0);
         let (u, v) = (to_vec(&f.get(0)), to_vec(&f.get(1)));
         PixelPrediction {

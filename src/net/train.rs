@@ -15,7 +15,6 @@ use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{parameter_count, UniCalibNet};
 use super::optim::{AdamW, OneCycle};
 use crate::calib::perturb::Perturbation;
-use crate::calib::pnp::PnpParams;
 use crate::hash::Rng;
 use crate::io::atomic::write_atomic;
 use anyhow::{bail, Context, Result};
@@ -123,7 +122,7 @@ pub fn validate(
         &frames[..n],
         &list,
         1,
-        &PnpParams::default(),
+        &super::infer::model_pnp_params(),
         &InferOptions::default(),
         device,
         |_, _| {},
