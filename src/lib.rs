@@ -6,7 +6,9 @@
 //!
 //! The library is laid out by idea: [`scene`] (glTF loading, animation, BVHs, procedural
 //! scenes), [`sensor`] (one file per sensor model, and the rig), [`render`] (what each sensor
-//! sees), [`io`] (file formats), [`overlay`] (LiDAR on the image), [`geometry`] (SE(3)).
+//! sees), [`io`] (file formats), [`overlay`] (LiDAR on the image), [`geometry`] (SE(3)),
+//! [`depth`] and [`calib`] (the classical geometry around the network), [`net`] (the UniCalib
+//! network, its training and inference).
 //!
 //! # Conventions
 //!
@@ -29,6 +31,9 @@
 //! - **Time**: scene time in seconds. A LiDAR sweep starts at `Rig::sweep_start(i)`; each
 //!   point carries its offset from that start. The camera exposes (global shutter) when the
 //!   LiDAR faces along the camera's axis, as on KITTI.
+//! - **Depth flow** (the network's output) lives on the LiDAR depth image under T_init: at a
+//!   LiDAR pixel p it is where p's point appears in the camera image minus p, in pixels of the
+//!   network's resolution (`p_gt - p`); the true correction is dT with `T_init = dT^-1 T_gt`.
 //! - **Instance ids**: 0 is static geometry (and sky); 1.. are the dynamic objects of a scene.
 //! - **Randomness**: every draw is a pure function of (seed, stream, index) ([`hash`]), so
 //!   renders are bit-identical for a seed whatever the thread count.
