@@ -338,35 +338,9 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     let json = a.out.join("report.json");
     unicalib::io::atomic::write_atomic(&json, serde_json::to_string_pretty(&report)?.as_bytes())?;
     let png = a.out.join("error_cdf.png");
-    let as_oracle = unicalib::calib::eval::EvalReport {
-        data: a.data.display().to_string(),
-        flow: format!("network {}", cfg.name),
-        config: unicalib::calib::eval::EvalConfig {
-            protocol: a.protocol.into(),
-            range: a.range,
-            per_frame: a.per_frame,
-            max_frames: a.max_frames,
-            noise: Default::default(),
-            pnp: a.pnp,
-            list_seed: a.list_seed,
-        },
-        summary: overall.summary.clone(),
-        failures: overall.failures,
-        mean_ms_per_sample: t.total_ms,
-        samples: all
-            .iter()
-            .map(|s| unicalib::calib::eval::SampleResult {
-                frame: 0,
-                perturbation: s.perturbation,
-                error: s.error,
-                failure: s.failure.clone(),
-                correspondences: s.correspondences,
-                inliers: s.inliers,
-                ms: s.times.total_ms,
-            })
-            .collect(),
-    };
-    unicalib::calib::eval::plot_errors(&as_oracle, &png)?;
+    let errors: Vec<unicalib::calib::metrics::CalibError> =
+        all.iter().filter_map(|s| s.error).collect();
+    unicalib::calib::eval::plot_error_cdf(&errors, &png)?;
     println!(
         "wrote {}, {} and overlays in {}",
         json.display(),

@@ -146,11 +146,12 @@ pub fn evaluate_oracle(
 
 /// Cumulative distributions of the translation and rotation errors, side by side.
 pub fn plot_errors(report: &EvalReport, path: &Path) -> Result<()> {
-    let errs: Vec<&CalibError> = report
-        .samples
-        .iter()
-        .filter_map(|s| s.error.as_ref())
-        .collect();
+    let errs: Vec<CalibError> = report.samples.iter().filter_map(|s| s.error).collect();
+    plot_error_cdf(&errs, path)
+}
+
+/// Cumulative distributions of any set of calibration errors (oracle or network).
+pub fn plot_error_cdf(errs: &[CalibError], path: &Path) -> Result<()> {
     let mut c = Canvas::new(1000, 420);
     let t: Vec<f64> = errs.iter().map(|e| e.trans_mean_cm).collect();
     let tn: Vec<f64> = errs.iter().map(|e| e.trans_norm_cm).collect();

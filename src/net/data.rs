@@ -13,7 +13,6 @@ use crate::calib::flow::{
 use crate::calib::perturb::Perturbation;
 use crate::depth::completion::{fill_in_fast, DepthImage, FastOptions};
 use crate::depth::normalize_log_depth;
-use crate::depth::projection::NO_POINT;
 use crate::error::NetError;
 use crate::geometry::Se3;
 use crate::hash::Rng;
@@ -370,14 +369,4 @@ pub fn collate(samples: &[Sample], device: tch::Device) -> Batch {
             .to_device(device),
         valid: stack(&|s| &s.valid, 1),
     }
-}
-
-/// Pixels of a sample that carry a LiDAR point (known without ground truth).
-pub fn lidar_pixels(s: &Sample) -> Vec<bool> {
-    s.flow_sample
-        .sparse
-        .index
-        .iter()
-        .map(|&i| i != NO_POINT)
-        .collect()
 }
