@@ -32,6 +32,10 @@ pub struct TrainArgs {
     /// Use at most this many frames of each sequence.
     #[arg(long)]
     pub max_frames_per_sequence: Option<u32>,
+    /// Start from these weights (the previous stage of a cascade, e.g. `cpu-fine` from
+    /// `cpu`); the model configs must match.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
 }
 
 pub fn parse_device(s: &str) -> Result<Device> {
@@ -138,6 +142,7 @@ pub fn train_cmd(a: &TrainArgs) -> Result<()> {
             device,
             stop_after: a.stop_after,
             data_name: a.data.display().to_string(),
+            init: a.init.clone(),
         },
         |s| {
             // Without a terminal (a log file) the bar is hidden: print a line now and then.
@@ -190,7 +195,8 @@ pub struct ModelEvalArgs<'a> {
     pub range: unicalib::calib::perturb::PerturbRange,
     pub per_frame: usize,
     pub max_frames: Option<u32>,
-    pub weights: &'a std::path::Path,
+    /// The cascade, coarse first ([`cascade_paths`]).
+    pub weights: &'a [PathBuf],
     pub pnp: unicalib::calib::pnp::PnpParams,
     pub filter: unicalib::net::infer::InferOptions,
     pub device: Device,
@@ -200,21 +206,64 @@ pub struct ModelEvalArgs<'a> {
     pub overlays: usize,
 }
 
-fn load_net(
-    weights: &std::path::Path,
+/// The bundled weights: the `cpu` stage, and the `cpu-fine` stage that refines its estimate.
+pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu.safetensors";
+pub const BUNDLED_REFINE_WEIGHTS: &str = "weights/unicalib-cpu-fine.safetensors";
+
+/// Which networks run, coarse first: `--weights` (default: the bundled coarse weights) then
+/// `--refine-weights` (default, with the bundled coarse weights only: the bundled fine stage;
+/// `--no-refine` runs the coarse network alone).
+pub fn cascade_paths(
+    weights: Option<&std::path::Path>,
+    refine: Option<&std::path::Path>,
+    no_refine: bool,
+) -> Vec<PathBuf> {
+    let mut out = vec![weights.map_or_else(|| PathBuf::from(BUNDLED_WEIGHTS), PathBuf::from)];
+    if no_refine {
+        return out;
+    }
+    match (weights, refine) {
+        (_, Some(r)) => out.push(r.into()),
+        (None, None) if std::path::Path::new(BUNDLED_REFINE_WEIGHTS).exists() => {
+            out.push(BUNDLED_REFINE_WEIGHTS.into())
+        }
+        _ => {}
+    }
+    out
+}
+
+fn load_nets(
+    weights: &[PathBuf],
     device: Device,
-) -> Result<unicalib::net::checkpoint::LoadedNet> {
-    let l = unicalib::net::checkpoint::load_weights(weights, device)
-        .with_context(|| format!("loading the network weights {}", weights.display()))?;
-    eprintln!(
-        "weights {}: config {:?}, trained {} steps ({:.1} min) on {}",
-        weights.display(),
-        l.meta.config.name,
-        l.meta.step,
-        l.meta.train_seconds / 60.0,
-        l.meta.data
-    );
-    Ok(l)
+) -> Result<Vec<unicalib::net::checkpoint::LoadedNet>> {
+    let nets = unicalib::net::checkpoint::load_cascade(weights, device).with_context(|| {
+        format!(
+            "loading the network weights {}",
+            weights
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })?;
+    for (w, l) in weights.iter().zip(&nets) {
+        eprintln!(
+            "weights {}: config {:?}, trained {} steps ({:.1} min) on {}",
+            w.display(),
+            l.meta.config.name,
+            l.meta.step,
+            l.meta.train_seconds / 60.0,
+            l.meta.data
+        );
+    }
+    Ok(nets)
+}
+
+fn cascade_name(nets: &[unicalib::net::checkpoint::LoadedNet]) -> String {
+    nets.iter()
+        .map(|l| l.meta.config.name.as_str())
+        .collect::<Vec<_>>()
+        .join(" + ")
 }
 
 /// Writes the initial / estimated / ground-truth overlay figure of one sample.
@@ -243,8 +292,9 @@ pub fn write_sample_overlay(
 
 pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     use unicalib::net::infer::{evaluate_frames, summarize_samples};
-    let loaded = load_net(a.weights, a.device)?;
-    let cfg = &loaded.meta.config;
+    let loaded = load_nets(a.weights, a.device)?;
+    let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
+    let cfg = &loaded[0].meta.config;
     let seqs = unicalib::dataset::sequence_folders(a.data)?;
     let mut all = vec![];
     let mut per_seq = vec![];
@@ -272,7 +322,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
             .to_string();
         let mut overlay_err = None;
         let r = evaluate_frames(
-            &loaded.net,
+            &nets,
             &cfg.data,
             &frames,
             &list,
@@ -307,7 +357,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     }
     pb.finish_and_clear();
     let overall = summarize_samples("all", &all);
-    let label = format!("{} (network {})", a.protocol, cfg.name);
+    let label = format!("{} (network {})", a.protocol, cascade_name(&loaded));
     for s in per_seq.iter().chain(std::iter::once(&overall)) {
         print!("{}", s.summary.table(&format!("{label}, {}", s.label)));
         println!(
@@ -326,7 +376,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     );
     let report = serde_json::json!({
         "data": a.data.display().to_string(),
-        "weights": a.weights.display().to_string(),
+        "weights": a.weights.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "protocol": a.protocol,
         "range": a.range,
         "pnp": a.pnp,
@@ -356,15 +406,16 @@ pub fn calibrate_model(
     data: &std::path::Path,
     frames: &[u32],
     p: &unicalib::calib::perturb::Perturbation,
-    weights: &std::path::Path,
+    weights: &[PathBuf],
     pnp: &unicalib::calib::pnp::PnpParams,
     filter: &unicalib::net::infer::InferOptions,
     camera_depth: Option<&std::path::Path>,
     device: Device,
 ) -> Result<Vec<unicalib::calib::oracle::FrameCalibration>> {
     use unicalib::net::data::CameraDepthSource;
-    let loaded = load_net(weights, device)?;
-    let cfg = &loaded.meta.config;
+    let loaded = load_nets(weights, device)?;
+    let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
+    let cfg = &loaded[0].meta.config;
     let layout = unicalib::io::sequence::SequenceLayout::new(data);
     let mut out = vec![];
     for &i in frames {
@@ -417,14 +468,7 @@ pub fn calibrate_model(
             cfg.data.downscale,
         )?;
         let c = unicalib::net::infer::calibrate_frame(
-            &loaded.net,
-            &cfg.data,
-            &fd,
-            p,
-            pnp,
-            filter,
-            i as u64,
-            device,
+            &nets, &cfg.data, &fd, p, pnp, filter, i as u64, device,
         )?;
         let t = c.times;
         println!(
@@ -441,8 +485,16 @@ pub struct SelftestArgs {
     /// The bundled scene (no training sequence uses it: training uses other seeds).
     #[arg(long, default_value = "scenes/urban.gltf")]
     pub scene: PathBuf,
-    #[arg(long, default_value = "weights/unicalib-cpu.safetensors")]
-    pub weights: PathBuf,
+    /// The first network (default: the bundled weights/unicalib-cpu.safetensors).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// The network of the second pass (default, with the bundled first network: the bundled
+    /// weights/unicalib-cpu-fine.safetensors).
+    #[arg(long)]
+    pub refine_weights: Option<PathBuf>,
+    /// Run the first network alone.
+    #[arg(long)]
+    pub no_refine: bool,
     #[arg(long, default_value = "out/selftest")]
     pub out: PathBuf,
     /// Frames to render (one every 0.5 s of driving).
@@ -480,8 +532,14 @@ pub fn selftest_perturbations(n: usize) -> Vec<unicalib::calib::perturb::Perturb
 pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     use unicalib::net::infer::{calibrate_frame, InferOptions};
     let device = parse_device(&a.device)?;
-    let loaded = load_net(&a.weights, device)?;
-    let cfg = &loaded.meta.config;
+    let paths = cascade_paths(
+        a.weights.as_deref(),
+        a.refine_weights.as_deref(),
+        a.no_refine,
+    );
+    let loaded = load_nets(&paths, device)?;
+    let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
+    let cfg = &loaded[0].meta.config;
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
     let n = unicalib::calib::eval::frame_count(&layout)?;
     let list = selftest_perturbations(n as usize * a.per_frame);
@@ -524,14 +582,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
                 ..Default::default()
             };
             let c = calibrate_frame(
-                &loaded.net,
-                &cfg.data,
-                &frame,
-                &p,
-                &pnp,
-                &opts,
-                idx as u64,
-                device,
+                &nets, &cfg.data, &frame, &p, &pnp, &opts, idx as u64, device,
             )?;
             times.push(c.times);
             match &c.result {
@@ -564,7 +615,10 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     let s = unicalib::calib::metrics::summarize(&errors);
     print!(
         "{}",
-        s.table("selftest (bundled weights, unseen scene, Exp2 range)")
+        s.table(&format!(
+            "selftest (network {}, unseen scene, Exp2 range)",
+            cascade_name(&loaded)
+        ))
     );
     let mean = |f: fn(&unicalib::net::infer::StageTimes) -> f64| {
         times.iter().map(f).sum::<f64>() / times.len().max(1) as f64
@@ -610,7 +664,7 @@ pub fn bench_network(
         items.push((cfg, vs, net));
     }
     if let Some(w) = weights {
-        let l = load_net(w, Device::Cpu)?;
+        let l = load_nets(&[w.into()], Device::Cpu)?.remove(0);
         items.push((l.meta.config.clone(), l.vs, l.net));
     }
     for (cfg, vs, net) in &items {

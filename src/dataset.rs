@@ -222,6 +222,11 @@ pub struct SequenceStats {
     /// see at its exposure (hidden by parallax or by something that moved): measured by ray
     /// casting in the sequence's scene, when `sequence.json` names one that still loads.
     pub hidden_from_camera_fraction: Option<f64>,
+    /// The other way round: fraction of the camera pixels with a surface (not sky) inside the
+    /// LiDAR's vertical field of view and range that the LiDAR cannot see from where it is at
+    /// the exposure (every 4th pixel in each direction, ray cast in the scene at the exposure
+    /// time: the LiDAR faces the camera's view within about 12 ms of it).
+    pub hidden_from_lidar_fraction: Option<f64>,
     pub consistency_agree: f64,
     pub consistency_edge: f64,
     pub consistency_disagree: f64,
@@ -306,7 +311,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         }
     }
     let v = vis.max(1) as f64;
-    let hidden = hidden_from_camera(&layout, n).ok().flatten();
+    let (hidden, hidden_px) = parallax(&layout, n).ok().unwrap_or((None, None));
     Ok(SequenceStats {
         folder: folder.display().to_string(),
         frames: n,
@@ -318,22 +323,38 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         dynamic_point_fraction: dyn_pts as f64 / all_pts.max(1) as f64,
         dynamic_pixel_fraction: dyn_px as f64 / all_px.max(1) as f64,
         hidden_from_camera_fraction: hidden,
+        hidden_from_lidar_fraction: hidden_px,
         consistency_agree: agree as f64 / v,
         consistency_edge: edge as f64 / v,
         consistency_disagree: dis as f64 / v,
     })
 }
 
-/// Ray-cast visibility of each in-view LiDAR point from the camera at exposure time.
-fn hidden_from_camera(layout: &SequenceLayout, frames: u32) -> Result<Option<f64>> {
+/// Parallax by ray casting: the fraction of in-view LiDAR points the camera cannot see, and
+/// of camera pixels the LiDAR cannot see (see [`SequenceStats`]); `None` without the scene.
+fn parallax(layout: &SequenceLayout, frames: u32) -> Result<(Option<f64>, Option<f64>)> {
     use crate::geometry::Se3;
     use crate::io::sequence::SequenceInfo;
     use glam::DVec3;
     let info = SequenceInfo::read(layout)?;
     let Ok(scene) = crate::scene::load_gltf(Path::new(&info.scene)) else {
-        return Ok(None);
+        return Ok((None, None));
     };
     let (mut hidden, mut total) = (0usize, 0usize);
+    let (mut hidden_px, mut total_px) = (0usize, 0usize);
+    let el = &info.lidar.elevations_deg;
+    let (el_lo, el_hi) = (
+        el.iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+            .to_radians()
+            - 0.003,
+        el.iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+            .to_radians()
+            + 0.003,
+    );
     for f in info.frames.iter().take(frames as usize) {
         let pts = crate::io::kitti::read_velodyne_bin(&layout.velodyne(f.index))?;
         let meta = crate::io::point_meta::read_point_meta(&layout.velodyne_meta(f.index))?;
@@ -374,6 +395,42 @@ fn hidden_from_camera(layout: &SequenceLayout, frames: u32) -> Result<Option<f64
                 hidden += 1;
             }
         }
+        // Camera pixels: their surface point, seen from the LiDAR's origin at the exposure.
+        let depth_path = layout.depth(f.index);
+        if !depth_path.exists() {
+            continue;
+        }
+        let (w, h, depth) = crate::io::images::read_depth_exr(&depth_path)?;
+        let lidar_from_world = wc.inverse();
+        for r in (0..h).step_by(4) {
+            for c in (0..w).step_by(4) {
+                let d = depth[(r * w + c) as usize];
+                if !(d.is_finite() && d > 0.0) {
+                    continue; // sky
+                }
+                let p_cam = info.camera.generate_ray(c as f64, r as f64).as_dvec3() * d as f64;
+                let p_world = world_from_cam.transform_point(p_cam);
+                let p_l = lidar_from_world.transform_point(p_world);
+                let range = p_l.length();
+                let elevation = p_l.z.atan2(p_l.x.hypot(p_l.y));
+                if !(el_lo..=el_hi).contains(&elevation)
+                    || !(info.lidar.min_range..=info.lidar.max_range).contains(&range)
+                {
+                    continue; // outside what the LiDAR can see at all
+                }
+                total_px += 1;
+                let ray = obvhs::ray::Ray::new(
+                    wc.translation.as_vec3a(),
+                    ((p_world - wc.translation) / range).as_vec3a(),
+                    0.0,
+                    (range - (0.05f64).max(0.002 * range)) as f32,
+                );
+                if scene.occluded(&ray, &state) {
+                    hidden_px += 1;
+                }
+            }
+        }
     }
-    Ok((total > 0).then(|| hidden as f64 / total as f64))
+    let frac = |a: usize, n: usize| (n > 0).then(|| a as f64 / n as f64);
+    Ok((frac(hidden, total), frac(hidden_px, total_px)))
 }

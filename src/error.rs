@@ -100,6 +100,8 @@ pub enum NetError {
     Checkpoint { path: PathBuf, reason: String },
     #[error("training data: {0}")]
     Data(String),
+    #[error("network cascade: {0}")]
+    Cascade(String),
     #[error("input shape: expected {expected}, got {actual}")]
     Shape { expected: String, actual: String },
     #[error(transparent)]

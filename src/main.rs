@@ -180,17 +180,24 @@ struct FlowArgs {
     threshold_px: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Network weights for --flow model.
     /// Network weights for --flow model (default: the bundled weights/unicalib-cpu.safetensors).
     #[arg(long)]
     weights: Option<PathBuf>,
+    /// The network of the second pass, which refines the first one's estimate (default,
+    /// with the bundled first network: the bundled weights/unicalib-cpu-fine.safetensors).
+    #[arg(long)]
+    refine_weights: Option<PathBuf>,
+    /// Run the first network alone, without the refining second network.
+    #[arg(long)]
+    no_refine: bool,
     /// Drop matches whose predicted outlier probability is above this (1 keeps all).
     #[arg(long, default_value_t = 1.0)]
     max_alpha: f64,
     /// Do not weight matches by the predicted variance in the refinement.
     #[arg(long)]
     no_variance_weights: bool,
-    /// Network + PnP passes (each re-projects with the previous estimate).
+    /// Network + PnP passes (each re-projects with the previous estimate; at least one per
+    /// network of the cascade, later passes repeat the last network).
     #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_PASSES)]
     passes: usize,
     /// cpu or cuda.
@@ -200,16 +207,20 @@ struct FlowArgs {
 
 impl FlowArgs {
     fn source(&self) -> FlowSource {
-        self.flow.unwrap_or(if self.weights.is_some() {
-            FlowSource::Model
-        } else {
-            FlowSource::Oracle
-        })
+        self.flow
+            .unwrap_or(if self.weights.is_some() || self.refine_weights.is_some() {
+                FlowSource::Model
+            } else {
+                FlowSource::Oracle
+            })
     }
-    fn weights(&self) -> PathBuf {
-        self.weights
-            .clone()
-            .unwrap_or_else(|| PathBuf::from("weights/unicalib-cpu.safetensors"))
+    /// The cascade of networks, coarse first.
+    fn weights(&self) -> Vec<PathBuf> {
+        cmd_net::cascade_paths(
+            self.weights.as_deref(),
+            self.refine_weights.as_deref(),
+            self.no_refine,
+        )
     }
     fn filter(&self) -> Result<unicalib::net::infer::InferOptions> {
         if !(0.0..=1.0).contains(&self.max_alpha) {
@@ -542,14 +553,15 @@ fn run() -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&all)?);
             } else {
-                println!("| sequence | frames | points/sweep (mean, min-max) | rings | dynamic points | dynamic pixels | in-view points hidden from camera | agree | edge | disagree |");
-                println!("|---|---|---|---|---|---|---|---|---|---|");
+                println!("| sequence | frames | points/sweep (mean, min-max) | rings | dynamic points | dynamic pixels | in-view points hidden from camera | pixels hidden from LiDAR | agree | edge | disagree |");
+                println!("|---|---|---|---|---|---|---|---|---|---|---|");
                 for s in &all {
                     println!(
-                        "| {} | {} | {:.0} ({}-{}) | {} | {:.2}% | {:.2}% | {} | {:.2}% | {:.2}% | {:.2}% |",
+                        "| {} | {} | {:.0} ({}-{}) | {} | {:.2}% | {:.2}% | {} | {} | {:.2}% | {:.2}% | {:.2}% |",
                         s.folder, s.frames, s.points_per_sweep_mean, s.points_per_sweep_min, s.points_per_sweep_max, s.rings,
                         100.0 * s.dynamic_point_fraction, 100.0 * s.dynamic_pixel_fraction,
                         s.hidden_from_camera_fraction.map_or("n/a".to_string(), |h| format!("{:.2}%", 100.0 * h)),
+                        s.hidden_from_lidar_fraction.map_or("n/a".to_string(), |h| format!("{:.2}%", 100.0 * h)),
                         100.0 * s.consistency_agree, 100.0 * s.consistency_edge, 100.0 * s.consistency_disagree
                     );
                 }

@@ -91,6 +91,14 @@ fn shards_cover_the_recipe_and_resume_is_exact() {
     let stats = sequence_stats(&out.join("sequences/01")).unwrap();
     assert_eq!((stats.frames, stats.rings), (3, 32));
     assert!(stats.points_per_sweep_mean > 1000.0);
+    // Parallax both ways, by ray casting in the dataset's scene: a few percent, not none
+    // (the urban street, with its parked cars and poles).
+    let urban = sequence_stats(&out.join("sequences/00")).unwrap();
+    let (a, b) = (
+        urban.hidden_from_camera_fraction.expect("scene found"),
+        urban.hidden_from_lidar_fraction.expect("scene found"),
+    );
+    assert!(a > 0.0 && a < 0.2 && b > 0.0 && b < 0.2, "{a} {b}");
     assert_eq!(sequence_folders(&out).unwrap().len(), 2);
     assert!("2/2".parse::<Shard>().is_err() && "1".parse::<Shard>().is_err());
 }
@@ -148,4 +156,36 @@ fn every_kind_generates_a_world_with_traffic_and_an_ego() {
         a.instances.len(),
         b.instances.len()
     );
+}
+
+#[test]
+fn intersection_traffic_turns_and_the_ego_waits_at_the_red_light() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = generate_scene("intersection", 1, &dir.path().join("x.gltf")).unwrap();
+    let s = unicalib::scene::load_gltf(&p).unwrap();
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    let ego = s.find_node("ego").unwrap();
+    let x = |t: f64| s.node_world(ego, t).translation.x;
+    // Main street red from 7 to 16 s: the ego stands at its stop line, then drives on.
+    assert!((x(11.0) - x(14.0)).abs() < 0.5, "{} {}", x(11.0), x(14.0));
+    assert!(
+        x(11.0) < -9.0 && x(11.0) > -14.0,
+        "stops before the line: {}",
+        x(11.0)
+    );
+    assert!(x(19.5) > x(16.0) + 3.0, "drives on at green");
+    // Some vehicles turn: their heading changes by a quarter turn.
+    let heading = |n: usize, t: f64| {
+        let a = s.node_world(n, t).matrix3.x_axis;
+        a.y.atan2(a.x)
+    };
+    let turned = (0..s.nodes.len())
+        .filter(|&n| s.is_dynamic(n))
+        .filter(|&n| {
+            let d = (heading(n, 20.0) - heading(n, 0.0)).rem_euclid(std::f32::consts::TAU);
+            (d - std::f32::consts::FRAC_PI_2).abs() < 0.05
+                || (d - 3.0 * std::f32::consts::FRAC_PI_2).abs() < 0.05
+        })
+        .count();
+    assert!(turned >= 2, "{turned} vehicles turned");
 }

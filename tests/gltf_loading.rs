@@ -266,6 +266,7 @@ fn bundled_scenes_match_the_generator() {
         ("suburban", 1),
         ("highway", 1),
         ("parking", 1),
+        ("intersection", 1),
     ] {
         let out = dir.path().join(format!("{kind}.gltf"));
         unicalib::scene::generate::generate_scene(kind, seed, &out).unwrap();

@@ -36,6 +36,7 @@ fn meta(cfg: &Config, step: u64) -> CheckpointMeta {
         step,
         train_seconds: 0.0,
         data: "none".into(),
+        init: None,
     }
 }
 
@@ -354,6 +355,7 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
                 device: Device::Cpu,
                 stop_after: stop,
                 data_name: "test".into(),
+                init: None,
             },
             |_| {},
             |_, _| {},
@@ -374,6 +376,7 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
             device: Device::Cpu,
             stop_after: None,
             data_name: "test".into(),
+            init: None,
         },
         |_| {},
         |_, _| {},

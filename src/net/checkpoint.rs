@@ -25,6 +25,9 @@ pub struct CheckpointMeta {
     pub train_seconds: f64,
     /// Training data folder, for the record.
     pub data: String,
+    /// The weights the run started from (`train --init`), for the record.
+    #[serde(default)]
+    pub init: Option<String>,
 }
 
 fn err(path: &Path, reason: impl Into<String>) -> NetError {
@@ -140,4 +143,41 @@ pub fn load_weights(path: &Path, device: Device) -> Result<LoadedNet, NetError> 
     let net = UniCalibNet::new(&vs.root(), &meta.config.model);
     load_model(path, &mut vs, &tensors)?;
     Ok(LoadedNet { vs, net, meta })
+}
+
+/// The networks of a cascade (coarse first: [`super::infer::calibrate_frame`] runs network i
+/// in pass i), loaded strictly. Every pass prepares its inputs with the first network's data
+/// config, so all must agree on resolution, crop and completion.
+pub fn load_cascade(
+    paths: &[std::path::PathBuf],
+    device: Device,
+) -> Result<Vec<LoadedNet>, NetError> {
+    if paths.is_empty() {
+        return Err(NetError::Cascade("no weights given".into()));
+    }
+    let nets = paths
+        .iter()
+        .map(|p| load_weights(p, device))
+        .collect::<Result<Vec<_>, _>>()?;
+    let d0 = &nets[0].meta.config.data;
+    for (p, n) in paths.iter().zip(&nets).skip(1) {
+        let d = &n.meta.config.data;
+        if (d.downscale, d.crop_width, d.crop_height, d.completion)
+            != (d0.downscale, d0.crop_width, d0.crop_height, d0.completion)
+        {
+            return Err(NetError::Cascade(format!(
+                "{} sees its input at downscale {}, {}x{}, completion {}; the first network at downscale {}, {}x{}, completion {}",
+                p.display(),
+                d.downscale,
+                d.crop_width,
+                d.crop_height,
+                d.completion,
+                d0.downscale,
+                d0.crop_width,
+                d0.crop_height,
+                d0.completion
+            )));
+        }
+    }
+    Ok(nets)
 }

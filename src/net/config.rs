@@ -11,6 +11,7 @@ use std::path::Path;
 /// The configs shipped with unicalib, by name.
 pub const BUNDLED: &[(&str, &str)] = &[
     ("cpu", include_str!("../../configs/cpu.toml")),
+    ("cpu-fine", include_str!("../../configs/cpu-fine.toml")),
     ("paper", include_str!("../../configs/paper.toml")),
     ("tiny", include_str!("../../configs/tiny.toml")),
 ];

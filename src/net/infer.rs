@@ -42,7 +42,9 @@ pub struct InferOptions {
     /// Weight matches by 1 / b (b = sqrt(sigma^2 / 2), the Laplace scale) in the refinement.
     pub variance_weights: bool,
     /// Network + PnP passes: each pass re-projects the LiDAR with the previous estimate and
-    /// corrects what is left (the residual is smaller, so the network sees easier flow).
+    /// corrects what is left (the residual is smaller, so the network sees easier flow). Pass
+    /// i runs the cascade's network i (the last one again when there are more passes than
+    /// networks); a cascade of n networks runs at least n passes.
     pub passes: usize,
 }
 
@@ -146,10 +148,11 @@ pub fn predict(
     Ok((last, m))
 }
 
-/// Calibrates one frame under a perturbation: depth generation, network, PnP.
+/// Calibrates one frame under a perturbation: depth generation, network, PnP, in passes
+/// (`nets` is the cascade: coarse first; see [`InferOptions::passes`]).
 #[allow(clippy::too_many_arguments)]
 pub fn calibrate_frame(
-    net: &UniCalibNet,
+    nets: &[&UniCalibNet],
     data: &DataConfig,
     frame: &FrameData,
     p: &Perturbation,
@@ -162,14 +165,18 @@ pub fn calibrate_frame(
     let view = View::centre_bottom(&frame.camera, data)?;
     let delta = p.to_se3();
     let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
-    let m = &net.config;
+    if nets.is_empty() {
+        return Err(NetError::Cascade("no network given".into()));
+    }
     let mut times = StageTimes::default();
     // The residual perturbation of the current estimate (the true correction still to find).
     let mut residual = *p;
     let mut first: Option<(Sample, PixelPrediction, FlowMetrics)> = None;
     let mut result: Result<FrameCalibration, PnpError> =
         Err(PnpError::Degenerate("no pass ran".into()));
-    for pass in 0..opts.passes.max(1) {
+    for pass in 0..opts.passes.max(nets.len()) {
+        let net = nets.get(pass).copied().unwrap_or(nets[nets.len() - 1]);
+        let m = &net.config;
         let s = make_sample(frame, &residual, view, data, seed)?;
         times.projection_ms += s.times.projection_ms;
         times.completion_ms += s.times.completion_ms;
@@ -275,7 +282,7 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
 /// Evaluates frames, each under its perturbations (`list[i]` for frame i / per_frame).
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_frames(
-    net: &UniCalibNet,
+    nets: &[&UniCalibNet],
     data: &DataConfig,
     frames: &[FrameData],
     list: &[Perturbation],
@@ -290,7 +297,7 @@ pub fn evaluate_frames(
         for k in 0..per_frame {
             let i = fi * per_frame + k;
             let p = list[i % list.len()];
-            let c = calibrate_frame(net, data, frame, &p, pnp, filter, i as u64, device)?;
+            let c = calibrate_frame(nets, data, frame, &p, pnp, filter, i as u64, device)?;
             let fs = &c.sample.flow_sample;
             let (mut e0, mut n0) = (0.0, 0usize);
             for (k, f) in fs.flow.iter().enumerate() {

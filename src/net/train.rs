@@ -33,6 +33,9 @@ pub struct TrainOptions {
     /// Stop after this many steps in this invocation (the schedule still spans all steps).
     pub stop_after: Option<u64>,
     pub data_name: String,
+    /// Start a new run from these weights (a stage of a cascade); their model config must
+    /// equal this config's. Ignored when resuming (the checkpoint has the weights).
+    pub init: Option<PathBuf>,
 }
 
 /// One logged training step.
@@ -117,7 +120,7 @@ pub fn validate(
     let n = frames.len().min(cfg.train.validation_samples);
     let list = validation_list(cfg, n);
     let r = evaluate_frames(
-        net,
+        &[net],
         &cfg.data,
         &frames[..n],
         &list,
@@ -172,6 +175,17 @@ pub fn train(
             .map_err(|e| anyhow::anyhow!("{}: optimizer state: {e}", ckpt.display()))?;
         step = meta.step;
         seconds = meta.train_seconds;
+    } else if let Some(init) = &opts.init {
+        let (meta, tensors) = checkpoint::read(init)?;
+        if meta.config.model != cfg.model {
+            bail!(
+                "{} holds a {:?} network whose model config differs from {:?}'s",
+                init.display(),
+                meta.config.name,
+                cfg.name
+            );
+        }
+        checkpoint::load_model(init, &mut vs, &tensors)?;
     }
     let text = toml::to_string(&cfg)?;
     write_atomic(&opts.out.join("config.toml"), text.as_bytes())?;
@@ -188,6 +202,7 @@ pub fn train(
         step,
         train_seconds: seconds,
         data: opts.data_name.clone(),
+        init: opts.init.as_ref().map(|p| p.display().to_string()),
     };
 
     // Samples for the coming steps are prepared on another thread.

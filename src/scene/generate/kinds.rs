@@ -57,6 +57,15 @@ impl WorldParams {
                 }],
                 ego_speed: 4.0,
             },
+            "intersection" => WorldParams {
+                traffic_density: 3.0,
+                pedestrians: 8,
+                occluders: vec![Occluder::Pole {
+                    ahead: 4.0,
+                    lateral: 3.0,
+                }],
+                ego_speed: 10.0,
+            },
             _ => WorldParams {
                 traffic_density: 1.0,
                 pedestrians: 2,
@@ -73,25 +82,25 @@ impl Default for WorldParams {
     }
 }
 
-struct Mats {
-    asphalt: usize,
-    paving: usize,
-    marking: usize,
-    grass: usize,
-    concrete: usize,
-    pole: usize,
-    trunk: usize,
-    leaves: usize,
-    glass: usize,
-    tyre: usize,
-    skin: usize,
-    cloth: usize,
-    fence: usize,
-    walls: Vec<usize>,
-    paints: Vec<usize>,
+pub(super) struct Mats {
+    pub(super) asphalt: usize,
+    pub(super) paving: usize,
+    pub(super) marking: usize,
+    pub(super) grass: usize,
+    pub(super) concrete: usize,
+    pub(super) pole: usize,
+    pub(super) trunk: usize,
+    pub(super) leaves: usize,
+    pub(super) glass: usize,
+    pub(super) tyre: usize,
+    pub(super) skin: usize,
+    pub(super) cloth: usize,
+    pub(super) fence: usize,
+    pub(super) walls: Vec<usize>,
+    pub(super) paints: Vec<usize>,
 }
 
-fn materials(w: &mut GltfWriter, rng: &mut Rng) -> Mats {
+pub(super) fn materials(w: &mut GltfWriter, rng: &mut Rng) -> Mats {
     let asphalt_tex = w.texture_png("asphalt", noise_texture(rng, [72, 72, 74], 30.0, None));
     let pave_tex = w.texture_png(
         "paving",
@@ -138,9 +147,9 @@ fn materials(w: &mut GltfWriter, rng: &mut Rng) -> Mats {
     }
 }
 
-const X0: f32 = -150.0;
-const X1: f32 = 150.0;
-const PIECE: f32 = 10.0;
+pub(super) const X0: f32 = -150.0;
+pub(super) const X1: f32 = 150.0;
+pub(super) const PIECE: f32 = 10.0;
 
 /// Road surface from y0 to y1 in 10 m pieces, with dashed lines at `dashes` and solid edge
 /// lines at `edges`.
@@ -182,7 +191,7 @@ fn road(w: &mut GltfWriter, m: &Mats, y0: f32, y1: f32, dashes: &[f32], edges: &
     w.node("road", Some(mesh), Vec3::ZERO, Quat::IDENTITY, None);
 }
 
-fn tree(trunks: &mut MeshBuilder, crowns: &mut MeshBuilder, rng: &mut Rng, at: Vec3) {
+pub(super) fn tree(trunks: &mut MeshBuilder, crowns: &mut MeshBuilder, rng: &mut Rng, at: Vec3) {
     let r = rng.range(1.0, 2.4) as f32;
     let h = rng.range(1.8, 3.5) as f32;
     trunks.cylinder(at, 0.16, h + 0.4, 8);
@@ -259,7 +268,7 @@ fn traffic(
     }
 }
 
-fn person_mesh(w: &mut GltfWriter, m: &Mats) -> usize {
+pub(super) fn person_mesh(w: &mut GltfWriter, m: &Mats) -> usize {
     let (torso, legs, head) = person_parts();
     w.mesh(
         "pedestrian",
@@ -362,7 +371,7 @@ fn ego(w: &mut GltfWriter, start: Vec3, v: f32, channels: &mut Vec<ChannelSpec>)
     });
 }
 
-fn occluders(
+pub(super) fn occluders(
     w: &mut GltfWriter,
     m: &Mats,
     start: Vec3,

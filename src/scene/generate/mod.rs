@@ -1,5 +1,6 @@
 //! Procedural scene generation: seeded worlds written as ordinary glTF 2.0 files.
 pub mod builder;
+pub mod intersection;
 pub mod kinds;
 pub mod urban;
 pub mod writer;
@@ -8,7 +9,7 @@ use crate::error::IoError;
 use std::path::{Path, PathBuf};
 
 /// Scene kinds the generator knows.
-pub const KINDS: &[&str] = &["urban", "suburban", "highway", "parking"];
+pub const KINDS: &[&str] = &["urban", "suburban", "highway", "parking", "intersection"];
 
 /// Writes a scene of `kind` for `seed` to `out` (a `.gltf` path; `.bin` and textures beside it),
 /// with the kind's default world parameters.
@@ -36,6 +37,7 @@ pub fn generate_scene_with(
     }
     let writer = match kind {
         "urban" => Some(urban::urban(seed, &stem)),
+        "intersection" => Some(intersection::intersection(seed, &stem, params)),
         other => kinds::world(other, seed, &stem, params),
     };
     let Some(writer) = writer else {
