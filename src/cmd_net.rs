@@ -516,11 +516,11 @@ pub struct SelftestArgs {
     pub passes: usize,
 }
 
-/// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach):
-/// rotation must be recovered (Exp2's initial mean error is 5 deg); translation, which the
-/// bundled weights do not recover, must not blow up (Exp2's initial mean error is 12.5 cm).
-pub const SELFTEST_MAX_TRANS_CM: f64 = 25.0;
-pub const SELFTEST_MAX_ROT_DEG: f64 = 1.0;
+/// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
+/// 0.20 deg / 8.1 cm): rotation must be recovered to a tenth of Exp2's initial mean error
+/// (5 deg), translation must end below Exp2's initial mean error (12.5 cm).
+pub const SELFTEST_MAX_TRANS_CM: f64 = 12.5;
+pub const SELFTEST_MAX_ROT_DEG: f64 = 0.5;
 
 /// The fixed list of known perturbations of the selftest.
 pub fn selftest_perturbations(n: usize) -> Vec<unicalib::calib::perturb::Perturbation> {

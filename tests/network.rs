@@ -298,6 +298,19 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         .unwrap()
         .to_string();
     assert!(e.contains("no such file"), "{e}");
+    // A cascade's networks must see the same input; a mismatch is an error naming it.
+    let two = checkpoint::load_cascade(&[path.clone(), path.clone()], Device::Cpu).unwrap();
+    assert_eq!(two.len(), 2);
+    let mut coarser = cfg.clone();
+    coarser.data.downscale += 1;
+    let other_path = dir.path().join("other.safetensors");
+    checkpoint::save(&other_path, &vs, None, &meta(&coarser, 7)).unwrap();
+    let e = checkpoint::load_cascade(&[path.clone(), other_path], Device::Cpu)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("downscale"), "{e}");
+    assert!(checkpoint::load_cascade(&[], Device::Cpu).is_err());
 }
 
 #[test]
@@ -403,17 +416,49 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
         "same losses, step by step (times aside)"
     );
     assert!(a.join("curves.png").exists() && a.join("val.csv").exists());
+
+    // A next stage starts from a previous stage's weights (recorded in its meta) ...
+    let stage = |out: &Path, config: Config| {
+        train(
+            TrainOptions {
+                config,
+                train_frames: frames.clone(),
+                val_frames: vec![],
+                out: out.to_path_buf(),
+                resume: false,
+                device: Device::Cpu,
+                stop_after: Some(1),
+                data_name: "test".into(),
+                init: Some(a.join("weights.safetensors")),
+            },
+            |_| {},
+            |_, _| {},
+        )
+    };
+    let mut fine = cfg.clone();
+    fine.data.perturbation.rot_deg /= 4.0;
+    stage(&dir.path().join("c"), fine).unwrap();
+    let c = checkpoint::load_weights(&dir.path().join("c/checkpoint.safetensors"), Device::Cpu)
+        .unwrap();
+    assert!(c.meta.init.unwrap().ends_with("weights.safetensors"));
+    // ... and only if the architectures match.
+    let mut other = cfg.clone();
+    other.model.hidden_dim += 8;
+    let e = stage(&dir.path().join("d"), other)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("model config differs"), "{e}");
 }
 
 #[test]
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let weights = root.join("weights/unicalib-cpu.safetensors");
     let dir = tempfile::tempdir().unwrap();
+    // The default: the bundled cascade (cpu, then cpu-fine) and the stated thresholds.
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
-        .args(["selftest", "--weights"])
-        .arg(&weights)
+        .arg("selftest")
         .arg("--out")
         .arg(dir.path())
         .output()
