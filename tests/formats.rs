@@ -131,3 +131,38 @@ fn ply_and_pcd_round_trip() {
             .contains("truncated"));
     }
 }
+
+/// A real KITTI object frame (run with --ignored; UNICALIB_KITTI_OBJECT = a split folder with
+/// calib/, image_2/, velodyne/, UNICALIB_KITTI_FRAME = its index, UNICALIB_KITTI_LIDAR2IMG = a
+/// 4x4 text matrix from another implementation, e.g. mmdetection3d's `lidar2img`): every
+/// point projects to the same pixel through our reader's K and cam_from_lidar (R0_rect and
+/// P2's baseline folded in) as through that matrix. docs/datasets.md has the figures.
+#[test]
+#[ignore]
+fn a_real_kitti_object_frame_projects_as_another_implementation_does() {
+    let root = std::path::PathBuf::from(std::env::var("UNICALIB_KITTI_OBJECT").unwrap());
+    let index: u32 = std::env::var("UNICALIB_KITTI_FRAME")
+        .unwrap()
+        .parse()
+        .unwrap();
+    let m: Vec<f64> = std::fs::read_to_string(std::env::var("UNICALIB_KITTI_LIDAR2IMG").unwrap())
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let f = read_frame(Layout::Object, &root, index, None).unwrap();
+    let ext = f.cam_from_lidar.unwrap();
+    let (mut n, mut worst) = (0usize, 0f64);
+    for p in &f.points {
+        let x = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let Some(ours) = f.camera.project(ext.transform_point(x), 0.5) else {
+            continue;
+        };
+        let r = |i: usize| m[4 * i] * x.x + m[4 * i + 1] * x.y + m[4 * i + 2] * x.z + m[4 * i + 3];
+        let theirs = glam::DVec2::new(r(0) / r(2), r(1) / r(2));
+        worst = worst.max((ours - theirs).length());
+        n += 1;
+    }
+    println!("{n} points in front of the camera; largest pixel difference {worst:.2e} px");
+    assert!(n > 1000 && worst < 0.01, "{n} points, worst {worst} px");
+}

@@ -847,3 +847,50 @@ mod tests {
         }
     }
 }
+#[cfg(test)]
+mod timing {
+    use super::*;
+    #[global_allocator]
+    static A: mimalloc::MiMalloc = mimalloc::MiMalloc;
+    #[test]
+    #[ignore]
+    fn stage_times() {
+        let (w, h) = (960usize, 250usize);
+        let mut rng = crate::hash::Rng::new(5);
+        let d: Vec<f32> = (0..w * h)
+            .map(|_| {
+                if rng.uniform() < 0.06 {
+                    80.0 - 70.0 * rng.uniform() as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let t = |name: &str, f: &mut dyn FnMut() -> Vec<f32>| {
+            let mut best = f64::MAX;
+            for _ in 0..5 {
+                let t0 = std::time::Instant::now();
+                for _ in 0..100 {
+                    std::hint::black_box(f());
+                }
+                best = best.min(t0.elapsed().as_secs_f64() * 10.0);
+            }
+            println!("{name}: {best:.3} ms");
+        };
+        t("diamond", &mut || dilate_diamond5(&d, w, h));
+        t("close5", &mut || close_rect(&d, w, h, 5));
+        t("dilate7", &mut || dilate_rect(&d, w, h, 7, 7));
+        t("median5", &mut || median5(&d, w, h));
+        t("h7", &mut || line_filter(&d, w, h, 7, true, true));
+        t("v7", &mut || line_filter(&d, w, h, 7, false, true));
+        t("h5", &mut || line_filter(&d, w, h, 5, true, true));
+        let dd = dilate_rect(&d, w, h, 5, 5);
+        t("h5min", &mut || line_filter(&dd, w, h, 5, true, false));
+        t("v5min", &mut || line_filter(&dd, w, h, 5, false, false));
+        t("h5min_raw", &mut || line_filter(&d, w, h, 5, true, false));
+        t("v5", &mut || line_filter(&d, w, h, 5, false, true));
+        t("all", &mut || {
+            fill_in_fast(&DepthImage::new(w, h, d.clone()), &FastOptions::unicalib()).data
+        });
+    }
+}
