@@ -321,7 +321,9 @@ fn line_filter(src: &[f32], w: usize, h: usize, k: usize, horizontal: bool, max:
     if k > 9 && horizontal && max {
         return van_herk_rows_max(src, w, h, r);
     }
-    let mut out = src.to_vec();
+    if r == 0 || w == 0 || h == 0 {
+        return src.to_vec();
+    }
     // Plain comparisons (no NaN handling: depth maps hold none) compile to vmaxps / vminps.
     #[inline(always)]
     fn combine(o: &mut [f32], s: &[f32], max: bool) {
@@ -335,23 +337,71 @@ fn line_filter(src: &[f32], w: usize, h: usize, k: usize, horizontal: bool, max:
                 .for_each(|(a, &b)| *a = if b < *a { b } else { *a });
         }
     }
+    #[inline(always)]
+    fn pick(o: &mut [f32], a: &[f32], b: &[f32], max: bool) {
+        if max {
+            o.iter_mut()
+                .zip(a.iter().zip(b))
+                .for_each(|(o, (&x, &y))| *o = if y > x { y } else { x });
+        } else {
+            o.iter_mut()
+                .zip(a.iter().zip(b))
+                .for_each(|(o, (&x, &y))| *o = if y < x { y } else { x });
+        }
+    }
+    let mut out = vec![0.0f32; w * h];
     if horizontal {
+        // Sparse table per row, in L1: t[i] = extreme of p[i .. i + m) for the largest power
+        // of two m <= k, doubled up from pairs; then each window [x, x + k) of the padded row
+        // is the extreme of two overlapping m-windows. k = 5 or 7 take 3 passes instead of
+        // 4 or 6 (exact: max and min are exact).
+        let n = w + 2 * r;
+        let fill = if max {
+            f32::NEG_INFINITY
+        } else {
+            f32::INFINITY
+        };
+        let (mut pad, mut t, mut u) = (vec![fill; n], vec![0.0f32; n], vec![0.0f32; n]);
+        let mut m = 1;
+        while m * 2 <= k {
+            m *= 2;
+        }
         for y in 0..h {
-            let row = &src[y * w..(y + 1) * w];
-            let o = &mut out[y * w..(y + 1) * w];
-            for d in 1..=r.min(w - 1) {
-                combine(&mut o[d..], &row[..w - d], max);
-                combine(&mut o[..w - d], &row[d..], max);
+            pad[r..r + w].copy_from_slice(&src[y * w..(y + 1) * w]);
+            // Pairs straight from the padded row (k >= 3, so m >= 2).
+            pick(&mut t[..n - 1], &pad[..n - 1], &pad[1..], max);
+            let mut len = 2;
+            while len < m {
+                // t[i] covers [i, i + len) -> [i, i + 2 len).
+                let valid = n - 2 * len + 1;
+                pick(&mut u[..valid], &t[..valid], &t[len..len + valid], max);
+                std::mem::swap(&mut t, &mut u);
+                len *= 2;
             }
+            pick(
+                &mut out[y * w..(y + 1) * w],
+                &t[..w],
+                &t[k - m..k - m + w],
+                max,
+            );
         }
     } else {
         for y in 0..h {
             let lo = y.saturating_sub(r);
             let hi = (y + r).min(h - 1);
-            let (before, rest) = out.split_at_mut(y * w);
-            let _ = before;
-            let o = &mut rest[..w];
-            for yy in (lo..=hi).filter(|&yy| yy != y) {
+            let o = &mut out[y * w..(y + 1) * w];
+            if hi == lo {
+                o.copy_from_slice(&src[lo * w..(lo + 1) * w]);
+                continue;
+            }
+            // The first two rows written at once, no copy of the image first.
+            pick(
+                o,
+                &src[lo * w..(lo + 1) * w],
+                &src[(lo + 1) * w..(lo + 2) * w],
+                max,
+            );
+            for yy in lo + 2..=hi {
                 combine(o, &src[yy * w..(yy + 1) * w], max);
             }
         }
@@ -496,6 +546,23 @@ unsafe fn median5_row_avx512(pad: &[f32], pw: usize, y: usize, w: usize, out: &m
             for dx in 0..5 {
                 v[dy * 5 + dx] = _mm512_loadu_ps(pad.as_ptr().add(base + dx));
             }
+        }
+        // Flat windows (plateaus the dilations leave, empty margins) are their own median:
+        // a cheap test on four samples first, then on all 25 before skipping the network.
+        let eq = |a: usize, b: usize| _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(v[a], v[b]);
+        if eq(0, 24) & eq(0, 4) & eq(0, 20) & eq(0, 12) == 0xFFFF
+            && (1..24).fold(0xFFFFu16, |m, i| m & eq(0, i)) == 0xFFFF
+        {
+            let lanes = 16.min(w - x0);
+            if lanes == 16 {
+                _mm512_storeu_ps(out.as_mut_ptr().add(x0), v[0]);
+            } else {
+                let mut tmp = [0.0f32; 16];
+                _mm512_storeu_ps(tmp.as_mut_ptr(), v[0]);
+                out[x0..x0 + lanes].copy_from_slice(&tmp[..lanes]);
+            }
+            x0 += 16;
+            continue;
         }
         median25_network_avx512!(v; (0,1) (2,3) (4,5) (6,7) (8,9) (10,11) (12,13) (14,15) (16,17) (18,19) (20,21) (22,23) (0,2) (1,3) (4,6) (5,7) (8,10) (9,11) (12,14) (13,15) (16,18) (17,19) (20,22) (21,23) (1,2) (5,6) (9,10) (13,14) (17,18) (21,22) (0,4) (1,5) (2,6) (3,7) (8,12) (9,13) (10,14) (11,15) (16,20) (17,21) (18,22) (19,23) (2,4) (3,5) (10,12) (11,13) (18,20) (19,21) (1,2) (3,4) (5,6) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (0,8) (1,9) (2,10) (3,11) (4,12) (5,13) (6,14) (7,15) (16,24) (4,8) (5,9) (6,10) (7,11) (20,24) (2,4) (3,5) (6,8) (7,9) (10,12) (11,13) (18,20) (19,21) (22,24) (1,2) (3,4) (5,6) (7,8) (9,10) (11,12) (13,14) (17,18) (19,20) (21,22) (23,24) (0,16) (1,17) (2,18) (3,19) (4,20) (5,21) (6,22) (7,23) (8,24) (8,16) (9,17) (10,18) (11,19) (12,20) (13,21) (6,10) (7,11) (12,16) (13,17) (10,12) (11,13) (11,12));
         let lanes = 16.min(w - x0);
@@ -791,6 +858,45 @@ mod tests {
     }
 
     #[test]
+    fn line_filters_match_the_direct_window_extremes() {
+        let mut rng = Rng::new(3);
+        for (w, h) in [(1usize, 1usize), (2, 7), (5, 3), (37, 11)] {
+            let img: Vec<f32> = (0..w * h).map(|_| rng.uniform() as f32 * 10.0).collect();
+            for k in [1usize, 3, 5, 7, 9] {
+                let r = k / 2;
+                for (horizontal, max) in
+                    [(true, true), (true, false), (false, true), (false, false)]
+                {
+                    let fast = line_filter(&img, w, h, k, horizontal, max);
+                    for y in 0..h {
+                        for x in 0..w {
+                            let window: Vec<f32> = if horizontal {
+                                (x.saturating_sub(r)..=(x + r).min(w - 1))
+                                    .map(|xx| img[y * w + xx])
+                                    .collect()
+                            } else {
+                                (y.saturating_sub(r)..=(y + r).min(h - 1))
+                                    .map(|yy| img[yy * w + x])
+                                    .collect()
+                            };
+                            let e = if max {
+                                window.iter().cloned().fold(f32::MIN, f32::max)
+                            } else {
+                                window.iter().cloned().fold(f32::MAX, f32::min)
+                            };
+                            assert_eq!(
+                                fast[y * w + x],
+                                e,
+                                "{w}x{h} k {k} h {horizontal} max {max} at {x},{y}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn diamond_is_the_l1_ball_of_radius_two() {
         let (w, h) = (9, 9);
         let mut img = vec![0.0; w * h];
@@ -845,52 +951,5 @@ mod tests {
                 }
             }
         }
-    }
-}
-#[cfg(test)]
-mod timing {
-    use super::*;
-    #[global_allocator]
-    static A: mimalloc::MiMalloc = mimalloc::MiMalloc;
-    #[test]
-    #[ignore]
-    fn stage_times() {
-        let (w, h) = (960usize, 250usize);
-        let mut rng = crate::hash::Rng::new(5);
-        let d: Vec<f32> = (0..w * h)
-            .map(|_| {
-                if rng.uniform() < 0.06 {
-                    80.0 - 70.0 * rng.uniform() as f32
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let t = |name: &str, f: &mut dyn FnMut() -> Vec<f32>| {
-            let mut best = f64::MAX;
-            for _ in 0..5 {
-                let t0 = std::time::Instant::now();
-                for _ in 0..100 {
-                    std::hint::black_box(f());
-                }
-                best = best.min(t0.elapsed().as_secs_f64() * 10.0);
-            }
-            println!("{name}: {best:.3} ms");
-        };
-        t("diamond", &mut || dilate_diamond5(&d, w, h));
-        t("close5", &mut || close_rect(&d, w, h, 5));
-        t("dilate7", &mut || dilate_rect(&d, w, h, 7, 7));
-        t("median5", &mut || median5(&d, w, h));
-        t("h7", &mut || line_filter(&d, w, h, 7, true, true));
-        t("v7", &mut || line_filter(&d, w, h, 7, false, true));
-        t("h5", &mut || line_filter(&d, w, h, 5, true, true));
-        let dd = dilate_rect(&d, w, h, 5, 5);
-        t("h5min", &mut || line_filter(&dd, w, h, 5, true, false));
-        t("v5min", &mut || line_filter(&dd, w, h, 5, false, false));
-        t("h5min_raw", &mut || line_filter(&d, w, h, 5, true, false));
-        t("v5", &mut || line_filter(&d, w, h, 5, false, true));
-        t("all", &mut || {
-            fill_in_fast(&DepthImage::new(w, h, d.clone()), &FastOptions::unicalib()).data
-        });
     }
 }
