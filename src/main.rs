@@ -344,10 +344,10 @@ enum SceneCommand {
         seed: u64,
         #[arg(long)]
         out: PathBuf,
-        /// Moving vehicles per 100 m of lane (suburban, highway, parking).
+        /// Moving vehicles per 100 m of lane (any value replaces the curated urban traffic).
         #[arg(long)]
         traffic_density: Option<f32>,
-        /// Crossing pedestrians (suburban, parking).
+        /// Crossing pedestrians (not on the highway).
         #[arg(long)]
         pedestrians: Option<u32>,
         /// Ego cruising speed, m/s.

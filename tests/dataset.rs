@@ -1,5 +1,6 @@
 //! Datasets from recipes: shards, resume, determinism through resume, stats, and every scene
 //! kind generating a loadable world with traffic and an ego path.
+mod common;
 use std::path::Path;
 use unicalib::dataset::{make_dataset, sequence_folders, sequence_stats, Recipe, Shard};
 use unicalib::scene::generate::{generate_scene, generate_scene_with, kinds::WorldParams, KINDS};
@@ -155,6 +156,39 @@ fn every_kind_generates_a_world_with_traffic_and_an_ego() {
         "{} vs {}",
         a.instances.len(),
         b.instances.len()
+    );
+}
+
+#[test]
+fn the_urban_street_takes_world_parameters_and_stays_curated_without_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let load = |name: &str, p: &WorldParams| {
+        unicalib::scene::load_gltf(
+            &generate_scene_with("urban", 0, &dir.path().join(name), p).unwrap(),
+        )
+        .unwrap()
+    };
+    let curated = load("a.gltf", &WorldParams::for_kind("urban"));
+    let bundled = unicalib::scene::load_gltf(&common::bundled_scene()).unwrap();
+    assert_eq!(curated.instances.len(), bundled.instances.len());
+    let busy = load(
+        "b.gltf",
+        &WorldParams {
+            traffic_density: 3.0,
+            pedestrians: 5,
+            ..WorldParams::for_kind("urban")
+        },
+    );
+    assert!(
+        busy.instances.len() >= curated.instances.len() + 10,
+        "{} vs {}",
+        busy.instances.len(),
+        curated.instances.len()
+    );
+    // The same static street (the van is still parked beside the ego start).
+    assert_eq!(
+        busy.static_triangle_count(),
+        curated.static_triangle_count()
     );
 }
 

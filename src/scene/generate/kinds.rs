@@ -24,6 +24,9 @@ pub enum Occluder {
     Pole { ahead: f32, lateral: f32 },
     /// A cyclist riding `ahead` metres in front in the ego's lane at about the ego's speed.
     Cyclist { ahead: f32 },
+    /// A van parked `ahead` metres in front, `lateral` metres to the right (the curated
+    /// urban street's occluder).
+    ParkedVan { ahead: f32, lateral: f32 },
 }
 
 /// What a generated world holds, apart from its kind's layout.
@@ -56,6 +59,17 @@ impl WorldParams {
                     lateral: 2.5,
                 }],
                 ego_speed: 4.0,
+            },
+            // What the curated street holds; any other value makes the urban street
+            // parameterised (its static street, this traffic, these occluders).
+            "urban" => WorldParams {
+                traffic_density: 0.7,
+                pedestrians: 1,
+                occluders: vec![Occluder::ParkedVan {
+                    ahead: 7.5,
+                    lateral: 3.4,
+                }],
+                ego_speed: 8.0,
             },
             "intersection" => WorldParams {
                 traffic_density: 3.0,
@@ -204,7 +218,7 @@ pub(super) fn tree(trunks: &mut MeshBuilder, crowns: &mut MeshBuilder, rng: &mut
 }
 
 /// Moving vehicles in lanes at `lanes` (y, direction), density per 100 m.
-fn traffic(
+pub(super) fn traffic(
     w: &mut GltfWriter,
     m: &Mats,
     rng: &mut Rng,
@@ -278,7 +292,7 @@ pub(super) fn person_mesh(w: &mut GltfWriter, m: &Mats) -> usize {
 }
 
 /// Pedestrians walking across from y_from to y_to at random x, turning back at the far side.
-fn pedestrians(
+pub(super) fn pedestrians(
     w: &mut GltfWriter,
     m: &Mats,
     rng: &mut Rng,
@@ -338,7 +352,7 @@ fn pedestrians(
 }
 
 /// The ego path: accelerate at 1.5 m/s^2 to `v`, cruise, brake at 2 m/s^2 to a stop at the end.
-fn ego(w: &mut GltfWriter, start: Vec3, v: f32, channels: &mut Vec<ChannelSpec>) {
+pub(super) fn ego(w: &mut GltfWriter, start: Vec3, v: f32, channels: &mut Vec<ChannelSpec>) {
     let node = w.node("ego", None, start, Quat::IDENTITY, None);
     let (a, b) = (1.5f32, 2.0f32);
     let (ta, tb) = (v / a, v / b);
@@ -410,6 +424,22 @@ pub(super) fn occluders(
                     None,
                 );
                 channels.push(drive_channel(node, s, ego_v * 0.9, None));
+            }
+            Occluder::ParkedVan { ahead, lateral } => {
+                let (b, g, wh) = car_meshes(5.2, 2.1, 2.7);
+                let mesh = w
+                    .mesh(
+                        "occluder_van",
+                        &[(&b, m.paints[1]), (&g, m.glass), (&wh, m.tyre)],
+                    )
+                    .unwrap();
+                w.node(
+                    &format!("occluder_{i}_van"),
+                    Some(mesh),
+                    start + Vec3::new(ahead, -lateral, 0.0),
+                    Quat::IDENTITY,
+                    None,
+                );
             }
             Occluder::Cyclist { ahead } => {
                 let (bike, rider) = cyclist_parts();

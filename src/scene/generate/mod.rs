@@ -18,7 +18,8 @@ pub fn generate_scene(kind: &str, seed: u64, out: &Path) -> Result<PathBuf, IoEr
 }
 
 /// [`generate_scene`] with explicit traffic density, pedestrians, occluders and ego speed
-/// (the curated `urban` street ignores them).
+/// (on the `urban` street, any value other than its curated defaults replaces the curated
+/// traffic).
 pub fn generate_scene_with(
     kind: &str,
     seed: u64,
@@ -36,7 +37,11 @@ pub fn generate_scene_with(
         ));
     }
     let writer = match kind {
-        "urban" => Some(urban::urban(seed, &stem)),
+        // The curated street unless a parameter differs from what it holds.
+        "urban" if *params == kinds::WorldParams::for_kind("urban") => {
+            Some(urban::urban(seed, &stem, None))
+        }
+        "urban" => Some(urban::urban(seed, &stem, Some(params))),
         "intersection" => Some(intersection::intersection(seed, &stem, params)),
         other => kinds::world(other, seed, &stem, params),
     };
@@ -52,8 +57,8 @@ pub fn generate_scene_with(
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     let mut extras = serde_json::json!({"unicalib": {"kind": kind, "seed": seed, "ego_node": "ego", "duration_s": urban::DURATION}});
-    if kind != "urban" {
-        // The curated urban street ignores the world parameters.
+    if kind != "urban" || *params != kinds::WorldParams::for_kind("urban") {
+        // The curated urban street holds fixed traffic, not parameters.
         extras["unicalib"]["params"] = serde_json::to_value(params).expect("serialises");
     }
     writer.write(dir, extras)

@@ -3,6 +3,7 @@
 //! van right beside the ego start (a near-sensor occluder with camera/LiDAR parallax), and an
 //! animated `ego` node that drives the rig along the right lane.
 use super::builder::MeshBuilder;
+use super::kinds::{ego, occluders, pedestrians, traffic, Mats, WorldParams};
 use super::writer::{png_bytes, ChannelSpec, GltfWriter};
 use crate::hash::Rng;
 use glam::{Quat, Vec2, Vec3};
@@ -161,7 +162,11 @@ pub(crate) fn drive_channel(
 }
 
 /// Builds the urban scene for a seed.
-pub fn urban(seed: u64, stem: &str) -> GltfWriter {
+///
+/// `params: None` is the curated street (fixed traffic, one pedestrian, the parked van);
+/// `Some` keeps the static street and puts that traffic density, pedestrians, occluders and
+/// ego speed on it instead.
+pub fn urban(seed: u64, stem: &str, params: Option<&WorldParams>) -> GltfWriter {
     let mut rng = Rng::new(crate::hash::hash4(seed, 0x5C3E_0001, 0, 0));
     let mut w = GltfWriter::new(stem);
 
@@ -386,6 +391,55 @@ pub fn urban(seed: u64, stem: &str) -> GltfWriter {
             }
             x += rng.range(5.5, 8.0) as f32;
         }
+    }
+    if let Some(p) = params {
+        // The kinds' traffic, pedestrians, occluders and ego, with this street's materials.
+        let m = Mats {
+            asphalt: m_asphalt,
+            paving: m_paving,
+            marking: m_marking,
+            grass: m_grass,
+            concrete: m_pole,
+            pole: m_pole,
+            trunk: m_trunk,
+            leaves: m_leaves,
+            glass: m_glass,
+            tyre: m_tyre,
+            skin: m_skin,
+            cloth: m_cloth,
+            fence: m_trunk,
+            walls: m_facades.clone(),
+            paints: m_paints.clone(),
+        };
+        let mut ch = vec![];
+        let lanes = [(EGO_START.y, 1.0), (-EGO_START.y, -1.0)];
+        let density = p.traffic_density;
+        traffic(
+            &mut w,
+            &m,
+            &mut rng,
+            &lanes,
+            density,
+            (7.0, 12.0),
+            &mut ch,
+            EGO_START.x,
+        );
+        if p.pedestrians > 0 {
+            pedestrians(
+                &mut w,
+                &m,
+                &mut rng,
+                p.pedestrians,
+                EGO_START.x,
+                -9.0,
+                9.0,
+                &mut ch,
+            );
+        }
+        occluders(&mut w, &m, EGO_START, p.ego_speed, &p.occluders, &mut ch);
+        ego(&mut w, EGO_START, p.ego_speed.clamp(0.0, 40.0), &mut ch);
+        w.animation("traffic_and_ego", ch);
+        return w;
     }
     let (van_body, van_glass, van_wheels) = car_meshes(5.2, 2.1, 2.7);
     let van = w
