@@ -206,28 +206,35 @@ pub struct ModelEvalArgs<'a> {
     pub overlays: usize,
 }
 
-/// The bundled weights: the `cpu` stage, and the `cpu-fine` stage that refines its estimate.
+/// The bundled weights: the `cpu` stage, and the stages that refine its estimate in later
+/// passes (`cpu-fine`, then `cpu-finer`), in cascade order.
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu.safetensors";
-pub const BUNDLED_REFINE_WEIGHTS: &str = "weights/unicalib-cpu-fine.safetensors";
+pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
+    "weights/unicalib-cpu-fine.safetensors",
+    "weights/unicalib-cpu-finer.safetensors",
+];
 
 /// Which networks run, coarse first: `--weights` (default: the bundled coarse weights) then
-/// `--refine-weights` (default, with the bundled coarse weights only: the bundled fine stage;
-/// `--no-refine` runs the coarse network alone).
+/// each `--refine-weights` (default, with the bundled coarse weights only: the bundled
+/// refining stages; `--no-refine` runs the coarse network alone).
 pub fn cascade_paths(
     weights: Option<&std::path::Path>,
-    refine: Option<&std::path::Path>,
+    refine: &[PathBuf],
     no_refine: bool,
 ) -> Vec<PathBuf> {
     let mut out = vec![weights.map_or_else(|| PathBuf::from(BUNDLED_WEIGHTS), PathBuf::from)];
     if no_refine {
         return out;
     }
-    match (weights, refine) {
-        (_, Some(r)) => out.push(r.into()),
-        (None, None) if std::path::Path::new(BUNDLED_REFINE_WEIGHTS).exists() => {
-            out.push(BUNDLED_REFINE_WEIGHTS.into())
-        }
-        _ => {}
+    if !refine.is_empty() {
+        out.extend(refine.iter().cloned());
+    } else if weights.is_none() {
+        out.extend(
+            BUNDLED_REFINE_WEIGHTS
+                .iter()
+                .map(PathBuf::from)
+                .filter(|p| p.exists()),
+        );
     }
     out
 }
@@ -488,10 +495,10 @@ pub struct SelftestArgs {
     /// The first network (default: the bundled weights/unicalib-cpu.safetensors).
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// The network of the second pass (default, with the bundled first network: the bundled
-    /// weights/unicalib-cpu-fine.safetensors).
+    /// The networks of the later passes, in order (repeat the flag; default, with the
+    /// bundled first network: the bundled refining stages in weights/).
     #[arg(long)]
-    pub refine_weights: Option<PathBuf>,
+    pub refine_weights: Vec<PathBuf>,
     /// Run the first network alone.
     #[arg(long)]
     pub no_refine: bool,
@@ -532,11 +539,7 @@ pub fn selftest_perturbations(n: usize) -> Vec<unicalib::calib::perturb::Perturb
 pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     use unicalib::net::infer::{calibrate_frame, InferOptions};
     let device = parse_device(&a.device)?;
-    let paths = cascade_paths(
-        a.weights.as_deref(),
-        a.refine_weights.as_deref(),
-        a.no_refine,
-    );
+    let paths = cascade_paths(a.weights.as_deref(), &a.refine_weights, a.no_refine);
     let loaded = load_nets(&paths, device)?;
     let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
     let cfg = &loaded[0].meta.config;
@@ -702,4 +705,35 @@ pub fn bench_network(
     }
     println!("{}", serde_json::to_string_pretty(&rows)?);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cascade_is_the_given_weights_or_the_bundled_stages() {
+        let p = |s: &str| PathBuf::from(s);
+        assert_eq!(
+            cascade_paths(Some(&p("a")), &[], false),
+            vec![p("a")],
+            "given weights alone: no bundled refinement behind them"
+        );
+        assert_eq!(
+            cascade_paths(Some(&p("a")), &[p("b"), p("c")], false),
+            vec![p("a"), p("b"), p("c")]
+        );
+        assert_eq!(
+            cascade_paths(None, &[p("b")], false),
+            vec![p(BUNDLED_WEIGHTS), p("b")]
+        );
+        assert_eq!(
+            cascade_paths(None, &[p("b")], true),
+            vec![p(BUNDLED_WEIGHTS)]
+        );
+        // Without flags, the bundled stages that exist (run from the repository root).
+        let all = cascade_paths(None, &[], false);
+        assert_eq!(all[0], p(BUNDLED_WEIGHTS));
+        assert!(all[1..].iter().all(|x| x.exists()));
+    }
 }

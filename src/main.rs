@@ -183,10 +183,11 @@ struct FlowArgs {
     /// Network weights for --flow model (default: the bundled weights/unicalib-cpu.safetensors).
     #[arg(long)]
     weights: Option<PathBuf>,
-    /// The network of the second pass, which refines the first one's estimate (default,
-    /// with the bundled first network: the bundled weights/unicalib-cpu-fine.safetensors).
+    /// The networks of the later passes, which refine the first one's estimate, in order
+    /// (repeat the flag; default, with the bundled first network: the bundled refining
+    /// stages in weights/).
     #[arg(long)]
-    refine_weights: Option<PathBuf>,
+    refine_weights: Vec<PathBuf>,
     /// Run the first network alone, without the refining second network.
     #[arg(long)]
     no_refine: bool,
@@ -207,18 +208,19 @@ struct FlowArgs {
 
 impl FlowArgs {
     fn source(&self) -> FlowSource {
-        self.flow
-            .unwrap_or(if self.weights.is_some() || self.refine_weights.is_some() {
+        self.flow.unwrap_or(
+            if self.weights.is_some() || !self.refine_weights.is_empty() {
                 FlowSource::Model
             } else {
                 FlowSource::Oracle
-            })
+            },
+        )
     }
     /// The cascade of networks, coarse first.
     fn weights(&self) -> Vec<PathBuf> {
         cmd_net::cascade_paths(
             self.weights.as_deref(),
-            self.refine_weights.as_deref(),
+            &self.refine_weights,
             self.no_refine,
         )
     }
