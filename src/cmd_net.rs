@@ -524,7 +524,7 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.20 deg / 8.1 cm): rotation must be recovered to a tenth of Exp2's initial mean error
+/// 0.15 deg / 6.8 cm): rotation must be recovered to a tenth of Exp2's initial mean error
 /// (5 deg), translation must end below Exp2's initial mean error (12.5 cm).
 pub const SELFTEST_MAX_TRANS_CM: f64 = 12.5;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.5;
