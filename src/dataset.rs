@@ -265,6 +265,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
     let (mut counts, mut hist, mut rings) = (vec![], [0u64; 11], std::collections::BTreeSet::new());
     let (mut dyn_pts, mut all_pts, mut dyn_px, mut all_px) = (0u64, 0u64, 0u64, 0u64);
     let (mut agree, mut edge, mut vis, mut dis) = (0usize, 0usize, 0usize, 0usize);
+    let mut parallax = Parallax::new(&layout);
     for f in 0..n {
         let frame =
             crate::io::frame::read_frame(crate::io::frame::Layout::Odometry, folder, f, None)?;
@@ -287,8 +288,21 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
             dyn_pts += m.iter().filter(|x| x.instance != 0).count() as u64;
         }
         all_pts += pts.len() as u64;
-        if layout.depth(f).exists() && layout.instance(f).exists() {
-            let (_, _, depth) = read_depth_exr(&layout.depth(f))?;
+        let depth = if layout.depth(f).exists() {
+            Some(read_depth_exr(&layout.depth(f))?)
+        } else {
+            None
+        };
+        let frame_parallax = match (&mut parallax, &meta) {
+            (Some(px), Some(m)) => px
+                .add_frame(f, &pts, m, depth.as_ref().map(|(w, h, d)| (*w, *h, &d[..])))
+                .is_ok(),
+            _ => false,
+        };
+        if !frame_parallax {
+            parallax = None;
+        }
+        if let (Some((_, _, depth)), true) = (&depth, layout.instance(f).exists()) {
             let (_, _, mask) = read_u16_png(&layout.instance(f))?;
             dyn_px += mask.iter().filter(|&&v| v != 0).count() as u64;
             all_px += mask.len() as u64;
@@ -311,7 +325,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         }
     }
     let v = vis.max(1) as f64;
-    let (hidden, hidden_px) = parallax(&layout, n).ok().unwrap_or((None, None));
+    let (hidden, hidden_px) = parallax.map_or((None, None), |p| p.fractions());
     Ok(SequenceStats {
         folder: folder.display().to_string(),
         frames: n,
@@ -330,41 +344,58 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
     })
 }
 
-/// Parallax by ray casting: the fraction of in-view LiDAR points the camera cannot see, and
-/// of camera pixels the LiDAR cannot see (see [`SequenceStats`]); `None` without the scene.
-fn parallax(layout: &SequenceLayout, frames: u32) -> Result<(Option<f64>, Option<f64>)> {
-    use crate::geometry::Se3;
-    use crate::io::sequence::SequenceInfo;
-    use glam::DVec3;
-    let info = SequenceInfo::read(layout)?;
-    let Ok(scene) = crate::scene::load_gltf(Path::new(&info.scene)) else {
-        return Ok((None, None));
-    };
-    let (mut hidden, mut total) = (0usize, 0usize);
-    let (mut hidden_px, mut total_px) = (0usize, 0usize);
-    let el = &info.lidar.elevations_deg;
-    let (el_lo, el_hi) = (
-        el.iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-            .to_radians()
-            - 0.003,
-        el.iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max)
-            .to_radians()
-            + 0.003,
-    );
-    for f in info.frames.iter().take(frames as usize) {
-        let pts = crate::io::kitti::read_velodyne_bin(&layout.velodyne(f.index))?;
-        let meta = crate::io::point_meta::read_point_meta(&layout.velodyne_meta(f.index))?;
+/// Parallax by ray casting, counted frame by frame on the data [`sequence_stats`] has read:
+/// the in-view LiDAR points the camera cannot see, and the camera pixels the LiDAR cannot see
+/// (see [`SequenceStats`]). Needs the sequence's scene; any missing piece turns it off.
+struct Parallax {
+    info: crate::io::sequence::SequenceInfo,
+    scene: crate::scene::Scene,
+    /// The LiDAR's elevation range, radians, with a little slack.
+    elevation: std::ops::RangeInclusive<f64>,
+    hidden: usize,
+    total: usize,
+    hidden_px: usize,
+    total_px: usize,
+}
+
+impl Parallax {
+    fn new(layout: &SequenceLayout) -> Option<Self> {
+        let info = crate::io::sequence::SequenceInfo::read(layout).ok()?;
+        let scene = crate::scene::load_gltf(Path::new(&info.scene)).ok()?;
+        let el = &info.lidar.elevations_deg;
+        let lo = el.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = el.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Some(Parallax {
+            elevation: lo.to_radians() - 0.003..=hi.to_radians() + 0.003,
+            info,
+            scene,
+            hidden: 0,
+            total: 0,
+            hidden_px: 0,
+            total_px: 0,
+        })
+    }
+
+    fn add_frame(
+        &mut self,
+        index: u32,
+        pts: &[[f32; 4]],
+        meta: &[crate::io::point_meta::PointMeta],
+        depth: Option<(u32, u32, &[f32])>,
+    ) -> Result<()> {
+        use crate::geometry::Se3;
+        use glam::DVec3;
+        let Some(f) = self.info.frames.iter().find(|f| f.index == index) else {
+            return Ok(());
+        };
+        let (info, scene) = (&self.info, &self.scene);
         let state = scene.state_at(f.camera_time);
         let world_from_cam =
             Se3::from_row_major_3x4(&f.world_from_cam).context("world_from_cam")?;
         let cam_from_world = world_from_cam.inverse();
         let w0 = Se3::from_row_major_3x4(&f.world_from_lidar_at_sweep_start).context("pose")?;
         let wc = Se3::from_row_major_3x4(&f.world_from_lidar_at_camera).context("pose")?;
-        for (p, m) in pts.iter().zip(&meta) {
+        for (p, m) in pts.iter().zip(meta) {
             // The LiDAR pose at the point's firing time, linear in time through the two stored
             // poses (sweep start, exposure): exact at constant velocity, within millimetres for
             // the generator's gentle accelerations over one 0.1 s sweep.
@@ -382,7 +413,7 @@ fn parallax(layout: &SequenceLayout, frames: u32) -> Result<(Option<f64>, Option
             if info.camera.pixel_of(uv).is_none() {
                 continue;
             }
-            total += 1;
+            self.total += 1;
             let d = w - world_from_cam.translation;
             let dist = d.length();
             let ray = obvhs::ray::Ray::new(
@@ -392,15 +423,13 @@ fn parallax(layout: &SequenceLayout, frames: u32) -> Result<(Option<f64>, Option
                 (dist - 0.05) as f32,
             );
             if scene.occluded(&ray, &state) {
-                hidden += 1;
+                self.hidden += 1;
             }
         }
         // Camera pixels: their surface point, seen from the LiDAR's origin at the exposure.
-        let depth_path = layout.depth(f.index);
-        if !depth_path.exists() {
-            continue;
-        }
-        let (w, h, depth) = crate::io::images::read_depth_exr(&depth_path)?;
+        let Some((w, h, depth)) = depth else {
+            return Ok(());
+        };
         let lidar_from_world = wc.inverse();
         for r in (0..h).step_by(4) {
             for c in (0..w).step_by(4) {
@@ -413,12 +442,12 @@ fn parallax(layout: &SequenceLayout, frames: u32) -> Result<(Option<f64>, Option
                 let p_l = lidar_from_world.transform_point(p_world);
                 let range = p_l.length();
                 let elevation = p_l.z.atan2(p_l.x.hypot(p_l.y));
-                if !(el_lo..=el_hi).contains(&elevation)
+                if !self.elevation.contains(&elevation)
                     || !(info.lidar.min_range..=info.lidar.max_range).contains(&range)
                 {
                     continue; // outside what the LiDAR can see at all
                 }
-                total_px += 1;
+                self.total_px += 1;
                 let ray = obvhs::ray::Ray::new(
                     wc.translation.as_vec3a(),
                     ((p_world - wc.translation) / range).as_vec3a(),
@@ -426,11 +455,18 @@ fn parallax(layout: &SequenceLayout, frames: u32) -> Result<(Option<f64>, Option
                     (range - (0.05f64).max(0.002 * range)) as f32,
                 );
                 if scene.occluded(&ray, &state) {
-                    hidden_px += 1;
+                    self.hidden_px += 1;
                 }
             }
         }
+        Ok(())
     }
-    let frac = |a: usize, n: usize| (n > 0).then(|| a as f64 / n as f64);
-    Ok((frac(hidden, total), frac(hidden_px, total_px)))
+
+    fn fractions(&self) -> (Option<f64>, Option<f64>) {
+        let frac = |a: usize, n: usize| (n > 0).then(|| a as f64 / n as f64);
+        (
+            frac(self.hidden, self.total),
+            frac(self.hidden_px, self.total_px),
+        )
+    }
 }

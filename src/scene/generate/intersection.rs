@@ -9,7 +9,9 @@
 //! Frame: the crossing's centre at the origin, the main street along x, the cross street
 //! along y, right-hand traffic (lanes 2 m right of each centre line), z up.
 use super::builder::MeshBuilder;
-use super::kinds::{materials, occluders, person_mesh, tree, Mats, WorldParams, X0, X1};
+use super::kinds::{
+    car_per_paint, materials, occluders, person_mesh, tree, Mats, WorldParams, X0, X1,
+};
 use super::urban::{car_meshes, cyclist_parts, DURATION};
 use super::writer::{ChannelSpec, GltfWriter};
 use crate::hash::Rng;
@@ -294,40 +296,33 @@ fn static_geometry(w: &mut GltfWriter, m: &Mats, rng: &mut Rng) {
             d += 10.0;
         }
         // Buildings: a row along the main street and one along the cross street.
-        let mut x = WALK + 1.5 + rng.range(0.0, 3.0) as f32;
-        while x < X1 - 10.0 {
-            let (len, depth, h) = (
-                rng.range(8.0, 20.0) as f32,
-                rng.range(10.0, 16.0) as f32,
-                rng.range(8.0, 24.0) as f32,
-            );
-            let k = rng.below(walls.len() as u64) as usize;
-            walls[k].box_(
-                Vec3::new(sx * (x + len / 2.0), sy * (WALK + 0.5 + depth / 2.0), 0.0),
-                Vec3::new(len, depth, h),
-                0.0,
-                3.0,
-                false,
-            );
-            x += len + rng.range(0.0, 3.0) as f32;
-        }
-        let mut y = WALK + 20.0 + rng.range(0.0, 3.0) as f32;
-        while y < X1 - 10.0 {
-            let (len, depth, h) = (
-                rng.range(8.0, 20.0) as f32,
-                rng.range(10.0, 16.0) as f32,
-                rng.range(8.0, 24.0) as f32,
-            );
-            let k = rng.below(walls.len() as u64) as usize;
-            walls[k].box_(
-                Vec3::new(sx * (WALK + 0.5 + depth / 2.0), sy * (y + len / 2.0), 0.0),
-                Vec3::new(depth, len, h),
-                0.0,
-                3.0,
-                false,
-            );
-            y += len + rng.range(0.0, 3.0) as f32;
-        }
+        let mut row = |start: f32, along_x: bool| {
+            let mut a = start + rng.range(0.0, 3.0) as f32;
+            while a < X1 - 10.0 {
+                let (len, depth, h) = (
+                    rng.range(8.0, 20.0) as f32,
+                    rng.range(10.0, 16.0) as f32,
+                    rng.range(8.0, 24.0) as f32,
+                );
+                let k = rng.below(walls.len() as u64) as usize;
+                let (along, across) = (a + len / 2.0, WALK + 0.5 + depth / 2.0);
+                let (centre, size) = if along_x {
+                    (
+                        Vec3::new(sx * along, sy * across, 0.0),
+                        Vec3::new(len, depth, h),
+                    )
+                } else {
+                    (
+                        Vec3::new(sx * across, sy * along, 0.0),
+                        Vec3::new(depth, len, h),
+                    )
+                };
+                walls[k].box_(centre, size, 0.0, 3.0, false);
+                a += len + rng.range(0.0, 3.0) as f32;
+            }
+        };
+        row(WALK + 1.5, true);
+        row(WALK + 20.0, false);
         // The light's pole and head at the corner, lamps and trees along the sidewalks.
         let corner = Vec3::new(sx * (ROAD + 1.0), sy * (ROAD + 1.0), 0.12);
         poles.cylinder(corner, 0.1, 4.8, 8);
@@ -380,14 +375,7 @@ fn traffic(
     let cyclist = w
         .mesh("cyclist", &[(&bike, m.pole), (&rider, m.cloth)])
         .unwrap();
-    let cars: Vec<usize> = m
-        .paints
-        .iter()
-        .map(|&pm| {
-            w.mesh("car", &[(&car_b, pm), (&car_g, m.glass), (&car_w, m.tyre)])
-                .unwrap()
-        })
-        .collect();
+    let cars = car_per_paint(w, m, "car", (&car_b, &car_g, &car_w));
     let van = w
         .mesh(
             "van",

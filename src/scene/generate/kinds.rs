@@ -205,6 +205,22 @@ fn road(w: &mut GltfWriter, m: &Mats, y0: f32, y1: f32, dashes: &[f32], edges: &
     w.node("road", Some(mesh), Vec3::ZERO, Quat::IDENTITY, None);
 }
 
+/// One mesh of a car (body, glass, wheels) per paint, named `name`.
+pub(super) fn car_per_paint(
+    w: &mut GltfWriter,
+    m: &Mats,
+    name: &str,
+    (body, glass, wheels): (&MeshBuilder, &MeshBuilder, &MeshBuilder),
+) -> Vec<usize> {
+    m.paints
+        .iter()
+        .map(|&paint| {
+            w.mesh(name, &[(body, paint), (glass, m.glass), (wheels, m.tyre)])
+                .unwrap()
+        })
+        .collect()
+}
+
 pub(super) fn tree(trunks: &mut MeshBuilder, crowns: &mut MeshBuilder, rng: &mut Rng, at: Vec3) {
     let r = rng.range(1.0, 2.4) as f32;
     let h = rng.range(1.8, 3.5) as f32;
@@ -605,14 +621,7 @@ pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfW
             road(&mut w, &m, -4.0, 4.0, &[], &[]);
             // Parking rows on both sides of the aisle, and pillars between them.
             let (cb, cg, cw) = car_meshes(4.3, 1.8, 1.5);
-            let car_meshes: Vec<usize> = m
-                .paints
-                .iter()
-                .map(|&pm| {
-                    w.mesh("parked_car", &[(&cb, pm), (&cg, m.glass), (&cw, m.tyre)])
-                        .unwrap()
-                })
-                .collect();
+            let car_meshes = car_per_paint(&mut w, &m, "parked_car", (&cb, &cg, &cw));
             let mut k = 0;
             for row_y in [-7.0f32, -14.0, -21.0, 7.0, 14.0, 21.0] {
                 let mut x = X0 + 5.0;
