@@ -5,7 +5,7 @@
 use crate::geometry::Se3;
 use crate::hash::Rng;
 use crate::scene::material::linear_to_srgb8;
-use crate::scene::{Scene, SceneState};
+use crate::scene::{RayHint, Scene, SceneState};
 use crate::sensor::PinholeCamera;
 use glam::{Vec3, Vec3A};
 use obvhs::ray::Ray;
@@ -118,6 +118,8 @@ pub fn render_camera(
         .zip(instance.par_chunks_mut(w))
         .enumerate()
         .for_each(|(row, ((rgb_row, depth_row), inst_row))| {
+            // Walked left to right by one thread: neighbours share surfaces and occluders.
+            let (mut primary_hint, mut shadow_hint) = (RayHint::default(), RayHint::default());
             for col in 0..w {
                 let pixel = (row * w + col) as u64;
                 let mut color = Vec3::ZERO;
@@ -131,13 +133,14 @@ pub fn render_camera(
                     let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
                     let dir = pose.transform_vector3a(d_cam);
                     let ray = Ray::new(origin, dir, 0.0, options.max_depth);
-                    match scene.closest_hit(&ray, state) {
+                    match scene.closest_hit_hinted(&ray, state, &mut primary_hint) {
                         Some(hit) => {
                             if s == 0 {
                                 depth_row[col] = hit.t; // direction has camera z = 1
                                 inst_row[col] = hit.instance_id;
                             }
-                            color += shade(scene, state, &hit, &ray, sun, lighting);
+                            color +=
+                                shade(scene, state, &hit, &ray, sun, lighting, &mut shadow_hint);
                         }
                         None => color += sky(dir, lighting),
                     }
@@ -173,9 +176,11 @@ pub fn render_depth(
     let origin = Vec3A::from(pose.translation);
     let mut depth = vec![0f32; w * h];
     depth.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
+        let mut hint = RayHint::default();
         for (col, d) in out.iter_mut().enumerate() {
             let dir = pose.transform_vector3a(camera.generate_ray(col as f64, row as f64));
-            if let Some(hit) = scene.closest_hit(&Ray::new(origin, dir, 0.0, max_depth), state) {
+            let ray = Ray::new(origin, dir, 0.0, max_depth);
+            if let Some(hit) = scene.closest_hit_hinted(&ray, state, &mut hint) {
                 *d = hit.t;
             }
         }
@@ -190,6 +195,7 @@ fn shade(
     ray: &Ray,
     sun: Vec3A,
     lighting: &Lighting,
+    shadow_hint: &mut RayHint,
 ) -> Vec3 {
     let albedo = scene.albedo(hit);
     let n = hit.normal;
@@ -204,7 +210,7 @@ fn shade(
             // Offset along the normal, scaled by distance, to avoid self-shadowing.
             let eps = 1e-3 * (1.0 + hit.t * ray.direction.length());
             let shadow = Ray::new(hit.position + n * eps, sun, 0.0, 1e4);
-            if scene.occluded(&shadow, state) {
+            if scene.occluded_hinted(&shadow, state, shadow_hint) {
                 direct = 0.0;
             }
         }

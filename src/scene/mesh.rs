@@ -104,26 +104,62 @@ impl TriangleMesh {
     /// Closest hit within the ray's [tmin, tmax].
     #[inline]
     pub fn closest_hit(&self, ray: &Ray) -> Option<MeshHit> {
+        self.closest_hit_hinted(ray, None)
+    }
+
+    /// Closest hit, testing `hint` first: a triangle that a coherent neighbour ray hit (the
+    /// pixel to the left, the same beam one column earlier). When this ray hits it too, the
+    /// traversal only looks nearer than that hit, which culls most of the tree. The answer is
+    /// the one without a hint, up to which of two triangles at exactly the same t wins.
+    #[inline]
+    pub fn closest_hit_hinted(&self, ray: &Ray, hint: Option<u32>) -> Option<MeshHit> {
+        let mut bounded = *ray;
+        let mut best = None;
+        if let Some(h) = hint.filter(|&h| (h as usize) < self.rt.len()) {
+            let t = self.rt[h as usize].intersect(ray);
+            if t <= ray.tmax {
+                bounded.tmax = t;
+                best = Some(MeshHit { t, prim: h });
+            }
+        }
         let mut hit = RayHit::none();
         if self
             .bvh
-            .ray_traverse(*ray, &mut hit, |r, id| self.rt[id].intersect(r))
+            .ray_traverse(bounded, &mut hit, |r, id| self.rt[id].intersect(r))
         {
-            Some(MeshHit {
+            best = Some(MeshHit {
                 t: hit.t,
                 prim: hit.primitive_id,
-            })
-        } else {
-            None
+            });
         }
+        best
     }
 
     /// Any hit within the ray's [tmin, tmax]: stops at the first one found.
     #[inline]
     pub fn occluded(&self, ray: &Ray) -> bool {
-        !self
-            .bvh
-            .ray_traverse_miss(*ray, |r, id| self.rt[id].intersect(r))
+        self.occluder(ray, None).is_some()
+    }
+
+    /// The first triangle found on the ray within [tmin, tmax], testing `hint` (the occluder
+    /// of a coherent neighbour ray) before any traversal: neighbouring shadow rays mostly share
+    /// their occluder.
+    #[inline]
+    pub fn occluder(&self, ray: &Ray, hint: Option<u32>) -> Option<u32> {
+        if let Some(h) = hint.filter(|&h| (h as usize) < self.rt.len()) {
+            if self.rt[h as usize].intersect(ray) <= ray.tmax {
+                return Some(h);
+            }
+        }
+        let mut found = None;
+        self.bvh.ray_traverse_miss(*ray, |r, id| {
+            let t = self.rt[id].intersect(r);
+            if t < r.tmax {
+                found = Some(id as u32);
+            }
+            t
+        });
+        found
     }
 }
 
@@ -201,5 +237,58 @@ mod tests {
             BvhBuildParams::medium_build()
         )
         .is_none());
+    }
+
+    #[test]
+    fn hints_give_the_answers_without_hints() {
+        // A soup of random triangles, rays swept like an image row: every hinted query (the
+        // previous ray's answer as hint, also a stale or out-of-range one) equals the plain one.
+        let mut rng = crate::hash::Rng::for_index(7, 0, 0);
+        let mut p = || {
+            vec3a(
+                rng.range(-5.0, 5.0) as f32,
+                rng.range(-5.0, 5.0) as f32,
+                rng.range(2.0, 12.0) as f32,
+            )
+        };
+        let tris: Vec<Triangle> = (0..300)
+            .map(|_| {
+                let c = p();
+                let (a, b) = (p() * 0.15, p() * 0.15);
+                Triangle {
+                    v0: c,
+                    v1: c + a,
+                    v2: c + b,
+                }
+            })
+            .collect();
+        let n = tris.len();
+        let mesh = TriangleMesh::build(
+            tris,
+            vec![TriAttr::default(); n],
+            BvhBuildParams::medium_build(),
+        )
+        .unwrap();
+        let (mut hint, mut occ_hint, mut hits) = (Some(u32::MAX), None, 0);
+        for row in 0..40 {
+            for col in 0..80 {
+                let d = vec3a(col as f32 / 40.0 - 1.0, row as f32 / 20.0 - 1.0, 1.0);
+                let ray = Ray::new(vec3a(0.0, 0.0, -1.0), d, 0.0, 9.0 + (col % 5) as f32);
+                let plain = mesh.closest_hit(&ray).map(|h| h.t);
+                let hinted = mesh.closest_hit_hinted(&ray, hint);
+                assert_eq!(plain, hinted.map(|h| h.t), "closest hit at ({row}, {col})");
+                hits += plain.is_some() as u32;
+                if let Some(h) = hinted {
+                    hint = Some(h.prim);
+                }
+                let occluder = mesh.occluder(&ray, occ_hint);
+                assert_eq!(mesh.occluded(&ray), occluder.is_some());
+                if let Some(o) = occluder {
+                    assert!(mesh.rt[o as usize].intersect(&ray) <= ray.tmax);
+                    occ_hint = Some(o);
+                }
+            }
+        }
+        assert!(hits > 300, "the rays must hit the soup often ({hits})");
     }
 }

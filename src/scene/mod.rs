@@ -74,6 +74,16 @@ pub struct SceneState {
     world_bounds: Vec<(Vec3A, Vec3A)>,
 }
 
+/// What the previous ray of a coherent sequence hit in the static geometry (the pixel to the
+/// left in an image row, the same beam one column earlier in a sweep): tested first, it
+/// bounds the traversal (closest hit) or ends it (shadow rays). Exact: results equal those
+/// without a hint, up to which of two surfaces at exactly the same distance wins. Keep one per
+/// sequence that a single thread walks in a fixed order, so output does not depend on threads.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RayHint {
+    static_prim: Option<u32>,
+}
+
 /// Slab test of a ray against a box within the ray's [tmin, tmax].
 #[inline]
 fn ray_hits_box(ray: &Ray, lo: Vec3A, hi: Vec3A, tmax: f32) -> bool {
@@ -400,11 +410,23 @@ impl Scene {
 
     /// Closest hit of a world-space ray against static and dynamic geometry.
     pub fn closest_hit(&self, ray: &Ray, state: &SceneState) -> Option<Hit> {
+        self.closest_hit_hinted(ray, state, &mut RayHint::default())
+    }
+
+    /// `closest_hit` for one ray of a coherent sequence; updates the hint for the next.
+    pub fn closest_hit_hinted(
+        &self,
+        ray: &Ray,
+        state: &SceneState,
+        hint: &mut RayHint,
+    ) -> Option<Hit> {
         let mut tmax = ray.tmax;
         // (dynamic mesh index or None for static, primitive)
         let mut best: Option<(Option<usize>, u32)> = None;
         if let Some(m) = &self.static_mesh {
-            if let Some(h) = m.closest_hit(ray) {
+            let h = m.closest_hit_hinted(ray, hint.static_prim);
+            hint.static_prim = h.map(|h| h.prim);
+            if let Some(h) = h {
                 tmax = h.t;
                 best = Some((None, h.prim));
             }
@@ -468,8 +490,15 @@ impl Scene {
 
     /// Whether anything lies on the ray within [tmin, tmax] (shadow and visibility rays).
     pub fn occluded(&self, ray: &Ray, state: &SceneState) -> bool {
+        self.occluded_hinted(ray, state, &mut RayHint::default())
+    }
+
+    /// `occluded` for one ray of a coherent sequence (a hint of its own, not the primary
+    /// rays'); remembers the static occluder for the next ray.
+    pub fn occluded_hinted(&self, ray: &Ray, state: &SceneState, hint: &mut RayHint) -> bool {
         if let Some(m) = &self.static_mesh {
-            if m.occluded(ray) {
+            if let Some(prim) = m.occluder(ray, hint.static_prim) {
+                hint.static_prim = Some(prim);
                 return true;
             }
         }
