@@ -201,6 +201,9 @@ struct FlowArgs {
     /// network of the cascade, later passes repeat the last network).
     #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_PASSES)]
     passes: usize,
+    /// Update iterations per network pass (default: each network's configured count).
+    #[arg(long)]
+    iters: Option<usize>,
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -231,10 +234,14 @@ impl FlowArgs {
         if self.passes == 0 {
             bail!("--passes must be at least 1");
         }
+        if self.iters == Some(0) {
+            bail!("--iters must be at least 1");
+        }
         Ok(unicalib::net::infer::InferOptions {
             max_alpha: self.max_alpha,
             variance_weights: !self.no_variance_weights,
             passes: self.passes,
+            iters: self.iters,
         })
     }
     fn noise(&self) -> Result<unicalib::calib::oracle::OracleNoise> {

@@ -290,6 +290,15 @@ fn bad_input_gives_clear_errors() {
         ),
         "perturbation",
     );
+    for (flag, needle) in [("--iters", "--iters"), ("--passes", "--passes")] {
+        assert_fails(
+            &unicalib(
+                &["eval", "--flow", "model", "--data", "seq", flag, "0"],
+                d,
+            ),
+            needle,
+        );
+    }
 }
 
 #[test]

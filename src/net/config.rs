@@ -13,6 +13,7 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("cpu", include_str!("../../configs/cpu.toml")),
     ("cpu-fine", include_str!("../../configs/cpu-fine.toml")),
     ("cpu-finer", include_str!("../../configs/cpu-finer.toml")),
+    ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
     ("paper", include_str!("../../configs/paper.toml")),
     ("tiny", include_str!("../../configs/tiny.toml")),
 ];

@@ -46,6 +46,9 @@ pub struct InferOptions {
     /// i runs the cascade's network i (the last one again when there are more passes than
     /// networks); a cascade of n networks runs at least n passes.
     pub passes: usize,
+    /// Update iterations per network pass (None: each network's configured count). Like
+    /// RAFT's, the recurrent update can run longer at test time than it was trained for.
+    pub iters: Option<usize>,
 }
 
 impl Default for InferOptions {
@@ -54,6 +57,7 @@ impl Default for InferOptions {
             max_alpha: 1.0,
             variance_weights: true,
             passes: 1,
+            iters: None,
         }
     }
 }
@@ -134,15 +138,18 @@ pub struct ModelCalibration {
     pub prediction: PixelPrediction,
 }
 
-/// Runs the network on a sample (eval mode, no gradients); the last iteration's prediction.
+/// Runs the network on a sample (eval mode, no gradients, `iters` update iterations or the
+/// configured count); the last iteration's prediction.
 pub fn predict(
     net: &UniCalibNet,
     s: &Sample,
+    iters: Option<usize>,
     device: Device,
 ) -> Result<(Prediction, FlowMetrics), NetError> {
     let batch = collate(std::slice::from_ref(s), device);
     UniCalibNet::check_input(&batch.input)?;
-    let mut preds = tch::no_grad(|| net.forward_t(&batch.input, net.config.iters, false));
+    let iters = iters.unwrap_or(net.config.iters).max(1);
+    let mut preds = tch::no_grad(|| net.forward_t(&batch.input, iters, false));
     let last = preds.pop().expect("at least one prediction");
     let m = flow_metrics(&last.flow, &batch.flow, &batch.valid);
     Ok((last, m))
@@ -182,7 +189,7 @@ pub fn calibrate_frame(
         times.completion_ms += s.times.completion_ms;
         times.camera_depth_ms += s.times.camera_depth_ms;
         let t = Instant::now();
-        let (pred, flow) = predict(net, &s, device)?;
+        let (pred, flow) = predict(net, &s, opts.iters, device)?;
         let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
         times.network_ms += t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
