@@ -194,6 +194,8 @@ pub struct ModelEvalArgs<'a> {
     pub protocol: &'a str,
     pub range: unicalib::calib::perturb::PerturbRange,
     pub per_frame: usize,
+    /// Consecutive frames calibrated together (1: per frame).
+    pub joint: usize,
     pub max_frames: Option<u32>,
     /// The cascade, coarse first ([`cascade_paths`]).
     pub weights: &'a [PathBuf],
@@ -207,11 +209,12 @@ pub struct ModelEvalArgs<'a> {
 }
 
 /// The bundled weights: the `cpu` stage, and the stages that refine its estimate in later
-/// passes (`cpu-fine`, then `cpu-finer`), in cascade order.
+/// passes (`cpu-fine`, `cpu-finer`, then `cpu-finest`), in cascade order.
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
+    "weights/unicalib-cpu-finest.safetensors",
 ];
 
 /// Which networks run, coarse first: `--weights` (default: the bundled coarse weights) then
@@ -312,7 +315,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         let frames: Vec<FrameData> = (0..n)
             .map(|i| FrameData::from_sequence(&layout, i, cfg.data.downscale))
             .collect::<Result<_, _>>()?;
-        let total = n as usize * a.per_frame;
+        let total = (n as usize).div_ceil(a.joint) * a.per_frame;
         pb.inc_length(total as u64);
         let list = unicalib::calib::eval::sequence_perturbations(
             &layout,
@@ -334,6 +337,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
             &frames,
             &list,
             a.per_frame,
+            a.joint,
             &a.pnp,
             &a.filter,
             a.device,
@@ -341,7 +345,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
                 pb.inc(1);
                 if i < a.overlays {
                     if let Ok(r) = &c.result {
-                        let f = (i / a.per_frame) as u32;
+                        let f = (i / a.per_frame * a.joint) as u32;
                         let path = a.out.join(format!("overlay_{name}_{i:03}.png"));
                         if let Err(e) = write_sample_overlay(
                             seq,
@@ -377,14 +381,23 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         );
     }
     let t = &overall.mean_times;
+    if a.joint > 1 {
+        print!(
+            "per calibration of {} frames (times add up over its frames): ",
+            a.joint
+        );
+    } else {
+        print!("per frame: ");
+    }
     println!(
-        "per frame: projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, total {:.1} ms ({:.2} frames/s)",
-        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.total_ms, 1e3 / t.total_ms
+        "projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, total {:.1} ms ({:.2} frames/s)",
+        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.total_ms, a.joint as f64 * 1e3 / t.total_ms
     );
     let report = serde_json::json!({
         "data": a.data.display().to_string(),
         "weights": a.weights.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "protocol": a.protocol,
+        "joint_frames": a.joint,
         "range": a.range,
         "pnp": a.pnp,
         "filter": a.filter,
@@ -417,6 +430,7 @@ pub fn calibrate_model(
     pnp: &unicalib::calib::pnp::PnpParams,
     filter: &unicalib::net::infer::InferOptions,
     camera_depth: Option<&std::path::Path>,
+    joint: bool,
     device: Device,
 ) -> Result<Vec<unicalib::calib::oracle::FrameCalibration>> {
     use unicalib::net::data::CameraDepthSource;
@@ -424,7 +438,7 @@ pub fn calibrate_model(
     let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
     let cfg = &loaded[0].meta.config;
     let layout = unicalib::io::sequence::SequenceLayout::new(data);
-    let mut out = vec![];
+    let mut fds = vec![];
     for &i in frames {
         let f =
             unicalib::io::frame::read_frame(unicalib::io::frame::Layout::Odometry, data, i, None)
@@ -474,14 +488,34 @@ pub fn calibrate_model(
             depth,
             cfg.data.downscale,
         )?;
-        let c = unicalib::net::infer::calibrate_frame(
-            &nets, &cfg.data, &fd, p, pnp, filter, i as u64, device,
-        )?;
+        fds.push(fd);
+    }
+    let report = |what: &str, c: &unicalib::net::infer::ModelCalibration| {
         let t = c.times;
         println!(
-            "frame {i}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms",
+            "{what}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms",
             c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms
         );
+    };
+    if joint {
+        // One estimate for the rig, from every frame's matches: it applies to each frame.
+        let all: Vec<&FrameData> = fds.iter().collect();
+        let seed = frames.first().copied().unwrap_or(0) as u64;
+        let c = unicalib::net::infer::calibrate_frames(
+            &nets, &cfg.data, &all, p, pnp, filter, seed, device,
+        )?;
+        report(&format!("{} frames together", fds.len()), &c);
+        let r = c
+            .result
+            .with_context(|| format!("calibrating {} frames together", fds.len()))?;
+        return Ok(vec![r; fds.len()]);
+    }
+    let mut out = vec![];
+    for (fd, &i) in fds.iter().zip(frames) {
+        let c = unicalib::net::infer::calibrate_frame(
+            &nets, &cfg.data, fd, p, pnp, filter, i as u64, device,
+        )?;
+        report(&format!("frame {i}"), &c);
         out.push(c.result.with_context(|| format!("calibrating frame {i}"))?);
     }
     Ok(out)
@@ -524,10 +558,11 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.15 deg / 6.8 cm): rotation must be recovered to a tenth of Exp2's initial mean error
-/// (5 deg), translation must end below Exp2's initial mean error (12.5 cm).
-pub const SELFTEST_MAX_TRANS_CM: f64 = 12.5;
-pub const SELFTEST_MAX_ROT_DEG: f64 = 0.5;
+/// 0.10 deg / 5.6 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
+/// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 2-3x what the
+/// bundled cascade reaches, so that a regression fails.
+pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
+pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;
 
 /// The fixed list of known perturbations of the selftest.
 pub fn selftest_perturbations(n: usize) -> Vec<unicalib::calib::perturb::Perturbation> {

@@ -279,6 +279,10 @@ struct CalibrateArgs {
     /// Calibrate every frame of the sequence instead.
     #[arg(long)]
     all: bool,
+    /// With --all and --flow model: one estimate from all frames together (one PnP over
+    /// every frame's matches per pass) instead of one per frame.
+    #[arg(long)]
+    joint: bool,
     /// Initial extrinsic as a perturbation of the ground truth, "roll,pitch,yaw,x,y,z" in
     /// degrees and metres: T_init = dT^-1 T_gt.
     #[arg(
@@ -314,6 +318,10 @@ struct EvalArgs {
     per_frame: usize,
     #[arg(long)]
     max_frames: Option<u32>,
+    /// Calibrate this many consecutive frames together (one PnP over all their matches per
+    /// pass; --flow model). 1 is the paper's per-frame protocol.
+    #[arg(long, default_value_t = 1)]
+    joint_frames: usize,
     #[command(flatten)]
     flow: FlowArgs,
     /// Folder for report.json and error_cdf.png.
@@ -723,6 +731,9 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
     } else {
         vec![a.frame]
     };
+    if a.joint && !(a.all && matches!(a.flow.source(), FlowSource::Model)) {
+        bail!("--joint needs --all and --flow model");
+    }
     let (noise, pnp) = (a.flow.noise()?, a.flow.pnp());
     let from_model = match a.flow.source() {
         FlowSource::Model => Some(cmd_net::calibrate_model(
@@ -733,6 +744,7 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
             &pnp,
             &a.flow.filter()?,
             a.camera_depth.as_deref(),
+            a.joint,
             cmd_net::parse_device(&a.flow.device)?,
         )?),
         FlowSource::Oracle => None,
@@ -817,13 +829,20 @@ fn eval(a: &EvalArgs) -> Result<()> {
     if a.per_frame == 0 {
         bail!("--per-frame must be at least 1");
     }
+    if a.joint_frames == 0 {
+        bail!("--joint-frames must be at least 1");
+    }
     let list_seed = 0x5EED_0000 + a.protocol.len() as u64;
+    if a.joint_frames > 1 && !matches!(a.flow.source(), FlowSource::Model) {
+        bail!("--joint-frames needs --flow model");
+    }
     if let FlowSource::Model = a.flow.source() {
         return cmd_net::eval_model(&cmd_net::ModelEvalArgs {
             data: &a.data,
             protocol: &a.protocol,
             range,
             per_frame: a.per_frame,
+            joint: a.joint_frames,
             max_frames: a.max_frames,
             weights: &a.flow.weights(),
             pnp: a.flow.pnp(),

@@ -292,10 +292,7 @@ fn bad_input_gives_clear_errors() {
     );
     for (flag, needle) in [("--iters", "--iters"), ("--passes", "--passes")] {
         assert_fails(
-            &unicalib(
-                &["eval", "--flow", "model", "--data", "seq", flag, "0"],
-                d,
-            ),
+            &unicalib(&["eval", "--flow", "model", "--data", "seq", flag, "0"], d),
             needle,
         );
     }

@@ -472,6 +472,54 @@ fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     assert!(dir.path().join("overlay_000.png").exists());
 }
 
+#[test]
+fn frames_calibrated_together_give_one_estimate_from_all_their_matches() {
+    use unicalib::net::infer::{calibrate_frame, calibrate_frames, model_pnp_params, InferOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let l = checkpoint::load_weights(&root.join("weights/unicalib-cpu.safetensors"), Device::Cpu)
+        .unwrap();
+    let data = &l.meta.config.data;
+    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let frames: Vec<FrameData> = (0..2)
+        .map(|i| FrameData::from_sequence(&layout, i, data.downscale).unwrap())
+        .collect();
+    let p = unicalib::calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
+    let (pnp, opts, nets) = (model_pnp_params(), InferOptions::default(), [&l.net]);
+    let run =
+        |fs: &[&FrameData]| calibrate_frames(&nets, data, fs, &p, &pnp, &opts, 3, Device::Cpu);
+    // One frame "together" is the per-frame calibration, digit for digit.
+    let single = calibrate_frame(&nets, data, &frames[0], &p, &pnp, &opts, 3, Device::Cpu)
+        .unwrap()
+        .result
+        .unwrap();
+    let alone = run(&[&frames[0]]).unwrap().result.unwrap();
+    assert_eq!(single.cam_from_lidar, alone.cam_from_lidar);
+    // Two frames: one PnP over both frames' matches, and a real correction.
+    let both = run(&[&frames[0], &frames[1]]).unwrap().result.unwrap();
+    assert!(
+        both.correspondences > single.correspondences + 1000,
+        "{} vs {}",
+        both.correspondences,
+        single.correspondences
+    );
+    let initial =
+        unicalib::calib::metrics::calib_error(&p.to_se3(), &unicalib::geometry::Se3::default());
+    assert!(
+        both.error.rot_mean_deg < 0.5 * initial.rot_mean_deg,
+        "{:?} from {:?}",
+        both.error,
+        initial
+    );
+    // Frames of different rigs cannot share an estimate.
+    let mut other = frames[1].clone();
+    other.cam_from_lidar = p.initial_extrinsic(&other.cam_from_lidar);
+    let e = run(&[&frames[0], &other]).err().unwrap().to_string();
+    assert!(e.contains("not frames of one rig"), "{e}");
+    assert!(run(&[]).err().unwrap().to_string().contains("no frame"));
+}
+
 /// Diagnostic (run with --ignored --nocapture; NET_CONFIG picks the config): overfit four
 /// fixed real samples, printing the EPE of every iteration.
 #[test]

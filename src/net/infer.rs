@@ -168,44 +168,96 @@ pub fn calibrate_frame(
     seed: u64,
     device: Device,
 ) -> Result<ModelCalibration, NetError> {
+    calibrate_frames(nets, data, &[frame], p, pnp, opts, seed, device)
+}
+
+/// Calibrates several frames of one rig together under one perturbation: every pass runs the
+/// network on each frame and solves one PnP over all their matches (the extrinsic is the same
+/// for every frame, and so is the correction). That averages out the part of the flow errors
+/// that differs from frame to frame, not a bias that every frame shares (docs/results.md). With
+/// one frame this is [`calibrate_frame`]. The returned sample and prediction are the first
+/// frame's (for overlays); flow metrics cover all frames' first pass.
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate_frames(
+    nets: &[&UniCalibNet],
+    data: &DataConfig,
+    frames: &[&FrameData],
+    p: &Perturbation,
+    pnp: &PnpParams,
+    opts: &InferOptions,
+    seed: u64,
+    device: Device,
+) -> Result<ModelCalibration, NetError> {
     let t0 = Instant::now();
-    let view = View::centre_bottom(&frame.camera, data)?;
-    let delta = p.to_se3();
-    let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
     if nets.is_empty() {
         return Err(NetError::Cascade("no network given".into()));
     }
+    let Some(&frame) = frames.first() else {
+        return Err(NetError::Data("no frame to calibrate".into()));
+    };
+    for f in &frames[1..] {
+        // The ground truth only scores the result, but frames that disagree on it are not one
+        // rig (or its calibration changed between them).
+        let moved = (f.cam_from_lidar * frame.cam_from_lidar.inverse()).log();
+        if f.camera != frame.camera || moved.iter().any(|x| x.abs() > 1e-9) {
+            return Err(NetError::Data(format!(
+                "{} and {} are not frames of one rig (camera or extrinsic differ): they cannot be calibrated together",
+                frame.name, f.name
+            )));
+        }
+    }
+    let view = View::centre_bottom(&frame.camera, data)?;
+    let delta = p.to_se3();
+    let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
     let mut times = StageTimes::default();
     // The residual perturbation of the current estimate (the true correction still to find).
     let mut residual = *p;
-    let mut first: Option<(Sample, PixelPrediction, FlowMetrics)> = None;
+    let mut first: Option<(Sample, PixelPrediction)> = None;
+    let mut first_flow = vec![];
     let mut result: Result<FrameCalibration, PnpError> =
         Err(PnpError::Degenerate("no pass ran".into()));
     for pass in 0..opts.passes.max(nets.len()) {
         let net = nets.get(pass).copied().unwrap_or(nets[nets.len() - 1]);
         let m = &net.config;
-        let s = make_sample(frame, &residual, view, data, seed)?;
-        times.projection_ms += s.times.projection_ms;
-        times.completion_ms += s.times.completion_ms;
-        times.camera_depth_ms += s.times.camera_depth_ms;
+        let mut corr = vec![];
+        let mut camera = None;
+        for (j, f) in frames.iter().enumerate() {
+            // Frame 0 keeps the single-frame seed, so one frame gives calibrate_frame's digits.
+            let s = make_sample(
+                f,
+                &residual,
+                view,
+                data,
+                seed.wrapping_add((j as u64) << 48),
+            )?;
+            times.projection_ms += s.times.projection_ms;
+            times.completion_ms += s.times.completion_ms;
+            times.camera_depth_ms += s.times.camera_depth_ms;
+            let t = Instant::now();
+            let (pred, flow) = predict(net, &s, opts.iters, device)?;
+            let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
+            times.network_ms += t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            corr.extend(model_correspondences(&s, &pp, opts));
+            times.pnp_ms += t.elapsed().as_secs_f64() * 1e3;
+            camera.get_or_insert(s.camera);
+            if pass == 0 {
+                first_flow.push(flow);
+                if first.is_none() {
+                    first = Some((s, pp));
+                }
+            }
+        }
         let t = Instant::now();
-        let (pred, flow) = predict(net, &s, opts.iters, device)?;
-        let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
-        times.network_ms += t.elapsed().as_secs_f64() * 1e3;
-        let t = Instant::now();
-        let corr = model_correspondences(&s, &pp, opts);
         let r = solve_pnp_ransac(
             &corr,
-            &s.camera,
+            &camera.expect("at least one frame"),
             &PnpParams {
                 seed: pnp.seed ^ seed ^ (pass as u64) << 32,
                 ..*pnp
             },
         );
         times.pnp_ms += t.elapsed().as_secs_f64() * 1e3;
-        if first.is_none() {
-            first = Some((s, pp, flow));
-        }
         match r {
             Ok(r) => {
                 // This pass's estimate of the residual; the total correction composes them.
@@ -232,10 +284,13 @@ pub fn calibrate_frame(
         }
     }
     times.total_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let (sample, prediction, flow) = first.expect("at least one pass");
+    let (sample, prediction) = first.expect("at least one pass");
     Ok(ModelCalibration {
         result,
-        flow,
+        flow: match first_flow.as_slice() {
+            [one] => *one,
+            all => super::metrics::combine(all),
+        },
         times,
         sample,
         prediction,
@@ -286,7 +341,9 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
     }
 }
 
-/// Evaluates frames, each under its perturbations (`list[i]` for frame i / per_frame).
+/// Evaluates frames, each under its perturbations (`list[i]` for sample i, `per_frame`
+/// samples per calibration unit). A unit is one frame, or `joint` consecutive frames
+/// calibrated together ([`calibrate_frames`]); `joint` = 1 is the paper's per-frame protocol.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_frames(
     nets: &[&UniCalibNet],
@@ -294,17 +351,19 @@ pub fn evaluate_frames(
     frames: &[FrameData],
     list: &[Perturbation],
     per_frame: usize,
+    joint: usize,
     pnp: &PnpParams,
     filter: &InferOptions,
     device: Device,
     mut on_sample: impl FnMut(usize, &ModelCalibration),
 ) -> Result<Vec<ModelSampleResult>, NetError> {
     let mut out = vec![];
-    for (fi, frame) in frames.iter().enumerate() {
+    for (gi, group) in frames.chunks(joint.max(1)).enumerate() {
+        let group: Vec<&FrameData> = group.iter().collect();
         for k in 0..per_frame {
-            let i = fi * per_frame + k;
+            let i = gi * per_frame + k;
             let p = list[i % list.len()];
-            let c = calibrate_frame(nets, data, frame, &p, pnp, filter, i as u64, device)?;
+            let c = calibrate_frames(nets, data, &group, &p, pnp, filter, i as u64, device)?;
             let fs = &c.sample.flow_sample;
             let (mut e0, mut n0) = (0.0, 0usize);
             for (k, f) in fs.flow.iter().enumerate() {
@@ -314,7 +373,10 @@ pub fn evaluate_frames(
                 }
             }
             out.push(ModelSampleResult {
-                frame: frame.name.clone(),
+                frame: match group.len() {
+                    1 => group[0].name.clone(),
+                    n => format!("{} (+{} frames)", group[0].name, n - 1),
+                },
                 perturbation: p,
                 error: c.result.as_ref().ok().map(|r| r.error),
                 failure: c.result.as_ref().err().map(|e| e.to_string()),

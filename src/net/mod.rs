@@ -14,13 +14,14 @@
 //! The flow is defined on the LiDAR depth image under T_init: at a LiDAR pixel p the network
 //! predicts where p's point appears in the camera depth (`p + mu(p)`), as in the paper.
 //!
-//! Training comes in stages, one config each (`configs/cpu.toml`, then `cpu-fine.toml` and
-//! `cpu-finer.toml`, each started from the previous stage's weights with `train --init` and
+//! Training comes in stages, one config each (`configs/cpu.toml`, then `cpu-fine.toml`,
+//! `cpu-finer.toml` and `cpu-finest.toml`, each started from the previous stage's weights with `train --init` and
 //! trained on the smaller residuals the previous stage leaves). Inference runs them as a
 //! cascade ([`infer::calibrate_frame`]: pass i re-projects the LiDAR with the estimate so far
 //! and runs network i), because one network's flow error has a floor of a few pixels that
 //! hides the small parallax translation produces; a network that only ever sees small
-//! residuals learns them better.
+//! residuals learns them better. [`infer::calibrate_frames`] calibrates several frames of one
+//! rig together (one PnP over all their matches per pass).
 pub mod checkpoint;
 pub mod config;
 pub mod corr;

@@ -125,6 +125,7 @@ pub fn validate(
         &frames[..n],
         &list,
         1,
+        1,
         &super::infer::model_pnp_params(),
         &InferOptions::default(),
         device,

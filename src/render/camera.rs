@@ -107,7 +107,7 @@ pub fn render_camera(
 ) -> CameraFrame {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let pose = world_from_cam.to_affine_f32();
-    let origin = Vec3A::from(pose.translation);
+    let origin = pose.translation;
     let sun = lighting.sun_direction();
     let spp = options.samples_per_pixel.max(1);
     let mut rgb = vec![[0u8; 3]; w * h];
@@ -173,7 +173,7 @@ pub fn render_depth(
 ) -> Vec<f32> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let pose = world_from_cam.to_affine_f32();
-    let origin = Vec3A::from(pose.translation);
+    let origin = pose.translation;
     let mut depth = vec![0f32; w * h];
     depth.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
         let mut hint = RayHint::default();

@@ -74,7 +74,7 @@ where
                 let t = sweep_start + dt;
                 let state = scene.state_at(t);
                 let pose = world_from_lidar(t).to_affine_f32();
-                let origin = glam::Vec3A::from(pose.translation);
+                let origin = pose.translation;
                 for (ring, hint) in hints.iter_mut().enumerate() {
                     let d_local = lidar.generate_ray(ring, col);
                     let dir = pose.transform_vector3a(d_local);
