@@ -209,12 +209,13 @@ pub struct ModelEvalArgs<'a> {
 }
 
 /// The bundled weights: the `cpu` stage, and the stages that refine its estimate in later
-/// passes (`cpu-fine`, `cpu-finer`, then `cpu-finest`), in cascade order.
+/// passes (`cpu-fine`, `cpu-finer`, `cpu-finest`, then `cpu-polish`), in cascade order.
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
     "weights/unicalib-cpu-finest.safetensors",
+    "weights/unicalib-cpu-polish.safetensors",
 ];
 
 /// Which networks run, coarse first: `--weights` (default: the bundled coarse weights) then
@@ -558,7 +559,7 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.10 deg / 5.6 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
+/// 0.09 deg / 5.1 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
 /// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 2-3x what the
 /// bundled cascade reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;

@@ -14,6 +14,7 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("cpu-fine", include_str!("../../configs/cpu-fine.toml")),
     ("cpu-finer", include_str!("../../configs/cpu-finer.toml")),
     ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
+    ("cpu-polish", include_str!("../../configs/cpu-polish.toml")),
     ("paper", include_str!("../../configs/paper.toml")),
     ("tiny", include_str!("../../configs/tiny.toml")),
 ];

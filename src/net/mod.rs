@@ -15,7 +15,7 @@
 //! predicts where p's point appears in the camera depth (`p + mu(p)`), as in the paper.
 //!
 //! Training comes in stages, one config each (`configs/cpu.toml`, then `cpu-fine.toml`,
-//! `cpu-finer.toml` and `cpu-finest.toml`, each started from the previous stage's weights with `train --init` and
+//! `cpu-finer.toml`, `cpu-finest.toml` and `cpu-polish.toml`, each started from the previous stage's weights with `train --init` and
 //! trained on the smaller residuals the previous stage leaves). Inference runs them as a
 //! cascade ([`infer::calibrate_frame`]: pass i re-projects the LiDAR with the estimate so far
 //! and runs network i), because one network's flow error has a floor of a few pixels that
