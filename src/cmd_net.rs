@@ -439,7 +439,15 @@ pub fn calibrate_model(
     let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
     let cfg = &loaded[0].meta.config;
     let layout = unicalib::io::sequence::SequenceLayout::new(data);
-    let mut fds = vec![];
+    let report = |what: &str, c: &unicalib::net::infer::ModelCalibration| {
+        let t = c.times;
+        println!(
+            "{what}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms",
+            c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms
+        );
+    };
+    // Per frame, each frame is calibrated as it is read; only a joint calibration holds them all.
+    let (mut out, mut held) = (vec![], vec![]);
     for &i in frames {
         let f =
             unicalib::io::frame::read_frame(unicalib::io::frame::Layout::Odometry, data, i, None)
@@ -489,35 +497,28 @@ pub fn calibrate_model(
             depth,
             cfg.data.downscale,
         )?;
-        fds.push(fd);
+        if joint {
+            held.push(fd);
+            continue;
+        }
+        let c = unicalib::net::infer::calibrate_frame(
+            &nets, &cfg.data, &fd, p, pnp, filter, i as u64, device,
+        )?;
+        report(&format!("frame {i}"), &c);
+        out.push(c.result.with_context(|| format!("calibrating frame {i}"))?);
     }
-    let report = |what: &str, c: &unicalib::net::infer::ModelCalibration| {
-        let t = c.times;
-        println!(
-            "{what}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms",
-            c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms
-        );
-    };
     if joint {
         // One estimate for the rig, from every frame's matches: it applies to each frame.
-        let all: Vec<&FrameData> = fds.iter().collect();
+        let all: Vec<&FrameData> = held.iter().collect();
         let seed = frames.first().copied().unwrap_or(0) as u64;
         let c = unicalib::net::infer::calibrate_frames(
             &nets, &cfg.data, &all, p, pnp, filter, seed, device,
         )?;
-        report(&format!("{} frames together", fds.len()), &c);
+        report(&format!("{} frames together", held.len()), &c);
         let r = c
             .result
-            .with_context(|| format!("calibrating {} frames together", fds.len()))?;
-        return Ok(vec![r; fds.len()]);
-    }
-    let mut out = vec![];
-    for (fd, &i) in fds.iter().zip(frames) {
-        let c = unicalib::net::infer::calibrate_frame(
-            &nets, &cfg.data, fd, p, pnp, filter, i as u64, device,
-        )?;
-        report(&format!("frame {i}"), &c);
-        out.push(c.result.with_context(|| format!("calibrating frame {i}"))?);
+            .with_context(|| format!("calibrating {} frames together", held.len()))?;
+        out = vec![r; held.len()];
     }
     Ok(out)
 }
