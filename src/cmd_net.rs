@@ -61,19 +61,14 @@ fn bar(len: u64, template: &str) -> ProgressBar {
     pb
 }
 
-pub fn load_with_bar(
-    dirs: &[PathBuf],
-    downscale: u32,
-    max: Option<u32>,
-    what: &str,
-) -> Result<Vec<FrameData>> {
+pub fn load_with_bar(dirs: &[PathBuf], max: Option<u32>, what: &str) -> Result<Vec<FrameData>> {
     let pb = bar(
         0,
         &format!("loading {what} {{bar:30}} {{pos}}/{{len}} frames"),
     );
     let mut out = vec![];
     for d in dirs {
-        out.extend(load_frames(d, downscale, max, |i, n| {
+        out.extend(load_frames(d, max, |i, n| {
             if i == 1 {
                 pb.inc_length(n as u64);
             }
@@ -105,12 +100,11 @@ pub fn train_cmd(a: &TrainArgs) -> Result<()> {
     if train_dirs.is_empty() {
         bail!("no training sequences left after holding out validation sequences");
     }
-    let d = config.data.downscale;
-    let train_frames = load_with_bar(&train_dirs, d, a.max_frames_per_sequence, "training data")?;
+    let train_frames = load_with_bar(&train_dirs, a.max_frames_per_sequence, "training data")?;
     let val_frames = {
         // Validation uses a few frames spread over each held-out sequence.
         let per = (config.train.validation_samples / val_dirs.len().max(1)).max(1) as u32;
-        load_with_bar(&val_dirs, d, Some(per), "validation data")?
+        load_with_bar(&val_dirs, Some(per), "validation data")?
     };
     let params = {
         let vs = tch::nn::VarStore::new(Device::Cpu);
@@ -209,12 +203,16 @@ pub struct ModelEvalArgs<'a> {
 }
 
 /// The bundled weights: the `cpu` stage, and the stages that refine its estimate in later
-/// passes (`cpu-fine`, `cpu-finer`, `cpu-finest`, then `cpu-polish`), in cascade order.
+/// passes (`cpu-fine`, `cpu-finer`, `cpu-finest`, then `cpu-polish` twice: a sixth pass of the
+/// last network measured better on held-out and test sequences alike, still under 1 s per
+/// frame; docs/results.md), in cascade order. `weights/unicalib-cpu-full.safetensors`, a
+/// full-resolution stage, is bundled too but not in the default cascade (over 1 s per frame).
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
     "weights/unicalib-cpu-finest.safetensors",
+    "weights/unicalib-cpu-polish.safetensors",
     "weights/unicalib-cpu-polish.safetensors",
 ];
 
@@ -304,8 +302,7 @@ pub fn write_sample_overlay(
 pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     use unicalib::net::infer::{evaluate_frames, summarize_samples};
     let loaded = load_nets(a.weights, a.device)?;
-    let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
-    let cfg = &loaded[0].meta.config;
+    let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let seqs = unicalib::dataset::sequence_folders(a.data)?;
     let mut all = vec![];
     let mut per_seq = vec![];
@@ -314,7 +311,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         let layout = unicalib::io::sequence::SequenceLayout::new(seq);
         let n = unicalib::calib::eval::frame_count(&layout)?.min(a.max_frames.unwrap_or(u32::MAX));
         let frames: Vec<FrameData> = (0..n)
-            .map(|i| FrameData::from_sequence(&layout, i, cfg.data.downscale))
+            .map(|i| FrameData::from_sequence(&layout, i))
             .collect::<Result<_, _>>()?;
         let total = (n as usize).div_ceil(a.joint) * a.per_frame;
         pb.inc_length(total as u64);
@@ -333,8 +330,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
             .to_string();
         let mut overlay_err = None;
         let r = evaluate_frames(
-            &nets,
-            &cfg.data,
+            &stages,
             &frames,
             &list,
             a.per_frame,
@@ -436,8 +432,7 @@ pub fn calibrate_model(
 ) -> Result<Vec<unicalib::calib::oracle::FrameCalibration>> {
     use unicalib::net::data::CameraDepthSource;
     let loaded = load_nets(weights, device)?;
-    let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
-    let cfg = &loaded[0].meta.config;
+    let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(data);
     let report = |what: &str, c: &unicalib::net::infer::ModelCalibration| {
         let t = c.times;
@@ -495,15 +490,13 @@ pub fn calibrate_model(
             &f.camera,
             gt,
             depth,
-            cfg.data.downscale,
         )?;
         if joint {
             held.push(fd);
             continue;
         }
-        let c = unicalib::net::infer::calibrate_frame(
-            &nets, &cfg.data, &fd, p, pnp, filter, i as u64, device,
-        )?;
+        let c =
+            unicalib::net::infer::calibrate_frame(&stages, &fd, p, pnp, filter, i as u64, device)?;
         report(&format!("frame {i}"), &c);
         out.push(c.result.with_context(|| format!("calibrating frame {i}"))?);
     }
@@ -511,9 +504,8 @@ pub fn calibrate_model(
         // One estimate for the rig, from every frame's matches: it applies to each frame.
         let all: Vec<&FrameData> = held.iter().collect();
         let seed = frames.first().copied().unwrap_or(0) as u64;
-        let c = unicalib::net::infer::calibrate_frames(
-            &nets, &cfg.data, &all, p, pnp, filter, seed, device,
-        )?;
+        let c =
+            unicalib::net::infer::calibrate_frames(&stages, &all, p, pnp, filter, seed, device)?;
         report(&format!("{} frames together", held.len()), &c);
         let r = c
             .result
@@ -560,7 +552,7 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.09 deg / 5.1 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
+/// 0.08 deg / 4.3 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
 /// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 2-3x what the
 /// bundled cascade reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
@@ -578,8 +570,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     let device = parse_device(&a.device)?;
     let paths = cascade_paths(a.weights.as_deref(), &a.refine_weights, a.no_refine);
     let loaded = load_nets(&paths, device)?;
-    let nets: Vec<&unicalib::net::UniCalibNet> = loaded.iter().map(|l| &l.net).collect();
-    let cfg = &loaded[0].meta.config;
+    let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
     let n = unicalib::calib::eval::frame_count(&layout)?;
     let list = selftest_perturbations(n as usize * a.per_frame);
@@ -611,7 +602,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     let (mut errors, mut failures, mut times) = (vec![], 0, vec![]);
     std::fs::create_dir_all(&a.out)?;
     for i in 0..n {
-        let frame = FrameData::from_sequence(&layout, i, cfg.data.downscale)?;
+        let frame = FrameData::from_sequence(&layout, i)?;
         for k in 0..a.per_frame {
             let idx = i as usize * a.per_frame + k;
             let p = list[idx];
@@ -621,9 +612,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
                 passes: a.passes.max(1),
                 ..Default::default()
             };
-            let c = calibrate_frame(
-                &nets, &cfg.data, &frame, &p, &pnp, &opts, idx as u64, device,
-            )?;
+            let c = calibrate_frame(&stages, &frame, &p, &pnp, &opts, idx as u64, device)?;
             times.push(c.times);
             match &c.result {
                 Ok(r) => {

@@ -298,9 +298,20 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         .unwrap()
         .to_string();
     assert!(e.contains("no such file"), "{e}");
-    // A cascade's networks must see the same input; a mismatch is an error naming it.
+    // A cascade's networks all look at the first one's window, each at its own resolution: a
+    // finer stage can, one whose resolution cuts the window off the 8x8 grid is an error.
     let two = checkpoint::load_cascade(&[path.clone(), path.clone()], Device::Cpu).unwrap();
     assert_eq!(two.len(), 2);
+    let mut finer = cfg.clone();
+    finer.data.downscale /= 2;
+    let finer_path = dir.path().join("finer.safetensors");
+    checkpoint::save(&finer_path, &vs, None, &meta(&finer, 7)).unwrap();
+    let two = checkpoint::load_cascade(&[path.clone(), finer_path], Device::Cpu).unwrap();
+    let views = unicalib::net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
+    assert_eq!(
+        (views[1].crop_width, views[1].crop_height),
+        (2 * cfg.data.crop_width, 2 * cfg.data.crop_height)
+    );
     let mut coarser = cfg.clone();
     coarser.data.downscale += 1;
     let other_path = dir.path().join("other.safetensors");
@@ -309,7 +320,10 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("downscale"), "{e}");
+    assert!(
+        e.contains("8x8 cells") && e.contains("other.safetensors"),
+        "{e}"
+    );
     assert!(checkpoint::load_cascade(&[], Device::Cpu).is_err());
 }
 
@@ -335,13 +349,13 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     let cfg = tiny();
     let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
-        .map(|i| FrameData::from_sequence(&layout, i, cfg.data.downscale).unwrap())
+        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
         .collect();
     // A sample's flow at its LiDAR pixels is the reprojection under the true extrinsic, and a
     // flip mirrors it.
     let p = cfg.data.perturbation.test_list(1, 1)[0];
     let f = &frames[0];
-    let view = View::centre_bottom(&f.camera, &cfg.data).unwrap();
+    let view = View::centre_bottom(&f.camera_at(&cfg.data), &cfg.data).unwrap();
     let s = make_sample(f, &p, view, &cfg.data, 1).unwrap();
     assert!(
         s.valid.iter().sum::<f32>() > 50.0,
@@ -480,17 +494,15 @@ fn frames_calibrated_together_give_one_estimate_from_all_their_matches() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let l = checkpoint::load_weights(&root.join("weights/unicalib-cpu.safetensors"), Device::Cpu)
         .unwrap();
-    let data = &l.meta.config.data;
     let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
-        .map(|i| FrameData::from_sequence(&layout, i, data.downscale).unwrap())
+        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
         .collect();
     let p = unicalib::calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
-    let (pnp, opts, nets) = (model_pnp_params(), InferOptions::default(), [&l.net]);
-    let run =
-        |fs: &[&FrameData]| calibrate_frames(&nets, data, fs, &p, &pnp, &opts, 3, Device::Cpu);
+    let (pnp, opts, stages) = (model_pnp_params(), InferOptions::default(), [l.stage()]);
+    let run = |fs: &[&FrameData]| calibrate_frames(&stages, fs, &p, &pnp, &opts, 3, Device::Cpu);
     // One frame "together" is the per-frame calibration, digit for digit.
-    let single = calibrate_frame(&nets, data, &frames[0], &p, &pnp, &opts, 3, Device::Cpu)
+    let single = calibrate_frame(&stages, &frames[0], &p, &pnp, &opts, 3, Device::Cpu)
         .unwrap()
         .result
         .unwrap();
@@ -520,6 +532,55 @@ fn frames_calibrated_together_give_one_estimate_from_all_their_matches() {
     assert!(run(&[]).err().unwrap().to_string().contains("no frame"));
 }
 
+#[test]
+fn a_full_resolution_stage_refines_a_half_resolution_one_over_the_same_window() {
+    use unicalib::net::infer::{calibrate_frame, model_pnp_params, stage_views, InferOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let load = |w: &str| checkpoint::load_weights(&root.join("weights").join(w), Device::Cpu);
+    let half = load("unicalib-cpu.safetensors").unwrap();
+    let full = load("unicalib-cpu-full.safetensors").unwrap();
+    assert_eq!(
+        (
+            half.meta.config.data.downscale,
+            full.meta.config.data.downscale
+        ),
+        (2, 1)
+    );
+    let stages = [half.stage(), full.stage()];
+    // Both look at the paper's 960x320 window: 480x160 at half resolution, 960x320 at full.
+    let views = stage_views(&stages).unwrap();
+    let sizes: Vec<_> = views
+        .iter()
+        .map(|d| (d.crop_width, d.crop_height))
+        .collect();
+    assert_eq!(sizes, [(480, 160), (960, 320)]);
+    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let frame = FrameData::from_sequence(&layout, 0).unwrap();
+    let p = unicalib::calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
+    let (pnp, opts) = (model_pnp_params(), InferOptions::default());
+    let first = calibrate_frame(&stages[..1], &frame, &p, &pnp, &opts, 3, Device::Cpu)
+        .unwrap()
+        .result
+        .unwrap();
+    let both = calibrate_frame(&stages, &frame, &p, &pnp, &opts, 3, Device::Cpu)
+        .unwrap()
+        .result
+        .unwrap();
+    // The second pass ran (its matches are full-resolution pixels of the bigger window) and
+    // corrected the first estimate, not undone it.
+    assert_ne!(both.cam_from_lidar, first.cam_from_lidar);
+    let initial =
+        unicalib::calib::metrics::calib_error(&p.to_se3(), &unicalib::geometry::Se3::default());
+    assert!(
+        both.error.rot_mean_deg < 0.5 * initial.rot_mean_deg,
+        "{:?} from {:?}",
+        both.error,
+        initial
+    );
+}
+
 /// Diagnostic (run with --ignored --nocapture; NET_CONFIG picks the config): overfit four
 /// fixed real samples, printing the EPE of every iteration.
 #[test]
@@ -531,7 +592,7 @@ fn overfit_fixed_real_samples() {
     cfg.train.batch_size = 4;
     let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
-        .map(|i| FrameData::from_sequence(&layout, i, cfg.data.downscale).unwrap())
+        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
         .collect();
     let samples = unicalib::net::train::step_samples(&frames, &cfg, 0).unwrap();
     let batch = unicalib::net::data::collate(&samples, Device::Cpu);

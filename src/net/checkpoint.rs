@@ -145,9 +145,20 @@ pub fn load_weights(path: &Path, device: Device) -> Result<LoadedNet, NetError> 
     Ok(LoadedNet { vs, net, meta })
 }
 
+impl LoadedNet {
+    /// This network as a cascade stage, with the data config it was trained with.
+    pub fn stage(&self) -> super::infer::Stage<'_> {
+        super::infer::Stage {
+            net: &self.net,
+            data: &self.meta.config.data,
+        }
+    }
+}
+
 /// The networks of a cascade (coarse first: [`super::infer::calibrate_frame`] runs network i
-/// in pass i), loaded strictly. Every pass prepares its inputs with the first network's data
-/// config, so all must agree on resolution, crop and completion.
+/// in pass i), loaded strictly. Each pass prepares its inputs with its own network's data
+/// config (resolution, completion), all looking at the first network's window: a network that
+/// cannot is an error here ([`super::infer::stage_views`]).
 pub fn load_cascade(
     paths: &[std::path::PathBuf],
     device: Device,
@@ -159,25 +170,13 @@ pub fn load_cascade(
         .iter()
         .map(|p| load_weights(p, device))
         .collect::<Result<Vec<_>, _>>()?;
-    let d0 = &nets[0].meta.config.data;
-    for (p, n) in paths.iter().zip(&nets).skip(1) {
-        let d = &n.meta.config.data;
-        if (d.downscale, d.crop_width, d.crop_height, d.completion)
-            != (d0.downscale, d0.crop_width, d0.crop_height, d0.completion)
-        {
-            return Err(NetError::Cascade(format!(
-                "{} sees its input at downscale {}, {}x{}, completion {}; the first network at downscale {}, {}x{}, completion {}",
-                p.display(),
-                d.downscale,
-                d.crop_width,
-                d.crop_height,
-                d.completion,
-                d0.downscale,
-                d0.crop_width,
-                d0.crop_height,
-                d0.completion
-            )));
-        }
-    }
+    let stages: Vec<_> = nets.iter().map(LoadedNet::stage).collect();
+    super::infer::stage_views(&stages).map_err(|e| match e {
+        NetError::Cascade(m) => NetError::Cascade(format!("{m} (weights: {})", {
+            let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+            names.join(", ")
+        })),
+        e => e,
+    })?;
     Ok(nets)
 }

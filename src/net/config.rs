@@ -15,6 +15,7 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("cpu-finer", include_str!("../../configs/cpu-finer.toml")),
     ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
     ("cpu-polish", include_str!("../../configs/cpu-polish.toml")),
+    ("cpu-full", include_str!("../../configs/cpu-full.toml")),
     ("paper", include_str!("../../configs/paper.toml")),
     ("tiny", include_str!("../../configs/tiny.toml")),
 ];

@@ -1,10 +1,12 @@
 //! Training and evaluation samples from rendered frames (paper section 3.2 and 4.1).
 //!
-//! A [`FrameData`] is one frame at the network's resolution: the LiDAR points, the camera
+//! A [`FrameData`] is one frame at the camera's full resolution: the LiDAR points, the camera
 //! depth source (ground truth to emulate a monocular estimator from, or a real estimator's
-//! map) and the calibration. [`make_sample`] perturbs the extrinsic, projects and completes the
-//! LiDAR depth under T_init, builds the camera depth, crops (intrinsics adjusted), optionally
-//! flips, and computes the ground-truth flow at the LiDAR pixels.
+//! map) and the calibration. [`make_sample`] brings it to the network's resolution (each
+//! config's `downscale`, so the stages of one cascade may see the frame at different
+//! resolutions), perturbs the extrinsic, projects and completes the LiDAR depth under T_init,
+//! builds the camera depth, crops (intrinsics adjusted), optionally flips, and computes the
+//! ground-truth flow at the LiDAR pixels.
 use super::config::DataConfig;
 use super::model::NetInput;
 use crate::calib::flow::{
@@ -33,13 +35,13 @@ pub enum CameraDepthSource {
     Given(Vec<f32>),
 }
 
-/// One frame at the network's resolution.
+/// One frame at the camera's full resolution.
 #[derive(Clone, Debug)]
 pub struct FrameData {
     /// A name for reports: `<sequence folder>/<frame>`.
     pub name: String,
     pub points: Vec<[f32; 4]>,
-    /// The camera at the network's resolution (downscaled intrinsics).
+    /// The camera at full resolution ([`FrameData::camera_at`] gives a network's).
     pub camera: PinholeCamera,
     pub cam_from_lidar: Se3,
     pub depth: CameraDepthSource,
@@ -88,8 +90,7 @@ pub fn downscale_depth(depth: &[f32], width: u32, height: u32, k: u32) -> Vec<f3
 }
 
 impl FrameData {
-    /// A frame from full-resolution parts; `depth` (full resolution) is downscaled here.
-    #[allow(clippy::too_many_arguments)]
+    /// A frame from full-resolution parts (`depth` of the camera's size).
     pub fn new(
         name: String,
         index: u32,
@@ -97,45 +98,39 @@ impl FrameData {
         camera: &PinholeCamera,
         cam_from_lidar: Se3,
         depth: CameraDepthSource,
-        downscale: u32,
     ) -> Result<Self, NetError> {
         let (w, h) = (camera.width, camera.height);
-        let down = |d: &[f32]| -> Result<Vec<f32>, NetError> {
-            if d.len() != (w * h) as usize {
-                return Err(NetError::Shape {
-                    expected: format!("camera depth of {w}x{h} (the image size)"),
-                    actual: format!("{} values", d.len()),
-                });
-            }
-            Ok(downscale_depth(d, w, h, downscale))
-        };
+        let (CameraDepthSource::Emulate(d) | CameraDepthSource::Given(d)) = &depth;
+        if d.len() != (w * h) as usize {
+            return Err(NetError::Shape {
+                expected: format!("camera depth of {w}x{h} (the image size)"),
+                actual: format!("{} values", d.len()),
+            });
+        }
         if points.is_empty() {
             return Err(NetError::Data(format!("{name}: empty point cloud")));
         }
         if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(NetError::Data(format!("{name}: point {i} is not finite")));
         }
-        let depth = match depth {
-            CameraDepthSource::Emulate(d) => CameraDepthSource::Emulate(down(&d)?),
-            CameraDepthSource::Given(d) => CameraDepthSource::Given(down(&d)?),
-        };
         Ok(FrameData {
             name,
             points,
-            camera: downscale_camera(camera, downscale),
+            camera: *camera,
             cam_from_lidar,
             depth,
             index,
         })
     }
 
+    /// The camera as a network of that config sees it (downscaled intrinsics).
+    pub fn camera_at(&self, cfg: &DataConfig) -> PinholeCamera {
+        downscale_camera(&self.camera, cfg.downscale)
+    }
+
     /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR to emulate the
     /// monocular estimator from, calib).
-    pub fn from_sequence(
-        layout: &SequenceLayout,
-        i: u32,
-        downscale: u32,
-    ) -> Result<Self, NetError> {
+    pub fn from_sequence(layout: &SequenceLayout, i: u32) -> Result<Self, NetError> {
         let points = read_velodyne_bin(&layout.velodyne(i))?;
         let (w, h, depth) = read_depth_exr(&layout.depth(i))?;
         let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h)?;
@@ -146,7 +141,6 @@ impl FrameData {
             &camera,
             cam_from_lidar,
             CameraDepthSource::Emulate(depth),
-            downscale,
         )
     }
 }
@@ -155,7 +149,6 @@ impl FrameData {
 /// `max_per_sequence` per sequence (evenly spaced).
 pub fn load_frames(
     dir: &Path,
-    downscale: u32,
     max_per_sequence: Option<u32>,
     mut progress: impl FnMut(usize, usize),
 ) -> anyhow::Result<Vec<FrameData>> {
@@ -171,11 +164,7 @@ pub fn load_frames(
     }
     let mut out = Vec::with_capacity(jobs.len());
     for (k, (s, i)) in jobs.iter().enumerate() {
-        out.push(FrameData::from_sequence(
-            &SequenceLayout::new(s),
-            *i,
-            downscale,
-        )?);
+        out.push(FrameData::from_sequence(&SequenceLayout::new(s), *i)?);
         progress(k + 1, jobs.len());
     }
     Ok(out)
@@ -260,9 +249,10 @@ pub fn make_sample(
     cfg: &DataConfig,
     mono_seed: u64,
 ) -> Result<Sample, NetError> {
-    check_fits(&frame.camera, cfg)?;
+    let camera = frame.camera_at(cfg);
+    check_fits(&camera, cfg)?;
     let (w, h) = (cfg.crop_width, cfg.crop_height);
-    let cam = crop_camera(&frame.camera, view.x0, view.y0, w, h);
+    let cam = crop_camera(&camera, view.x0, view.y0, w, h);
     let t = Instant::now();
     let fs = ground_truth_flow(&frame.points, &cam, &frame.cam_from_lidar, &p.to_se3());
     let projection_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -280,10 +270,17 @@ pub fn make_sample(
     let completion_ms = t.elapsed().as_secs_f64() * 1e3;
 
     let t = Instant::now();
-    let (fw, fh) = (frame.camera.width, frame.camera.height);
+    // The estimator runs at the network's resolution: ground truth (or a given map) brought
+    // down to it, then the emulated estimator's errors.
+    let (fw, fh) = (camera.width, camera.height);
+    let down =
+        |d: &[f32]| downscale_depth(d, frame.camera.width, frame.camera.height, cfg.downscale);
     let full = match &frame.depth {
-        CameraDepthSource::Emulate(gt) => cfg.mono_depth.apply(gt, fw, fh, mono_seed, frame.index),
-        CameraDepthSource::Given(d) => d.clone(),
+        CameraDepthSource::Emulate(gt) => {
+            cfg.mono_depth
+                .apply(&down(gt), fw, fh, mono_seed, frame.index)
+        }
+        CameraDepthSource::Given(d) => down(d),
     };
     if full.len() != (fw * fh) as usize {
         return Err(NetError::Shape {

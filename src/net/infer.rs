@@ -155,12 +155,51 @@ pub fn predict(
     Ok((last, m))
 }
 
+/// One network of a cascade with the data config it was trained with (its resolution,
+/// completion and camera-depth model).
+#[derive(Clone, Copy)]
+pub struct Stage<'a> {
+    pub net: &'a UniCalibNet,
+    pub data: &'a DataConfig,
+}
+
+/// The data config each stage calibrates with: its own, looking at the first stage's window.
+///
+/// Every stage looks at the same part of the image (the first network's crop, in full-resolution
+/// pixels: 960x320 for the bundled cascade), each at its own resolution, so a later stage at full
+/// resolution sees the window of a half-resolution first stage with twice the pixels.
+pub fn stage_views(stages: &[Stage]) -> Result<Vec<DataConfig>, NetError> {
+    let Some(first) = stages.first() else {
+        return Err(NetError::Cascade("no network given".into()));
+    };
+    let d0 = first.data;
+    let (w, h) = (d0.crop_width * d0.downscale, d0.crop_height * d0.downscale);
+    stages
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let k = s.data.downscale;
+            let (cw, ch) = (w / k, h / k);
+            if w % k != 0 || h % k != 0 || cw % 8 != 0 || ch % 8 != 0 || cw == 0 || ch == 0 {
+                return Err(NetError::Cascade(format!(
+                    "network {} sees the image at 1/{k} of its size, where the first network's {w}x{h} window (full-resolution pixels) is not a whole number of 8x8 cells",
+                    i + 1
+                )));
+            }
+            Ok(DataConfig {
+                crop_width: cw,
+                crop_height: ch,
+                ..s.data.clone()
+            })
+        })
+        .collect()
+}
+
 /// Calibrates one frame under a perturbation: depth generation, network, PnP, in passes
-/// (`nets` is the cascade: coarse first; see [`InferOptions::passes`]).
+/// (`stages` is the cascade: coarse first; see [`InferOptions::passes`]).
 #[allow(clippy::too_many_arguments)]
 pub fn calibrate_frame(
-    nets: &[&UniCalibNet],
-    data: &DataConfig,
+    stages: &[Stage],
     frame: &FrameData,
     p: &Perturbation,
     pnp: &PnpParams,
@@ -168,7 +207,7 @@ pub fn calibrate_frame(
     seed: u64,
     device: Device,
 ) -> Result<ModelCalibration, NetError> {
-    calibrate_frames(nets, data, &[frame], p, pnp, opts, seed, device)
+    calibrate_frames(stages, &[frame], p, pnp, opts, seed, device)
 }
 
 /// Calibrates several frames of one rig together under one perturbation: every pass runs the
@@ -179,8 +218,7 @@ pub fn calibrate_frame(
 /// frame's (for overlays); flow metrics cover all frames' first pass.
 #[allow(clippy::too_many_arguments)]
 pub fn calibrate_frames(
-    nets: &[&UniCalibNet],
-    data: &DataConfig,
+    stages: &[Stage],
     frames: &[&FrameData],
     p: &Perturbation,
     pnp: &PnpParams,
@@ -189,9 +227,7 @@ pub fn calibrate_frames(
     device: Device,
 ) -> Result<ModelCalibration, NetError> {
     let t0 = Instant::now();
-    if nets.is_empty() {
-        return Err(NetError::Cascade("no network given".into()));
-    }
+    let views = stage_views(stages)?;
     let Some(&frame) = frames.first() else {
         return Err(NetError::Data("no frame to calibrate".into()));
     };
@@ -206,7 +242,6 @@ pub fn calibrate_frames(
             )));
         }
     }
-    let view = View::centre_bottom(&frame.camera, data)?;
     let delta = p.to_se3();
     let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
     let mut times = StageTimes::default();
@@ -216,8 +251,10 @@ pub fn calibrate_frames(
     let mut first_flow = vec![];
     let mut result: Result<FrameCalibration, PnpError> =
         Err(PnpError::Degenerate("no pass ran".into()));
-    for pass in 0..opts.passes.max(nets.len()) {
-        let net = nets.get(pass).copied().unwrap_or(nets[nets.len() - 1]);
+    for pass in 0..opts.passes.max(stages.len()) {
+        let i = pass.min(stages.len() - 1);
+        let (net, data) = (stages[i].net, &views[i]);
+        let view = View::centre_bottom(&frame.camera_at(data), data)?;
         let m = &net.config;
         let mut corr = vec![];
         let mut camera = None;
@@ -346,8 +383,7 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
 /// calibrated together ([`calibrate_frames`]); `joint` = 1 is the paper's per-frame protocol.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_frames(
-    nets: &[&UniCalibNet],
-    data: &DataConfig,
+    stages: &[Stage],
     frames: &[FrameData],
     list: &[Perturbation],
     per_frame: usize,
@@ -363,7 +399,7 @@ pub fn evaluate_frames(
         for k in 0..per_frame {
             let i = gi * per_frame + k;
             let p = list[i % list.len()];
-            let c = calibrate_frames(nets, data, &group, &p, pnp, filter, i as u64, device)?;
+            let c = calibrate_frames(stages, &group, &p, pnp, filter, i as u64, device)?;
             let fs = &c.sample.flow_sample;
             let (mut e0, mut n0) = (0.0, 0usize);
             for (k, f) in fs.flow.iter().enumerate() {

@@ -21,7 +21,10 @@
 //! and runs network i), because one network's flow error has a floor of a few pixels that
 //! hides the small parallax translation produces; a network that only ever sees small
 //! residuals learns them better. [`infer::calibrate_frames`] calibrates several frames of one
-//! rig together (one PnP over all their matches per pass).
+//! rig together (one PnP over all their matches per pass). Each stage prepares its input at
+//! its own config's resolution ([`data::FrameData`] is kept at full resolution), all looking
+//! at the first stage's window ([`infer::stage_views`]), so a cascade can end with a stage
+//! that sees the half-resolution stages' 960x320 window at full resolution (`cpu-full`).
 pub mod checkpoint;
 pub mod config;
 pub mod corr;

@@ -70,7 +70,7 @@ pub fn step_samples(frames: &[FrameData], cfg: &Config, step: u64) -> Result<Vec
             let mut rng = Rng::for_index(cfg.train.seed, step, k as u64);
             let f = &frames[rng.below(frames.len() as u64) as usize];
             let p = cfg.data.perturbation.sample(&mut rng);
-            let view = View::random(&f.camera, &cfg.data, &mut rng)?;
+            let view = View::random(&f.camera_at(&cfg.data), &cfg.data, &mut rng)?;
             let mono_seed = rng.next_u64();
             Ok(make_sample(f, &p, view, &cfg.data, mono_seed)?)
         })
@@ -119,9 +119,12 @@ pub fn validate(
 ) -> Result<ModelSummary> {
     let n = frames.len().min(cfg.train.validation_samples);
     let list = validation_list(cfg, n);
+    let stage = super::infer::Stage {
+        net,
+        data: &cfg.data,
+    };
     let r = evaluate_frames(
-        &[net],
-        &cfg.data,
+        &[stage],
         &frames[..n],
         &list,
         1,
