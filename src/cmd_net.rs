@@ -203,18 +203,37 @@ pub struct ModelEvalArgs<'a> {
 }
 
 /// The bundled weights: the `cpu` stage, and the stages that refine its estimate in later
-/// passes (`cpu-fine`, `cpu-finer`, `cpu-finest`, then `cpu-polish` twice: a sixth pass of the
-/// last network measured better on held-out and test sequences alike, still under 1 s per
-/// frame; docs/results.md), in cascade order. `weights/unicalib-cpu-full.safetensors`, a
-/// full-resolution stage, is bundled too but not in the default cascade (over 1 s per frame).
+/// passes (`cpu-fine`, `cpu-finer`, `cpu-finest`, then `cpu-polish`), in cascade order.
+/// `weights/unicalib-cpu-full.safetensors`, a full-resolution stage, is bundled too but not in
+/// the default cascade (over 1 s per frame; docs/results.md).
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
     "weights/unicalib-cpu-finest.safetensors",
     "weights/unicalib-cpu-polish.safetensors",
-    "weights/unicalib-cpu-polish.safetensors",
 ];
+
+/// Passes of the bundled cascade: its five networks, then the last one twice more. Each
+/// repeat corrects part of what the previous pass left (held-out validation, Exp2: 5 passes
+/// 4.28 cm / 0.107 deg, 6: 3.92 / 0.105, 7: 3.48 / 0.105, 8: 3.35 / 0.097, 10: 3.28 / 0.100);
+/// seven stay well under 1 s per frame on 2 cores (about 0.76-0.83 s), eight only just
+/// (0.88-1.06 s). Repeating the first network alone does not pay, so any other cascade runs
+/// one pass per network unless `--passes` says otherwise.
+pub const BUNDLED_PASSES: usize = 7;
+
+/// The passes a cascade chosen by these flags runs when `--passes` is not given.
+pub fn default_passes(
+    weights: Option<&std::path::Path>,
+    refine: &[PathBuf],
+    no_refine: bool,
+) -> usize {
+    if weights.is_none() && refine.is_empty() && !no_refine {
+        BUNDLED_PASSES
+    } else {
+        1
+    }
+}
 
 /// Which networks run, coarse first: `--weights` (default: the bundled coarse weights) then
 /// each `--refine-weights` (default, with the bundled coarse weights only: the bundled
@@ -546,14 +565,15 @@ pub struct SelftestArgs {
     pub max_rot_deg: f64,
     #[arg(long, default_value = "cpu")]
     pub device: String,
-    /// Network + PnP passes.
-    #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_PASSES)]
-    pub passes: usize,
+    /// Network + PnP passes (default: 7 for the bundled cascade, its last network repeated;
+    /// one per network for any other).
+    #[arg(long)]
+    pub passes: Option<usize>,
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.08 deg / 4.3 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
-/// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 2-3x what the
+/// 0.074 deg / 4.0 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
+/// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 2.5-4x what the
 /// bundled cascade reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;
@@ -569,6 +589,12 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     use unicalib::net::infer::{calibrate_frame, InferOptions};
     let device = parse_device(&a.device)?;
     let paths = cascade_paths(a.weights.as_deref(), &a.refine_weights, a.no_refine);
+    let passes = a
+        .passes
+        .unwrap_or_else(|| default_passes(a.weights.as_deref(), &a.refine_weights, a.no_refine));
+    if passes == 0 {
+        bail!("--passes must be at least 1");
+    }
     let loaded = load_nets(&paths, device)?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
@@ -609,7 +635,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
             let delta = p.to_se3();
             let init = unicalib::calib::metrics::calib_error(&delta, &unicalib::Se3::IDENTITY);
             let opts = InferOptions {
-                passes: a.passes.max(1),
+                passes: passes.max(1),
                 ..Default::default()
             };
             let c = calibrate_frame(&stages, &frame, &p, &pnp, &opts, idx as u64, device)?;
@@ -757,6 +783,11 @@ mod tests {
             cascade_paths(None, &[p("b")], true),
             vec![p(BUNDLED_WEIGHTS)]
         );
+        // The bundled cascade repeats its last network; any other runs one pass per network.
+        assert_eq!(default_passes(None, &[], false), BUNDLED_PASSES);
+        assert_eq!(default_passes(Some(&p("a")), &[], false), 1);
+        assert_eq!(default_passes(None, &[p("b")], false), 1);
+        assert_eq!(default_passes(None, &[], true), 1);
         // Without flags, the bundled stages that exist (run from the repository root).
         let all = cascade_paths(None, &[], false);
         assert_eq!(all[0], p(BUNDLED_WEIGHTS));

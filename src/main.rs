@@ -201,9 +201,10 @@ struct FlowArgs {
     #[arg(long)]
     no_variance_weights: bool,
     /// Network + PnP passes (each re-projects with the previous estimate; at least one per
-    /// network of the cascade, later passes repeat the last network).
-    #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_PASSES)]
-    passes: usize,
+    /// network of the cascade, later passes repeat the last network). Default: 7 for the
+    /// bundled cascade (its fifth network three times), one per network for any other.
+    #[arg(long)]
+    passes: Option<usize>,
     /// Update iterations per network pass (default: each network's configured count).
     #[arg(long)]
     iters: Option<usize>,
@@ -234,7 +235,14 @@ impl FlowArgs {
         if !(0.0..=1.0).contains(&self.max_alpha) {
             bail!("--max-alpha must be in [0, 1]");
         }
-        if self.passes == 0 {
+        let passes = self.passes.unwrap_or_else(|| {
+            cmd_net::default_passes(
+                self.weights.as_deref(),
+                &self.refine_weights,
+                self.no_refine,
+            )
+        });
+        if passes == 0 {
             bail!("--passes must be at least 1");
         }
         if self.iters == Some(0) {
@@ -243,7 +251,7 @@ impl FlowArgs {
         Ok(unicalib::net::infer::InferOptions {
             max_alpha: self.max_alpha,
             variance_weights: !self.no_variance_weights,
-            passes: self.passes,
+            passes,
             iters: self.iters,
         })
     }

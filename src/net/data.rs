@@ -241,6 +241,25 @@ pub struct Sample {
     pub times: DepthTimes,
 }
 
+/// The camera depth of the whole frame as a network of this config sees it: the estimator runs
+/// at the network's resolution, so ground truth (or a given map) is brought down to it, then
+/// the emulated estimator's errors are applied (seeded: the same map for the same seed).
+pub fn camera_depth_at(frame: &FrameData, cfg: &DataConfig, mono_seed: u64) -> Vec<f32> {
+    let camera = frame.camera_at(cfg);
+    let down =
+        |d: &[f32]| downscale_depth(d, frame.camera.width, frame.camera.height, cfg.downscale);
+    match &frame.depth {
+        CameraDepthSource::Emulate(gt) => cfg.mono_depth.apply(
+            &down(gt),
+            camera.width,
+            camera.height,
+            mono_seed,
+            frame.index,
+        ),
+        CameraDepthSource::Given(d) => down(d),
+    }
+}
+
 /// Builds one sample under perturbation `p` (T_init = dT^-1 T_gt).
 pub fn make_sample(
     frame: &FrameData,
@@ -248,6 +267,23 @@ pub fn make_sample(
     view: View,
     cfg: &DataConfig,
     mono_seed: u64,
+) -> Result<Sample, NetError> {
+    let t = Instant::now();
+    let depth = camera_depth_at(frame, cfg, mono_seed);
+    let depth_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut s = make_sample_with_depth(frame, p, view, cfg, &depth)?;
+    s.times.camera_depth_ms += depth_ms;
+    Ok(s)
+}
+
+/// [`make_sample`] with the frame's camera depth already made ([`camera_depth_at`]): the
+/// passes of a cascade at one resolution share it.
+pub fn make_sample_with_depth(
+    frame: &FrameData,
+    p: &Perturbation,
+    view: View,
+    cfg: &DataConfig,
+    frame_depth: &[f32],
 ) -> Result<Sample, NetError> {
     let camera = frame.camera_at(cfg);
     check_fits(&camera, cfg)?;
@@ -270,25 +306,14 @@ pub fn make_sample(
     let completion_ms = t.elapsed().as_secs_f64() * 1e3;
 
     let t = Instant::now();
-    // The estimator runs at the network's resolution: ground truth (or a given map) brought
-    // down to it, then the emulated estimator's errors.
     let (fw, fh) = (camera.width, camera.height);
-    let down =
-        |d: &[f32]| downscale_depth(d, frame.camera.width, frame.camera.height, cfg.downscale);
-    let full = match &frame.depth {
-        CameraDepthSource::Emulate(gt) => {
-            cfg.mono_depth
-                .apply(&down(gt), fw, fh, mono_seed, frame.index)
-        }
-        CameraDepthSource::Given(d) => down(d),
-    };
-    if full.len() != (fw * fh) as usize {
+    if frame_depth.len() != (fw * fh) as usize {
         return Err(NetError::Shape {
             expected: format!("camera depth of {fw}x{fh}"),
-            actual: format!("{} values", full.len()),
+            actual: format!("{} values", frame_depth.len()),
         });
     }
-    let camera_depth = crop_map(&full, fw, view.x0, view.y0, w, h);
+    let camera_depth = crop_map(frame_depth, fw, view.x0, view.y0, w, h);
     let camera_depth_ms = t.elapsed().as_secs_f64() * 1e3;
 
     let norm = |v: &[f32]| {

@@ -5,13 +5,14 @@
 //! the predicted Laplace scale in the refinement (the authors' code uses neither; the paper's
 //! distribution makes both natural). PnP + RANSAC then gives the correction dT.
 use super::config::DataConfig;
-use super::data::{collate, make_sample, FrameData, Sample, View};
+use super::data::{camera_depth_at, collate, make_sample_with_depth, FrameData, Sample, View};
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{Prediction, UniCalibNet};
 use crate::calib::metrics::{calib_error, summarize, CalibError, ErrorSummary};
 use crate::calib::oracle::FrameCalibration;
 use crate::calib::perturb::Perturbation;
 use crate::calib::pnp::{solve_pnp_ransac, Correspondence, PnpError, PnpParams};
+use crate::depth::camera_depth::MonoDepthErrorModel;
 use crate::depth::projection::NO_POINT;
 use crate::error::NetError;
 use glam::DVec2;
@@ -29,9 +30,6 @@ pub fn model_pnp_params() -> PnpParams {
         ..PnpParams::default()
     }
 }
-
-/// Passes used by the commands unless told otherwise (see docs/results.md for 1 vs 2 vs 3).
-pub const DEFAULT_PASSES: usize = 1;
 
 /// How predictions become an extrinsic: which matches, weighted how, in how many passes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -251,6 +249,9 @@ pub fn calibrate_frames(
     let mut first_flow = vec![];
     let mut result: Result<FrameCalibration, PnpError> =
         Err(PnpError::Degenerate("no pass ran".into()));
+    // Each frame's camera depth at the resolution (and estimator model) of the current stage:
+    // it does not depend on the estimate, so the passes at one resolution make it once.
+    let mut depths: Vec<Option<(u32, MonoDepthErrorModel, Vec<f32>)>> = vec![None; frames.len()];
     for pass in 0..opts.passes.max(stages.len()) {
         let i = pass.min(stages.len() - 1);
         let (net, data) = (stages[i].net, &views[i]);
@@ -259,14 +260,18 @@ pub fn calibrate_frames(
         let mut corr = vec![];
         let mut camera = None;
         for (j, f) in frames.iter().enumerate() {
-            // Frame 0 keeps the single-frame seed, so one frame gives calibrate_frame's digits.
-            let s = make_sample(
-                f,
-                &residual,
-                view,
-                data,
-                seed.wrapping_add((j as u64) << 48),
-            )?;
+            let cached = depths[j]
+                .as_ref()
+                .is_some_and(|(k, m, _)| (*k, m) == (data.downscale, &data.mono_depth));
+            if !cached {
+                let t = Instant::now();
+                // Frame 0 keeps the single-frame seed: one frame gives calibrate_frame's digits.
+                let d = camera_depth_at(f, data, seed.wrapping_add((j as u64) << 48));
+                times.camera_depth_ms += t.elapsed().as_secs_f64() * 1e3;
+                depths[j] = Some((data.downscale, data.mono_depth.clone(), d));
+            }
+            let depth = &depths[j].as_ref().expect("made above").2;
+            let s = make_sample_with_depth(f, &residual, view, data, depth)?;
             times.projection_ms += s.times.projection_ms;
             times.completion_ms += s.times.completion_ms;
             times.camera_depth_ms += s.times.camera_depth_ms;
