@@ -262,7 +262,7 @@ pub fn calibrate_frames(
         for (j, f) in frames.iter().enumerate() {
             let cached = depths[j]
                 .as_ref()
-                .is_some_and(|(k, m, _)| (*k, m) == (data.downscale, &data.mono_depth));
+                .is_some_and(|(k, model, _)| (*k, model) == (data.downscale, &data.mono_depth));
             if !cached {
                 let t = Instant::now();
                 // Frame 0 keeps the single-frame seed: one frame gives calibrate_frame's digits.
