@@ -486,6 +486,19 @@ fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     assert!(dir.path().join("overlay_000.png").exists());
 }
 
+/// A real correction: the estimate's mean rotation error is under half the perturbation's.
+fn assert_halves_the_rotation_error(
+    p: &unicalib::calib::perturb::Perturbation,
+    error: &unicalib::calib::metrics::CalibError,
+) {
+    let initial =
+        unicalib::calib::metrics::calib_error(&p.to_se3(), &unicalib::geometry::Se3::default());
+    assert!(
+        error.rot_mean_deg < 0.5 * initial.rot_mean_deg,
+        "{error:?} from {initial:?}"
+    );
+}
+
 #[test]
 fn frames_calibrated_together_give_one_estimate_from_all_their_matches() {
     use unicalib::net::infer::{calibrate_frame, calibrate_frames, model_pnp_params, InferOptions};
@@ -516,14 +529,7 @@ fn frames_calibrated_together_give_one_estimate_from_all_their_matches() {
         both.correspondences,
         single.correspondences
     );
-    let initial =
-        unicalib::calib::metrics::calib_error(&p.to_se3(), &unicalib::geometry::Se3::default());
-    assert!(
-        both.error.rot_mean_deg < 0.5 * initial.rot_mean_deg,
-        "{:?} from {:?}",
-        both.error,
-        initial
-    );
+    assert_halves_the_rotation_error(&p, &both.error);
     // Frames of different rigs cannot share an estimate.
     let mut other = frames[1].clone();
     other.cam_from_lidar = p.initial_extrinsic(&other.cam_from_lidar);
@@ -571,14 +577,7 @@ fn a_full_resolution_stage_refines_a_half_resolution_one_over_the_same_window() 
     // The second pass ran (its matches are full-resolution pixels of the bigger window) and
     // corrected the first estimate, not undone it.
     assert_ne!(both.cam_from_lidar, first.cam_from_lidar);
-    let initial =
-        unicalib::calib::metrics::calib_error(&p.to_se3(), &unicalib::geometry::Se3::default());
-    assert!(
-        both.error.rot_mean_deg < 0.5 * initial.rot_mean_deg,
-        "{:?} from {:?}",
-        both.error,
-        initial
-    );
+    assert_halves_the_rotation_error(&p, &both.error);
 }
 
 /// Diagnostic (run with --ignored --nocapture; NET_CONFIG picks the config): overfit four

@@ -195,7 +195,6 @@ pub fn stage_views(stages: &[Stage]) -> Result<Vec<DataConfig>, NetError> {
 
 /// Calibrates one frame under a perturbation: depth generation, network, PnP, in passes
 /// (`stages` is the cascade: coarse first; see [`InferOptions::passes`]).
-#[allow(clippy::too_many_arguments)]
 pub fn calibrate_frame(
     stages: &[Stage],
     frame: &FrameData,
@@ -214,7 +213,6 @@ pub fn calibrate_frame(
 /// that differs from frame to frame, not a bias that every frame shares (docs/results.md). With
 /// one frame this is [`calibrate_frame`]. The returned sample and prediction are the first
 /// frame's (for overlays); flow metrics cover all frames' first pass.
-#[allow(clippy::too_many_arguments)]
 pub fn calibrate_frames(
     stages: &[Stage],
     frames: &[&FrameData],
