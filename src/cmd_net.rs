@@ -12,10 +12,11 @@ pub struct TrainArgs {
     /// A bundled config (cpu, paper, tiny) or a TOML file.
     #[arg(long, default_value = "cpu")]
     pub config: String,
-    /// A dataset (from `unicalib dataset make`) or one sequence.
-    #[arg(long)]
-    pub data: PathBuf,
-    /// Held-out validation data; without it every 8th sequence of --data is held out.
+    /// A dataset (from `unicalib dataset make`) or one sequence; repeat the flag to train on
+    /// several (e.g. one per LiDAR model).
+    #[arg(long, required = true)]
+    pub data: Vec<PathBuf>,
+    /// Held-out validation data; without it every 8th sequence of each --data is held out.
     #[arg(long)]
     pub val: Option<PathBuf>,
     #[arg(long)]
@@ -79,24 +80,40 @@ pub fn load_with_bar(dirs: &[PathBuf], max: Option<u32>, what: &str) -> Result<V
     Ok(out)
 }
 
+/// Training and validation sequences: with `val`, every sequence of `data` trains and `val`'s
+/// validate; without it, every 8th sequence of each dataset is held out (the last one where a
+/// dataset has fewer than 8), so each dataset, and each sensor it stands for, is validated.
+pub fn split_training_data(
+    data: &[PathBuf],
+    val: Option<&std::path::Path>,
+) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
+    let mut train = vec![];
+    let mut held_out = vec![];
+    for d in data {
+        let seqs = unicalib::dataset::sequence_folders(d)?;
+        if val.is_some() || seqs.len() < 2 {
+            train.extend(seqs);
+            continue;
+        }
+        let (mut v, t): (Vec<_>, Vec<_>) =
+            seqs.into_iter().enumerate().partition(|(i, _)| i % 8 == 7);
+        let mut t: Vec<PathBuf> = t.into_iter().map(|x| x.1).collect();
+        if v.is_empty() {
+            v.push((0, t.pop().expect("at least two sequences")));
+        }
+        train.extend(t);
+        held_out.extend(v.into_iter().map(|x| x.1));
+    }
+    if let Some(v) = val {
+        held_out = unicalib::dataset::sequence_folders(v)?;
+    }
+    Ok((train, held_out))
+}
+
 pub fn train_cmd(a: &TrainArgs) -> Result<()> {
     let config = Config::load(&a.config)?;
     let device = parse_device(&a.device)?;
-    let seqs = unicalib::dataset::sequence_folders(&a.data)?;
-    let (train_dirs, val_dirs): (Vec<PathBuf>, Vec<PathBuf>) = match &a.val {
-        Some(v) => (seqs, unicalib::dataset::sequence_folders(v)?),
-        None if seqs.len() >= 2 => {
-            let (v, t): (Vec<_>, Vec<_>) =
-                seqs.into_iter().enumerate().partition(|(i, _)| i % 8 == 7);
-            let t: Vec<PathBuf> = t.into_iter().map(|x| x.1).collect();
-            let mut v: Vec<PathBuf> = v.into_iter().map(|x| x.1).collect();
-            if v.is_empty() {
-                v.push(t.last().cloned().unwrap());
-            }
-            (t.into_iter().filter(|p| !v.contains(p)).collect(), v)
-        }
-        None => (seqs, vec![]),
-    };
+    let (train_dirs, val_dirs) = split_training_data(&a.data, a.val.as_deref())?;
     if train_dirs.is_empty() {
         bail!("no training sequences left after holding out validation sequences");
     }
@@ -135,7 +152,12 @@ pub fn train_cmd(a: &TrainArgs) -> Result<()> {
             resume: a.resume,
             device,
             stop_after: a.stop_after,
-            data_name: a.data.display().to_string(),
+            data_name: a
+                .data
+                .iter()
+                .map(|d| d.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
             init: a.init.clone(),
         },
         |s| {
@@ -202,11 +224,13 @@ pub struct ModelEvalArgs<'a> {
     pub overlays: usize,
 }
 
-/// The bundled weights: the `cpu` stage, and the stages that refine its estimate in later
-/// passes (`cpu-fine`, `cpu-finer`, `cpu-finest`, then `cpu-polish`), in cascade order.
-/// `weights/unicalib-cpu-full.safetensors`, a full-resolution stage, is bundled too but not in
-/// the default cascade (over 1 s per frame; docs/results.md).
-pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu.safetensors";
+/// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
+/// models), and the stages that refine its estimate in later passes (`cpu-fine`, `cpu-finer`,
+/// `cpu-finest`, then `cpu-polish`), in cascade order. Also bundled, not in the default
+/// cascade: `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`, its
+/// init) and `weights/unicalib-cpu-full.safetensors`, a full-resolution stage (over 1 s per
+/// frame; docs/results.md).
+pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu-variety.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
@@ -539,7 +563,7 @@ pub struct SelftestArgs {
     /// The bundled scene (no training sequence uses it: training uses other seeds).
     #[arg(long, default_value = "scenes/urban.gltf")]
     pub scene: PathBuf,
-    /// The first network (default: the bundled weights/unicalib-cpu.safetensors).
+    /// The first network (default: the bundled weights/unicalib-cpu-variety.safetensors).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// The networks of the later passes, in order (repeat the flag; default, with the
@@ -762,6 +786,35 @@ pub fn bench_network(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_eighth_sequence_of_each_dataset_is_held_out() {
+        let root = tempfile::tempdir().unwrap();
+        let make = |name: &str, n: usize| {
+            let d = root.path().join(name);
+            for i in 0..n {
+                std::fs::create_dir_all(d.join(format!("sequences/{i:02}/velodyne"))).unwrap();
+            }
+            d
+        };
+        let (a, b) = (make("a", 10), make("b", 3));
+        let (train, val) = split_training_data(&[a.clone(), b.clone()], None).unwrap();
+        let seq = |d: &PathBuf, i: usize| d.join(format!("sequences/{i:02}"));
+        assert_eq!(
+            val,
+            vec![seq(&a, 7), seq(&b, 2)],
+            "a's 8th, and b's last (under 8)"
+        );
+        assert_eq!(train.len(), 10 + 3 - 2);
+        assert!(!train.contains(&seq(&a, 7)) && train.contains(&seq(&a, 8)));
+        let (train, val) = split_training_data(&[a.clone(), b.clone()], Some(&b)).unwrap();
+        assert_eq!(
+            (train.len(), val.len()),
+            (13, 3),
+            "--val: everything trains"
+        );
+        assert!(split_training_data(&[root.path().join("none")], None).is_err());
+    }
 
     #[test]
     fn the_cascade_is_the_given_weights_or_the_bundled_stages() {

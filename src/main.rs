@@ -180,7 +180,7 @@ struct FlowArgs {
     threshold_px: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Network weights for --flow model (default: the bundled weights/unicalib-cpu.safetensors).
+    /// Network weights for --flow model (default: the bundled weights/unicalib-cpu-variety.safetensors).
     #[arg(long)]
     weights: Option<PathBuf>,
     /// The networks of the later passes, which refine the first one's estimate, in order

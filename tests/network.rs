@@ -469,7 +469,7 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
-    // The default: the bundled cascade (cpu, then cpu-fine) and the stated thresholds.
+    // The default: the bundled cascade (five networks, seven passes) and the stated thresholds.
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
         .arg("selftest")

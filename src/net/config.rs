@@ -16,6 +16,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
     ("cpu-polish", include_str!("../../configs/cpu-polish.toml")),
     ("cpu-full", include_str!("../../configs/cpu-full.toml")),
+    (
+        "cpu-variety",
+        include_str!("../../configs/cpu-variety.toml"),
+    ),
     ("paper", include_str!("../../configs/paper.toml")),
     ("tiny", include_str!("../../configs/tiny.toml")),
 ];
