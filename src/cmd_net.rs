@@ -222,6 +222,45 @@ pub struct ModelEvalArgs<'a> {
     pub list_seed: u64,
     /// Overlay pictures for the first this many samples of each sequence.
     pub overlays: usize,
+    /// `--camera-depth-error` ([`camera_depth_error`]); None: each network's own.
+    pub camera_depth_error: Option<&'a str>,
+}
+
+/// The emulated estimator's error model named by `--camera-depth-error`: `perfect`,
+/// `default`, or a TOML file of [`MonoDepthErrorModel`] fields.
+///
+/// [`MonoDepthErrorModel`]: unicalib::depth::camera_depth::MonoDepthErrorModel
+pub fn camera_depth_error(s: &str) -> Result<unicalib::depth::camera_depth::MonoDepthErrorModel> {
+    use unicalib::depth::camera_depth::MonoDepthErrorModel;
+    match s {
+        "perfect" => Ok(MonoDepthErrorModel::perfect()),
+        "default" => Ok(MonoDepthErrorModel::default()),
+        file => {
+            let text = std::fs::read_to_string(file).with_context(|| {
+                format!(
+                    "--camera-depth-error {file:?}: not perfect, default or a readable TOML file"
+                )
+            })?;
+            toml::from_str(&text).with_context(|| {
+                format!("--camera-depth-error {file}: not a camera depth error model")
+            })
+        }
+    }
+}
+
+/// Makes every stage emulate the camera depth with the error model `spec` names (None: leave
+/// each network's own, the one it was trained with).
+fn set_camera_depth_error(
+    nets: &mut [unicalib::net::checkpoint::LoadedNet],
+    spec: Option<&str>,
+) -> Result<()> {
+    if let Some(s) = spec {
+        let model = camera_depth_error(s)?;
+        for l in nets {
+            l.meta.config.data.mono_depth = model.clone();
+        }
+    }
+    Ok(())
 }
 
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
@@ -344,7 +383,8 @@ pub fn write_sample_overlay(
 
 pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     use unicalib::net::infer::{evaluate_frames, summarize_samples};
-    let loaded = load_nets(a.weights, a.device)?;
+    let mut loaded = load_nets(a.weights, a.device)?;
+    set_camera_depth_error(&mut loaded, a.camera_depth_error)?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let seqs = unicalib::dataset::sequence_folders(a.data)?;
     let mut all = vec![];
@@ -593,6 +633,11 @@ pub struct SelftestArgs {
     /// one per network for any other).
     #[arg(long)]
     pub passes: Option<usize>,
+    /// The emulated monocular estimator's error for every stage: `perfect` (ground-truth
+    /// depth), `default`, or a TOML file of `MonoDepthErrorModel` fields (missing ones take the
+    /// defaults). Default: each network's own training setting.
+    #[arg(long)]
+    pub camera_depth_error: Option<String>,
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
@@ -619,7 +664,8 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     if passes == 0 {
         bail!("--passes must be at least 1");
     }
-    let loaded = load_nets(&paths, device)?;
+    let mut loaded = load_nets(&paths, device)?;
+    set_camera_depth_error(&mut loaded, a.camera_depth_error.as_deref())?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
     let n = unicalib::calib::eval::frame_count(&layout)?;
@@ -786,6 +832,36 @@ pub fn bench_network(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn camera_depth_error_is_a_preset_or_a_strict_toml_file() {
+        use unicalib::depth::camera_depth::MonoDepthErrorModel;
+        assert_eq!(
+            camera_depth_error("perfect").unwrap(),
+            MonoDepthErrorModel::perfect()
+        );
+        assert_eq!(
+            camera_depth_error("default").unwrap(),
+            MonoDepthErrorModel::default()
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("e.toml");
+        std::fs::write(&f, "scale_sigma = 0.1\n").unwrap();
+        let m = camera_depth_error(f.to_str().unwrap()).unwrap();
+        assert_eq!(m.scale_sigma, 0.1);
+        assert_eq!(
+            m.noise_rel_sigma,
+            MonoDepthErrorModel::default().noise_rel_sigma
+        );
+        std::fs::write(&f, "scale_sigmaa = 0.1\n").unwrap();
+        let e = format!("{:#}", camera_depth_error(f.to_str().unwrap()).unwrap_err());
+        assert!(e.contains("scale_sigmaa"), "a typo is named: {e}");
+        let e = format!("{:#}", camera_depth_error("no-such-file.toml").unwrap_err());
+        assert!(
+            e.contains("not perfect, default or a readable TOML file"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn every_eighth_sequence_of_each_dataset_is_held_out() {

@@ -312,7 +312,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
                     &ids,
                     &frame.camera,
                     &ext,
-                    &depth,
+                    depth,
                     &mask,
                     0.01,
                     1,

@@ -256,7 +256,7 @@ impl FlowArgs {
         })
     }
     fn noise(&self) -> Result<unicalib::calib::oracle::OracleNoise> {
-        if !(0.0..=1.0).contains(&self.outliers) || !(self.noise_px >= 0.0) {
+        if !(0.0..=1.0).contains(&self.outliers) || self.noise_px.is_nan() || self.noise_px < 0.0 {
             bail!("--outliers must be in [0, 1] and --noise-px non-negative");
         }
         Ok(unicalib::calib::oracle::OracleNoise {
@@ -333,6 +333,13 @@ struct EvalArgs {
     /// pass; --flow model). 1 is the paper's per-frame protocol.
     #[arg(long, default_value_t = 1)]
     joint_frames: usize,
+    /// With --flow model, the emulated monocular estimator's error for every network:
+    /// `perfect` (ground-truth depth), `default`, or a TOML file of its fields (see
+    /// depth::camera_depth::MonoDepthErrorModel; missing fields take the defaults). Default:
+    /// each network's own training setting. Stress-tests how the calibration depends on the
+    /// camera depth's quality.
+    #[arg(long)]
+    camera_depth_error: Option<String>,
     #[command(flatten)]
     flow: FlowArgs,
     /// Folder for report.json and error_cdf.png.
@@ -847,6 +854,9 @@ fn eval(a: &EvalArgs) -> Result<()> {
     if a.joint_frames > 1 && !matches!(a.flow.source(), FlowSource::Model) {
         bail!("--joint-frames needs --flow model");
     }
+    if a.camera_depth_error.is_some() && !matches!(a.flow.source(), FlowSource::Model) {
+        bail!("--camera-depth-error needs --flow model (the oracle uses no camera depth)");
+    }
     if let FlowSource::Model = a.flow.source() {
         return cmd_net::eval_model(&cmd_net::ModelEvalArgs {
             data: &a.data,
@@ -862,6 +872,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
             out: &a.out,
             list_seed,
             overlays: 2,
+            camera_depth_error: a.camera_depth_error.as_deref(),
         });
     }
     let cfg = EvalConfig {

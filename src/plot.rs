@@ -258,6 +258,6 @@ mod tests {
             false,
         );
         assert!(c.rgb.iter().any(|p| *p == PALETTE[0]));
-        assert!(c.rgb.iter().any(|p| *p == [0, 0, 0]));
+        assert!(c.rgb.contains(&[0, 0, 0]));
     }
 }

@@ -71,11 +71,11 @@ fn glb_loads_like_gltf() {
     let bin = std::fs::read(dir.path().join("urban.bin")).unwrap();
     doc["buffers"][0].as_object_mut().unwrap().remove("uri");
     let mut j = serde_json::to_vec(&doc).unwrap();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let mut b = bin.clone();
-    while b.len() % 4 != 0 {
+    while !b.len().is_multiple_of(4) {
         b.push(0);
     }
     let mut glb = vec![];

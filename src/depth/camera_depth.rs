@@ -66,10 +66,28 @@ impl MonoDepthErrorModel {
         }
     }
 
+    /// Whether an estimator with this model reports depth `d` at all (positive, finite, not
+    /// beyond `max_depth`); elsewhere its map holds 0.
+    #[inline]
+    pub fn reports(&self, d: f64) -> bool {
+        d > 0.0 && d <= self.max_depth && d.is_finite()
+    }
+
+    /// A given estimator's map limited to what this model reports: a network trained on
+    /// emulated depth never saw depth beyond `max_depth`, and such depth hurts it (measured:
+    /// docs/results.md, "Camera depth quality"), so a real estimator's map is cut the same way.
+    pub fn cut(&self, depth: &mut [f32]) {
+        for d in depth {
+            if !self.reports(*d as f64) {
+                *d = 0.0;
+            }
+        }
+    }
+
     /// Applies the model to a ground-truth depth map; all draws come from (seed, frame).
     pub fn apply(&self, gt: &[f32], width: u32, height: u32, seed: u64, frame: u32) -> Vec<f32> {
         let (w, h) = (width as usize, height as usize);
-        let mut rng = Rng::for_index(seed, 0x4D30_D3, frame as u64);
+        let mut rng = Rng::for_index(seed, 0x004D_30D3, frame as u64);
         let scale = 1.0 + self.scale_sigma * rng.normal();
         let waves: Vec<(f64, f64, f64, f64)> = (0..self.warp_waves)
             .map(|_| {
@@ -141,7 +159,7 @@ impl MonoDepthErrorModel {
         for y in 0..h {
             for x in 0..w {
                 let d = src[y * w + x] as f64;
-                if d <= 0.0 || d > self.max_depth || !d.is_finite() {
+                if !self.reports(d) {
                     continue;
                 }
                 let warp: f64 = waves
@@ -151,7 +169,7 @@ impl MonoDepthErrorModel {
                     })
                     .sum::<f64>()
                     / norm;
-                let mut pr = Rng::for_index(seed ^ 0x6E01_5E, frame as u64, (y * w + x) as u64);
+                let mut pr = Rng::for_index(seed ^ 0x006E_015E, frame as u64, (y * w + x) as u64);
                 let noise = self.noise_rel_sigma * pr.normal();
                 let v = d * scale * (1.0 + self.warp_amplitude * warp) * (1.0 + noise);
                 out[y * w + x] = v.max(0.0) as f32;
@@ -335,6 +353,25 @@ mod tests {
         // Deterministic per (seed, frame).
         assert_eq!(est, MonoDepthErrorModel::default().apply(&gt, w, h, 1, 0));
         assert_ne!(est, MonoDepthErrorModel::default().apply(&gt, w, h, 1, 1));
+    }
+
+    #[test]
+    fn a_given_map_is_cut_where_the_emulated_estimator_reports_nothing() {
+        let m = MonoDepthErrorModel::default();
+        let mut d = vec![5.0, 80.0, 80.5, 300.0, 0.0, -1.0, f32::NAN, f32::INFINITY];
+        m.cut(&mut d);
+        assert_eq!(d, vec![5.0, 80.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        // The emulated estimator drops the same pixels (no edge smear, so each pixel is its own).
+        let m = MonoDepthErrorModel {
+            edge_blur_px: 0,
+            ..m
+        };
+        let gt = [5.0, 80.0, 80.5, 300.0];
+        let e = m.apply(&gt, 4, 1, 3, 0);
+        assert!(
+            e[0] > 0.0 && e[1] > 0.0 && e[2] == 0.0 && e[3] == 0.0,
+            "{e:?}"
+        );
     }
 
     #[test]

@@ -44,7 +44,7 @@ pub fn project_to_sparse_depth(
         let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
         // Depth first: about half of a spinning LiDAR's points are behind the camera.
         let zc = m[8] * x + m[9] * y + m[10] * z + m[11];
-        if !(zc > min_depth) {
+        if zc.is_nan() || zc <= min_depth {
             continue;
         }
         let inv = 1.0 / zc;

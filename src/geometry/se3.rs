@@ -1,5 +1,5 @@
 //! Rigid transforms (SE(3)) in f64, named target-from-source: `cam_from_lidar * p_lidar = p_cam`.
-use glam::{Affine3A, DMat3, DMat4, DQuat, DVec3, EulerRot, Mat3A, Vec3A};
+use glam::{Affine3A, DMat3, DMat4, DQuat, DVec3, EulerRot};
 use serde::{Deserialize, Serialize};
 
 /// A rigid transform `p_b = R p_a + t`, stored as a unit quaternion and a translation.
@@ -83,9 +83,9 @@ impl Se3 {
 
     /// From an f32 affine transform whose linear part is a rotation (scale is dropped).
     pub fn from_affine_f32(a: &Affine3A) -> Se3 {
-        let m = Mat3A::from(a.matrix3).as_dmat3();
+        let m = a.matrix3.as_dmat3();
         let (_, rot, _) = glam::DMat4::from_mat3(m).to_scale_rotation_translation();
-        Se3::new(rot, Vec3A::from(a.translation).as_dvec3())
+        Se3::new(rot, a.translation.as_dvec3())
     }
 
     pub fn inverse(&self) -> Se3 {

@@ -135,8 +135,8 @@ impl Config {
             })
         };
         let d = &self.data;
-        if d.crop_width % 8 != 0
-            || d.crop_height % 8 != 0
+        if !d.crop_width.is_multiple_of(8)
+            || !d.crop_height.is_multiple_of(8)
             || d.crop_width == 0
             || d.crop_height == 0
         {
@@ -152,7 +152,7 @@ impl Config {
         if m.corr_levels < 1 || m.corr_radius < 1 {
             return bad("corr_levels and corr_radius must be at least 1".into());
         }
-        if m.encoder_blocks.iter().any(|&b| b == 0) {
+        if m.encoder_blocks.contains(&0) {
             return bad("every encoder stage needs at least one block".into());
         }
         let t = &self.train;

@@ -31,7 +31,10 @@ use tch::Tensor;
 pub enum CameraDepthSource {
     /// Ground truth; the config's monocular error model is applied per sample.
     Emulate(Vec<f32>),
-    /// A depth map used as is (a real estimator's output).
+    /// A real estimator's output, used as is but for depth the network never saw (beyond the
+    /// config's `mono_depth.max_depth`: [`MonoDepthErrorModel::cut`]).
+    ///
+    /// [`MonoDepthErrorModel::cut`]: crate::depth::camera_depth::MonoDepthErrorModel::cut
     Given(Vec<f32>),
 }
 
@@ -256,7 +259,11 @@ pub fn camera_depth_at(frame: &FrameData, cfg: &DataConfig, mono_seed: u64) -> V
             mono_seed,
             frame.index,
         ),
-        CameraDepthSource::Given(d) => down(d),
+        CameraDepthSource::Given(d) => {
+            let mut d = down(d);
+            cfg.mono_depth.cut(&mut d);
+            d
+        }
     }
 }
 

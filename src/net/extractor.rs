@@ -145,7 +145,11 @@ impl ResNetFpn {
     pub fn forward_with(&self, x: &Tensor, stem_gain: Option<&Tensor>, train: bool) -> Tensor {
         let mut y = self.norm1.forward_t(&x.apply(&self.conv1), train).relu();
         if let Some(g) = stem_gain {
-            y = y * g;
+            // Not `*=`: in tch that is the in-place mul_, and the ReLU's backward needs `y`.
+            #[allow(clippy::assign_op_pattern)]
+            {
+                y = y * g;
+            }
         }
         for layer in &self.layers {
             for blk in layer {

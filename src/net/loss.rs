@@ -83,7 +83,11 @@ pub fn sequence_loss(
     for (i, p) in preds.iter().enumerate() {
         let w = gamma.powi(n - i as i32);
         let l = masked_mean(&pixel_loss(kind, p, flow_gt, log_var_range), valid);
-        total = total + l * w;
+        // Not `+=` (tch's in-place add_ on a tensor outside the graph): a new node each time.
+        #[allow(clippy::assign_op_pattern)]
+        {
+            total = total + l * w;
+        }
     }
     total
 }

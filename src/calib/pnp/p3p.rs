@@ -34,7 +34,7 @@ pub fn p3p(bearings: &[DVec3; 3], points: &[DVec3; 3]) -> Vec<Se3> {
         }
         let u = ((-1.0 + amc) * v * v - 2.0 * amc * cb * v + 1.0 + amc) / den;
         let s1sq = b2 / (1.0 + v * v - 2.0 * v * cb);
-        if !(s1sq > 0.0) {
+        if s1sq.is_nan() || s1sq <= 0.0 {
             continue;
         }
         let s1 = s1sq.sqrt();

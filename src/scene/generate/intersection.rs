@@ -574,7 +574,7 @@ mod tests {
 
     #[test]
     fn turns_end_in_the_lane_of_the_street_turned_into() {
-        for arm in 0..4 {
+        for (arm, &(f, l)) in ARMS.iter().enumerate() {
             for turn in [Turn::Left, Turn::Right, Turn::Straight] {
                 let r = Route {
                     arm,
@@ -582,7 +582,6 @@ mod tests {
                     a0: -30.0,
                 };
                 let (p, yaw) = r.pose(r.s_turn() + r.turn_length() + 10.0);
-                let (f, l) = ARMS[arm];
                 let dir = match turn {
                     Turn::Straight => f,
                     Turn::Left => l,

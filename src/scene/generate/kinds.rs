@@ -234,6 +234,7 @@ pub(super) fn tree(trunks: &mut MeshBuilder, crowns: &mut MeshBuilder, rng: &mut
 }
 
 /// Moving vehicles in lanes at `lanes` (y, direction), density per 100 m.
+#[allow(clippy::too_many_arguments)] // the scene's knobs, each documented at the call
 pub(super) fn traffic(
     w: &mut GltfWriter,
     m: &Mats,
@@ -308,6 +309,7 @@ pub(super) fn person_mesh(w: &mut GltfWriter, m: &Mats) -> usize {
 }
 
 /// Pedestrians walking across from y_from to y_to at random x, turning back at the far side.
+#[allow(clippy::too_many_arguments)] // the scene's knobs, each documented at the call
 pub(super) fn pedestrians(
     w: &mut GltfWriter,
     m: &Mats,
@@ -683,7 +685,9 @@ pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfW
     if let Some(mesh) = w.mesh("static", &parts) {
         w.node("static", Some(mesh), Vec3::ZERO, Quat::IDENTITY, None);
     }
-    let (lanes, speed, ped_y): (Vec<(f32, f32)>, (f32, f32), (f32, f32)) = match kind {
+    // Lanes (y, direction), vehicle speed range m/s, pedestrians' crossing (y from, y to).
+    type Traffic = (Vec<(f32, f32)>, (f32, f32), (f32, f32));
+    let (lanes, speed, ped_y): Traffic = match kind {
         "highway" => (
             vec![(-5.5, 1.0), (-1.9, 1.0), (1.9, -1.0), (5.5, -1.0)],
             (22.0, 32.0),
