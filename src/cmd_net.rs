@@ -641,7 +641,7 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.074 deg / 4.0 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
+/// 0.073 deg / 3.9 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
 /// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 2.5-4x what the
 /// bundled cascade reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
