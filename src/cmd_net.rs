@@ -248,19 +248,17 @@ pub fn camera_depth_error(s: &str) -> Result<unicalib::depth::camera_depth::Mono
     }
 }
 
-/// Makes every stage emulate the camera depth with the error model `spec` names (None: leave
-/// each network's own, the one it was trained with).
+/// Makes every stage emulate the camera depth with `model` (None: leave each network's own,
+/// the one it was trained with).
 fn set_camera_depth_error(
     nets: &mut [unicalib::net::checkpoint::LoadedNet],
-    spec: Option<&str>,
-) -> Result<()> {
-    if let Some(s) = spec {
-        let model = camera_depth_error(s)?;
+    model: Option<&unicalib::depth::camera_depth::MonoDepthErrorModel>,
+) {
+    if let Some(m) = model {
         for l in nets {
-            l.meta.config.data.mono_depth = model.clone();
+            l.meta.config.data.mono_depth = m.clone();
         }
     }
-    Ok(())
 }
 
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
@@ -383,8 +381,10 @@ pub fn write_sample_overlay(
 
 pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     use unicalib::net::infer::{evaluate_frames, summarize_samples};
+    // Checked before the (slower) loading, so a bad spec fails at once.
+    let depth_error = a.camera_depth_error.map(camera_depth_error).transpose()?;
     let mut loaded = load_nets(a.weights, a.device)?;
-    set_camera_depth_error(&mut loaded, a.camera_depth_error)?;
+    set_camera_depth_error(&mut loaded, depth_error.as_ref());
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let seqs = unicalib::dataset::sequence_folders(a.data)?;
     let mut all = vec![];
@@ -448,7 +448,10 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     }
     pb.finish_and_clear();
     let overall = summarize_samples("all", &all);
-    let label = format!("{} (network {})", a.protocol, cascade_name(&loaded));
+    let mut label = format!("{} (network {})", a.protocol, cascade_name(&loaded));
+    if let Some(m) = a.camera_depth_error {
+        label += &format!(" camera depth error {m}");
+    }
     for s in per_seq.iter().chain(std::iter::once(&overall)) {
         print!("{}", s.summary.table(&format!("{label}, {}", s.label)));
         println!(
@@ -481,6 +484,8 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         "range": a.range,
         "pnp": a.pnp,
         "filter": a.filter,
+        // The emulated estimator's error model of each stage (its own, or --camera-depth-error).
+        "camera_depth_error": loaded.iter().map(|l| &l.meta.config.data.mono_depth).collect::<Vec<_>>(),
         "sequences": per_seq,
         "overall": overall,
         "samples": all,
@@ -664,8 +669,13 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     if passes == 0 {
         bail!("--passes must be at least 1");
     }
+    let depth_error = a
+        .camera_depth_error
+        .as_deref()
+        .map(camera_depth_error)
+        .transpose()?;
     let mut loaded = load_nets(&paths, device)?;
-    set_camera_depth_error(&mut loaded, a.camera_depth_error.as_deref())?;
+    set_camera_depth_error(&mut loaded, depth_error.as_ref());
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
     let n = unicalib::calib::eval::frame_count(&layout)?;
@@ -741,8 +751,11 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     print!(
         "{}",
         s.table(&format!(
-            "selftest (network {}, unseen scene, Exp2 range)",
-            cascade_name(&loaded)
+            "selftest (network {}, unseen scene, Exp2 range{})",
+            cascade_name(&loaded),
+            a.camera_depth_error
+                .as_ref()
+                .map_or(String::new(), |m| format!(", camera depth error {m}"))
         ))
     );
     let mean = |f: fn(&unicalib::net::infer::StageTimes) -> f64| {

@@ -296,6 +296,27 @@ fn bad_input_gives_clear_errors() {
             needle,
         );
     }
+    let depth_error = |flow: &str, spec: &str| {
+        unicalib(
+            &[
+                "eval",
+                "--flow",
+                flow,
+                "--data",
+                "seq",
+                "--camera-depth-error",
+                spec,
+            ],
+            d,
+        )
+    };
+    assert_fails(&depth_error("oracle", "perfect"), "needs --flow model");
+    assert_fails(
+        &depth_error("model", "nope.toml"),
+        "not perfect, default or a readable TOML file",
+    );
+    std::fs::write(d.join("mono.toml"), "scale_sigm = 0.1\n").unwrap();
+    assert_fails(&depth_error("model", "mono.toml"), "scale_sigm");
 }
 
 #[test]
