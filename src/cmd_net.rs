@@ -95,14 +95,14 @@ pub fn split_training_data(
             train.extend(seqs);
             continue;
         }
-        let (mut v, t): (Vec<_>, Vec<_>) =
-            seqs.into_iter().enumerate().partition(|(i, _)| i % 8 == 7);
+        let (v, t): (Vec<_>, Vec<_>) = seqs.into_iter().enumerate().partition(|(i, _)| i % 8 == 7);
         let mut t: Vec<PathBuf> = t.into_iter().map(|x| x.1).collect();
+        let mut v: Vec<PathBuf> = v.into_iter().map(|x| x.1).collect();
         if v.is_empty() {
-            v.push((0, t.pop().expect("at least two sequences")));
+            v.extend(t.pop());
         }
         train.extend(t);
-        held_out.extend(v.into_iter().map(|x| x.1));
+        held_out.extend(v);
     }
     if let Some(v) = val {
         held_out = unicalib::dataset::sequence_folders(v)?;
@@ -248,17 +248,27 @@ pub fn camera_depth_error(s: &str) -> Result<unicalib::depth::camera_depth::Mono
     }
 }
 
-/// Makes every stage emulate the camera depth with `model` (None: leave each network's own,
-/// the one it was trained with).
-fn set_camera_depth_error(
-    nets: &mut [unicalib::net::checkpoint::LoadedNet],
-    model: Option<&unicalib::depth::camera_depth::MonoDepthErrorModel>,
-) {
+/// Loads the cascade with every stage emulating the camera depth by `--camera-depth-error`
+/// `spec` (None: each network's own model, the one it was trained with). The spec is checked
+/// before the (slower) loading, so a bad one fails at once.
+fn load_nets_with_depth_error(
+    weights: &[PathBuf],
+    device: Device,
+    spec: Option<&str>,
+) -> Result<Vec<unicalib::net::checkpoint::LoadedNet>> {
+    let model = spec.map(camera_depth_error).transpose()?;
+    let mut nets = load_nets(weights, device)?;
     if let Some(m) = model {
-        for l in nets {
+        for l in &mut nets {
             l.meta.config.data.mono_depth = m.clone();
         }
     }
+    Ok(nets)
+}
+
+/// What a table's label adds for `--camera-depth-error` (nothing without it).
+fn depth_error_label(spec: Option<&str>) -> String {
+    spec.map_or(String::new(), |m| format!(", camera depth error {m}"))
 }
 
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
@@ -381,10 +391,7 @@ pub fn write_sample_overlay(
 
 pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     use unicalib::net::infer::{evaluate_frames, summarize_samples};
-    // Checked before the (slower) loading, so a bad spec fails at once.
-    let depth_error = a.camera_depth_error.map(camera_depth_error).transpose()?;
-    let mut loaded = load_nets(a.weights, a.device)?;
-    set_camera_depth_error(&mut loaded, depth_error.as_ref());
+    let loaded = load_nets_with_depth_error(a.weights, a.device, a.camera_depth_error)?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let seqs = unicalib::dataset::sequence_folders(a.data)?;
     let mut all = vec![];
@@ -448,10 +455,12 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     }
     pb.finish_and_clear();
     let overall = summarize_samples("all", &all);
-    let mut label = format!("{} (network {})", a.protocol, cascade_name(&loaded));
-    if let Some(m) = a.camera_depth_error {
-        label += &format!(" camera depth error {m}");
-    }
+    let label = format!(
+        "{} (network {}{})",
+        a.protocol,
+        cascade_name(&loaded),
+        depth_error_label(a.camera_depth_error)
+    );
     for s in per_seq.iter().chain(std::iter::once(&overall)) {
         print!("{}", s.summary.table(&format!("{label}, {}", s.label)));
         println!(
@@ -669,13 +678,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     if passes == 0 {
         bail!("--passes must be at least 1");
     }
-    let depth_error = a
-        .camera_depth_error
-        .as_deref()
-        .map(camera_depth_error)
-        .transpose()?;
-    let mut loaded = load_nets(&paths, device)?;
-    set_camera_depth_error(&mut loaded, depth_error.as_ref());
+    let loaded = load_nets_with_depth_error(&paths, device, a.camera_depth_error.as_deref())?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
     let n = unicalib::calib::eval::frame_count(&layout)?;
@@ -715,7 +718,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
             let delta = p.to_se3();
             let init = unicalib::calib::metrics::calib_error(&delta, &unicalib::Se3::IDENTITY);
             let opts = InferOptions {
-                passes: passes.max(1),
+                passes,
                 ..Default::default()
             };
             let c = calibrate_frame(&stages, &frame, &p, &pnp, &opts, idx as u64, device)?;
@@ -753,9 +756,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
         s.table(&format!(
             "selftest (network {}, unseen scene, Exp2 range{})",
             cascade_name(&loaded),
-            a.camera_depth_error
-                .as_ref()
-                .map_or(String::new(), |m| format!(", camera depth error {m}"))
+            depth_error_label(a.camera_depth_error.as_deref())
         ))
     );
     let mean = |f: fn(&unicalib::net::infer::StageTimes) -> f64| {

@@ -172,10 +172,10 @@ pub fn load_cascade(
         .collect::<Result<Vec<_>, _>>()?;
     let stages: Vec<_> = nets.iter().map(LoadedNet::stage).collect();
     super::infer::stage_views(&stages).map_err(|e| match e {
-        NetError::Cascade(m) => NetError::Cascade(format!("{m} (weights: {})", {
+        NetError::Cascade(m) => {
             let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
-            names.join(", ")
-        })),
+            NetError::Cascade(format!("{m} (weights: {})", names.join(", ")))
+        }
         e => e,
     })?;
     Ok(nets)
