@@ -4,6 +4,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use tch::{Device, Tensor};
 use unicalib::net::data::{load_frames, FrameData};
+use unicalib::net::infer::{InferOptions, TestViews};
 use unicalib::net::train::{train, TrainOptions};
 use unicalib::net::Config;
 
@@ -285,13 +286,32 @@ pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-polish.safetensors",
 ];
 
-/// Passes of the bundled cascade: its five networks, then the last one twice more. Each
-/// repeat corrects part of what the previous pass left (held-out validation, Exp2: 5 passes
-/// 4.28 cm / 0.107 deg, 6: 3.92 / 0.105, 7: 3.48 / 0.105, 8: 3.35 / 0.097, 10: 3.28 / 0.100);
-/// seven stay well under 1 s per frame on 2 cores (about 0.76-0.83 s), eight only just
-/// (0.88-1.06 s). Repeating the first network alone does not pay, so any other cascade runs
-/// one pass per network unless `--passes` says otherwise.
-pub const BUNDLED_PASSES: usize = 7;
+/// Passes of the bundled cascade: its five networks, then the last one again, the last pass
+/// through the two side windows ([`BUNDLED_VIEWS`]). Each repeat corrects part of what the
+/// previous pass left (held-out validation, Exp2: 5 passes 4.28 cm / 0.107 deg, 6: 3.92 / 0.105,
+/// 7: 3.48 / 0.105, 8: 3.35 / 0.097, 10: 3.28 / 0.100); on `datasets/val`, six passes with the
+/// side windows last (3.35 cm / 0.082 deg) beat seven through the centre window (3.44 / 0.083)
+/// at the same cost: seven network runs, about 0.8 s per frame on 2 cores. Seven passes with
+/// the side windows last are better again (3.16 / 0.079) but take 0.87-1.02 s, at the 1 s
+/// budget, not under it (`--passes 7`). Repeating the first network alone does not pay, so any
+/// other cascade runs one pass per network unless `--passes` says otherwise.
+pub const BUNDLED_PASSES: usize = 6;
+
+/// Test-time views of the bundled cascade: the two side windows in its last pass (the whole
+/// width of the image; one network run more than the centre window). More views in more
+/// passes are better still and slower (`--views sides-flip --passes 7`: 2.66 cm / 0.069 deg on
+/// `datasets/val`, about 3 s per frame; docs/results.md).
+pub const BUNDLED_VIEWS: TestViews = TestViews::Sides;
+pub const BUNDLED_VIEW_PASSES: usize = 1;
+
+/// Whether these flags choose the bundled cascade (which has its own default passes and views).
+fn is_bundled_cascade(
+    weights: Option<&std::path::Path>,
+    refine: &[PathBuf],
+    no_refine: bool,
+) -> bool {
+    weights.is_none() && refine.is_empty() && !no_refine
+}
 
 /// The passes a cascade chosen by these flags runs when `--passes` is not given.
 pub fn default_passes(
@@ -299,10 +319,43 @@ pub fn default_passes(
     refine: &[PathBuf],
     no_refine: bool,
 ) -> usize {
-    if weights.is_none() && refine.is_empty() && !no_refine {
+    if is_bundled_cascade(weights, refine, no_refine) {
         BUNDLED_PASSES
     } else {
         1
+    }
+}
+
+/// `--views` and `--view-passes`: views the user names apply to every pass (`all_passes`) unless
+/// `--view-passes` says how many of the last; without `--views`, the bundled cascade uses
+/// [`BUNDLED_VIEWS`] and any other cascade the trained centre window.
+pub fn test_views(
+    views: Option<TestViews>,
+    view_passes: Option<usize>,
+    all_passes: usize,
+    weights: Option<&std::path::Path>,
+    refine: &[PathBuf],
+    no_refine: bool,
+) -> Result<(TestViews, usize)> {
+    if view_passes == Some(0) {
+        bail!("--view-passes must be at least 1 (--views centre looks at the trained window only)");
+    }
+    Ok(match views {
+        Some(v) => (v, view_passes.unwrap_or(all_passes)),
+        None if is_bundled_cascade(weights, refine, no_refine) => {
+            (BUNDLED_VIEWS, view_passes.unwrap_or(BUNDLED_VIEW_PASSES))
+        }
+        None => (TestViews::Centre, 0),
+    })
+}
+
+/// What a table's label adds for test-time views other than the trained window.
+fn views_label(o: &InferOptions) -> String {
+    match (o.views, o.view_passes) {
+        (TestViews::Centre, _) | (_, 0) => String::new(),
+        (v, n) if n >= o.passes => format!(", views {v}"),
+        (v, 1) => format!(", views {v} in the last pass"),
+        (v, n) => format!(", views {v} in the last {n} passes"),
     }
 }
 
@@ -456,9 +509,10 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     pb.finish_and_clear();
     let overall = summarize_samples("all", &all);
     let label = format!(
-        "{} (network {}{})",
+        "{} (network {}{}{})",
         a.protocol,
         cascade_name(&loaded),
+        views_label(&a.filter),
         depth_error_label(a.camera_depth_error)
     );
     for s in per_seq.iter().chain(std::iter::once(&overall)) {
@@ -643,10 +697,19 @@ pub struct SelftestArgs {
     pub max_rot_deg: f64,
     #[arg(long, default_value = "cpu")]
     pub device: String,
-    /// Network + PnP passes (default: 7 for the bundled cascade, its last network repeated;
+    /// Network + PnP passes (default: 6 for the bundled cascade, its last network repeated;
     /// one per network for any other).
     #[arg(long)]
     pub passes: Option<usize>,
+    /// Test-time views (centre, flip, sides, sides-flip; see `net::infer::TestViews`) in the
+    /// last `--view-passes` passes. Default: sides in the last pass for the bundled cascade,
+    /// the trained centre window for any other.
+    #[arg(long)]
+    pub views: Option<TestViews>,
+    /// How many of the last passes use `--views` (default: all of them when `--views` is
+    /// given).
+    #[arg(long)]
+    pub view_passes: Option<usize>,
     /// The emulated monocular estimator's error for every stage: `perfect` (ground-truth
     /// depth), `default`, or a TOML file of `MonoDepthErrorModel` fields (missing ones take the
     /// defaults). Default: each network's own training setting.
@@ -669,7 +732,7 @@ pub fn selftest_perturbations(n: usize) -> Vec<unicalib::calib::perturb::Perturb
 /// Calibrates the rendered sequence `seq` under the fixed perturbations and prints the
 /// recovered-vs-true table with PASS/FAIL. Returns whether it passed.
 pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
-    use unicalib::net::infer::{calibrate_frame, InferOptions};
+    use unicalib::net::infer::calibrate_frame;
     let device = parse_device(&a.device)?;
     let paths = cascade_paths(a.weights.as_deref(), &a.refine_weights, a.no_refine);
     let passes = a
@@ -678,6 +741,20 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     if passes == 0 {
         bail!("--passes must be at least 1");
     }
+    let (views, view_passes) = test_views(
+        a.views,
+        a.view_passes,
+        passes.max(paths.len()),
+        a.weights.as_deref(),
+        &a.refine_weights,
+        a.no_refine,
+    )?;
+    let opts = InferOptions {
+        passes,
+        views,
+        view_passes,
+        ..Default::default()
+    };
     let loaded = load_nets_with_depth_error(&paths, device, a.camera_depth_error.as_deref())?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
@@ -717,10 +794,6 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
             let p = list[idx];
             let delta = p.to_se3();
             let init = unicalib::calib::metrics::calib_error(&delta, &unicalib::Se3::IDENTITY);
-            let opts = InferOptions {
-                passes,
-                ..Default::default()
-            };
             let c = calibrate_frame(&stages, &frame, &p, &pnp, &opts, idx as u64, device)?;
             times.push(c.times);
             match &c.result {
@@ -754,8 +827,9 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     print!(
         "{}",
         s.table(&format!(
-            "selftest (network {}, unseen scene, Exp2 range{})",
+            "selftest (network {}, unseen scene, Exp2 range{}{})",
             cascade_name(&loaded),
+            views_label(&opts),
             depth_error_label(a.camera_depth_error.as_deref())
         ))
     );
@@ -821,8 +895,9 @@ pub fn bench_network(
         let mut ms = vec![];
         for i in 0..reps + 1 {
             let t = std::time::Instant::now();
-            let p = tch::no_grad(|| net.forward_t(&input, cfg.model.iters, false));
-            let _ = p.last().unwrap().flow.double_value(&[0, 0, 0, 0]);
+            // What inference runs: the last iteration's prediction only.
+            let p = tch::no_grad(|| net.forward_last(&input, cfg.model.iters));
+            let _ = p.flow.double_value(&[0, 0, 0, 0]);
             if i > 0 {
                 ms.push(t.elapsed().as_secs_f64() * 1e3);
             }
@@ -931,6 +1006,44 @@ mod tests {
         assert_eq!(default_passes(Some(&p("a")), &[], false), 1);
         assert_eq!(default_passes(None, &[p("b")], false), 1);
         assert_eq!(default_passes(None, &[], true), 1);
+        // Test-time views: the bundled cascade's own in its last pass; the named ones in every
+        // pass unless --view-passes says otherwise; none for any other cascade.
+        assert_eq!(
+            test_views(None, None, 7, None, &[], false).unwrap(),
+            (BUNDLED_VIEWS, BUNDLED_VIEW_PASSES)
+        );
+        assert_eq!(
+            test_views(Some(TestViews::Flip), None, 7, None, &[], false).unwrap(),
+            (TestViews::Flip, 7)
+        );
+        assert_eq!(
+            test_views(Some(TestViews::Flip), Some(2), 3, Some(&p("a")), &[], false).unwrap(),
+            (TestViews::Flip, 2)
+        );
+        assert_eq!(
+            test_views(None, None, 1, Some(&p("a")), &[], false).unwrap(),
+            (TestViews::Centre, 0)
+        );
+        assert!(test_views(Some(TestViews::Sides), Some(0), 7, None, &[], false).is_err());
+        let o = |views, view_passes| InferOptions {
+            passes: 7,
+            views,
+            view_passes,
+            ..Default::default()
+        };
+        assert_eq!(
+            views_label(&o(TestViews::Sides, 1)),
+            ", views sides in the last pass"
+        );
+        assert_eq!(
+            views_label(&o(TestViews::Flip, 3)),
+            ", views flip in the last 3 passes"
+        );
+        assert_eq!(
+            views_label(&o(TestViews::SidesFlip, 7)),
+            ", views sides-flip"
+        );
+        assert_eq!(views_label(&o(TestViews::Centre, 7)), "");
         // Without flags, the bundled stages that exist (run from the repository root).
         let all = cascade_paths(None, &[], false);
         assert_eq!(all[0], p(BUNDLED_WEIGHTS));

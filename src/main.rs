@@ -201,10 +201,18 @@ struct FlowArgs {
     #[arg(long)]
     no_variance_weights: bool,
     /// Network + PnP passes (each re-projects with the previous estimate; at least one per
-    /// network of the cascade, later passes repeat the last network). Default: 7 for the
-    /// bundled cascade (its fifth network three times), one per network for any other.
+    /// network of the cascade, later passes repeat the last network). Default: 6 for the
+    /// bundled cascade (its fifth network twice), one per network for any other.
     #[arg(long)]
     passes: Option<usize>,
+    /// Test-time views (centre, flip, sides, sides-flip; see net::infer::TestViews) in the
+    /// last --view-passes passes. Default: sides in the last pass for the bundled cascade, the
+    /// trained centre window for any other.
+    #[arg(long)]
+    views: Option<unicalib::net::infer::TestViews>,
+    /// How many of the last passes use --views (default: all of them when --views is given).
+    #[arg(long)]
+    view_passes: Option<usize>,
     /// Update iterations per network pass (default: each network's configured count).
     #[arg(long)]
     iters: Option<usize>,
@@ -248,11 +256,21 @@ impl FlowArgs {
         if self.iters == Some(0) {
             bail!("--iters must be at least 1");
         }
+        let (views, view_passes) = cmd_net::test_views(
+            self.views,
+            self.view_passes,
+            passes.max(self.weights().len()),
+            self.weights.as_deref(),
+            &self.refine_weights,
+            self.no_refine,
+        )?;
         Ok(unicalib::net::infer::InferOptions {
             max_alpha: self.max_alpha,
             variance_weights: !self.no_variance_weights,
             passes,
             iters: self.iters,
+            views,
+            view_passes,
         })
     }
     fn noise(&self) -> Result<unicalib::calib::oracle::OracleNoise> {

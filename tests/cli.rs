@@ -290,12 +290,25 @@ fn bad_input_gives_clear_errors() {
         ),
         "perturbation",
     );
-    for (flag, needle) in [("--iters", "--iters"), ("--passes", "--passes")] {
+    for (flag, needle) in [
+        ("--iters", "--iters"),
+        ("--passes", "--passes"),
+        ("--view-passes", "--view-passes"),
+    ] {
         assert_fails(
             &unicalib(&["eval", "--flow", "model", "--data", "seq", flag, "0"], d),
             needle,
         );
     }
+    assert_fails(
+        &unicalib(
+            &[
+                "eval", "--flow", "model", "--data", "seq", "--views", "side",
+            ],
+            d,
+        ),
+        "expected one of centre, flip, sides, sides-flip",
+    );
     let depth_error = |flow: &str, spec: &str| {
         unicalib(
             &[

@@ -74,6 +74,20 @@ fn forward_returns_every_iteration_at_full_resolution() {
     }
     // The zero-initialised head starts from zero flow.
     assert_eq!(preds[0].flow.abs().max().double_value(&[]), 0.0);
+    // Inference's pass, which skips the intermediate upsampling, gives the last one exactly
+    // (with every weight moved off its initialisation, so the flow is not zero).
+    tch::manual_seed(3);
+    tch::no_grad(|| {
+        for mut v in vs.trainable_variables() {
+            let moved = &v + v.randn_like() * 0.05;
+            v.copy_(&moved);
+        }
+    });
+    let preds = net.forward_t(&x, 3, false);
+    let last = net.forward_last(&x, 3);
+    assert!(preds[3].flow.abs().max().double_value(&[]) > 0.0);
+    assert!(last.flow.equal(&preds[3].flow) && last.info.equal(&preds[3].info));
+    assert!(net.forward_last(&x, 0).flow.equal(&preds[0].flow));
     // Wrong sizes are an error, not a libtorch abort.
     assert!(UniCalibNet::check_input(&random_input(1, 30, 64)).is_err());
 }
@@ -469,7 +483,7 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
-    // The default: the bundled cascade (five networks, seven passes) and the stated thresholds.
+    // The default: the bundled cascade (five networks, six passes, the side windows last) and the stated thresholds.
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
         .arg("selftest")

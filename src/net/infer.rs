@@ -8,6 +8,7 @@ use super::config::DataConfig;
 use super::data::{camera_depth_at, collate, make_sample_with_depth, FrameData, Sample, View};
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{Prediction, UniCalibNet};
+use crate::calib::flow::{flip_flow, flip_map};
 use crate::calib::metrics::{calib_error, summarize, CalibError, ErrorSummary};
 use crate::calib::oracle::FrameCalibration;
 use crate::calib::perturb::Perturbation;
@@ -47,6 +48,11 @@ pub struct InferOptions {
     /// Update iterations per network pass (None: each network's configured count). Like
     /// RAFT's, the recurrent update can run longer at test time than it was trained for.
     pub iters: Option<usize>,
+    /// What the network looks at in the last `view_passes` passes (the others look at the
+    /// trained centre-bottom window once).
+    pub views: TestViews,
+    /// How many of the last passes use `views`.
+    pub view_passes: usize,
 }
 
 impl Default for InferOptions {
@@ -56,7 +62,80 @@ impl Default for InferOptions {
             variance_weights: true,
             passes: 1,
             iters: None,
+            views: TestViews::Centre,
+            view_passes: 0,
         }
+    }
+}
+
+/// Test-time views: more looks at one frame in one pass, whose matches all go into the pass's
+/// one PnP. Every look is at the size the networks were trained at (a larger window is worse:
+/// docs/results.md), so the extra views cost one network run each.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TestViews {
+    /// The centre-bottom window, as trained (one network run).
+    #[default]
+    Centre,
+    /// The centre window and its mirror image: the mirrored prediction is flipped back and
+    /// averaged pixel by pixel with the direct one, which cancels the network's left-right
+    /// biases (two runs).
+    Flip,
+    /// Two windows at the image's left and right edges instead of the centre one: the whole
+    /// width, so points farther from the principal point, whose flow carries the translation
+    /// along the optical axis (two runs).
+    Sides,
+    /// Both side windows, each averaged with its mirror image (four runs).
+    SidesFlip,
+}
+
+impl TestViews {
+    pub const NAMES: &'static [&'static str] = &["centre", "flip", "sides", "sides-flip"];
+
+    /// The windows to look through (each flip-averaged when [`TestViews::flips`]), given the
+    /// trained `centre` window of a `width`-pixel image and `crop_width`-pixel windows.
+    pub fn windows(self, centre: View, width: u32, crop_width: u32) -> Vec<View> {
+        match self {
+            TestViews::Centre | TestViews::Flip => vec![centre],
+            TestViews::Sides | TestViews::SidesFlip => vec![
+                View { x0: 0, ..centre },
+                View {
+                    x0: width.saturating_sub(crop_width),
+                    ..centre
+                },
+            ],
+        }
+    }
+
+    /// Whether each window is also seen mirrored.
+    pub fn flips(self) -> bool {
+        matches!(self, TestViews::Flip | TestViews::SidesFlip)
+    }
+}
+
+impl std::str::FromStr for TestViews {
+    type Err = NetError;
+    fn from_str(s: &str) -> Result<Self, NetError> {
+        match s {
+            "centre" | "center" => Ok(TestViews::Centre),
+            "flip" => Ok(TestViews::Flip),
+            "sides" => Ok(TestViews::Sides),
+            "sides-flip" => Ok(TestViews::SidesFlip),
+            other => Err(NetError::Config {
+                origin: "test-time views".into(),
+                reason: format!(
+                    "unknown {other:?} (expected one of {})",
+                    TestViews::NAMES.join(", ")
+                ),
+            }),
+        }
+    }
+}
+
+impl std::fmt::Display for TestViews {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let i = *self as usize;
+        f.write_str(TestViews::NAMES[i])
     }
 }
 
@@ -79,6 +158,35 @@ impl PixelPrediction {
             flow: u.into_iter().zip(v).map(|(a, b)| [a, b]).collect(),
             log_var: to_vec(&p.log_var(log_var_range.0, log_var_range.1).get(0)),
             alpha: to_vec(&p.alpha_logit().sigmoid().get(0)),
+        }
+    }
+}
+
+impl PixelPrediction {
+    /// The prediction for a mirrored input mapped back onto the unmirrored pixels: the maps
+    /// flip left to right and the horizontal flow changes sign.
+    pub fn unflip(self, width: u32) -> Self {
+        PixelPrediction {
+            flow: flip_flow(&self.flow, width),
+            log_var: flip_map(&self.log_var, width),
+            alpha: flip_map(&self.alpha, width),
+        }
+    }
+
+    /// The pixel-by-pixel mean of two predictions of the same pixels (flow, log-variance and
+    /// alpha).
+    pub fn average(&self, other: &Self) -> Self {
+        let mean = |a: f32, b: f32| 0.5 * (a + b);
+        PixelPrediction {
+            flow: (self.flow.iter().zip(&other.flow))
+                .map(|(a, b)| [mean(a[0], b[0]), mean(a[1], b[1])])
+                .collect(),
+            log_var: (self.log_var.iter().zip(&other.log_var))
+                .map(|(&a, &b)| mean(a, b))
+                .collect(),
+            alpha: (self.alpha.iter().zip(&other.alpha))
+                .map(|(&a, &b)| mean(a, b))
+                .collect(),
         }
     }
 }
@@ -115,6 +223,70 @@ pub fn model_correspondences(
     out
 }
 
+/// The matches of one frame in one pass, through every test-time view.
+pub struct ViewMatches {
+    /// In the first window's pixels.
+    pub matches: Vec<Correspondence>,
+    /// The first window's camera: the PnP's.
+    pub camera: crate::sensor::PinholeCamera,
+    /// The flow metrics of each window's direct (unmirrored) look.
+    pub flow: Vec<FlowMetrics>,
+    /// The first window's sample and prediction (mirror-averaged when the views flip).
+    pub first: Option<(Sample, PixelPrediction)>,
+    pub match_ms: f64,
+}
+
+/// Looks at one frame through `views` (`look` makes a view's sample and predicts its flow) and
+/// turns every window's prediction into matches in the first window's pixels, so that one PnP
+/// with the first window's camera takes them all.
+pub fn view_matches(
+    views: TestViews,
+    centre: View,
+    full_width: u32,
+    crop_width: u32,
+    opts: &InferOptions,
+    look: &mut impl FnMut(View) -> Result<(Sample, PixelPrediction, FlowMetrics), NetError>,
+) -> Result<ViewMatches, NetError> {
+    let mut out: Option<ViewMatches> = None;
+    let mut x_ref = 0;
+    for (k, w) in views
+        .windows(centre, full_width, crop_width)
+        .into_iter()
+        .enumerate()
+    {
+        let (s, mut pp, flow) = look(w)?;
+        if k == 0 {
+            x_ref = w.x0;
+        }
+        if views.flips() {
+            let (_, mirrored, _) = look(View { flip: true, ..w })?;
+            pp = pp.average(&mirrored.unflip(s.width));
+        }
+        let t = Instant::now();
+        let dx = f64::from(w.x0) - f64::from(x_ref);
+        let matches = model_correspondences(&s, &pp, opts)
+            .into_iter()
+            .map(|mut c| {
+                c.pixel.x += dx;
+                c
+            });
+        let o = out.get_or_insert_with(|| ViewMatches {
+            matches: vec![],
+            camera: s.camera,
+            flow: vec![],
+            first: None,
+            match_ms: 0.0,
+        });
+        o.matches.extend(matches);
+        o.match_ms += t.elapsed().as_secs_f64() * 1e3;
+        o.flow.push(flow);
+        if o.first.is_none() {
+            o.first = Some((s, pp));
+        }
+    }
+    out.ok_or_else(|| NetError::Data("no test-time view".into()))
+}
+
 /// Milliseconds per stage of one calibration.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 pub struct StageTimes {
@@ -147,8 +319,7 @@ pub fn predict(
     let batch = collate(std::slice::from_ref(s), device);
     UniCalibNet::check_input(&batch.input)?;
     let iters = iters.unwrap_or(net.config.iters).max(1);
-    let mut preds = tch::no_grad(|| net.forward_t(&batch.input, iters, false));
-    let last = preds.pop().expect("at least one prediction");
+    let last = tch::no_grad(|| net.forward_last(&batch.input, iters));
     let m = flow_metrics(&last.flow, &batch.flow, &batch.valid);
     Ok((last, m))
 }
@@ -223,7 +394,7 @@ pub fn calibrate_frames(
     device: Device,
 ) -> Result<ModelCalibration, NetError> {
     let t0 = Instant::now();
-    let views = stage_views(stages)?;
+    let stage_data = stage_views(stages)?;
     let Some(&frame) = frames.first() else {
         return Err(NetError::Data("no frame to calibrate".into()));
     };
@@ -250,10 +421,17 @@ pub fn calibrate_frames(
     // Each frame's camera depth at the resolution (and estimator model) of the current stage:
     // it does not depend on the estimate, so the passes at one resolution make it once.
     let mut depths: Vec<Option<(u32, MonoDepthErrorModel, Vec<f32>)>> = vec![None; frames.len()];
-    for pass in 0..opts.passes.max(stages.len()) {
+    let passes = opts.passes.max(stages.len());
+    for pass in 0..passes {
         let i = pass.min(stages.len() - 1);
-        let (net, data) = (stages[i].net, &views[i]);
+        let (net, data) = (stages[i].net, &stage_data[i]);
+        let full_width = frame.camera_at(data).width;
         let view = View::centre_bottom(&frame.camera_at(data), data)?;
+        let views = if pass >= passes.saturating_sub(opts.view_passes) {
+            opts.views
+        } else {
+            TestViews::Centre
+        };
         let m = &net.config;
         let mut corr = vec![];
         let mut camera = None;
@@ -269,22 +447,25 @@ pub fn calibrate_frames(
                 depths[j] = Some((data.downscale, data.mono_depth.clone(), d));
             }
             let depth = &depths[j].as_ref().expect("made above").2;
-            let s = make_sample_with_depth(f, &residual, view, data, depth)?;
-            times.projection_ms += s.times.projection_ms;
-            times.completion_ms += s.times.completion_ms;
-            times.camera_depth_ms += s.times.camera_depth_ms;
-            let t = Instant::now();
-            let (pred, flow) = predict(net, &s, opts.iters, device)?;
-            let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
-            times.network_ms += t.elapsed().as_secs_f64() * 1e3;
-            let t = Instant::now();
-            corr.extend(model_correspondences(&s, &pp, opts));
-            times.pnp_ms += t.elapsed().as_secs_f64() * 1e3;
-            camera.get_or_insert(s.camera);
+            let mut look = |v: View| -> Result<(Sample, PixelPrediction, FlowMetrics), NetError> {
+                let s = make_sample_with_depth(f, &residual, v, data, depth)?;
+                times.projection_ms += s.times.projection_ms;
+                times.completion_ms += s.times.completion_ms;
+                times.camera_depth_ms += s.times.camera_depth_ms;
+                let t = Instant::now();
+                let (pred, flow) = predict(net, &s, opts.iters, device)?;
+                let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
+                times.network_ms += t.elapsed().as_secs_f64() * 1e3;
+                Ok((s, pp, flow))
+            };
+            let looks = view_matches(views, view, full_width, data.crop_width, opts, &mut look)?;
+            times.pnp_ms += looks.match_ms;
+            camera.get_or_insert(looks.camera);
+            corr.extend(looks.matches);
             if pass == 0 {
-                first_flow.push(flow);
+                first_flow.extend(looks.flow);
                 if first.is_none() {
-                    first = Some((s, pp));
+                    first = looks.first;
                 }
             }
         }
@@ -429,4 +610,124 @@ pub fn evaluate_frames(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::perturb::PerturbRange;
+    use crate::hash::Rng;
+    use crate::net::data::{CameraDepthSource, FrameData};
+    use crate::net::Config;
+
+    /// A KITTI-camera frame of points all around (in front of the camera: x forward in the
+    /// LiDAR frame) with flat camera depth.
+    fn frame() -> FrameData {
+        let (cam, gt) = crate::sensor::rig::kitti_00_camera();
+        let mut rng = Rng::new(5);
+        let points = (0..20_000)
+            .map(|_| {
+                let x = rng.range(4.0, 40.0);
+                [
+                    x as f32,
+                    rng.range(-1.5 * x, 1.5 * x) as f32,
+                    rng.range(-1.7, 2.5) as f32,
+                    0.5,
+                ]
+            })
+            .collect();
+        let depth = vec![10.0; (cam.width * cam.height) as usize];
+        FrameData::new(
+            "synthetic".into(),
+            0,
+            points,
+            &cam,
+            gt,
+            CameraDepthSource::Emulate(depth),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn test_views_parse_and_print_their_names() {
+        for name in TestViews::NAMES {
+            let v: TestViews = name.parse().unwrap();
+            assert_eq!(v.to_string(), *name);
+        }
+        let e = "side".parse::<TestViews>().unwrap_err().to_string();
+        assert!(e.contains("\"side\"") && e.contains("sides-flip"), "{e}");
+    }
+
+    #[test]
+    fn side_windows_cover_the_whole_width() {
+        let c = View {
+            x0: 70,
+            y0: 28,
+            flip: false,
+        };
+        assert_eq!(TestViews::Flip.windows(c, 620, 480), vec![c]);
+        let w = TestViews::SidesFlip.windows(c, 620, 480);
+        assert_eq!((w[0].x0, w[1].x0, w[1].y0), (0, 140, 28));
+    }
+
+    /// The views' bookkeeping (window offsets, mirrored predictions flipped back) is exact:
+    /// with the ground-truth flow as the "prediction", every view's matches give back the
+    /// perturbation.
+    #[test]
+    fn every_view_with_ground_truth_flow_recovers_the_perturbation() {
+        let cfg = Config::load("cpu").unwrap().data;
+        let f = frame();
+        let depth = camera_depth_at(&f, &cfg, 0);
+        let p = PerturbRange::EXP2.sample(&mut Rng::new(11));
+        let cam = f.camera_at(&cfg);
+        let centre = View::centre_bottom(&cam, &cfg).unwrap();
+        let mut counts = vec![];
+        for (views, runs) in [
+            (TestViews::Centre, 1),
+            (TestViews::Flip, 2),
+            (TestViews::Sides, 2),
+            (TestViews::SidesFlip, 4),
+        ] {
+            let mut n = 0;
+            let mut look = |v: View| {
+                n += 1;
+                let s = make_sample_with_depth(&f, &p, v, &cfg, &depth)?;
+                // The "network": the sample's own target, mirrored when the view is.
+                let k = s.flow.len();
+                let pred = PixelPrediction {
+                    flow: s.flow.clone(),
+                    log_var: vec![0.0; k],
+                    alpha: vec![0.5; k],
+                };
+                Ok((s, pred, FlowMetrics::default()))
+            };
+            let vm = view_matches(
+                views,
+                centre,
+                cam.width,
+                cfg.crop_width,
+                &InferOptions::default(),
+                &mut look,
+            )
+            .unwrap();
+            assert_eq!(n, runs, "{views}");
+            let r = solve_pnp_ransac(&vm.matches, &vm.camera, &model_pnp_params()).unwrap();
+            let e = calib_error(&p.to_se3(), &r.pose);
+            assert!(
+                e.trans_mean_cm < 0.05 && e.rot_mean_deg < 0.005,
+                "{views}: {e:?}"
+            );
+            // The first window's pixels: a match of the right window lands right of it.
+            let max_u = vm.matches.iter().map(|c| c.pixel.x).fold(0.0, f64::max);
+            assert_eq!(
+                max_u > f64::from(cfg.crop_width) + 50.0,
+                runs >= 2 && views != TestViews::Flip,
+                "{views}"
+            );
+            counts.push(vm.matches.len());
+        }
+        // Mirror-averaging keeps one match per pixel; the side windows see more pixels.
+        assert_eq!(counts[0], counts[1]);
+        assert!(counts[2] > counts[0] * 5 / 4, "{counts:?}");
+    }
 }

@@ -25,6 +25,9 @@
 //! its own config's resolution ([`data::FrameData`] is kept at full resolution), all looking
 //! at the first stage's window ([`infer::stage_views`]), so a cascade can end with a stage
 //! that sees the half-resolution stages' 960x320 window at full resolution (`cpu-full`).
+//! A pass can also look at one frame more than once ([`infer::TestViews`]: the window's mirror
+//! image, flipped back and averaged; two windows at the image's edges, for the whole width),
+//! always at the trained input size, all looks' matches in one PnP ([`infer::view_matches`]).
 pub mod checkpoint;
 pub mod config;
 pub mod corr;

@@ -135,6 +135,19 @@ impl UniCalibNet {
 
     /// Runs `iters` refinement iterations; returns iters + 1 predictions.
     pub fn forward_t(&self, input: &NetInput, iters: usize, train: bool) -> Vec<Prediction> {
+        self.run(input, iters, train, true)
+    }
+
+    /// Eval mode, the last iteration's prediction only: the same digits as the last of
+    /// [`UniCalibNet::forward_t`], without upsampling the iterations inference throws away.
+    pub fn forward_last(&self, input: &NetInput, iters: usize) -> Prediction {
+        let mut preds = self.run(input, iters, false, false);
+        preds.pop().expect("the last prediction")
+    }
+
+    /// The forward pass; `every` upsamples every iteration's flow (training's loss needs them
+    /// all), otherwise only the last one's.
+    fn run(&self, input: &NetInput, iters: usize, train: bool, every: bool) -> Vec<Prediction> {
         let (ld, cam) = (&input.lidar_dense, &input.camera);
         let [b, _, h, w] = ld.size()[..] else {
             unreachable!("checked by check_input")
@@ -151,9 +164,11 @@ impl UniCalibNet {
         let mut preds = Vec::with_capacity(iters + 1);
         let out = self.flow_head.forward(&net);
         let mut flow8 = out.narrow(1, 0, 2);
-        let info8 = out.narrow(1, 2, 2);
-        let mask = self.upsample_weight.forward(&net);
-        preds.push(convex_upsample(&flow8, &info8, &mask));
+        if every || iters == 0 {
+            let info8 = out.narrow(1, 2, 2);
+            let mask = self.upsample_weight.forward(&net);
+            preds.push(convex_upsample(&flow8, &info8, &mask));
+        }
         if iters == 0 {
             return preds;
         }
@@ -170,16 +185,18 @@ impl UniCalibNet {
             .forward_t(cam, train);
         let corr = CorrPyramid::new(&f1, &f2, self.config.corr_levels, self.config.corr_radius);
         let grid = coords_grid(b, h8, w8, ld.device());
-        for _ in 0..iters {
+        for i in 0..iters {
             // Gradients do not flow through the previous estimate (RAFT).
             flow8 = flow8.detach();
             let c = corr.lookup(&(&grid + &flow8));
             net = self.update.forward(&net, &context, &c, &flow8);
             let out = self.flow_head.forward(&net);
             flow8 = &flow8 + out.narrow(1, 0, 2);
-            let info8 = out.narrow(1, 2, 2);
-            let mask = self.upsample_weight.forward(&net);
-            preds.push(convex_upsample(&flow8, &info8, &mask));
+            if every || i + 1 == iters {
+                let info8 = out.narrow(1, 2, 2);
+                let mask = self.upsample_weight.forward(&net);
+                preds.push(convex_upsample(&flow8, &info8, &mask));
+            }
         }
         preds
     }
