@@ -134,8 +134,12 @@ impl std::str::FromStr for TestViews {
 
 impl std::fmt::Display for TestViews {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let i = *self as usize;
-        f.write_str(TestViews::NAMES[i])
+        f.write_str(match self {
+            TestViews::Centre => "centre",
+            TestViews::Flip => "flip",
+            TestViews::Sides => "sides",
+            TestViews::SidesFlip => "sides-flip",
+        })
     }
 }
 
@@ -160,9 +164,7 @@ impl PixelPrediction {
             alpha: to_vec(&p.alpha_logit().sigmoid().get(0)),
         }
     }
-}
 
-impl PixelPrediction {
     /// The prediction for a mirrored input mapped back onto the unmirrored pixels: the maps
     /// flip left to right and the horizontal flow changes sign.
     pub fn unflip(self, width: u32) -> Self {
@@ -247,17 +249,11 @@ pub fn view_matches(
     opts: &InferOptions,
     look: &mut impl FnMut(View) -> Result<(Sample, PixelPrediction, FlowMetrics), NetError>,
 ) -> Result<ViewMatches, NetError> {
+    let windows = views.windows(centre, full_width, crop_width);
+    let x_ref = windows[0].x0;
     let mut out: Option<ViewMatches> = None;
-    let mut x_ref = 0;
-    for (k, w) in views
-        .windows(centre, full_width, crop_width)
-        .into_iter()
-        .enumerate()
-    {
+    for w in windows {
         let (s, mut pp, flow) = look(w)?;
-        if k == 0 {
-            x_ref = w.x0;
-        }
         if views.flips() {
             let (_, mirrored, _) = look(View { flip: true, ..w })?;
             pp = pp.average(&mirrored.unflip(s.width));
