@@ -201,8 +201,8 @@ struct FlowArgs {
     #[arg(long)]
     no_variance_weights: bool,
     /// Network + PnP passes (each re-projects with the previous estimate; at least one per
-    /// network of the cascade, later passes repeat the last network). Default: 6 for the
-    /// bundled cascade (its fifth network twice), one per network for any other.
+    /// network of the cascade, later passes repeat the last network). Default: 7 for the
+    /// bundled cascade (its fifth network three times), one per network for any other.
     #[arg(long)]
     passes: Option<usize>,
     /// Test-time views (centre, flip, sides, sides-flip; see net::infer::TestViews) in the

@@ -88,6 +88,22 @@ fn forward_returns_every_iteration_at_full_resolution() {
     assert!(preds[3].flow.abs().max().double_value(&[]) > 0.0);
     assert!(last.flow.equal(&preds[3].flow) && last.info.equal(&preds[3].info));
     assert!(net.forward_last(&x, 0).flow.equal(&preds[0].flow));
+    // A batch is its samples side by side (eval mode: inference batches a pass's views).
+    let one = |i: i64| NetInput {
+        lidar_dense: x.lidar_dense.narrow(0, i, 1),
+        lidar_sparse: x.lidar_sparse.narrow(0, i, 1),
+        camera: x.camera.narrow(0, i, 1),
+    };
+    let alone_max = |t: &Tensor| t.abs().max().double_value(&[]);
+    for i in 0..2 {
+        let alone = net.forward_last(&one(i), 3);
+        let diff = (alone.flow - last.flow.narrow(0, i, 1)).abs().max();
+        let scale = alone_max(&last.flow);
+        assert!(
+            diff.double_value(&[]) < 1e-5 * scale,
+            "sample {i}: {diff:?} of {scale}"
+        );
+    }
     // Wrong sizes are an error, not a libtorch abort.
     assert!(UniCalibNet::check_input(&random_input(1, 30, 64)).is_err());
 }
@@ -483,7 +499,7 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
-    // The default: the bundled cascade (five networks, six passes, the side windows last) and the stated thresholds.
+    // The default: the bundled cascade (five networks, seven passes, the side windows last) and the stated thresholds.
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
         .arg("selftest")

@@ -70,22 +70,22 @@ impl Default for InferOptions {
 
 /// Test-time views: more looks at one frame in one pass, whose matches all go into the pass's
 /// one PnP. Every look is at the size the networks were trained at (a larger window is worse:
-/// docs/results.md), so the extra views cost one network run each.
+/// docs/results.md); a pass's looks run as one batch ([`predict_batch`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TestViews {
-    /// The centre-bottom window, as trained (one network run).
+    /// The centre-bottom window, as trained (one look).
     #[default]
     Centre,
     /// The centre window and its mirror image: the mirrored prediction is flipped back and
     /// averaged pixel by pixel with the direct one, which cancels the network's left-right
-    /// biases (two runs).
+    /// biases (two looks).
     Flip,
     /// Two windows at the image's left and right edges instead of the centre one: the whole
     /// width, so points farther from the principal point, whose flow carries the translation
-    /// along the optical axis (two runs).
+    /// along the optical axis (two looks).
     Sides,
-    /// Both side windows, each averaged with its mirror image (four runs).
+    /// Both side windows, each averaged with its mirror image (four looks).
     SidesFlip,
 }
 
@@ -238,24 +238,39 @@ pub struct ViewMatches {
     pub match_ms: f64,
 }
 
-/// Looks at one frame through `views` (`look` makes a view's sample and predicts its flow) and
-/// turns every window's prediction into matches in the first window's pixels, so that one PnP
-/// with the first window's camera takes them all.
+/// One look at a frame: its sample, the network's prediction and the flow metrics.
+pub type Look = (Sample, PixelPrediction, FlowMetrics);
+
+/// Looks at one frame through `views` (`look` makes the views' samples and predicts their
+/// flow, all in one call so that it can batch them) and turns every window's prediction into
+/// matches in the first window's pixels, so that one PnP with the first window's camera takes
+/// them all.
 pub fn view_matches(
     views: TestViews,
     centre: View,
     full_width: u32,
     crop_width: u32,
     opts: &InferOptions,
-    look: &mut impl FnMut(View) -> Result<(Sample, PixelPrediction, FlowMetrics), NetError>,
+    look: &mut impl FnMut(&[View]) -> Result<Vec<Look>, NetError>,
 ) -> Result<ViewMatches, NetError> {
     let windows = views.windows(centre, full_width, crop_width);
     let x_ref = windows[0].x0;
+    // Each window, then its mirror image when the views flip.
+    let per_window = if views.flips() { 2 } else { 1 };
+    let all: Vec<View> = windows
+        .iter()
+        .flat_map(|&w| [w, View { flip: true, ..w }].into_iter().take(per_window))
+        .collect();
+    let mut looks = look(&all)?.into_iter();
     let mut out: Option<ViewMatches> = None;
     for w in windows {
-        let (s, mut pp, flow) = look(w)?;
+        let Some((s, mut pp, flow)) = looks.next() else {
+            return Err(NetError::Data("a test-time view was not looked at".into()));
+        };
         if views.flips() {
-            let (_, mirrored, _) = look(View { flip: true, ..w })?;
+            let Some((_, mirrored, _)) = looks.next() else {
+                return Err(NetError::Data("a mirrored view was not looked at".into()));
+            };
             pp = pp.average(&mirrored.unflip(s.width));
         }
         let t = Instant::now();
@@ -304,20 +319,44 @@ pub struct ModelCalibration {
     pub prediction: PixelPrediction,
 }
 
-/// Runs the network on a sample (eval mode, no gradients, `iters` update iterations or the
-/// configured count); the last iteration's prediction.
+/// Runs the network on samples of one size in one batch (eval mode, no gradients, `iters`
+/// update iterations or the configured count): each sample's last-iteration prediction and
+/// flow metrics. One batch of several looks is faster on a CPU than one call per look.
+pub fn predict_batch(
+    net: &UniCalibNet,
+    samples: &[Sample],
+    iters: Option<usize>,
+    device: Device,
+) -> Result<Vec<(Prediction, FlowMetrics)>, NetError> {
+    if samples.is_empty() {
+        return Ok(vec![]);
+    }
+    let batch = collate(samples, device);
+    UniCalibNet::check_input(&batch.input)?;
+    let iters = iters.unwrap_or(net.config.iters).max(1);
+    let last = tch::no_grad(|| net.forward_last(&batch.input, iters));
+    Ok((0..samples.len() as i64)
+        .map(|i| {
+            let one = |t: &Tensor| t.narrow(0, i, 1);
+            let m = flow_metrics(&one(&last.flow), &one(&batch.flow), &one(&batch.valid));
+            let p = Prediction {
+                flow: one(&last.flow),
+                info: one(&last.info),
+            };
+            (p, m)
+        })
+        .collect())
+}
+
+/// Runs the network on one sample: [`predict_batch`] of one.
 pub fn predict(
     net: &UniCalibNet,
     s: &Sample,
     iters: Option<usize>,
     device: Device,
 ) -> Result<(Prediction, FlowMetrics), NetError> {
-    let batch = collate(std::slice::from_ref(s), device);
-    UniCalibNet::check_input(&batch.input)?;
-    let iters = iters.unwrap_or(net.config.iters).max(1);
-    let last = tch::no_grad(|| net.forward_last(&batch.input, iters));
-    let m = flow_metrics(&last.flow, &batch.flow, &batch.valid);
-    Ok((last, m))
+    let mut out = predict_batch(net, std::slice::from_ref(s), iters, device)?;
+    Ok(out.remove(0))
 }
 
 /// One network of a cascade with the data config it was trained with (its resolution,
@@ -443,16 +482,23 @@ pub fn calibrate_frames(
                 depths[j] = Some((data.downscale, data.mono_depth.clone(), d));
             }
             let depth = &depths[j].as_ref().expect("made above").2;
-            let mut look = |v: View| -> Result<(Sample, PixelPrediction, FlowMetrics), NetError> {
-                let s = make_sample_with_depth(f, &residual, v, data, depth)?;
-                times.projection_ms += s.times.projection_ms;
-                times.completion_ms += s.times.completion_ms;
-                times.camera_depth_ms += s.times.camera_depth_ms;
+            let mut look = |vs: &[View]| -> Result<Vec<Look>, NetError> {
+                let mut samples = vec![];
+                for &v in vs {
+                    let s = make_sample_with_depth(f, &residual, v, data, depth)?;
+                    times.projection_ms += s.times.projection_ms;
+                    times.completion_ms += s.times.completion_ms;
+                    times.camera_depth_ms += s.times.camera_depth_ms;
+                    samples.push(s);
+                }
                 let t = Instant::now();
-                let (pred, flow) = predict(net, &s, opts.iters, device)?;
-                let pp = PixelPrediction::from_prediction(&pred, (m.log_var_min, m.log_var_max));
+                let preds = predict_batch(net, &samples, opts.iters, device)?;
+                let range = (m.log_var_min, m.log_var_max);
+                let looks = (samples.into_iter().zip(preds))
+                    .map(|(s, (p, flow))| (s, PixelPrediction::from_prediction(&p, range), flow))
+                    .collect();
                 times.network_ms += t.elapsed().as_secs_f64() * 1e3;
-                Ok((s, pp, flow))
+                Ok(looks)
             };
             let looks = view_matches(views, view, full_width, data.crop_width, opts, &mut look)?;
             times.pnp_ms += looks.match_ms;
@@ -685,17 +731,21 @@ mod tests {
             (TestViews::SidesFlip, 4),
         ] {
             let mut n = 0;
-            let mut look = |v: View| {
-                n += 1;
-                let s = make_sample_with_depth(&f, &p, v, &cfg, &depth)?;
-                // The "network": the sample's own target, mirrored when the view is.
-                let k = s.flow.len();
-                let pred = PixelPrediction {
-                    flow: s.flow.clone(),
-                    log_var: vec![0.0; k],
-                    alpha: vec![0.5; k],
-                };
-                Ok((s, pred, FlowMetrics::default()))
+            let mut look = |vs: &[View]| {
+                n += vs.len();
+                vs.iter()
+                    .map(|&v| {
+                        let s = make_sample_with_depth(&f, &p, v, &cfg, &depth)?;
+                        // The "network": the sample's own target, mirrored when the view is.
+                        let k = s.flow.len();
+                        let pred = PixelPrediction {
+                            flow: s.flow.clone(),
+                            log_var: vec![0.0; k],
+                            alpha: vec![0.5; k],
+                        };
+                        Ok((s, pred, FlowMetrics::default()))
+                    })
+                    .collect()
             };
             let vm = view_matches(
                 views,
