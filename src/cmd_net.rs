@@ -313,7 +313,7 @@ fn is_bundled_cascade(
 }
 
 /// The passes a cascade chosen by these flags runs when `--passes` is not given.
-pub fn default_passes(
+fn default_passes(
     weights: Option<&std::path::Path>,
     refine: &[PathBuf],
     no_refine: bool,
@@ -328,7 +328,7 @@ pub fn default_passes(
 /// `--views` and `--view-passes`: views the user names apply to every pass (`all_passes`) unless
 /// `--view-passes` says how many of the last; without `--views`, the bundled cascade uses
 /// [`BUNDLED_VIEWS`] and any other cascade the trained centre window.
-pub fn test_views(
+fn test_views(
     views: Option<TestViews>,
     view_passes: Option<usize>,
     all_passes: usize,
@@ -345,6 +345,38 @@ pub fn test_views(
             (BUNDLED_VIEWS, view_passes.unwrap_or(BUNDLED_VIEW_PASSES))
         }
         None => (TestViews::Centre, 0),
+    })
+}
+
+/// The passes and test-time views a cascade chosen by these flags runs (`--passes`,
+/// `--views`, `--view-passes`, checked), as inference options with the other fields at their
+/// defaults. One place for `eval`, `calibrate` and `selftest`.
+pub fn pass_options(
+    weights: Option<&std::path::Path>,
+    refine: &[PathBuf],
+    no_refine: bool,
+    passes: Option<usize>,
+    views: Option<TestViews>,
+    view_passes: Option<usize>,
+) -> Result<InferOptions> {
+    let passes = passes.unwrap_or_else(|| default_passes(weights, refine, no_refine));
+    if passes == 0 {
+        bail!("--passes must be at least 1");
+    }
+    let networks = cascade_paths(weights, refine, no_refine).len();
+    let (views, view_passes) = test_views(
+        views,
+        view_passes,
+        passes.max(networks),
+        weights,
+        refine,
+        no_refine,
+    )?;
+    Ok(InferOptions {
+        passes,
+        views,
+        view_passes,
+        ..Default::default()
     })
 }
 
@@ -734,26 +766,14 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     use unicalib::net::infer::calibrate_frame;
     let device = parse_device(&a.device)?;
     let paths = cascade_paths(a.weights.as_deref(), &a.refine_weights, a.no_refine);
-    let passes = a
-        .passes
-        .unwrap_or_else(|| default_passes(a.weights.as_deref(), &a.refine_weights, a.no_refine));
-    if passes == 0 {
-        bail!("--passes must be at least 1");
-    }
-    let (views, view_passes) = test_views(
-        a.views,
-        a.view_passes,
-        passes.max(paths.len()),
+    let opts = pass_options(
         a.weights.as_deref(),
         &a.refine_weights,
         a.no_refine,
+        a.passes,
+        a.views,
+        a.view_passes,
     )?;
-    let opts = InferOptions {
-        passes,
-        views,
-        view_passes,
-        ..Default::default()
-    };
     let loaded = load_nets_with_depth_error(&paths, device, a.camera_depth_error.as_deref())?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);

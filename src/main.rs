@@ -243,34 +243,22 @@ impl FlowArgs {
         if !(0.0..=1.0).contains(&self.max_alpha) {
             bail!("--max-alpha must be in [0, 1]");
         }
-        let passes = self.passes.unwrap_or_else(|| {
-            cmd_net::default_passes(
-                self.weights.as_deref(),
-                &self.refine_weights,
-                self.no_refine,
-            )
-        });
-        if passes == 0 {
-            bail!("--passes must be at least 1");
-        }
         if self.iters == Some(0) {
             bail!("--iters must be at least 1");
         }
-        let (views, view_passes) = cmd_net::test_views(
-            self.views,
-            self.view_passes,
-            passes.max(self.weights().len()),
+        let passes = cmd_net::pass_options(
             self.weights.as_deref(),
             &self.refine_weights,
             self.no_refine,
+            self.passes,
+            self.views,
+            self.view_passes,
         )?;
         Ok(unicalib::net::infer::InferOptions {
             max_alpha: self.max_alpha,
             variance_weights: !self.no_variance_weights,
-            passes,
             iters: self.iters,
-            views,
-            view_passes,
+            ..passes
         })
     }
     fn noise(&self) -> Result<unicalib::calib::oracle::OracleNoise> {

@@ -321,7 +321,8 @@ pub struct ModelCalibration {
 
 /// Runs the network on samples of one size in one batch (eval mode, no gradients, `iters`
 /// update iterations or the configured count): each sample's last-iteration prediction and
-/// flow metrics. One batch of several looks is faster on a CPU than one call per look.
+/// flow metrics. One batch of several looks is faster on a CPU than one call per look; one
+/// sample is a batch of one.
 pub fn predict_batch(
     net: &UniCalibNet,
     samples: &[Sample],
@@ -346,17 +347,6 @@ pub fn predict_batch(
             (p, m)
         })
         .collect())
-}
-
-/// Runs the network on one sample: [`predict_batch`] of one.
-pub fn predict(
-    net: &UniCalibNet,
-    s: &Sample,
-    iters: Option<usize>,
-    device: Device,
-) -> Result<(Prediction, FlowMetrics), NetError> {
-    let mut out = predict_batch(net, std::slice::from_ref(s), iters, device)?;
-    Ok(out.remove(0))
 }
 
 /// One network of a cascade with the data config it was trained with (its resolution,
@@ -460,8 +450,8 @@ pub fn calibrate_frames(
     for pass in 0..passes {
         let i = pass.min(stages.len() - 1);
         let (net, data) = (stages[i].net, &stage_data[i]);
-        let full_width = frame.camera_at(data).width;
-        let view = View::centre_bottom(&frame.camera_at(data), data)?;
+        let stage_camera = frame.camera_at(data);
+        let view = View::centre_bottom(&stage_camera, data)?;
         let views = if pass >= passes.saturating_sub(opts.view_passes) {
             opts.views
         } else {
@@ -500,7 +490,14 @@ pub fn calibrate_frames(
                 times.network_ms += t.elapsed().as_secs_f64() * 1e3;
                 Ok(looks)
             };
-            let looks = view_matches(views, view, full_width, data.crop_width, opts, &mut look)?;
+            let looks = view_matches(
+                views,
+                view,
+                stage_camera.width,
+                data.crop_width,
+                opts,
+                &mut look,
+            )?;
             times.pnp_ms += looks.match_ms;
             camera.get_or_insert(looks.camera);
             corr.extend(looks.matches);
