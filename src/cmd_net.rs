@@ -274,16 +274,18 @@ fn depth_error_label(spec: Option<&str>) -> String {
 
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
 /// models), and the stages that refine its estimate in later passes (`cpu-fine`, `cpu-finer`,
-/// `cpu-finest`, then `cpu-polish`), in cascade order. Also bundled, not in the default
+/// `cpu-finest`, then `cpu-polish-mix`), in cascade order. Also bundled, not in the default
 /// cascade: `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`, its
-/// init) and `weights/unicalib-cpu-full.safetensors`, a full-resolution stage (over 1 s per
-/// frame; docs/results.md).
+/// init), `weights/unicalib-cpu-polish.safetensors` (the fifth stage before its mixture's
+/// learned component was alive, `cpu-polish-mix`'s init) and
+/// `weights/unicalib-cpu-full.safetensors`, a full-resolution stage (over 1 s per frame;
+/// docs/results.md).
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu-variety.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
     "weights/unicalib-cpu-finest.safetensors",
-    "weights/unicalib-cpu-polish.safetensors",
+    "weights/unicalib-cpu-polish-mix.safetensors",
 ];
 
 /// Passes of the bundled cascade: its five networks, then the last one twice more, the last
@@ -313,11 +315,7 @@ fn is_bundled_cascade(
 }
 
 /// The passes a cascade chosen by these flags runs when `--passes` is not given.
-fn default_passes(
-    weights: Option<&std::path::Path>,
-    refine: &[PathBuf],
-    no_refine: bool,
-) -> usize {
+fn default_passes(weights: Option<&std::path::Path>, refine: &[PathBuf], no_refine: bool) -> usize {
     if is_bundled_cascade(weights, refine, no_refine) {
         BUNDLED_PASSES
     } else {

@@ -191,10 +191,11 @@ struct FlowArgs {
     /// Run the first network alone, without the refining second network.
     #[arg(long)]
     no_refine: bool,
-    /// Drop matches whose predicted alpha is above this (1 keeps all). Alpha is the paper's
-    /// outlier probability; networks trained with the mixture loss (the bundled ones) use it
-    /// as the weight of the learned-variance component, near 1 almost everywhere, so lower
-    /// values drop nearly every match there.
+    /// Drop matches whose predicted alpha is above this, in every pass (1 keeps all). Alpha
+    /// is the paper's outlier probability (with the mixture loss, the weight of the wide
+    /// component). Only the `-mix` stages learnt it: the bundled first three stages predate
+    /// the fix that made it trainable and give 0.55-0.95 everywhere, so lower values there
+    /// drop nearly every match.
     #[arg(long, default_value_t = 1.0)]
     max_alpha: f64,
     /// Do not weight matches by the predicted variance in the refinement.

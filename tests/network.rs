@@ -200,8 +200,9 @@ fn losses_match_hand_computed_values() {
     // PWSF at alpha = 0.5 is the average of the two.
     let pw = v(LossKind::Pwsf, &pred(8f32.ln(), 0.0));
     assert!((pw - 0.5 * ((3.0 + 2.0 * ln2) + (16f64.ln() + 1.5))).abs() < 1e-5);
-    // Mixture: -log(0.5 e^-L(2) + 0.5 e^-L(8)).
-    let mix = v(LossKind::Mixture, &pred(8f32.ln(), 0.0));
+    // Mixture: -log(0.5 e^-L(2) + 0.5 e^-L(8)); the wide component's log-variance is
+    // ln 2 + softplus(raw), so raw = ln 3 gives ln 8.
+    let mix = v(LossKind::Mixture, &pred(3f32.ln(), 0.0));
     let want = -(0.5 * (-(3.0 + 2.0 * ln2)).exp() + 0.5 * (-(16f64.ln() + 1.5)).exp()).ln();
     assert!((mix - want).abs() < 1e-5, "{mix} {want}");
     // Iteration weights gamma^(N - i) and the valid mask.
@@ -214,6 +215,38 @@ fn losses_match_hand_computed_values() {
         sequence_loss(LossKind::L1, &ps, &gt, &none, 0.8, (-4.0, 10.0)).double_value(&[]),
         0.0
     );
+}
+
+#[test]
+fn every_loss_trains_its_variance_and_alpha_wherever_the_head_starts() {
+    // A head whose distribution channels get no gradient learns nothing (the mixture's wide
+    // component once sat under a clamp at ln 2 and stayed at the fixed width for good).
+    let gt = Tensor::from_slice(&[1.0f32, -2.0]).view([1, 2, 1, 1]);
+    for kind in [LossKind::Nll, LossKind::Pwsf, LossKind::Mixture] {
+        for raw in [-3.0f32, 0.0, 3.0] {
+            let info = Tensor::from_slice(&[raw, 0.0f32])
+                .view([1, 2, 1, 1])
+                .set_requires_grad(true);
+            let pred = Prediction {
+                flow: Tensor::zeros([1, 2, 1, 1], (Kind::Float, Device::Cpu)),
+                info: info.shallow_clone(),
+            };
+            pixel_loss(kind, &pred, &gt, (-4.0, 10.0))
+                .sum(Kind::Float)
+                .backward();
+            let g = Vec::<f32>::try_from(info.grad().flatten(0, -1)).unwrap();
+            assert!(
+                g[0].abs() > 1e-3,
+                "{kind:?} at raw {raw}: no gradient to the variance"
+            );
+            if kind != LossKind::Nll {
+                assert!(
+                    g[1].abs() > 1e-3,
+                    "{kind:?} at raw {raw}: no gradient to alpha"
+                );
+            }
+        }
+    }
 }
 
 #[test]

@@ -17,6 +17,12 @@ pub struct CalibError {
     pub rot_mean_deg: f64,
     pub trans_norm_cm: f64,
     pub geodesic_deg: f64,
+    /// x, y, z of the error translation with their signs, cm: a bias shows in their means.
+    #[serde(default)]
+    pub trans_signed_cm: [f64; 3],
+    /// Roll, pitch, yaw of the error rotation with their signs, degrees.
+    #[serde(default)]
+    pub rot_signed_deg: [f64; 3],
 }
 
 /// The error of a predicted correction against the true one.
@@ -24,12 +30,10 @@ pub fn calib_error(gt: &Se3, pred: &Se3) -> CalibError {
     let e = gt.inverse() * *pred;
     let t = e.translation * 100.0;
     let (r, p, y) = e.euler_xyz();
-    let trans_cm = [t.x.abs(), t.y.abs(), t.z.abs()];
-    let rot_deg = [
-        r.to_degrees().abs(),
-        p.to_degrees().abs(),
-        y.to_degrees().abs(),
-    ];
+    let trans_signed_cm = [t.x, t.y, t.z];
+    let rot_signed_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
+    let trans_cm = trans_signed_cm.map(f64::abs);
+    let rot_deg = rot_signed_deg.map(f64::abs);
     CalibError {
         trans_cm,
         rot_deg,
@@ -37,6 +41,8 @@ pub fn calib_error(gt: &Se3, pred: &Se3) -> CalibError {
         rot_mean_deg: rot_deg.iter().sum::<f64>() / 3.0,
         trans_norm_cm: t.length(),
         geodesic_deg: e.angle().to_degrees(),
+        trans_signed_cm,
+        rot_signed_deg,
     }
 }
 
@@ -145,6 +151,15 @@ mod tests {
         assert!((e.rot_deg[2] - 1.0).abs() < 1e-9 && e.rot_deg[0] < 1e-9);
         assert!((e.trans_cm[1] - 3.0).abs() < 1e-9 && (e.trans_mean_cm - 1.0).abs() < 1e-9);
         assert!((e.geodesic_deg - 1.0).abs() < 1e-9);
+        // The signs survive in the signed fields: -3 cm in y, -1 deg in yaw.
+        let under =
+            gt * Se3::from_euler_xyz(0.0, 0.0, -1f64.to_radians(), DVec3::new(0.0, -0.03, 0.0));
+        let e = calib_error(&gt, &under);
+        assert!(
+            (e.trans_signed_cm[1] + 3.0).abs() < 1e-9 && (e.rot_signed_deg[2] + 1.0).abs() < 1e-9
+        );
+        assert_eq!(e.trans_signed_cm.map(f64::abs), e.trans_cm);
+        assert_eq!(e.rot_signed_deg.map(f64::abs), e.rot_deg);
         let s = stats(&[3.0, 1.0, 2.0]);
         assert_eq!((s.median, s.max, s.mean), (2.0, 3.0, 2.0));
     }

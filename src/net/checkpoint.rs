@@ -151,6 +151,7 @@ impl LoadedNet {
         super::infer::Stage {
             net: &self.net,
             data: &self.meta.config.data,
+            loss: self.meta.config.train.loss,
         }
     }
 }

@@ -14,7 +14,15 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("cpu-fine", include_str!("../../configs/cpu-fine.toml")),
     ("cpu-finer", include_str!("../../configs/cpu-finer.toml")),
     ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
+    (
+        "cpu-finest-mix",
+        include_str!("../../configs/cpu-finest-mix.toml"),
+    ),
     ("cpu-polish", include_str!("../../configs/cpu-polish.toml")),
+    (
+        "cpu-polish-mix",
+        include_str!("../../configs/cpu-polish-mix.toml"),
+    ),
     ("cpu-full", include_str!("../../configs/cpu-full.toml")),
     (
         "cpu-variety",

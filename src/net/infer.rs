@@ -6,6 +6,7 @@
 //! distribution makes both natural). PnP + RANSAC then gives the correction dT.
 use super::config::DataConfig;
 use super::data::{camera_depth_at, collate, make_sample_with_depth, FrameData, Sample, View};
+use super::loss::{learned_log_var, LossKind};
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{Prediction, UniCalibNet};
 use crate::calib::flow::{flip_flow, flip_map};
@@ -38,7 +39,8 @@ pub fn model_pnp_params() -> PnpParams {
 pub struct InferOptions {
     /// Drop matches whose predicted outlier probability is above this (1 keeps all).
     pub max_alpha: f64,
-    /// Weight matches by 1 / b (b = sqrt(sigma^2 / 2), the Laplace scale) in the refinement.
+    /// Weight matches by 1 / b (b = sqrt(sigma^2 / 2), the Laplace scale; for the mixture,
+    /// its mean absolute error: [`PixelPrediction::log_var`]) in the refinement.
     pub variance_weights: bool,
     /// Network + PnP passes: each pass re-projects the LiDAR with the previous estimate and
     /// corrects what is left (the residual is smaller, so the network sees easier flow). Pass
@@ -147,21 +149,34 @@ impl std::fmt::Display for TestViews {
 #[derive(Clone, Debug)]
 pub struct PixelPrediction {
     pub flow: Vec<[f32; 2]>,
+    /// log sigma^2 of the predicted error distribution, as one Laplace per component; for a
+    /// network trained with the mixture, of the Laplace with the mixture's mean absolute
+    /// error `(1 - alpha) * 1 + alpha * b` (b of the learned component).
     pub log_var: Vec<f32>,
+    /// The outlier probability (the mixture's weight of its wide component).
     pub alpha: Vec<f32>,
 }
 
 impl PixelPrediction {
-    pub fn from_prediction(p: &Prediction, log_var_range: (f64, f64)) -> Self {
+    /// Batch element 0 of `p`, read as `loss` trained it (see [`learned_log_var`]).
+    pub fn from_prediction(p: &Prediction, loss: LossKind, log_var_range: (f64, f64)) -> Self {
         let to_vec = |t: &Tensor| {
             Vec::<f32>::try_from(t.flatten(0, -1).to_device(Device::Cpu)).unwrap_or_default()
         };
         let f = p.flow.get(0);
         let (u, v) = (to_vec(&f.get(0)), to_vec(&f.get(1)));
+        let alpha = p.alpha_logit().sigmoid();
+        let mut log_var = learned_log_var(loss, p, log_var_range);
+        if loss == LossKind::Mixture {
+            // b = sqrt(sigma^2 / 2); the fixed component's b is 1.
+            let b = (&log_var * 0.5).exp() * std::f64::consts::FRAC_1_SQRT_2;
+            let mean_abs: Tensor = (1.0 - &alpha) + &alpha * b;
+            log_var = (mean_abs.square() * 2.0).log();
+        }
         PixelPrediction {
             flow: u.into_iter().zip(v).map(|(a, b)| [a, b]).collect(),
-            log_var: to_vec(&p.log_var(log_var_range.0, log_var_range.1).get(0)),
-            alpha: to_vec(&p.alpha_logit().sigmoid().get(0)),
+            log_var: to_vec(&log_var.get(0)),
+            alpha: to_vec(&alpha.get(0)),
         }
     }
 
@@ -355,6 +370,8 @@ pub fn predict_batch(
 pub struct Stage<'a> {
     pub net: &'a UniCalibNet,
     pub data: &'a DataConfig,
+    /// The loss it was trained with: how its distribution channels read.
+    pub loss: LossKind,
 }
 
 /// The data config each stage calibrates with: its own, looking at the first stage's window.
@@ -483,9 +500,11 @@ pub fn calibrate_frames(
                 }
                 let t = Instant::now();
                 let preds = predict_batch(net, &samples, opts.iters, device)?;
-                let range = (m.log_var_min, m.log_var_max);
+                let (range, loss) = ((m.log_var_min, m.log_var_max), stages[i].loss);
                 let looks = (samples.into_iter().zip(preds))
-                    .map(|(s, (p, flow))| (s, PixelPrediction::from_prediction(&p, range), flow))
+                    .map(|(s, (p, flow))| {
+                        (s, PixelPrediction::from_prediction(&p, loss, range), flow)
+                    })
                     .collect();
                 times.network_ms += t.elapsed().as_secs_f64() * 1e3;
                 Ok(looks)
@@ -685,6 +704,25 @@ mod tests {
             CameraDepthSource::Emulate(depth),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_mixture_prediction_reads_as_its_mean_absolute_error() {
+        // Raw ln 3: the wide component's log-variance is ln 2 + softplus(ln 3) = ln 8, b = 2;
+        // alpha = 0.5: mean absolute error 0.5 * 1 + 0.5 * 2 = 1.5 per component, read as one
+        // Laplace of b = 1.5 (sigma^2 = 4.5). The other losses read the clamped channel.
+        let p = Prediction {
+            flow: Tensor::from_slice(&[1.0f32, -2.0]).view([1, 2, 1, 1]),
+            info: Tensor::from_slice(&[3f32.ln(), 0.0]).view([1, 2, 1, 1]),
+        };
+        let m = PixelPrediction::from_prediction(&p, LossKind::Mixture, (-4.0, 10.0));
+        assert!((m.log_var[0] - 4.5f32.ln()).abs() < 1e-5, "{:?}", m.log_var);
+        assert!((m.alpha[0] - 0.5).abs() < 1e-6);
+        assert_eq!(m.flow, vec![[1.0, -2.0]]);
+        let n = PixelPrediction::from_prediction(&p, LossKind::Nll, (-4.0, 10.0));
+        assert!((n.log_var[0] - 3f32.ln()).abs() < 1e-6);
+        let n = PixelPrediction::from_prediction(&p, LossKind::Nll, (-4.0, 0.5));
+        assert!((n.log_var[0] - 0.5).abs() < 1e-6, "clamped above");
     }
 
     #[test]

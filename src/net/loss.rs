@@ -11,7 +11,9 @@
 //! - **L1**: `|f_gt - mu|_1`.
 //! - **NLL**: `L(s)`.
 //! - **Mixture** (SEA-RAFT, the authors' code): `-log((1 - alpha) p(f | 2) + alpha p(f | sigma^2))`
-//!   with the second component at least as wide as the first.
+//!   with the second component at least as wide as the first
+//!   ([`Prediction::mixture_log_var`]; [`learned_log_var`] is the one mapping the loss and
+//!   inference share).
 //!
 //! The total is `sum_i gamma^(N - i) L_i` over the N + 1 predictions.
 use super::model::Prediction;
@@ -33,6 +35,16 @@ fn laplace_nll(abs_err: &Tensor, log_var: &Tensor) -> Tensor {
     (log_var + LN_2) + abs_err * (log_var * -0.5).exp() * 2f64.sqrt()
 }
 
+/// The learned log-variance as `kind` trains it (the mixture's wide component, or the one
+/// distribution of NLL / PWSF): what inference reads as the network's uncertainty.
+pub fn learned_log_var(kind: LossKind, pred: &Prediction, log_var_range: (f64, f64)) -> Tensor {
+    let (lo, hi) = log_var_range;
+    match kind {
+        LossKind::Mixture => pred.mixture_log_var(hi),
+        LossKind::L1 | LossKind::Nll | LossKind::Pwsf => pred.log_var(lo, hi),
+    }
+}
+
 /// The per-pixel loss of one prediction [B, 1, H, W].
 pub fn pixel_loss(
     kind: LossKind,
@@ -43,20 +55,19 @@ pub fn pixel_loss(
     let abs_err = (&pred.flow - flow_gt)
         .abs()
         .sum_dim_intlist(1, true, Kind::Float);
-    let (lo, hi) = log_var_range;
+    let learned = || learned_log_var(kind, pred, log_var_range);
     match kind {
         LossKind::L1 => abs_err,
-        LossKind::Nll => laplace_nll(&abs_err, &pred.log_var(lo, hi)),
+        LossKind::Nll => laplace_nll(&abs_err, &learned()),
         LossKind::Pwsf => {
             let alpha = pred.alpha_logit().sigmoid();
             let fixed = &abs_err + 2.0 * LN_2; // L(log 2)
-            let learned = laplace_nll(&abs_err, &pred.log_var(lo, hi));
-            (1.0 - &alpha) * fixed + alpha * learned
+            (1.0 - &alpha) * fixed + alpha * laplace_nll(&abs_err, &learned())
         }
         LossKind::Mixture => {
             let a = pred.alpha_logit();
             let inlier = a.neg().log_sigmoid() - (&abs_err + 2.0 * LN_2);
-            let outlier = a.log_sigmoid() - laplace_nll(&abs_err, &pred.log_var(lo.max(LN_2), hi));
+            let outlier = a.log_sigmoid() - laplace_nll(&abs_err, &learned());
             Tensor::stack(&[inlier, outlier], 0)
                 .logsumexp([0], false)
                 .neg()

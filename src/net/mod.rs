@@ -16,7 +16,8 @@
 //!
 //! Training comes in stages, one config each (`configs/cpu.toml`, then `cpu-fine.toml`,
 //! `cpu-finer.toml`, `cpu-finest.toml` and `cpu-polish.toml`, each started from the previous stage's weights with `train --init` and
-//! trained on the smaller residuals the previous stage leaves). Inference runs them as a
+//! trained on the smaller residuals the previous stage leaves; `cpu-polish-mix.toml` trains
+//! the fifth again with the mixture's uncertainty head alive). Inference runs them as a
 //! cascade ([`infer::calibrate_frame`]: pass i re-projects the LiDAR with the estimate so far
 //! and runs network i), because one network's flow error has a floor of a few pixels that
 //! hides the small parallax translation produces; a network that only ever sees small

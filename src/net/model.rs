@@ -36,6 +36,15 @@ impl Prediction {
     pub fn log_var(&self, min: f64, max: f64) -> Tensor {
         self.info.narrow(1, 0, 1).clamp(min, max)
     }
+
+    /// log sigma^2 of the mixture's learned (wide) component: `ln 2 + softplus(raw)`, at
+    /// least the fixed component's ln 2 and clamped above at `max`. Smooth, not a clamp at
+    /// ln 2: a clamp has no gradient below it, and a head that starts near 0 never leaves
+    /// it (the bundled weights trained before 2026-12-13 had the component stuck at b = 1,
+    /// the fixed one's: the variance and alpha learned nothing).
+    pub fn mixture_log_var(&self, max: f64) -> Tensor {
+        (self.info.narrow(1, 0, 1).softplus() + std::f64::consts::LN_2).clamp_max(max)
+    }
     pub fn alpha_logit(&self) -> Tensor {
         self.info.narrow(1, 1, 1)
     }

@@ -122,6 +122,7 @@ pub fn validate(
     let stage = super::infer::Stage {
         net,
         data: &cfg.data,
+        loss: cfg.train.loss,
     };
     let r = evaluate_frames(
         &[stage],
