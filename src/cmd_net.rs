@@ -295,6 +295,8 @@ pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
 /// with the side windows last (3.16 cm / 0.079 deg) beat seven through the centre window (3.44
 /// / 0.083) and eight (3.28 / 0.082). The two windows run as one batch, which costs about 1.4
 /// single runs, so the whole frame takes about 0.8 s on 2 cores, as seven centre passes did.
+/// (Those digits with `cpu-polish` fifth; with `cpu-polish-mix`, the default since: 2.93 cm /
+/// 0.078 deg.)
 /// Repeating the first network alone does not pay, so any other cascade runs one pass per
 /// network unless `--passes` says otherwise.
 pub const BUNDLED_PASSES: usize = 7;

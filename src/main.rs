@@ -193,7 +193,7 @@ struct FlowArgs {
     no_refine: bool,
     /// Drop matches whose predicted alpha is above this, in every pass (1 keeps all). Alpha
     /// is the paper's outlier probability (with the mixture loss, the weight of the wide
-    /// component). Only the `-mix` stages learnt it: the bundled first three stages predate
+    /// component). Only the `-mix` stages learnt it: the bundled first four stages predate
     /// the fix that made it trainable and give 0.55-0.95 everywhere, so lower values there
     /// drop nearly every match.
     #[arg(long, default_value_t = 1.0)]
