@@ -45,6 +45,7 @@ impl Prediction {
     pub fn mixture_log_var(&self, max: f64) -> Tensor {
         (self.info.narrow(1, 0, 1).softplus() + std::f64::consts::LN_2).clamp_max(max)
     }
+
     pub fn alpha_logit(&self) -> Tensor {
         self.info.narrow(1, 1, 1)
     }
