@@ -35,7 +35,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub max_frames_per_sequence: Option<u32>,
     /// Start from these weights (the previous stage of a cascade, e.g. `cpu-fine` from
-    /// `cpu`); the model configs must match.
+    /// `cpu`); the architectures must match (the update-iteration count may differ).
     #[arg(long)]
     pub init: Option<PathBuf>,
 }
@@ -274,38 +274,38 @@ fn depth_error_label(spec: Option<&str>) -> String {
 
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
 /// models), and the stages that refine its estimate in later passes (`cpu-fine`, `cpu-finer`,
-/// `cpu-finest`, then `cpu-polish-mix`), in cascade order. Also bundled, not in the default
+/// `cpu-finest`, then `cpu-polish-wide`), in cascade order. Also bundled, not in the default
 /// cascade: `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`, its
-/// init), `weights/unicalib-cpu-polish.safetensors` (the fifth stage before its mixture's
-/// learned component was alive, `cpu-polish-mix`'s init) and
-/// `weights/unicalib-cpu-full.safetensors`, a full-resolution stage (over 1 s per frame;
-/// docs/results.md).
+/// init), `weights/unicalib-cpu-polish.safetensors` and
+/// `weights/unicalib-cpu-polish-mix.safetensors` (the fifth stage before its mixture's
+/// learned component was alive, and after: the inits of `cpu-polish-mix` and
+/// `cpu-polish-wide`) and `weights/unicalib-cpu-full.safetensors`, a full-resolution stage
+/// (over 1 s per frame; docs/results.md).
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu-variety.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
     "weights/unicalib-cpu-finest.safetensors",
-    "weights/unicalib-cpu-polish-mix.safetensors",
+    "weights/unicalib-cpu-polish-wide.safetensors",
 ];
 
-/// Passes of the bundled cascade: its five networks, then the last one twice more, the last
-/// pass through the two side windows ([`BUNDLED_VIEWS`]). Each repeat corrects part of what
-/// the previous pass left (held-out validation, Exp2: 5 passes 4.28 cm / 0.107 deg, 6: 3.92 /
-/// 0.105, 7: 3.48 / 0.105, 8: 3.35 / 0.097, 10: 3.28 / 0.100); on `datasets/val`, seven passes
-/// with the side windows last (3.16 cm / 0.079 deg) beat seven through the centre window (3.44
-/// / 0.083) and eight (3.28 / 0.082). The two windows run as one batch, which costs about 1.4
-/// single runs, so the whole frame takes about 0.8 s on 2 cores, as seven centre passes did.
-/// (Those digits with `cpu-polish` fifth; with `cpu-polish-mix`, the default since: 2.93 cm /
-/// 0.078 deg.)
+/// Passes of the bundled cascade: its five networks, then the last one twice more. Each
+/// repeat corrects part of what the previous pass left (held-out validation, Exp2: 5 passes
+/// 4.28 cm / 0.107 deg, 6: 3.92 / 0.105, 7: 3.48 / 0.105, 8: 3.35 / 0.097, 10: 3.28 / 0.100,
+/// with the fifth stage of then). The fifth network, `cpu-polish-wide`, looks at the whole
+/// width of the frame (1232x368 full-resolution pixels, where the others see 960x320): on
+/// `datasets/val` 2.72 cm / 0.066 deg against 2.93 / 0.078 for the narrow fifth stage with its
+/// last pass through the two side windows, at about 0.8 s per frame on 2 cores.
 /// Repeating the first network alone does not pay, so any other cascade runs one pass per
 /// network unless `--passes` says otherwise.
 pub const BUNDLED_PASSES: usize = 7;
 
-/// Test-time views of the bundled cascade: the two side windows in its last pass (the whole
-/// width of the image). More views in more passes are better still and slower (`--views
-/// sides-flip`: 2.66 cm / 0.069 deg on `datasets/val`; docs/results.md).
-pub const BUNDLED_VIEWS: TestViews = TestViews::Sides;
-pub const BUNDLED_VIEW_PASSES: usize = 1;
+/// Test-time views of the bundled cascade: none beyond the trained windows (the fifth
+/// network's already spans the width, so the side windows would be the same look). More views
+/// are better still and slower: `--views flip --view-passes 1` (the last pass also mirrored),
+/// 2.58 cm / 0.063 deg on `datasets/val` at 0.9 s per frame (docs/results.md).
+pub const BUNDLED_VIEWS: TestViews = TestViews::Centre;
+pub const BUNDLED_VIEW_PASSES: usize = 0;
 
 /// Whether these flags choose the bundled cascade (which has its own default passes and views).
 fn is_bundled_cascade(
@@ -733,8 +733,7 @@ pub struct SelftestArgs {
     #[arg(long)]
     pub passes: Option<usize>,
     /// Test-time views (centre, flip, sides, sides-flip; see `net::infer::TestViews`) in the
-    /// last `--view-passes` passes. Default: sides in the last pass for the bundled cascade,
-    /// the trained centre window for any other.
+    /// last `--view-passes` passes. Default: the trained windows (centre) in every pass.
     #[arg(long)]
     pub views: Option<TestViews>,
     /// How many of the last passes use `--views` (default: all of them when `--views` is

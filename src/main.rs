@@ -207,8 +207,7 @@ struct FlowArgs {
     #[arg(long)]
     passes: Option<usize>,
     /// Test-time views (centre, flip, sides, sides-flip; see net::infer::TestViews) in the
-    /// last --view-passes passes. Default: sides in the last pass for the bundled cascade, the
-    /// trained centre window for any other.
+    /// last --view-passes passes. Default: the trained windows (centre) in every pass.
     #[arg(long)]
     views: Option<unicalib::net::infer::TestViews>,
     /// How many of the last passes use --views (default: all of them when --views is given).

@@ -375,8 +375,23 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         (views[1].crop_width, views[1].crop_height),
         (2 * cfg.data.crop_width, 2 * cfg.data.crop_height)
     );
+    // A stage trained on a larger window than the first's looks at its own.
+    let mut wider = cfg.clone();
+    wider.data.crop_width += 16;
+    wider.data.crop_height += 8;
+    let wider_path = dir.path().join("wider.safetensors");
+    checkpoint::save(&wider_path, &vs, None, &meta(&wider, 7)).unwrap();
+    let two = checkpoint::load_cascade(&[path.clone(), wider_path], Device::Cpu).unwrap();
+    let views = unicalib::net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
+    assert_eq!(
+        (views[1].crop_width, views[1].crop_height),
+        (cfg.data.crop_width + 16, cfg.data.crop_height + 8)
+    );
+    // A coarser one with a smaller window of its own must look at the first's: off the grid.
     let mut coarser = cfg.clone();
     coarser.data.downscale += 1;
+    coarser.data.crop_width -= 16;
+    coarser.data.crop_height -= 8;
     let other_path = dir.path().join("other.safetensors");
     checkpoint::save(&other_path, &vs, None, &meta(&coarser, 7)).unwrap();
     let e = checkpoint::load_cascade(&[path.clone(), other_path], Device::Cpu)
@@ -518,6 +533,10 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     let c = checkpoint::load_weights(&dir.path().join("c/checkpoint.safetensors"), Device::Cpu)
         .unwrap();
     assert!(c.meta.init.unwrap().ends_with("weights.safetensors"));
+    // ... with its own iteration count (no parameter depends on it) ...
+    let mut more_iters = cfg.clone();
+    more_iters.model.iters += 2;
+    stage(&dir.path().join("e"), more_iters).unwrap();
     // ... and only if the architectures match.
     let mut other = cfg.clone();
     other.model.hidden_dim += 8;
@@ -525,14 +544,14 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("model config differs"), "{e}");
+    assert!(e.contains("architecture differs"), "{e}");
 }
 
 #[test]
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
-    // The default: the bundled cascade (five networks, seven passes, the side windows last) and the stated thresholds.
+    // The default: the bundled cascade (five networks, seven passes, the last network seeing the whole width) and the stated thresholds.
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
         .arg("selftest")

@@ -23,6 +23,14 @@ pub const BUNDLED: &[(&str, &str)] = &[
         "cpu-polish-mix",
         include_str!("../../configs/cpu-polish-mix.toml"),
     ),
+    (
+        "cpu-polish-wide",
+        include_str!("../../configs/cpu-polish-wide.toml"),
+    ),
+    (
+        "cpu-polish-iter6",
+        include_str!("../../configs/cpu-polish-iter6.toml"),
+    ),
     ("cpu-full", include_str!("../../configs/cpu-full.toml")),
     (
         "cpu-variety",
@@ -59,6 +67,17 @@ pub struct NetConfig {
     /// Clamp of the predicted log-variance (log sigma^2).
     pub log_var_min: f64,
     pub log_var_max: f64,
+}
+
+impl NetConfig {
+    /// Whether weights of one fit the other: every field but the iteration count, which
+    /// changes no parameter (a network may train on with more or fewer refinement steps).
+    pub fn same_architecture(&self, other: &NetConfig) -> bool {
+        NetConfig {
+            iters: other.iters,
+            ..self.clone()
+        } == *other
+    }
 }
 
 /// How training samples are made from rendered frames.

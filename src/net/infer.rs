@@ -96,9 +96,12 @@ impl TestViews {
 
     /// The windows to look through (each flip-averaged when [`TestViews::flips`]), given the
     /// trained `centre` window of a `width`-pixel image and `crop_width`-pixel windows.
+    /// A window within one feature cell (8 pixels) of the whole width has no sides to add.
     pub fn windows(self, centre: View, width: u32, crop_width: u32) -> Vec<View> {
+        let whole_width = width.saturating_sub(crop_width) < 8;
         match self {
             TestViews::Centre | TestViews::Flip => vec![centre],
+            TestViews::Sides | TestViews::SidesFlip if whole_width => vec![centre],
             TestViews::Sides | TestViews::SidesFlip => vec![
                 View { x0: 0, ..centre },
                 View {
@@ -378,7 +381,9 @@ pub struct Stage<'a> {
 ///
 /// Every stage looks at the same part of the image (the first network's crop, in full-resolution
 /// pixels: 960x320 for the bundled cascade), each at its own resolution, so a later stage at full
-/// resolution sees the window of a half-resolution first stage with twice the pixels.
+/// resolution sees the window of a half-resolution first stage with twice the pixels. A stage
+/// trained on a larger window than that (in both directions, in full-resolution pixels) looks
+/// at its own, as much of it as the image holds ([`fit_window`]).
 pub fn stage_views(stages: &[Stage]) -> Result<Vec<DataConfig>, NetError> {
     let Some(first) = stages.first() else {
         return Err(NetError::Cascade("no network given".into()));
@@ -390,8 +395,11 @@ pub fn stage_views(stages: &[Stage]) -> Result<Vec<DataConfig>, NetError> {
         .enumerate()
         .map(|(i, s)| {
             let k = s.data.downscale;
-            let (cw, ch) = (w / k, h / k);
-            if w % k != 0 || h % k != 0 || cw % 8 != 0 || ch % 8 != 0 || cw == 0 || ch == 0 {
+            let (own_w, own_h) = (s.data.crop_width, s.data.crop_height);
+            let wider = own_w * k >= w && own_h * k >= h;
+            let (cw, ch) = if wider { (own_w, own_h) } else { (w / k, h / k) };
+            let whole_cells = wider || w % k == 0 && h % k == 0;
+            if !whole_cells || cw % 8 != 0 || ch % 8 != 0 || cw == 0 || ch == 0 {
                 return Err(NetError::Cascade(format!(
                     "network {} sees the image at 1/{k} of its size, where the first network's {w}x{h} window (full-resolution pixels) is not a whole number of 8x8 cells",
                     i + 1
@@ -404,6 +412,25 @@ pub fn stage_views(stages: &[Stage]) -> Result<Vec<DataConfig>, NetError> {
             })
         })
         .collect()
+}
+
+/// A stage's window clipped to the image at its resolution (whole 8x8 cells): a stage trained
+/// on a window wider than the first stage's ([`stage_views`]) on a narrower image. The first
+/// stage's window, which every other stage's contains, is not clipped: an image too small for
+/// it is an error when the sample is made.
+pub fn fit_window(data: &DataConfig, camera: &crate::sensor::PinholeCamera) -> DataConfig {
+    let clip = |crop: u32, size: u32| {
+        if crop > size {
+            (size / 8 * 8).max(8)
+        } else {
+            crop
+        }
+    };
+    DataConfig {
+        crop_width: clip(data.crop_width, camera.width),
+        crop_height: clip(data.crop_height, camera.height),
+        ..data.clone()
+    }
 }
 
 /// Calibrates one frame under a perturbation: depth generation, network, PnP, in passes
@@ -466,8 +493,9 @@ pub fn calibrate_frames(
     let passes = opts.passes.max(stages.len());
     for pass in 0..passes {
         let i = pass.min(stages.len() - 1);
-        let (net, data) = (stages[i].net, &stage_data[i]);
-        let stage_camera = frame.camera_at(data);
+        let net = stages[i].net;
+        let stage_camera = frame.camera_at(&stage_data[i]);
+        let data = &fit_window(&stage_data[i], &stage_camera);
         let view = View::centre_bottom(&stage_camera, data)?;
         let views = if pass >= passes.saturating_sub(opts.view_passes) {
             opts.views
@@ -745,6 +773,32 @@ mod tests {
         assert_eq!(TestViews::Flip.windows(c, 620, 480), vec![c]);
         let w = TestViews::SidesFlip.windows(c, 620, 480);
         assert_eq!((w[0].x0, w[1].x0, w[1].y0), (0, 140, 28));
+        // A window as wide as the image (to within a feature cell) has no sides to look at.
+        let wide = View { x0: 2, ..c };
+        assert_eq!(TestViews::Sides.windows(wide, 620, 616), vec![wide]);
+        assert_eq!(TestViews::Sides.windows(c, 620, 612).len(), 2);
+    }
+
+    #[test]
+    fn a_window_wider_than_the_image_is_clipped_to_whole_cells() {
+        let cfg = Config::load("cpu").unwrap().data;
+        let cam = |width, height| crate::sensor::PinholeCamera {
+            width,
+            height,
+            fx: 300.0,
+            fy: 300.0,
+            cx: 300.0,
+            cy: 90.0,
+        };
+        let wide = DataConfig {
+            crop_width: 616,
+            crop_height: 184,
+            ..cfg.clone()
+        };
+        let fit = fit_window(&wide, &cam(620, 188));
+        assert_eq!((fit.crop_width, fit.crop_height), (616, 184));
+        let fit = fit_window(&wide, &cam(600, 170));
+        assert_eq!((fit.crop_width, fit.crop_height), (600, 168));
     }
 
     /// The views' bookkeeping (window offsets, mirrored predictions flipped back) is exact:

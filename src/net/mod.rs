@@ -17,7 +17,8 @@
 //! Training comes in stages, one config each (`configs/cpu.toml`, then `cpu-fine.toml`,
 //! `cpu-finer.toml`, `cpu-finest.toml` and `cpu-polish.toml`, each started from the previous stage's weights with `train --init` and
 //! trained on the smaller residuals the previous stage leaves; `cpu-polish-mix.toml` trains
-//! the fifth again with the mixture's uncertainty head alive). Inference runs them as a
+//! the fifth again with the mixture's uncertainty head alive, `cpu-polish-wide.toml` once more
+//! on the whole width of the frame). Inference runs them as a
 //! cascade ([`infer::calibrate_frame`]: pass i re-projects the LiDAR with the estimate so far
 //! and runs network i), because one network's flow error has a floor of a few pixels that
 //! hides the small parallax translation produces; a network that only ever sees small
@@ -25,7 +26,8 @@
 //! rig together (one PnP over all their matches per pass). Each stage prepares its input at
 //! its own config's resolution ([`data::FrameData`] is kept at full resolution), all looking
 //! at the first stage's window ([`infer::stage_views`]), so a cascade can end with a stage
-//! that sees the half-resolution stages' 960x320 window at full resolution (`cpu-full`).
+//! that sees the half-resolution stages' 960x320 window at full resolution (`cpu-full`); a
+//! stage trained on a larger window looks at its own (`cpu-polish-wide`, the whole width).
 //! A pass can also look at one frame more than once ([`infer::TestViews`]: the window's mirror
 //! image, flipped back and averaged; two windows at the image's edges, for the whole width),
 //! always at the trained input size, all looks' matches in one PnP ([`infer::view_matches`]).

@@ -182,9 +182,9 @@ pub fn train(
         seconds = meta.train_seconds;
     } else if let Some(init) = &opts.init {
         let (meta, tensors) = checkpoint::read(init)?;
-        if meta.config.model != cfg.model {
+        if !meta.config.model.same_architecture(&cfg.model) {
             bail!(
-                "{} holds a {:?} network whose model config differs from {:?}'s",
+                "{} holds a {:?} network whose architecture differs from {:?}'s",
                 init.display(),
                 meta.config.name,
                 cfg.name
