@@ -415,9 +415,10 @@ pub fn stage_views(stages: &[Stage]) -> Result<Vec<DataConfig>, NetError> {
 }
 
 /// A stage's window clipped to the image at its resolution (whole 8x8 cells): a stage trained
-/// on a window wider than the first stage's ([`stage_views`]) on a narrower image. The first
-/// stage's window, which every other stage's contains, is not clipped: an image too small for
-/// it is an error when the sample is made.
+/// on a window wider than the first stage's ([`stage_views`]) on a narrower image. Only the
+/// later stages' windows are clipped ([`calibrate_frames`]): every one of them contains the
+/// first stage's, and an image too small for that is an error when the first pass's sample is
+/// made.
 pub fn fit_window(data: &DataConfig, camera: &crate::sensor::PinholeCamera) -> DataConfig {
     let clip = |crop: u32, size: u32| {
         if crop > size {
@@ -495,7 +496,11 @@ pub fn calibrate_frames(
         let i = pass.min(stages.len() - 1);
         let net = stages[i].net;
         let stage_camera = frame.camera_at(&stage_data[i]);
-        let data = &fit_window(&stage_data[i], &stage_camera);
+        let data = &if i == 0 {
+            stage_data[0].clone()
+        } else {
+            fit_window(&stage_data[i], &stage_camera)
+        };
         let view = View::centre_bottom(&stage_camera, data)?;
         let views = if pass >= passes.saturating_sub(opts.view_passes) {
             opts.views
