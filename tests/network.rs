@@ -365,26 +365,26 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
     // finer stage can, one whose resolution cuts the window off the 8x8 grid is an error.
     let two = checkpoint::load_cascade(&[path.clone(), path.clone()], Device::Cpu).unwrap();
     assert_eq!(two.len(), 2);
+    // The window (at its own resolution) a second stage of this config looks through.
+    let second_window = |second: &Config, name: &str| {
+        let second_path = dir.path().join(name);
+        checkpoint::save(&second_path, &vs, None, &meta(second, 7)).unwrap();
+        let two = checkpoint::load_cascade(&[path.clone(), second_path], Device::Cpu).unwrap();
+        let views = unicalib::net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
+        (views[1].crop_width, views[1].crop_height)
+    };
     let mut finer = cfg.clone();
     finer.data.downscale /= 2;
-    let finer_path = dir.path().join("finer.safetensors");
-    checkpoint::save(&finer_path, &vs, None, &meta(&finer, 7)).unwrap();
-    let two = checkpoint::load_cascade(&[path.clone(), finer_path], Device::Cpu).unwrap();
-    let views = unicalib::net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
     assert_eq!(
-        (views[1].crop_width, views[1].crop_height),
+        second_window(&finer, "finer.safetensors"),
         (2 * cfg.data.crop_width, 2 * cfg.data.crop_height)
     );
     // A stage trained on a larger window than the first's looks at its own.
     let mut wider = cfg.clone();
     wider.data.crop_width += 16;
     wider.data.crop_height += 8;
-    let wider_path = dir.path().join("wider.safetensors");
-    checkpoint::save(&wider_path, &vs, None, &meta(&wider, 7)).unwrap();
-    let two = checkpoint::load_cascade(&[path.clone(), wider_path], Device::Cpu).unwrap();
-    let views = unicalib::net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
     assert_eq!(
-        (views[1].crop_width, views[1].crop_height),
+        second_window(&wider, "wider.safetensors"),
         (cfg.data.crop_width + 16, cfg.data.crop_height + 8)
     );
     // A coarser one with a smaller window of its own must look at the first's: off the grid.

@@ -479,6 +479,13 @@ pub fn calibrate_frames(
             )));
         }
     }
+    // The frames share one camera: each later stage's window fits it once, for every pass.
+    let stage_data: Vec<DataConfig> = (stage_data.iter().enumerate())
+        .map(|(i, d)| match i {
+            0 => d.clone(),
+            _ => fit_window(d, &frame.camera_at(d)),
+        })
+        .collect();
     let delta = p.to_se3();
     let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
     let mut times = StageTimes::default();
@@ -494,13 +501,8 @@ pub fn calibrate_frames(
     let passes = opts.passes.max(stages.len());
     for pass in 0..passes {
         let i = pass.min(stages.len() - 1);
-        let net = stages[i].net;
-        let stage_camera = frame.camera_at(&stage_data[i]);
-        let data = &if i == 0 {
-            stage_data[0].clone()
-        } else {
-            fit_window(&stage_data[i], &stage_camera)
-        };
+        let (net, data) = (stages[i].net, &stage_data[i]);
+        let stage_camera = frame.camera_at(data);
         let view = View::centre_bottom(&stage_camera, data)?;
         let views = if pass >= passes.saturating_sub(opts.view_passes) {
             opts.views
