@@ -28,6 +28,14 @@ pub const BUNDLED: &[(&str, &str)] = &[
         include_str!("../../configs/cpu-polish-wide.toml"),
     ),
     (
+        "cpu-polish-wide-fine",
+        include_str!("../../configs/cpu-polish-wide-fine.toml"),
+    ),
+    (
+        "cpu-finest-wide",
+        include_str!("../../configs/cpu-finest-wide.toml"),
+    ),
+    (
         "cpu-polish-iter6",
         include_str!("../../configs/cpu-polish-iter6.toml"),
     ),
@@ -190,5 +198,32 @@ impl Config {
             return bad("pct_start must be in [0, 1)".into());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every file in configs/ loads by its name (so `--config NAME` works for all of them) and
+    /// names itself: a config added without its `BUNDLED` entry, or copied without renaming, fails.
+    #[test]
+    fn every_config_file_is_bundled_under_its_own_name() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let mut files: Vec<String> = std::fs::read_dir(&dir)
+            .expect("configs/")
+            .filter_map(|e| {
+                let p = e.expect("entry").path();
+                (p.extension()? == "toml").then(|| p.file_stem()?.to_str().map(String::from))?
+            })
+            .collect();
+        files.sort();
+        let mut bundled: Vec<String> = BUNDLED.iter().map(|(n, _)| n.to_string()).collect();
+        bundled.sort();
+        assert_eq!(files, bundled, "configs/*.toml and config::BUNDLED differ");
+        for (name, _) in BUNDLED {
+            let c = Config::load(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(c.name, *name, "configs/{name}.toml names itself {}", c.name);
+        }
     }
 }
