@@ -10,7 +10,7 @@ use unicalib::net::Config;
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
-    /// A bundled config (cpu, paper, tiny) or a TOML file.
+    /// A bundled config by name (configs/*.toml: cpu, cpu-variety, ..., paper, tiny) or a TOML file.
     #[arg(long, default_value = "cpu")]
     pub config: String,
     /// A dataset (from `unicalib dataset make`) or one sequence; repeat the flag to train on

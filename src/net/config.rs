@@ -158,6 +158,17 @@ impl Config {
             return Config::parse(text, &format!("configs/{name_or_path}.toml"));
         }
         let path = Path::new(name_or_path);
+        if !path.exists() && path.extension().is_none() && path.components().count() == 1 {
+            // A bare word is meant as a bundled name: say which ones there are, not "no such file".
+            let names: Vec<&str> = BUNDLED.iter().map(|(n, _)| *n).collect();
+            return Err(NetError::Config {
+                origin: name_or_path.into(),
+                reason: format!(
+                    "no bundled config of that name ({}) and no such file",
+                    names.join(", ")
+                ),
+            });
+        }
         let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
         Config::parse(&text, name_or_path)
     }
@@ -225,5 +236,16 @@ mod tests {
             let c = Config::load(name).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert_eq!(c.name, *name, "configs/{name}.toml names itself {}", c.name);
         }
+    }
+
+    #[test]
+    fn an_unknown_name_lists_the_bundled_configs_and_a_missing_file_is_an_io_error() {
+        let e = Config::load("cpu-nosuch").unwrap_err().to_string();
+        assert!(
+            e.contains("no bundled config") && e.contains("cpu-polish-wide"),
+            "{e}"
+        );
+        let e = Config::load("no/such/file.toml").unwrap_err().to_string();
+        assert!(e.contains("file.toml") && !e.contains("bundled"), "{e}");
     }
 }
