@@ -225,7 +225,10 @@ mod tests {
             .expect("configs/")
             .filter_map(|e| {
                 let p = e.expect("entry").path();
-                (p.extension()? == "toml").then(|| p.file_stem()?.to_str().map(String::from))?
+                if p.extension()? != "toml" {
+                    return None;
+                }
+                p.file_stem()?.to_str().map(String::from)
             })
             .collect();
         files.sort();
