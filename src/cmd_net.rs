@@ -380,6 +380,18 @@ pub fn pass_options(
     })
 }
 
+/// `--max-correction`: a positive multiple of the first network's trained range, `inf` for no
+/// check.
+pub fn max_correction(k: f64) -> Result<Option<f64>> {
+    match k {
+        k if k == f64::INFINITY => Ok(None),
+        k if k > 0.0 && k.is_finite() => Ok(Some(k)),
+        _ => bail!(
+            "--max-correction must be a positive multiple of the trained range (or inf), not {k}"
+        ),
+    }
+}
+
 /// What a table's label adds for test-time views other than the trained window.
 fn views_label(o: &InferOptions) -> String {
     match (o.views, o.view_passes) {
@@ -549,12 +561,16 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     for s in per_seq.iter().chain(std::iter::once(&overall)) {
         print!("{}", s.summary.table(&format!("{label}, {}", s.label)));
         println!(
-            "  EPE {:.3} px (1px {:.1}%, 3px {:.1}%), failures {} of {}",
+            "  EPE {:.3} px (1px {:.1}%, 3px {:.1}%), failures {} of {}{}",
             s.flow.epe,
             100.0 * s.flow.px1,
             100.0 * s.flow.px3,
             s.failures,
-            s.summary.count + s.failures
+            s.summary.count + s.failures,
+            match s.stopped_early {
+                0 => String::new(),
+                n => format!(", {n} stopped before the last pass (the earlier estimate counts)"),
+            }
         );
     }
     let t = &overall.mean_times;
@@ -599,7 +615,9 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// `calibrate --flow model`: one frame or all, printing the estimate and writing overlays.
+/// `calibrate --flow model`: one frame or all, printing the estimate and writing overlays. Each
+/// frame's outcome is its own (a frame the cascade cannot calibrate does not stop the others);
+/// a joint calibration's one estimate is every frame's.
 #[allow(clippy::too_many_arguments)]
 pub fn calibrate_model(
     data: &std::path::Path,
@@ -611,7 +629,7 @@ pub fn calibrate_model(
     camera_depth: Option<&std::path::Path>,
     joint: bool,
     device: Device,
-) -> Result<Vec<unicalib::calib::oracle::FrameCalibration>> {
+) -> Result<Vec<Result<unicalib::calib::oracle::FrameCalibration>>> {
     use unicalib::net::data::CameraDepthSource;
     let loaded = load_nets(weights, device)?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
@@ -622,6 +640,9 @@ pub fn calibrate_model(
             "{what}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms",
             c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms
         );
+        if let Some(why) = &c.stop {
+            println!("{what}: the cascade stopped early, {why}");
+        }
     };
     // Per frame, each frame is calibrated as it is read; only a joint calibration holds them all.
     let (mut out, mut held) = (vec![], vec![]);
@@ -680,7 +701,7 @@ pub fn calibrate_model(
         let c =
             unicalib::net::infer::calibrate_frame(&stages, &fd, p, pnp, filter, i as u64, device)?;
         report(&format!("frame {i}"), &c);
-        out.push(c.result.with_context(|| format!("calibrating frame {i}"))?);
+        out.push(c.result.with_context(|| format!("calibrating frame {i}")));
     }
     if joint {
         // One estimate for the rig, from every frame's matches: it applies to each frame.
@@ -692,7 +713,7 @@ pub fn calibrate_model(
         let r = c
             .result
             .with_context(|| format!("calibrating {} frames together", held.len()))?;
-        out = vec![r; held.len()];
+        out = held.iter().map(|_| Ok(r.clone())).collect();
     }
     Ok(out)
 }
@@ -740,6 +761,10 @@ pub struct SelftestArgs {
     /// given).
     #[arg(long)]
     pub view_passes: Option<usize>,
+    /// The estimated correction must lie within this multiple of the first network's trained
+    /// range on every axis (`inf`: no check); see `net::infer::InferOptions::max_correction`.
+    #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_MAX_CORRECTION)]
+    pub max_correction: f64,
     /// The emulated monocular estimator's error for every stage: `perfect` (ground-truth
     /// depth), `default`, or a TOML file of `MonoDepthErrorModel` fields (missing ones take the
     /// defaults). Default: each network's own training setting.
@@ -773,6 +798,10 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
         a.views,
         a.view_passes,
     )?;
+    let opts = InferOptions {
+        max_correction: max_correction(a.max_correction)?,
+        ..opts
+    };
     let loaded = load_nets_with_depth_error(&paths, device, a.camera_depth_error.as_deref())?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = unicalib::io::sequence::SequenceLayout::new(seq);
@@ -833,6 +862,9 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
                         &a.out.join(format!("overlay_{idx:03}.png")),
                     )?;
                     errors.push(r.error);
+                    if let Some(why) = &c.stop {
+                        println!("{:>9} the cascade stopped early, {why}", "");
+                    }
                 }
                 Err(e) => {
                     println!("{idx:>3} {i:>5} | {} | FAILED: {e}", fmt(&delta));
@@ -939,6 +971,16 @@ pub fn bench_network(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn max_correction_is_a_positive_multiple_or_inf_for_no_check() {
+        assert_eq!(max_correction(2.0).unwrap(), Some(2.0));
+        assert_eq!(max_correction(f64::INFINITY).unwrap(), None);
+        for bad in [0.0, -1.0, f64::NAN, f64::NEG_INFINITY] {
+            let e = max_correction(bad).unwrap_err().to_string();
+            assert!(e.contains("--max-correction"), "{e}");
+        }
+    }
 
     #[test]
     fn camera_depth_error_is_a_preset_or_a_strict_toml_file() {

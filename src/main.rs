@@ -216,6 +216,11 @@ struct FlowArgs {
     /// Update iterations per network pass (default: each network's configured count).
     #[arg(long)]
     iters: Option<usize>,
+    /// The estimated correction must lie within this multiple of the range the first network
+    /// was trained on (the range the initial error is assumed to lie in), on every axis, or
+    /// the sample is a failure instead of a wild estimate (`inf`: no check).
+    #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_MAX_CORRECTION)]
+    max_correction: f64,
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -258,6 +263,7 @@ impl FlowArgs {
             max_alpha: self.max_alpha,
             variance_weights: !self.no_variance_weights,
             iters: self.iters,
+            max_correction: cmd_net::max_correction(self.max_correction)?,
             ..passes
         })
     }
@@ -759,29 +765,42 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
         bail!("--joint needs --all and --flow model");
     }
     let (noise, pnp) = (a.flow.noise()?, a.flow.pnp());
-    let from_model = match a.flow.source() {
-        FlowSource::Model => Some(cmd_net::calibrate_model(
-            &a.data,
-            &frames,
-            &p,
-            &a.flow.weights(),
-            &pnp,
-            &a.flow.filter()?,
-            a.camera_depth.as_deref(),
-            a.joint,
-            cmd_net::parse_device(&a.flow.device)?,
-        )?),
+    let mut from_model = match a.flow.source() {
+        FlowSource::Model => Some(
+            cmd_net::calibrate_model(
+                &a.data,
+                &frames,
+                &p,
+                &a.flow.weights(),
+                &pnp,
+                &a.flow.filter()?,
+                a.camera_depth.as_deref(),
+                a.joint,
+                cmd_net::parse_device(&a.flow.device)?,
+            )?
+            .into_iter(),
+        ),
         FlowSource::Oracle => None,
     };
-    let mut errors = vec![];
-    for (k, &i) in frames.iter().enumerate() {
+    let (mut errors, mut failures) = (vec![], 0);
+    for &i in &frames {
         let f = read_frame(Layout::Odometry, &a.data, i, None)
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
         if f.points.is_empty() {
             bail!("frame {i} has an empty point cloud");
         }
-        let r = if let Some(v) = &from_model {
-            v[k].clone()
+        let r = if let Some(v) = from_model.as_mut() {
+            // One frame of --all that cannot be calibrated (a view filled by a truck) is
+            // reported and skipped; a single frame's failure is the command's.
+            match v.next().context("one outcome per frame")? {
+                Ok(r) => r,
+                Err(e) if frames.len() > 1 => {
+                    println!("frame {i}: FAILED: {e:#}");
+                    failures += 1;
+                    continue;
+                }
+                Err(e) => return Err(e),
+            }
         } else {
             calibrate_with_oracle(
                 &f.points,
@@ -829,10 +848,14 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
         errors.push(r.error);
     }
     if frames.len() > 1 {
+        if errors.is_empty() {
+            bail!("none of the {} frames could be calibrated", frames.len());
+        }
         print!(
             "{}",
             unicalib::calib::metrics::summarize(&errors).table("calibrate")
         );
+        println!("failures {failures} of {}", frames.len());
     }
     Ok(())
 }

@@ -568,6 +568,49 @@ fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     assert!(dir.path().join("overlay_000.png").exists());
 }
 
+#[test]
+fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let calibrate = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .current_dir(root)
+            .args(["calibrate", "--flow", "model", "--weights"])
+            .arg(root.join("weights/unicalib-cpu.safetensors"))
+            .arg("--data")
+            .arg(&seq)
+            .args(["--init", "3,-2,4,0.08,-0.05,0.06", "--out"])
+            .arg(dir.path().join("out"))
+            .args(extra)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string()
+            + &String::from_utf8_lossy(&out.stderr);
+        (out.status.success(), text)
+    };
+    let (ok, text) = calibrate(&["--all"]);
+    assert!(ok && text.contains("failures 0 of 2"), "{text}");
+    // At 1% of the first network's range every estimate is out of bounds: each frame is
+    // reported as failed, and with none left the command fails.
+    let (ok, text) = calibrate(&["--all", "--max-correction", "0.01"]);
+    assert!(!ok, "{text}");
+    assert!(
+        text.contains("frame 1: FAILED") && text.contains("beyond 0.01x"),
+        "{text}"
+    );
+    assert!(
+        text.contains("none of the 2 frames could be calibrated"),
+        "{text}"
+    );
+    // One frame's failure is the command's.
+    let (ok, text) = calibrate(&["--frame", "0", "--max-correction", "0.01"]);
+    assert!(
+        !ok && text.contains("calibrating frame 0") && text.contains("beyond"),
+        "{text}"
+    );
+}
+
 /// A real correction: the estimate's mean rotation error is under half the perturbation's.
 fn assert_halves_the_rotation_error(
     p: &unicalib::calib::perturb::Perturbation,
@@ -582,8 +625,10 @@ fn assert_halves_the_rotation_error(
 }
 
 #[test]
-fn frames_calibrated_together_give_one_estimate_from_all_their_matches() {
-    use unicalib::net::infer::{calibrate_frame, calibrate_frames, model_pnp_params, InferOptions};
+fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
+    use unicalib::net::infer::{
+        calibrate_frame, calibrate_frames, model_pnp_params, CalibFailure, InferOptions,
+    };
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -603,6 +648,34 @@ fn frames_calibrated_together_give_one_estimate_from_all_their_matches() {
         .unwrap();
     let alone = run(&[&frames[0]]).unwrap().result.unwrap();
     assert_eq!(single.cam_from_lidar, alone.cam_from_lidar);
+    // An estimate beyond the allowed multiple of the first network's range (Exp2's +-10 deg,
+    // +-0.25 m) is a failure, not an estimate: at 1% of it, this Exp1 correction is beyond.
+    let with = |max_correction| InferOptions {
+        max_correction,
+        ..opts
+    };
+    let strict = calibrate_frame(
+        &stages,
+        &frames[0],
+        &p,
+        &pnp,
+        &with(Some(0.01)),
+        3,
+        Device::Cpu,
+    );
+    match strict.unwrap().result {
+        Err(CalibFailure::BeyondTrainedRange {
+            factor, rot_deg, ..
+        }) => assert_eq!((factor, rot_deg), (0.01, 10.0)),
+        r => panic!("expected a failure beyond the trained range, got {r:?}"),
+    }
+    let unchecked = calibrate_frame(&stages, &frames[0], &p, &pnp, &with(None), 3, Device::Cpu);
+    let unchecked = unchecked.unwrap();
+    assert_eq!((unchecked.passes, &unchecked.stop), (1, &None));
+    assert_eq!(
+        unchecked.result.unwrap().cam_from_lidar,
+        single.cam_from_lidar
+    );
     // Two frames: one PnP over both frames' matches, and a real correction.
     let both = run(&[&frames[0], &frames[1]]).unwrap().result.unwrap();
     assert!(

@@ -50,6 +50,15 @@ impl PerturbRange {
         }
     }
 
+    /// Whether `p` lies within `factor` times this range on every axis (false for NaN).
+    pub fn contains_scaled(&self, p: &Perturbation, factor: f64) -> bool {
+        let (r, t) = (self.rot_deg * factor, self.trans_m * factor);
+        [p.roll_deg, p.pitch_deg, p.yaw_deg]
+            .iter()
+            .all(|a| a.abs() <= r)
+            && [p.x_m, p.y_m, p.z_m].iter().all(|x| x.abs() <= t)
+    }
+
     /// The fixed list of test perturbations for a sequence: `n` draws from `seed`.
     pub fn test_list(&self, seed: u64, n: usize) -> Vec<Perturbation> {
         let mut rng = Rng::for_index(seed, 0x7E57, 0);
@@ -123,6 +132,27 @@ pub fn load_or_create_list(
 #[cfg(test)]
 mod tests {
     use super::*;
+    #[test]
+    fn a_scaled_range_holds_what_is_inside_on_every_axis_and_never_nan() {
+        let p = Perturbation {
+            roll_deg: -9.0,
+            pitch_deg: 4.0,
+            yaw_deg: 0.0,
+            x_m: 0.2,
+            y_m: -0.1,
+            z_m: 0.0,
+        };
+        let r = PerturbRange::EXP2;
+        assert!(r.contains_scaled(&p, 1.0));
+        assert!(!r.contains_scaled(&p, 0.5), "roll 9 deg is beyond 5");
+        let far = Perturbation { z_m: -0.6, ..p };
+        assert!(!r.contains_scaled(&far, 2.0) && r.contains_scaled(&far, 2.5));
+        let nan = Perturbation {
+            yaw_deg: f64::NAN,
+            ..p
+        };
+        assert!(!r.contains_scaled(&nan, 100.0));
+    }
     #[test]
     fn draws_stay_in_range_and_init_recovers_gt() {
         let list = PerturbRange::EXP2.test_list(4, 200);

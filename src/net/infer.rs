@@ -55,6 +55,13 @@ pub struct InferOptions {
     pub views: TestViews,
     /// How many of the last passes use `views`.
     pub view_passes: usize,
+    /// The estimated correction must lie within this multiple of the range the first network
+    /// was trained on, per axis (None: no check); beyond it the sample is a failure
+    /// ([`CalibFailure::BeyondTrainedRange`]). That range is what the initial error is assumed
+    /// to lie in, so a correction far beyond it is wrong whatever the flow says: a network
+    /// asked about a view it cannot read (a truck filling the frame, an unseen sensor) can
+    /// still find a consistent, wildly wrong flow, and RANSAC agrees with it.
+    pub max_correction: Option<f64>,
 }
 
 impl Default for InferOptions {
@@ -66,8 +73,37 @@ impl Default for InferOptions {
             iters: None,
             views: TestViews::Centre,
             view_passes: 0,
+            max_correction: Some(DEFAULT_MAX_CORRECTION),
         }
     }
+}
+
+/// [`InferOptions::max_correction`]'s default: twice the trained range. The bundled cascade's
+/// passes stay well inside it on every frame a person could calibrate by eye (docs/results.md,
+/// "Frames that cannot be calibrated").
+pub const DEFAULT_MAX_CORRECTION: f64 = 2.0;
+
+/// Why a sample has no estimate.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum CalibFailure {
+    #[error(transparent)]
+    Pnp(#[from] PnpError),
+    /// The correction is outside the range the initial error is assumed to lie in.
+    #[error("the correction ({correction}) is beyond {factor}x the range the first network was trained on (+-{rot_deg} deg, +-{trans_m} m per axis), which the initial error is assumed to lie in: not an estimate to trust")]
+    BeyondTrainedRange {
+        correction: String,
+        factor: f64,
+        rot_deg: f64,
+        trans_m: f64,
+    },
+}
+
+/// A correction as a person reads it: roll, pitch, yaw in degrees, x, y, z in metres.
+fn describe(p: &Perturbation) -> String {
+    format!(
+        "{:.2}, {:.2}, {:.2} deg, {:.3}, {:.3}, {:.3} m",
+        p.roll_deg, p.pitch_deg, p.yaw_deg, p.x_m, p.y_m, p.z_m
+    )
 }
 
 /// Test-time views: more looks at one frame in one pass, whose matches all go into the pass's
@@ -330,7 +366,12 @@ pub struct StageTimes {
 /// The outcome of calibrating one sample with the network.
 #[derive(Clone, Debug)]
 pub struct ModelCalibration {
-    pub result: Result<FrameCalibration, PnpError>,
+    pub result: Result<FrameCalibration, CalibFailure>,
+    /// The passes whose estimates stand (the last of them gave `result`).
+    pub passes: usize,
+    /// Why the cascade stopped before its last pass, if it did (the estimate is the earlier
+    /// pass's).
+    pub stop: Option<String>,
     pub flow: FlowMetrics,
     pub times: StageTimes,
     pub sample: Sample,
@@ -493,8 +534,9 @@ pub fn calibrate_frames(
     let mut residual = *p;
     let mut first: Option<(Sample, PixelPrediction)> = None;
     let mut first_flow = vec![];
-    let mut result: Result<FrameCalibration, PnpError> =
-        Err(PnpError::Degenerate("no pass ran".into()));
+    let mut result: Result<FrameCalibration, CalibFailure> =
+        Err(PnpError::Degenerate("no pass ran".into()).into());
+    let (mut passes_kept, mut stop) = (0, None);
     // Each frame's camera depth at the resolution (and estimator model) of the current stage:
     // it does not depend on the estimate, so the passes at one resolution make it once.
     let mut depths: Vec<Option<(u32, MonoDepthErrorModel, Vec<f32>)>> = vec![None; frames.len()];
@@ -587,20 +629,45 @@ pub fn calibrate_frames(
                 });
                 // est = residual'^-1 T_gt.
                 residual = Perturbation::from_se3(&(frame.cam_from_lidar * est.inverse()));
+                passes_kept = pass + 1;
             }
             Err(e) => {
                 // A later pass that fails keeps the earlier estimate.
                 if result.is_err() {
-                    result = Err(e);
+                    result = Err(e.into());
+                } else {
+                    stop = Some(format!(
+                        "pass {}: {e}; kept pass {pass}'s estimate",
+                        pass + 1
+                    ));
                 }
                 break;
             }
+        }
+    }
+    // Beyond the range the initial error is assumed to lie in (the first network's), the
+    // estimate is a guess. Only the end result is checked: the refining passes can bring back
+    // a first pass that overshot (measured: docs/results.md).
+    if let (Some(k), Ok(r)) = (opts.max_correction, &result) {
+        let (range, total) = (
+            stages[0].data.perturbation,
+            Perturbation::from_se3(&r.correction),
+        );
+        if !range.contains_scaled(&total, k) {
+            result = Err(CalibFailure::BeyondTrainedRange {
+                correction: describe(&total),
+                factor: k,
+                rot_deg: range.rot_deg,
+                trans_m: range.trans_m,
+            });
         }
     }
     times.total_ms = t0.elapsed().as_secs_f64() * 1e3;
     let (sample, prediction) = first.expect("at least one pass");
     Ok(ModelCalibration {
         result,
+        passes: passes_kept,
+        stop,
         flow: match first_flow.as_slice() {
             [one] => *one,
             all => super::metrics::combine(all),
@@ -618,6 +685,12 @@ pub struct ModelSampleResult {
     pub perturbation: Perturbation,
     pub error: Option<CalibError>,
     pub failure: Option<String>,
+    /// The passes whose estimates stand ([`ModelCalibration::passes`]).
+    #[serde(default)]
+    pub passes: usize,
+    /// Why the cascade stopped early, if it did ([`ModelCalibration::stop`]).
+    #[serde(default)]
+    pub stop: Option<String>,
     pub correspondences: usize,
     pub inliers: usize,
     pub flow: FlowMetrics,
@@ -631,6 +704,9 @@ pub struct ModelSummary {
     pub label: String,
     pub summary: ErrorSummary,
     pub failures: usize,
+    /// Samples whose cascade stopped before its last pass (their estimate is counted).
+    #[serde(default)]
+    pub stopped_early: usize,
     pub flow: FlowMetrics,
     pub mean_times: StageTimes,
 }
@@ -643,6 +719,7 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
         label: label.into(),
         summary: summarize(&errors),
         failures: samples.len() - errors.len(),
+        stopped_early: samples.iter().filter(|s| s.stop.is_some()).count(),
         flow: super::metrics::combine(&samples.iter().map(|s| s.flow).collect::<Vec<_>>()),
         mean_times: StageTimes {
             projection_ms: mean(|t| t.projection_ms),
@@ -693,6 +770,8 @@ pub fn evaluate_frames(
                 perturbation: p,
                 error: c.result.as_ref().ok().map(|r| r.error),
                 failure: c.result.as_ref().err().map(|e| e.to_string()),
+                passes: c.passes,
+                stop: c.stop.clone(),
                 correspondences: c.result.as_ref().map_or(0, |r| r.correspondences),
                 inliers: c.result.as_ref().map_or(0, |r| r.inliers),
                 flow: c.flow,
