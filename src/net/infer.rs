@@ -78,9 +78,9 @@ impl Default for InferOptions {
     }
 }
 
-/// [`InferOptions::max_correction`]'s default: twice the trained range. The bundled cascade's
-/// passes stay well inside it on every frame a person could calibrate by eye (docs/results.md,
-/// "Frames that cannot be calibrated").
+/// [`InferOptions::max_correction`]'s default: twice the trained range. No estimate of the
+/// bundled cascade on `datasets/val` or in the selftest comes near it; a truck filling the
+/// view gave 78 m (docs/results.md, "Frames that cannot be calibrated").
 pub const DEFAULT_MAX_CORRECTION: f64 = 2.0;
 
 /// Why a sample has no estimate.

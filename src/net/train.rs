@@ -131,7 +131,12 @@ pub fn validate(
         1,
         1,
         &super::infer::model_pnp_params(),
-        &InferOptions::default(),
+        // Every estimate counts, however wild: the curve measures the network, and a
+        // half-trained one's wild estimates are part of that (and of the recorded curves).
+        &InferOptions {
+            max_correction: None,
+            ..Default::default()
+        },
         device,
         |_, _| {},
     )?;
