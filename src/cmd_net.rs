@@ -273,17 +273,19 @@ fn depth_error_label(spec: Option<&str>) -> String {
 }
 
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
-/// models), and the stages that refine its estimate in later passes (`cpu-fine`, `cpu-finer`,
-/// `cpu-finest`, then `cpu-polish-wide`), in cascade order. Also bundled, not in the default
-/// cascade: `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`, its
-/// init), `weights/unicalib-cpu-polish.safetensors` and
+/// models), and the stages that refine its estimate in later passes (`cpu-fine-variety`, the
+/// second stage fine-tuned on the same two LiDAR models, `cpu-finer`, `cpu-finest`, then
+/// `cpu-polish-wide`), in cascade order. Also bundled, not in the default cascade:
+/// `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`, its init),
+/// `weights/unicalib-cpu-fine.safetensors` (the second stage before `cpu-fine-variety`, its
+/// init, which the later stages were trained behind), `weights/unicalib-cpu-polish.safetensors` and
 /// `weights/unicalib-cpu-polish-mix.safetensors` (the fifth stage before its mixture's
 /// learned component was alive, and after: the inits of `cpu-polish-mix` and
 /// `cpu-polish-wide`) and `weights/unicalib-cpu-full.safetensors`, a full-resolution stage
 /// (over 1 s per frame; docs/results.md).
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu-variety.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
-    "weights/unicalib-cpu-fine.safetensors",
+    "weights/unicalib-cpu-fine-variety.safetensors",
     "weights/unicalib-cpu-finer.safetensors",
     "weights/unicalib-cpu-finest.safetensors",
     "weights/unicalib-cpu-polish-wide.safetensors",
@@ -295,7 +297,8 @@ pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
 /// with the fifth stage of then). The fifth network, `cpu-polish-wide`, looks at the whole
 /// width of the frame (1232x368 full-resolution pixels, where the others see 960x320): on
 /// `datasets/val` 2.72 cm / 0.066 deg against 2.93 / 0.078 for the narrow fifth stage with its
-/// last pass through the two side windows, at about 0.8 s per frame on 2 cores.
+/// last pass through the two side windows, at about 0.8-0.9 s per frame on 2 cores (2.65 /
+/// 0.064 with `cpu-fine-variety` second).
 /// Repeating the first network alone does not pay, so any other cascade runs one pass per
 /// network unless `--passes` says otherwise.
 pub const BUNDLED_PASSES: usize = 7;
@@ -773,8 +776,8 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.073 deg / 3.9 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
-/// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 2.5-4x what the
+/// 0.060 deg / 2.0 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
+/// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 5x what the
 /// bundled cascade reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;

@@ -12,6 +12,10 @@ use std::path::Path;
 pub const BUNDLED: &[(&str, &str)] = &[
     ("cpu", include_str!("../../configs/cpu.toml")),
     ("cpu-fine", include_str!("../../configs/cpu-fine.toml")),
+    (
+        "cpu-fine-variety",
+        include_str!("../../configs/cpu-fine-variety.toml"),
+    ),
     ("cpu-finer", include_str!("../../configs/cpu-finer.toml")),
     ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
     (

@@ -367,7 +367,8 @@ pub struct StageTimes {
 #[derive(Clone, Debug)]
 pub struct ModelCalibration {
     pub result: Result<FrameCalibration, CalibFailure>,
-    /// The passes whose estimates stand (the last of them gave `result`).
+    /// The passes that gave an estimate (the last of them gave `result`, or the correction
+    /// that failed [`InferOptions::max_correction`]).
     pub passes: usize,
     /// Why the cascade stopped before its last pass, if it did (the estimate is the earlier
     /// pass's).
@@ -685,7 +686,7 @@ pub struct ModelSampleResult {
     pub perturbation: Perturbation,
     pub error: Option<CalibError>,
     pub failure: Option<String>,
-    /// The passes whose estimates stand ([`ModelCalibration::passes`]).
+    /// The passes that gave an estimate ([`ModelCalibration::passes`]).
     #[serde(default)]
     pub passes: usize,
     /// Why the cascade stopped early, if it did ([`ModelCalibration::stop`]).
