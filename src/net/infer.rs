@@ -89,9 +89,9 @@ pub enum CalibFailure {
     #[error(transparent)]
     Pnp(#[from] PnpError),
     /// The correction is outside the range the initial error is assumed to lie in.
-    #[error("the correction ({correction}) is beyond {factor}x the range the first network was trained on (+-{rot_deg} deg, +-{trans_m} m per axis), which the initial error is assumed to lie in: not an estimate to trust")]
+    #[error("the correction ({}) is beyond {factor}x the range the first network was trained on (+-{rot_deg} deg, +-{trans_m} m per axis), which the initial error is assumed to lie in: not an estimate to trust", describe(correction))]
     BeyondTrainedRange {
-        correction: String,
+        correction: Perturbation,
         factor: f64,
         rot_deg: f64,
         trans_m: f64,
@@ -656,7 +656,7 @@ pub fn calibrate_frames(
         );
         if !range.contains_scaled(&total, k) {
             result = Err(CalibFailure::BeyondTrainedRange {
-                correction: describe(&total),
+                correction: total,
                 factor: k,
                 rot_deg: range.rot_deg,
                 trans_m: range.trans_m,
