@@ -786,33 +786,29 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
     for &i in &frames {
         let f = read_frame(Layout::Odometry, &a.data, i, None)
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
-        if f.points.is_empty() {
-            bail!("frame {i} has an empty point cloud");
-        }
-        let r = if let Some(v) = from_model.as_mut() {
-            // One frame of --all that cannot be calibrated (a view filled by a truck) is
-            // reported and skipped; a single frame's failure is the command's.
-            match v.next().context("one outcome per frame")? {
-                Ok(r) => r,
-                Err(e) if frames.len() > 1 => {
-                    println!("frame {i}: FAILED: {e:#}");
-                    failures += 1;
-                    continue;
-                }
-                Err(e) => return Err(e),
-            }
+        let outcome = if let Some(v) = from_model.as_mut() {
+            v.next().context("one outcome per frame")?
+        } else if f.points.is_empty() {
+            Err(anyhow::anyhow!("frame {i} has an empty point cloud"))
         } else {
-            calibrate_with_oracle(
-                &f.points,
-                &f.camera,
-                &f.cam_from_lidar
-                    .context("the sequence's calib.txt gives no ground truth")?,
-                &p,
-                &noise,
-                &pnp,
-                i as u64,
-            )
-            .with_context(|| format!("calibrating frame {i}"))?
+            // No ground truth is the sequence's problem, not one frame's: the command fails.
+            let gt = f
+                .cam_from_lidar
+                .context("the sequence's calib.txt gives no ground truth")?;
+            calibrate_with_oracle(&f.points, &f.camera, &gt, &p, &noise, &pnp, i as u64)
+                .with_context(|| format!("calibrating frame {i}"))
+        };
+        // One frame of --all that cannot be calibrated (a view filled by a truck, an empty
+        // scan) is reported and skipped, whichever flow; a single frame's failure is the
+        // command's.
+        let r = match outcome {
+            Ok(r) => r,
+            Err(e) if frames.len() > 1 => {
+                println!("frame {i}: FAILED: {e:#}");
+                failures += 1;
+                continue;
+            }
+            Err(e) => return Err(e),
         };
         let e = &r.error;
         let m = r.cam_from_lidar.to_row_major_3x4();

@@ -446,4 +446,21 @@ fn calibrate_and_eval_with_oracle_flow() {
         &unicalib(&["calibrate", "--data", "seq", "--outliers", "2"], d),
         "outliers",
     );
+    // A frame of --all that cannot be calibrated (here an empty scan) is reported and the
+    // others go on; as the only frame it is the command's failure.
+    std::fs::write(d.join("seq/velodyne/000001.bin"), b"").unwrap();
+    let all = |extra: &[&str]| {
+        let mut args = vec!["calibrate", "--data", "seq", "--out", "cal-all"];
+        args.extend_from_slice(extra);
+        unicalib(&args, d)
+    };
+    let out = all(&["--all"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("frame 1: FAILED") && text.contains("empty point cloud"),
+        "{text}"
+    );
+    assert!(text.contains("failures 1 of 2"), "{text}");
+    assert_fails(&all(&["--frame", "1"]), "empty point cloud");
 }

@@ -17,6 +17,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
         include_str!("../../configs/cpu-fine-variety.toml"),
     ),
     ("cpu-finer", include_str!("../../configs/cpu-finer.toml")),
+    (
+        "cpu-finer-variety",
+        include_str!("../../configs/cpu-finer-variety.toml"),
+    ),
     ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
     (
         "cpu-finest-mix",
