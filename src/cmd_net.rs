@@ -273,12 +273,12 @@ fn depth_error_label(spec: Option<&str>) -> String {
 }
 
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
-/// models), and the stages that refine its estimate in later passes (`cpu-fine-variety`, the
-/// second stage fine-tuned on the same two LiDAR models, `cpu-finer`, `cpu-finest`, then
-/// `cpu-polish-wide`), in cascade order. Also bundled, not in the default cascade:
-/// `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`, its init),
-/// `weights/unicalib-cpu-fine.safetensors` (the second stage before `cpu-fine-variety`, its
-/// init, which the later stages were trained behind), `weights/unicalib-cpu-polish.safetensors` and
+/// models), and the stages that refine its estimate in later passes (`cpu-fine-variety`,
+/// `cpu-finer-variety` and `cpu-finest-variety`, the second to fourth stages fine-tuned on the
+/// same two LiDAR models, then `cpu-polish-wide`), in cascade order. Also bundled, not in the
+/// default cascade: `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`,
+/// its init), `weights/unicalib-cpu-fine.safetensors`, `-finer` and `-finest` (the second to
+/// fourth stages before their variety, their inits), `weights/unicalib-cpu-polish.safetensors` and
 /// `weights/unicalib-cpu-polish-mix.safetensors` (the fifth stage before its mixture's
 /// learned component was alive, and after: the inits of `cpu-polish-mix` and
 /// `cpu-polish-wide`) and `weights/unicalib-cpu-full.safetensors`, a full-resolution stage
@@ -286,8 +286,8 @@ fn depth_error_label(spec: Option<&str>) -> String {
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu-variety.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine-variety.safetensors",
-    "weights/unicalib-cpu-finer.safetensors",
-    "weights/unicalib-cpu-finest.safetensors",
+    "weights/unicalib-cpu-finer-variety.safetensors",
+    "weights/unicalib-cpu-finest-variety.safetensors",
     "weights/unicalib-cpu-polish-wide.safetensors",
 ];
 
@@ -776,9 +776,9 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.060 deg / 2.0 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
-/// initial mean error (5 deg) and translation to 80% of it (12.5 cm), about 5x what the
-/// bundled cascade reaches, so that a regression fails.
+/// 0.050 deg / 1.9 cm from 5.8 deg / 13.9 cm): rotation must be recovered to 6% of Exp2's
+/// initial mean error (5 deg) and translation to 80% of it (12.5 cm), 5-6x what the bundled
+/// cascade reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;
 

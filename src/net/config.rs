@@ -23,6 +23,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ),
     ("cpu-finest", include_str!("../../configs/cpu-finest.toml")),
     (
+        "cpu-finest-variety",
+        include_str!("../../configs/cpu-finest-variety.toml"),
+    ),
+    (
         "cpu-finest-mix",
         include_str!("../../configs/cpu-finest-mix.toml"),
     ),
@@ -34,6 +38,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
     (
         "cpu-polish-wide",
         include_str!("../../configs/cpu-polish-wide.toml"),
+    ),
+    (
+        "cpu-polish-wide-variety",
+        include_str!("../../configs/cpu-polish-wide-variety.toml"),
     ),
     (
         "cpu-polish-wide-fine",

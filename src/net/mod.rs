@@ -18,7 +18,8 @@
 //! `cpu-finer.toml`, `cpu-finest.toml` and `cpu-polish.toml`, each started from the previous stage's weights with `train --init` and
 //! trained on the smaller residuals the previous stage leaves; `cpu-polish-mix.toml` trains
 //! the fifth again with the mixture's uncertainty head alive, `cpu-polish-wide.toml` once more
-//! on the whole width of the frame). Inference runs them as a
+//! on the whole width of the frame; the `-variety` configs fine-tune a stage on two LiDAR
+//! models). Inference runs them as a
 //! cascade ([`infer::calibrate_frame`]: pass i re-projects the LiDAR with the estimate so far
 //! and runs network i), because one network's flow error has a floor of a few pixels that
 //! hides the small parallax translation produces; a network that only ever sees small
