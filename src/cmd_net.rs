@@ -689,14 +689,25 @@ pub fn calibrate_model(
                 CameraDepthSource::Emulate(d)
             }
         };
-        let fd = FrameData::new(
+        let fd = match FrameData::new(
             format!("{}/{i:06}", data.display()),
             i,
             f.points.clone(),
             &f.camera,
             gt,
             depth,
-        )?;
+        ) {
+            Ok(fd) => fd,
+            // A frame that cannot be prepared (an empty scan) is that frame's failure; a joint
+            // calibration needs every frame it was given.
+            Err(e) if !joint => {
+                out.push(Err(
+                    anyhow::Error::from(e).context(format!("calibrating frame {i}"))
+                ));
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         if joint {
             held.push(fd);
             continue;

@@ -609,6 +609,14 @@ fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
         !ok && text.contains("calibrating frame 0") && text.contains("beyond"),
         "{text}"
     );
+    // A frame that cannot be prepared (an empty scan) is that frame's failure too.
+    std::fs::write(seq.join("velodyne/000001.bin"), b"").unwrap();
+    let (ok, text) = calibrate(&["--all"]);
+    assert!(ok && text.contains("failures 1 of 2"), "{text}");
+    assert!(
+        text.contains("frame 1: FAILED") && text.contains("empty point cloud"),
+        "{text}"
+    );
 }
 
 /// A real correction: the estimate's mean rotation error is under half the perturbation's.
