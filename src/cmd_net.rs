@@ -297,8 +297,8 @@ pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
 /// with the fifth stage of then). The fifth network, `cpu-polish-wide`, looks at the whole
 /// width of the frame (1232x368 full-resolution pixels, where the others see 960x320): on
 /// `datasets/val` 2.72 cm / 0.066 deg against 2.93 / 0.078 for the narrow fifth stage with its
-/// last pass through the two side windows, at about 0.8-0.9 s per frame on 2 cores (2.65 /
-/// 0.064 with `cpu-fine-variety` second).
+/// last pass through the two side windows, at about 0.8-0.9 s per frame on 2 cores (2.66 /
+/// 0.062 with the `-variety` second to fourth stages, the default now).
 /// Repeating the first network alone does not pay, so any other cascade runs one pass per
 /// network unless `--passes` says otherwise.
 pub const BUNDLED_PASSES: usize = 7;

@@ -782,7 +782,7 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
         ),
         FlowSource::Oracle => None,
     };
-    let (mut errors, mut failures) = (vec![], 0);
+    let mut errors = vec![];
     for &i in &frames {
         let f = read_frame(Layout::Odometry, &a.data, i, None)
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
@@ -805,7 +805,6 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
             Ok(r) => r,
             Err(e) if frames.len() > 1 => {
                 println!("frame {i}: FAILED: {e:#}");
-                failures += 1;
                 continue;
             }
             Err(e) => return Err(e),
@@ -851,7 +850,11 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
             "{}",
             unicalib::calib::metrics::summarize(&errors).table("calibrate")
         );
-        println!("failures {failures} of {}", frames.len());
+        println!(
+            "failures {} of {}",
+            frames.len() - errors.len(),
+            frames.len()
+        );
     }
     Ok(())
 }
