@@ -405,6 +405,72 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
     assert!(checkpoint::load_cascade(&[], Device::Cpu).is_err());
 }
 
+/// Growing a network deeper (`block_scale`, `checkpoint::load_grown`) keeps its function: the
+/// new blocks start as the identity, and they train (their scale leaves 0 in one step).
+#[test]
+fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = tiny();
+    let mut deep = tiny();
+    deep.model.encoder_blocks = [2, 3, 2];
+    deep.model.block_scale = true;
+    assert!(small.model.grows_into(&deep.model));
+    assert!(!deep.model.grows_into(&small.model), "no shrinking");
+    let unscaled = unicalib::net::config::NetConfig {
+        block_scale: false,
+        ..deep.model.clone()
+    };
+    assert!(!small.model.grows_into(&unscaled), "new blocks need a scale");
+    let wider = unicalib::net::config::NetConfig {
+        feature_dim: 24,
+        ..deep.model.clone()
+    };
+    assert!(!small.model.grows_into(&wider));
+
+    tch::manual_seed(21);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = UniCalibNet::new(&vs.root(), &small.model);
+    // A trained head: the untrained one's zero flow would hide any difference.
+    tch::no_grad(|| {
+        let mut w = vs.variables()["flow_head.conv2.weight"].shallow_clone();
+        w.copy_(&(w.randn_like() * 0.1));
+    });
+    let path = dir.path().join("small.safetensors");
+    checkpoint::save(&path, &vs, None, &meta(&small, 0)).unwrap();
+    let (_, tensors) = checkpoint::read(&path).unwrap();
+
+    tch::manual_seed(22);
+    let mut vs2 = nn::VarStore::new(Device::Cpu);
+    let grown = UniCalibNet::new(&vs2.root(), &deep.model);
+    checkpoint::load_grown(&path, &mut vs2, &tensors).unwrap();
+    let input = random_input(1, 32, 64);
+    let (a, b) = (net.forward_last(&input, 2), grown.forward_last(&input, 2));
+    assert!(a.flow.abs().max().double_value(&[]) > 1e-3, "a flow to compare");
+    let diff = (&a.flow - &b.flow).abs().max().double_value(&[]);
+    assert!(diff < 1e-5, "the grown network's flow differs by {diff}");
+    let diff = (&a.info - &b.info).abs().max().double_value(&[]);
+    assert!(diff < 1e-5, "the grown network's info differs by {diff}");
+    let vars = vs2.variables();
+    assert_eq!(vars["fnet.layer1.0.scale"].double_value(&[0, 0, 0, 0]), 1.0);
+    assert_eq!(vars["fnet.layer2.2.scale"].double_value(&[0, 0, 0, 0]), 0.0);
+
+    let mut opt = AdamW::new(&vs2, 1e-5);
+    let preds = grown.forward_t(&input, 2, true);
+    // Away from the untrained head's zero flow, where the square has no gradient.
+    let loss = (&preds.last().unwrap().flow - 1.0).square().mean(Kind::Float);
+    loss.backward();
+    opt.step(1e-3);
+    let moved = vars["fnet.layer2.2.scale"].abs().max().double_value(&[]);
+    assert!(moved > 0.0, "a new block's scale did not train");
+
+    // A shape that differs is an error, not a partial load.
+    tch::manual_seed(23);
+    let mut vs3 = nn::VarStore::new(Device::Cpu);
+    let _ = UniCalibNet::new(&vs3.root(), &wider);
+    let e = checkpoint::load_grown(&path, &mut vs3, &tensors).unwrap_err();
+    assert!(e.to_string().contains("in the file"), "{e}");
+}
+
 #[test]
 fn configs_reject_unknown_keys_and_bad_values() {
     let text = include_str!("../configs/tiny.toml");

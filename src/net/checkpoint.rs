@@ -129,6 +129,73 @@ pub fn load_model(
     })
 }
 
+/// The residual block a variable belongs to (`fnet.layer2.1.` of `fnet.layer2.1.conv1.weight`),
+/// if it is in one.
+fn block_prefix(name: &str) -> Option<String> {
+    let parts: Vec<&str> = name.split('.').collect();
+    let i = parts.windows(2).position(|w| {
+        w[0].starts_with("layer") && !w[1].is_empty() && w[1].bytes().all(|b| b.is_ascii_digit())
+    })?;
+    Some(parts[..i + 2].join(".") + ".")
+}
+
+/// Copies the variables of a shallower network into a deeper one that grows from it
+/// ([`NetConfig::grows_into`](super::config::NetConfig::grows_into)), keeping its function:
+/// every tensor of the file must find its variable, the blocks the file has get their
+/// residual scale at 1, the blocks it lacks keep their random weights behind a scale of 0
+/// (so each new block is the identity until training moves its scale). Anything else
+/// missing, or a shape that differs, is an error, as in [`load_model`].
+pub fn load_grown(
+    path: &Path,
+    vs: &mut nn::VarStore,
+    tensors: &HashMap<String, Tensor>,
+) -> Result<(), NetError> {
+    let vars = vs.variables();
+    let mut unexpected: Vec<&String> = tensors
+        .keys()
+        .filter(|k| *k != META && !k.starts_with("optim.") && !vars.contains_key(*k))
+        .collect();
+    unexpected.sort();
+    if !unexpected.is_empty() {
+        return Err(err(path, format!("unexpected tensors: {unexpected:?}")));
+    }
+    let in_file = |prefix: &str| tensors.keys().any(|k| k.starts_with(prefix));
+    let mut missing = vec![];
+    tch::no_grad(|| {
+        for (name, mut dst) in vars {
+            match (tensors.get(&name), block_prefix(&name)) {
+                (Some(src), _) => {
+                    if src.size() != dst.size() || src.kind() != dst.kind() {
+                        return Err(err(
+                            path,
+                            format!(
+                                "{name}: {:?} {:?} in the file, {:?} {:?} in the model",
+                                src.size(),
+                                src.kind(),
+                                dst.size(),
+                                dst.kind()
+                            ),
+                        ));
+                    }
+                    dst.copy_(&src.to_device(dst.device()));
+                }
+                (None, Some(block)) if name.ends_with(".scale") => {
+                    let _ = dst.fill_(if in_file(&block) { 1.0 } else { 0.0 });
+                }
+                // A new block's own weights: random, behind its zero scale.
+                (None, Some(block)) if !in_file(&block) => {}
+                (None, _) => missing.push(name),
+            }
+        }
+        Ok(())
+    })?;
+    if !missing.is_empty() {
+        missing.sort();
+        return Err(err(path, format!("missing tensors: {missing:?}")));
+    }
+    Ok(())
+}
+
 /// A trained network ready for inference.
 pub struct LoadedNet {
     pub vs: nn::VarStore,

@@ -40,6 +40,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
         include_str!("../../configs/cpu-polish-wide.toml"),
     ),
     (
+        "cpu-polish-deep",
+        include_str!("../../configs/cpu-polish-deep.toml"),
+    ),
+    (
         "cpu-polish-wide-variety",
         include_str!("../../configs/cpu-polish-wide-variety.toml"),
     ),
@@ -91,6 +95,11 @@ pub struct NetConfig {
     /// Clamp of the predicted log-variance (log sigma^2).
     pub log_var_min: f64,
     pub log_var_max: f64,
+    /// Every encoder residual block scales its residual branch by a learned per-channel factor
+    /// (`scale`, as ConvNeXt's layer scale), so that a trained network can grow deeper: blocks
+    /// it did not have start at 0, the identity (`checkpoint::load_grown`).
+    #[serde(default)]
+    pub block_scale: bool,
 }
 
 impl NetConfig {
@@ -101,6 +110,20 @@ impl NetConfig {
             iters: other.iters,
             ..self.clone()
         } == *other
+    }
+
+    /// Whether a network of this architecture can be grown into `other` without changing its
+    /// function: `other` has at least as many encoder blocks in every stage, scales its blocks
+    /// (so the new ones can start as the identity), and matches in everything else.
+    pub fn grows_into(&self, other: &NetConfig) -> bool {
+        other.block_scale
+            && (self.encoder_blocks.iter().zip(&other.encoder_blocks)).all(|(a, b)| a <= b)
+            && NetConfig {
+                iters: other.iters,
+                encoder_blocks: other.encoder_blocks,
+                block_scale: true,
+                ..self.clone()
+            } == *other
     }
 }
 

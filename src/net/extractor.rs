@@ -62,10 +62,19 @@ pub struct BasicBlock {
     conv2: nn::Conv2D,
     norm2: NormLayer,
     downsample: Option<(nn::Conv2D, NormLayer)>,
+    /// Per-channel scale of the residual branch (`NetConfig::block_scale`).
+    scale: Option<Tensor>,
 }
 
 impl BasicBlock {
-    pub fn new(p: nn::Path, cin: i64, cout: i64, stride: i64, norm: Norm) -> Self {
+    pub fn new(
+        p: nn::Path,
+        cin: i64,
+        cout: i64,
+        stride: i64,
+        norm: Norm,
+        block_scale: bool,
+    ) -> Self {
         let downsample = (stride != 1 || cin != cout).then(|| {
             (
                 conv(&p / "downsample" / "0", cin, cout, 1, stride),
@@ -78,6 +87,7 @@ impl BasicBlock {
             conv2: conv(&p / "conv2", cout, cout, 3, 1),
             norm2: NormLayer::new(&p / "norm2", norm, cout),
             downsample,
+            scale: block_scale.then(|| p.var("scale", &[1, cout, 1, 1], nn::Init::Const(1.0))),
         }
     }
 }
@@ -85,7 +95,10 @@ impl BasicBlock {
 impl ModuleT for BasicBlock {
     fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         let y = self.norm1.forward_t(&x.apply(&self.conv1), train).relu();
-        let y = self.norm2.forward_t(&y.apply(&self.conv2), train).relu();
+        let mut y = self.norm2.forward_t(&y.apply(&self.conv2), train).relu();
+        if let Some(g) = &self.scale {
+            y = y * g;
+        }
         let x = match &self.downsample {
             Some((c, n)) => n.forward_t(&x.apply(c), train),
             None => x.shallow_clone(),
@@ -111,6 +124,7 @@ impl ResNetFpn {
         widths: [i64; 3],
         out_dim: i64,
         norm: Norm,
+        block_scale: bool,
     ) -> Self {
         let mut layers = vec![];
         let mut cin = widths[0];
@@ -119,8 +133,8 @@ impl ResNetFpn {
             let lp = &p / format!("layer{}", i + 1);
             let layer = (0..n)
                 .map(|b| {
-                    let blk =
-                        BasicBlock::new(&lp / b, cin, w, if b == 0 { stride } else { 1 }, norm);
+                    let s = if b == 0 { stride } else { 1 };
+                    let blk = BasicBlock::new(&lp / b, cin, w, s, norm, block_scale);
                     cin = w;
                     blk
                 })

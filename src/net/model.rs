@@ -75,6 +75,7 @@ impl UniCalibNet {
             c.encoder_widths,
             fd,
             Norm::Instance,
+            c.block_scale,
         );
         let fnet_camera = (!c.unified_encoder).then(|| {
             ResNetFpn::new(
@@ -84,6 +85,7 @@ impl UniCalibNet {
                 c.encoder_widths,
                 fd,
                 Norm::Instance,
+                c.block_scale,
             )
         });
         let reliability = c
@@ -97,6 +99,7 @@ impl UniCalibNet {
             c.encoder_widths,
             hc,
             Norm::Batch,
+            c.block_scale,
         );
         let corr_ch = CorrPyramid::channels(c.corr_levels, c.corr_radius);
         UniCalibNet {

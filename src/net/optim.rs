@@ -43,6 +43,12 @@ impl OneCycle {
     }
 }
 
+/// The learning-rate multiple of the encoder blocks' residual scales (`*.scale`,
+/// `NetConfig::block_scale`). A scale is one factor per channel and a grown block's starts at
+/// 0: Adam moves a parameter by about the learning rate per step, so at a fine-tuning rate of
+/// 1e-4 a new block could reach no more than 0.1 in a thousand steps.
+pub const SCALE_LR_MULTIPLIER: f64 = 20.0;
+
 /// AdamW (decoupled weight decay) over a var store's trainable variables, in name order.
 #[derive(Debug)]
 pub struct AdamW {
@@ -121,7 +127,11 @@ impl AdamW {
         let bc1 = 1.0 - self.beta1.powi(t);
         let bc2 = 1.0 - self.beta2.powi(t);
         tch::no_grad(|| {
-            for (((_, p), m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
+            for (((name, p), m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
+                let lr = match name.ends_with(".scale") {
+                    true => lr * SCALE_LR_MULTIPLIER,
+                    false => lr,
+                };
                 let g = p.grad();
                 if !g.defined() {
                     continue;

@@ -187,15 +187,21 @@ pub fn train(
         seconds = meta.train_seconds;
     } else if let Some(init) = &opts.init {
         let (meta, tensors) = checkpoint::read(init)?;
-        if !meta.config.model.same_architecture(&cfg.model) {
+        let from = &meta.config.model;
+        if from.same_architecture(&cfg.model) {
+            checkpoint::load_model(init, &mut vs, &tensors)?;
+        } else if from.grows_into(&cfg.model) {
+            // A deeper network from a trained one: its new blocks start as the identity.
+            checkpoint::load_grown(init, &mut vs, &tensors)?;
+        } else {
             bail!(
-                "{} holds a {:?} network whose architecture differs from {:?}'s",
+                "{} holds a {:?} network whose architecture differs from {:?}'s (and {:?} cannot grow from it: see NetConfig::grows_into)",
                 init.display(),
                 meta.config.name,
+                cfg.name,
                 cfg.name
             );
         }
-        checkpoint::load_model(init, &mut vs, &tensors)?;
     }
     let text = toml::to_string(&cfg)?;
     write_atomic(&opts.out.join("config.toml"), text.as_bytes())?;
