@@ -420,7 +420,10 @@ fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train()
         block_scale: false,
         ..deep.model.clone()
     };
-    assert!(!small.model.grows_into(&unscaled), "new blocks need a scale");
+    assert!(
+        !small.model.grows_into(&unscaled),
+        "new blocks need a scale"
+    );
     let wider = unicalib::net::config::NetConfig {
         feature_dim: 24,
         ..deep.model.clone()
@@ -445,7 +448,10 @@ fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train()
     checkpoint::load_grown(&path, &mut vs2, &tensors).unwrap();
     let input = random_input(1, 32, 64);
     let (a, b) = (net.forward_last(&input, 2), grown.forward_last(&input, 2));
-    assert!(a.flow.abs().max().double_value(&[]) > 1e-3, "a flow to compare");
+    assert!(
+        a.flow.abs().max().double_value(&[]) > 1e-3,
+        "a flow to compare"
+    );
     let diff = (&a.flow - &b.flow).abs().max().double_value(&[]);
     assert!(diff < 1e-5, "the grown network's flow differs by {diff}");
     let diff = (&a.info - &b.info).abs().max().double_value(&[]);
@@ -457,7 +463,9 @@ fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train()
     let mut opt = AdamW::new(&vs2, 1e-5);
     let preds = grown.forward_t(&input, 2, true);
     // Away from the untrained head's zero flow, where the square has no gradient.
-    let loss = (&preds.last().unwrap().flow - 1.0).square().mean(Kind::Float);
+    let loss = (&preds.last().unwrap().flow - 1.0)
+        .square()
+        .mean(Kind::Float);
     loss.backward();
     opt.step(1e-3);
     let moved = vars["fnet.layer2.2.scale"].abs().max().double_value(&[]);

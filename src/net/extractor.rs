@@ -97,7 +97,11 @@ impl ModuleT for BasicBlock {
         let y = self.norm1.forward_t(&x.apply(&self.conv1), train).relu();
         let mut y = self.norm2.forward_t(&y.apply(&self.conv2), train).relu();
         if let Some(g) = &self.scale {
-            y = y * g;
+            // Not `*=` (tch's in-place mul_): the ReLU's backward needs `y`.
+            #[allow(clippy::assign_op_pattern)]
+            {
+                y = y * g;
+            }
         }
         let x = match &self.downsample {
             Some((c, n)) => n.forward_t(&x.apply(c), train),
