@@ -95,38 +95,61 @@ pub fn load_model(
     tensors: &HashMap<String, Tensor>,
 ) -> Result<(), NetError> {
     let vars = vs.variables();
-    let mut missing: Vec<&String> = vars.keys().filter(|k| !tensors.contains_key(*k)).collect();
+    reject_missing(path, vars.keys().filter(|k| !tensors.contains_key(*k)))?;
+    reject_unexpected(path, &vars, tensors)?;
+    tch::no_grad(|| {
+        for (name, mut dst) in vars {
+            copy_checked(path, &name, &tensors[&name], &mut dst)?;
+        }
+        Ok(())
+    })
+}
+
+fn reject_missing<'a>(
+    path: &Path,
+    missing: impl Iterator<Item = &'a String>,
+) -> Result<(), NetError> {
+    let mut missing: Vec<&String> = missing.collect();
     missing.sort();
-    if !missing.is_empty() {
-        return Err(err(path, format!("missing tensors: {missing:?}")));
+    match missing.is_empty() {
+        true => Ok(()),
+        false => Err(err(path, format!("missing tensors: {missing:?}"))),
     }
+}
+
+/// Every tensor of the file but its metadata and optimizer state must be a model variable.
+fn reject_unexpected(
+    path: &Path,
+    vars: &HashMap<String, Tensor>,
+    tensors: &HashMap<String, Tensor>,
+) -> Result<(), NetError> {
     let mut unexpected: Vec<&String> = tensors
         .keys()
         .filter(|k| *k != META && !k.starts_with("optim.") && !vars.contains_key(*k))
         .collect();
     unexpected.sort();
-    if !unexpected.is_empty() {
-        return Err(err(path, format!("unexpected tensors: {unexpected:?}")));
+    match unexpected.is_empty() {
+        true => Ok(()),
+        false => Err(err(path, format!("unexpected tensors: {unexpected:?}"))),
     }
-    tch::no_grad(|| {
-        for (name, mut dst) in vars {
-            let src = &tensors[&name];
-            if src.size() != dst.size() || src.kind() != dst.kind() {
-                return Err(err(
-                    path,
-                    format!(
-                        "{name}: {:?} {:?} in the file, {:?} {:?} in the model",
-                        src.size(),
-                        src.kind(),
-                        dst.size(),
-                        dst.kind()
-                    ),
-                ));
-            }
-            dst.copy_(&src.to_device(dst.device()));
-        }
-        Ok(())
-    })
+}
+
+/// Copies one tensor into its variable; a shape or kind that differs is an error.
+fn copy_checked(path: &Path, name: &str, src: &Tensor, dst: &mut Tensor) -> Result<(), NetError> {
+    if src.size() != dst.size() || src.kind() != dst.kind() {
+        return Err(err(
+            path,
+            format!(
+                "{name}: {:?} {:?} in the file, {:?} {:?} in the model",
+                src.size(),
+                src.kind(),
+                dst.size(),
+                dst.kind()
+            ),
+        ));
+    }
+    dst.copy_(&src.to_device(dst.device()));
+    Ok(())
 }
 
 /// The residual block a variable belongs to (`fnet.layer2.1.` of `fnet.layer2.1.conv1.weight`),
@@ -151,49 +174,34 @@ pub fn load_grown(
     tensors: &HashMap<String, Tensor>,
 ) -> Result<(), NetError> {
     let vars = vs.variables();
-    let mut unexpected: Vec<&String> = tensors
-        .keys()
-        .filter(|k| *k != META && !k.starts_with("optim.") && !vars.contains_key(*k))
-        .collect();
-    unexpected.sort();
-    if !unexpected.is_empty() {
-        return Err(err(path, format!("unexpected tensors: {unexpected:?}")));
-    }
+    reject_unexpected(path, &vars, tensors)?;
     let in_file = |prefix: &str| tensors.keys().any(|k| k.starts_with(prefix));
-    let mut missing = vec![];
+    // What growing may leave out of the file: a block's scale (1 for a block the file has, 0
+    // for a new one), and a new block's own weights, which keep their random values.
+    let grown = |name: &str| -> Option<Option<f64>> {
+        let block = block_prefix(name)?;
+        match (name.ends_with(".scale"), in_file(&block)) {
+            (true, has) => Some(Some(if has { 1.0 } else { 0.0 })),
+            (false, false) => Some(None),
+            (false, true) => None,
+        }
+    };
+    reject_missing(
+        path,
+        (vars.keys()).filter(|k| !tensors.contains_key(*k) && grown(k).is_none()),
+    )?;
     tch::no_grad(|| {
         for (name, mut dst) in vars {
-            match (tensors.get(&name), block_prefix(&name)) {
-                (Some(src), _) => {
-                    if src.size() != dst.size() || src.kind() != dst.kind() {
-                        return Err(err(
-                            path,
-                            format!(
-                                "{name}: {:?} {:?} in the file, {:?} {:?} in the model",
-                                src.size(),
-                                src.kind(),
-                                dst.size(),
-                                dst.kind()
-                            ),
-                        ));
-                    }
-                    dst.copy_(&src.to_device(dst.device()));
+            match (tensors.get(&name), grown(&name)) {
+                (Some(src), _) => copy_checked(path, &name, src, &mut dst)?,
+                (None, Some(Some(scale))) => {
+                    let _ = dst.fill_(scale);
                 }
-                (None, Some(block)) if name.ends_with(".scale") => {
-                    let _ = dst.fill_(if in_file(&block) { 1.0 } else { 0.0 });
-                }
-                // A new block's own weights: random, behind its zero scale.
-                (None, Some(block)) if !in_file(&block) => {}
-                (None, _) => missing.push(name),
+                _ => {}
             }
         }
         Ok(())
-    })?;
-    if !missing.is_empty() {
-        missing.sort();
-        return Err(err(path, format!("missing tensors: {missing:?}")));
-    }
-    Ok(())
+    })
 }
 
 /// A trained network ready for inference.
