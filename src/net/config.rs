@@ -119,11 +119,11 @@ impl NetConfig {
         other.block_scale
             && (self.encoder_blocks.iter().zip(&other.encoder_blocks)).all(|(a, b)| a <= b)
             && NetConfig {
-                iters: other.iters,
                 encoder_blocks: other.encoder_blocks,
                 block_scale: true,
                 ..self.clone()
-            } == *other
+            }
+            .same_architecture(other)
     }
 }
 
