@@ -4,7 +4,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use tch::{Device, Tensor};
 use unicalib::net::data::{load_frames, FrameData};
-use unicalib::net::infer::{InferOptions, TestViews};
+use unicalib::net::infer::{EdgeOutcome, InferOptions, TestViews};
 use unicalib::net::train::{train, TrainOptions};
 use unicalib::net::Config;
 
@@ -395,6 +395,26 @@ pub fn max_correction(k: f64) -> Result<Option<f64>> {
     }
 }
 
+/// `--no-edge-refine` / `--edge-params FILE`: the depth-edge refinement's settings, if any
+/// (on by default).
+pub fn edge_params(
+    off: bool,
+    file: Option<&std::path::Path>,
+) -> Result<Option<unicalib::calib::edges::EdgeRefineParams>> {
+    match file {
+        Some(_) if off => bail!("--edge-params and --no-edge-refine contradict each other"),
+        None if off => Ok(None),
+        None => Ok(Some(Default::default())),
+        Some(f) => {
+            let text = std::fs::read_to_string(f)
+                .with_context(|| format!("cannot read --edge-params {}", f.display()))?;
+            let p =
+                toml::from_str(&text).with_context(|| format!("--edge-params {}", f.display()))?;
+            Ok(Some(p))
+        }
+    }
+}
+
 /// What a table's label adds for test-time views other than the trained window.
 fn views_label(o: &InferOptions) -> String {
     match (o.views, o.view_passes) {
@@ -564,7 +584,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     for s in per_seq.iter().chain(std::iter::once(&overall)) {
         print!("{}", s.summary.table(&format!("{label}, {}", s.label)));
         println!(
-            "  EPE {:.3} px (1px {:.1}%, 3px {:.1}%), failures {} of {}{}",
+            "  EPE {:.3} px (1px {:.1}%, 3px {:.1}%), failures {} of {}{}{}",
             s.flow.epe,
             100.0 * s.flow.px1,
             100.0 * s.flow.px3,
@@ -573,6 +593,10 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
             match s.stopped_early {
                 0 => String::new(),
                 n => format!(", {n} stopped before the last pass (the earlier estimate counts)"),
+            },
+            match s.edge_kept {
+                0 => String::new(),
+                n => format!(", {n} kept the network's estimate (too few depth edges)"),
             }
         );
     }
@@ -586,8 +610,8 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         print!("per frame: ");
     }
     println!(
-        "projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, total {:.1} ms ({:.2} frames/s)",
-        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.total_ms, a.joint as f64 * 1e3 / t.total_ms
+        "projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, edge refinement {:.1} ms, total {:.1} ms ({:.2} frames/s)",
+        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.edge_ms, t.total_ms, a.joint as f64 * 1e3 / t.total_ms
     );
     let report = serde_json::json!({
         "data": a.data.display().to_string(),
@@ -645,6 +669,14 @@ pub fn calibrate_model(
         );
         if let Some(why) = &c.stop {
             println!("{what}: the cascade stopped early, {why}");
+        }
+        match &c.edge {
+            Some(EdgeOutcome::Refined { matches, rms_px }) => println!(
+                "{what}: refined on {matches} depth-edge matches (rms {rms_px:.2} px) in {:.1} ms",
+                t.edge_ms
+            ),
+            Some(EdgeOutcome::Kept(why)) => println!("{what}: kept the network's estimate: {why}"),
+            None => {}
         }
     };
     // Per frame, each frame is calibrated as it is read; only a joint calibration holds them all.
@@ -784,6 +816,12 @@ pub struct SelftestArgs {
     /// defaults). Default: each network's own training setting.
     #[arg(long)]
     pub camera_depth_error: Option<String>,
+    /// Keep the network's estimate: no depth-edge refinement after the passes.
+    #[arg(long)]
+    pub no_edge_refine: bool,
+    /// A TOML file of `calib::edges::EdgeRefineParams` fields (missing ones take the defaults).
+    #[arg(long)]
+    pub edge_params: Option<PathBuf>,
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
@@ -814,6 +852,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     )?;
     let opts = InferOptions {
         max_correction: max_correction(a.max_correction)?,
+        edge_refine: edge_params(a.no_edge_refine, a.edge_params.as_deref())?,
         ..opts
     };
     let loaded = load_nets_with_depth_error(&paths, device, a.camera_depth_error.as_deref())?;
@@ -878,6 +917,9 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
                     errors.push(r.error);
                     if let Some(why) = &c.stop {
                         println!("{:>9} the cascade stopped early, {why}", "");
+                    }
+                    if let Some(EdgeOutcome::Kept(why)) = &c.edge {
+                        println!("{:>9} kept the network's estimate: {why}", "");
                     }
                 }
                 Err(e) => {
@@ -985,6 +1027,25 @@ pub fn bench_network(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn edge_refinement_is_on_by_default_and_its_settings_file_is_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let (good, bad) = (dir.path().join("good.toml"), dir.path().join("bad.toml"));
+        std::fs::write(&good, "search_px = 2.5\n").unwrap();
+        std::fs::write(&bad, "serch_px = 2.5\n").unwrap();
+        assert_eq!(edge_params(false, None).unwrap(), Some(Default::default()));
+        assert_eq!(edge_params(true, None).unwrap(), None);
+        let p = edge_params(false, Some(&good)).unwrap().unwrap();
+        assert_eq!((p.search_px, p.min_matches), (2.5, 30));
+        let e = format!("{:#}", edge_params(false, Some(&bad)).unwrap_err());
+        assert!(e.contains("serch_px"), "{e}");
+        assert!(
+            edge_params(true, Some(&good)).is_err(),
+            "contradicting flags"
+        );
+        assert!(edge_params(false, Some(&dir.path().join("none.toml"))).is_err());
+    }
 
     #[test]
     fn max_correction_is_a_positive_multiple_or_inf_for_no_check() {

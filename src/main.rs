@@ -221,6 +221,15 @@ struct FlowArgs {
     /// the sample is a failure instead of a wild estimate (`inf`: no check).
     #[arg(long, default_value_t = unicalib::net::infer::DEFAULT_MAX_CORRECTION)]
     max_correction: f64,
+    /// Keep the network's estimate: no depth-edge refinement after the passes (by default the
+    /// estimate is refined by matching LiDAR range boundaries to the camera depth's edges at
+    /// full resolution, see calib::edges).
+    #[arg(long)]
+    no_edge_refine: bool,
+    /// A TOML file of calib::edges::EdgeRefineParams fields for the depth-edge refinement
+    /// (missing ones take the defaults).
+    #[arg(long)]
+    edge_params: Option<PathBuf>,
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -264,6 +273,7 @@ impl FlowArgs {
             variance_weights: !self.no_variance_weights,
             iters: self.iters,
             max_correction: cmd_net::max_correction(self.max_correction)?,
+            edge_refine: cmd_net::edge_params(self.no_edge_refine, self.edge_params.as_deref())?,
             ..passes
         })
     }

@@ -194,3 +194,144 @@ fn ego_motion_distorts_a_static_wall() {
         );
     }
 }
+
+/// Posts in front of a wall, seen by a level HDL-64E (ideal) and a KITTI-like camera.
+fn posts_scene() -> unicalib::scene::Scene {
+    let mut b = builder();
+    add_static(&mut b, "ground", &horizontal_plane(-1.73, 300.0));
+    add_static(&mut b, "wall", &wall_x(25.0, 60.0));
+    for i in 0..14 {
+        // Spread over the view (+-40 deg) and 6-17 m, widths 0.3-1.6 m.
+        let f = i as f32;
+        let x = 6.0 + (f * 3.7) % 11.0;
+        let y = x * (((f * 0.61) % 1.0) * 1.6 - 0.8);
+        let w = 0.3 + (f * 0.37) % 1.3;
+        let mut post = MeshBuilder::default();
+        post.box_(
+            Vec3::new(x, y, -1.73),
+            Vec3::new(w, w, 3.0),
+            0.0,
+            1.0,
+            false,
+        );
+        add_static(&mut b, &format!("post{i}"), &post);
+    }
+    build(b)
+}
+
+#[test]
+fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
+    use unicalib::calib::edges::{
+        lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineError, EdgeRefineParams,
+        FrameEdges,
+    };
+    use unicalib::depth::camera_depth::MonoDepthErrorModel;
+    let scene = posts_scene();
+    let cam = PinholeCamera::new(480, 160, 240.0, 240.0, 239.5, 79.5).unwrap();
+    // KITTI's axes: camera x = -LiDAR y, y = -LiDAR z, z = LiDAR x; the camera 0.27 m ahead
+    // of and 0.08 m below the LiDAR.
+    let cam_from_lidar = Se3::from_row_major_3x4(&[
+        0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, -0.08, 1.0, 0.0, 0.0, -0.27,
+    ])
+    .unwrap();
+    let init = Se3::exp([
+        0.02,
+        -0.01,
+        0.03,
+        0.05f64.to_radians(),
+        -0.06f64.to_radians(),
+        0.04f64.to_radians(),
+    ]) * cam_from_lidar;
+    let p = EdgeRefineParams::DEFAULT;
+    let lidar = SpinningLidar::new(SpinningLidarParams::hdl64e().ideal()).unwrap();
+    let state = scene.state_at(0.0);
+    // Three frames from rig positions a few centimetres apart: the beams' fixed azimuths
+    // land elsewhere on each post, so each frame's boundaries err differently.
+    let frames: Vec<_> = [0.0, 0.13, 0.29]
+        .into_iter()
+        .map(|x| {
+            let world_from_lidar = Se3::from_translation(DVec3::new(x, 0.0, 0.0));
+            let f = render_camera(
+                &scene,
+                &cam,
+                &(world_from_lidar * cam_from_lidar.inverse()),
+                &state,
+                &Lighting::default(),
+                &CameraRenderOptions::default(),
+                1,
+            );
+            let scan = scan_lidar(&scene, &lidar, |_| world_from_lidar, 0.0, 3, 0);
+            let points: Vec<[f32; 4]> = (scan.points.iter())
+                .map(|q| [q.x, q.y, q.z, q.intensity])
+                .collect();
+            (lidar_boundaries(&points, &cam, &init, &p), f.depth)
+        })
+        .collect();
+    assert!(
+        frames.iter().all(|(b, _)| b.len() > 150),
+        "boundaries per frame"
+    );
+    // The error of an estimate as a twist in the camera frame: (x, y, z) cm, (rx, ry, rz) deg.
+    let error = |est: &Se3| {
+        let e = (*est * cam_from_lidar.inverse()).log();
+        [0, 1, 2, 3, 4, 5].map(|k| {
+            if k < 3 {
+                e[k] * 100.0
+            } else {
+                e[k].to_degrees()
+            }
+        })
+    };
+    // Exact depth, then the emulated monocular estimator's (scale, warp, noise, smeared edges).
+    for emulate in [false, true] {
+        let edges: Vec<DepthEdges> = (frames.iter().enumerate())
+            .map(|(i, (_, depth))| {
+                let d = match emulate {
+                    false => depth.clone(),
+                    true => MonoDepthErrorModel::default()
+                        .apply(depth, cam.width, cam.height, 7, i as u32),
+                };
+                DepthEdges::detect(&d, cam.width, cam.height, &p)
+            })
+            .collect();
+        let fe: Vec<FrameEdges> = (frames.iter().zip(&edges))
+            .map(|((b, _), e)| FrameEdges {
+                boundaries: b,
+                edges: e,
+            })
+            .collect();
+        let r = refine_with_edges(&fe, &cam, &init, &p).unwrap();
+        let (before, after) = (error(&init), error(&r.cam_from_lidar));
+        // Near-vertical boundaries fix x, z (through parallax) and the pan (about y); y and
+        // the tilt keep what the prior says. Exact depth: each of the three to under half;
+        // the emulated estimator: the pan to under half, x and z together to under 0.7.
+        let context = format!(
+            "estimator emulated {emulate}: {before:.4?} -> {after:.4?} ({} matches, rms {:.2} px)",
+            r.matches, r.rms_px
+        );
+        assert!(after[4].abs() < 0.5 * before[4].abs(), "pan: {context}");
+        if emulate {
+            assert!(
+                after[0].hypot(after[2]) < 0.7 * before[0].hypot(before[2]),
+                "x, z: {context}"
+            );
+        } else {
+            for k in [0, 2] {
+                assert!(
+                    after[k].abs() < 0.5 * before[k].abs(),
+                    "axis {k}: {context}"
+                );
+            }
+        }
+    }
+    // Too few boundaries is a typed error, not a guess.
+    let edges = DepthEdges::detect(&frames[0].1, cam.width, cam.height, &p);
+    let few = [FrameEdges {
+        boundaries: &frames[0].0[..10],
+        edges: &edges,
+    }];
+    assert!(matches!(
+        refine_with_edges(&few, &cam, &init, &p),
+        Err(EdgeRefineError::InsufficientMatches { required: 30, .. })
+    ));
+}

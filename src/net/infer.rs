@@ -9,6 +9,9 @@ use super::data::{camera_depth_at, collate, make_sample_with_depth, FrameData, S
 use super::loss::{learned_log_var, LossKind};
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{Prediction, UniCalibNet};
+use crate::calib::edges::{
+    lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineParams, FrameEdges,
+};
 use crate::calib::flow::{flip_flow, flip_map};
 use crate::calib::metrics::{calib_error, summarize, CalibError, ErrorSummary};
 use crate::calib::oracle::FrameCalibration;
@@ -62,6 +65,10 @@ pub struct InferOptions {
     /// asked about a view it cannot read (a truck filling the frame, an unseen sensor) can
     /// still find a consistent, wildly wrong flow, and RANSAC agrees with it.
     pub max_correction: Option<f64>,
+    /// After the passes, refine the estimate on depth edges at full resolution
+    /// ([`crate::calib::edges`]) with these settings (None: the network's estimate is final).
+    #[serde(default)]
+    pub edge_refine: Option<EdgeRefineParams>,
 }
 
 impl Default for InferOptions {
@@ -74,6 +81,7 @@ impl Default for InferOptions {
             views: TestViews::Centre,
             view_passes: 0,
             max_correction: Some(DEFAULT_MAX_CORRECTION),
+            edge_refine: None,
         }
     }
 }
@@ -352,6 +360,15 @@ pub fn view_matches(
     out.ok_or_else(|| NetError::Data("no test-time view".into()))
 }
 
+/// What the depth-edge refinement ([`InferOptions::edge_refine`]) did to one calibration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum EdgeOutcome {
+    /// Refined on this many boundary-edge matches, with this root mean square residual.
+    Refined { matches: usize, rms_px: f64 },
+    /// The network's estimate was kept, for this reason (too few matches).
+    Kept(String),
+}
+
 /// Milliseconds per stage of one calibration.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 pub struct StageTimes {
@@ -360,6 +377,9 @@ pub struct StageTimes {
     pub camera_depth_ms: f64,
     pub network_ms: f64,
     pub pnp_ms: f64,
+    /// The depth-edge refinement ([`InferOptions::edge_refine`]), camera depth included.
+    #[serde(default)]
+    pub edge_ms: f64,
     pub total_ms: f64,
 }
 
@@ -373,6 +393,8 @@ pub struct ModelCalibration {
     /// Why the cascade stopped before its last pass, if it did (the estimate is the earlier
     /// pass's).
     pub stop: Option<String>,
+    /// What the depth-edge refinement did (None: not asked for, or no estimate to refine).
+    pub edge: Option<EdgeOutcome>,
     pub flow: FlowMetrics,
     pub times: StageTimes,
     pub sample: Sample,
@@ -646,6 +668,45 @@ pub fn calibrate_frames(
             }
         }
     }
+    let mut edge = None;
+    if let (Some(ep), Ok(r)) = (&opts.edge_refine, &mut result) {
+        let t = Instant::now();
+        // The last stage's estimator, at the camera's own resolution.
+        let full = DataConfig {
+            downscale: 1,
+            ..stage_data.last().expect("at least one stage").clone()
+        };
+        let cam = frame.camera;
+        let evidence: Vec<(Vec<_>, DepthEdges)> = (frames.iter().enumerate())
+            .map(|(j, f)| {
+                let d = camera_depth_at(f, &full, seed.wrapping_add((j as u64) << 48));
+                (
+                    lidar_boundaries(&f.points, &cam, &r.cam_from_lidar, ep),
+                    DepthEdges::detect(&d, cam.width, cam.height, ep),
+                )
+            })
+            .collect();
+        let views: Vec<FrameEdges> = (evidence.iter())
+            .map(|(b, e)| FrameEdges {
+                boundaries: b,
+                edges: e,
+            })
+            .collect();
+        match refine_with_edges(&views, &cam, &r.cam_from_lidar, ep) {
+            Ok(e) => {
+                r.cam_from_lidar = e.cam_from_lidar;
+                r.correction = e.cam_from_lidar * t_init.inverse();
+                r.error = calib_error(&delta, &r.correction);
+                edge = Some(EdgeOutcome::Refined {
+                    matches: e.matches,
+                    rms_px: e.rms_px,
+                });
+            }
+            // Too little edge evidence (an open highway) keeps the network's estimate.
+            Err(e) => edge = Some(EdgeOutcome::Kept(e.to_string())),
+        }
+        times.edge_ms = t.elapsed().as_secs_f64() * 1e3;
+    }
     // Beyond the range the initial error is assumed to lie in (the first network's), the
     // estimate is a guess. Only the end result is checked: the refining passes can bring back
     // a first pass that overshot (measured: docs/results.md).
@@ -669,6 +730,7 @@ pub fn calibrate_frames(
         result,
         passes: passes_kept,
         stop,
+        edge,
         flow: match first_flow.as_slice() {
             [one] => *one,
             all => super::metrics::combine(all),
@@ -692,6 +754,9 @@ pub struct ModelSampleResult {
     /// Why the cascade stopped early, if it did ([`ModelCalibration::stop`]).
     #[serde(default)]
     pub stop: Option<String>,
+    /// What the depth-edge refinement did ([`ModelCalibration::edge`]).
+    #[serde(default)]
+    pub edge: Option<EdgeOutcome>,
     pub correspondences: usize,
     pub inliers: usize,
     pub flow: FlowMetrics,
@@ -708,6 +773,9 @@ pub struct ModelSummary {
     /// Samples whose cascade stopped before its last pass (their estimate is counted).
     #[serde(default)]
     pub stopped_early: usize,
+    /// Samples where the depth-edge refinement kept the network's estimate.
+    #[serde(default)]
+    pub edge_kept: usize,
     pub flow: FlowMetrics,
     pub mean_times: StageTimes,
 }
@@ -721,6 +789,9 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
         summary: summarize(&errors),
         failures: samples.len() - errors.len(),
         stopped_early: samples.iter().filter(|s| s.stop.is_some()).count(),
+        edge_kept: (samples.iter())
+            .filter(|s| matches!(s.edge, Some(EdgeOutcome::Kept(_))))
+            .count(),
         flow: super::metrics::combine(&samples.iter().map(|s| s.flow).collect::<Vec<_>>()),
         mean_times: StageTimes {
             projection_ms: mean(|t| t.projection_ms),
@@ -728,6 +799,7 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
             camera_depth_ms: mean(|t| t.camera_depth_ms),
             network_ms: mean(|t| t.network_ms),
             pnp_ms: mean(|t| t.pnp_ms),
+            edge_ms: mean(|t| t.edge_ms),
             total_ms: mean(|t| t.total_ms),
         },
     }
@@ -773,6 +845,7 @@ pub fn evaluate_frames(
                 failure: c.result.as_ref().err().map(|e| e.to_string()),
                 passes: c.passes,
                 stop: c.stop.clone(),
+                edge: c.edge.clone(),
                 correspondences: c.result.as_ref().map_or(0, |r| r.correspondences),
                 inliers: c.result.as_ref().map_or(0, |r| r.inliers),
                 flow: c.flow,

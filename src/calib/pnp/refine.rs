@@ -24,6 +24,30 @@ impl Default for RefineParams {
     }
 }
 
+/// d(u, v) / d(rho, phi) of the pixel of camera-frame point `p` under a left-multiplied twist
+/// (T <- exp(delta) T): d(u,v)/dp, then dp/d(rho, phi) = [I | -[p]x].
+pub(crate) fn projection_jacobian(cam: &PinholeCamera, p: glam::DVec3) -> ([f64; 6], [f64; 6]) {
+    let iz = 1.0 / p.z;
+    let (a, b) = (cam.fx * iz, cam.fy * iz);
+    let ju = [
+        a,
+        0.0,
+        -a * p.x * iz,
+        -a * p.x * p.y * iz,
+        a * (p.z + p.x * p.x * iz),
+        -a * p.y,
+    ];
+    let jv = [
+        0.0,
+        b,
+        -b * p.y * iz,
+        -b * (p.z + p.y * p.y * iz),
+        b * p.x * p.y * iz,
+        b * p.x,
+    ];
+    (ju, jv)
+}
+
 /// Weighted robust cost and the 6x6 normal equations at a pose.
 fn linearize(
     pose: &Se3,
@@ -55,24 +79,7 @@ fn linearize(
             } else {
                 huber * (r - 0.5 * huber)
             };
-        // d(u,v)/dp, then dp/d(rho, phi) = [I | -[p]x].
-        let (a, b) = (cam.fx * iz, cam.fy * iz);
-        let ju = [
-            a,
-            0.0,
-            -a * p.x * iz,
-            -a * p.x * p.y * iz,
-            a * (p.z + p.x * p.x * iz),
-            -a * p.y,
-        ];
-        let jv = [
-            0.0,
-            b,
-            -b * p.y * iz,
-            -b * (p.z + p.y * p.y * iz),
-            b * p.x * p.y * iz,
-            b * p.x,
-        ];
+        let (ju, jv) = projection_jacobian(cam, p);
         let ju = Vector6::from_row_slice(&ju);
         let jv = Vector6::from_row_slice(&jv);
         h += w * (ju * ju.transpose() + jv * jv.transpose());
