@@ -291,7 +291,7 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
                     true => MonoDepthErrorModel::default()
                         .apply(depth, cam.width, cam.height, 7, i as u32),
                 };
-                DepthEdges::detect(&d, cam.width, cam.height, &p)
+                DepthEdges::detect(&d, cam.width, cam.height, &p).unwrap()
             })
             .collect();
         let fe: Vec<FrameEdges> = (frames.iter().zip(&edges))
@@ -325,7 +325,7 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
         }
     }
     // Too few boundaries is a typed error, not a guess.
-    let edges = DepthEdges::detect(&frames[0].1, cam.width, cam.height, &p);
+    let edges = DepthEdges::detect(&frames[0].1, cam.width, cam.height, &p).unwrap();
     let few = [FrameEdges {
         boundaries: &frames[0].0[..10],
         edges: &edges,

@@ -93,6 +93,12 @@ pub enum EdgeRefineError {
     InsufficientMatches { required: usize, actual: usize },
     #[error("edge refinement: the normal equations are singular")]
     Singular,
+    #[error("edge refinement: a depth map of {width}x{height} needs {} values, got {actual}", (*width as usize) * (*height as usize))]
+    DepthSize {
+        width: u32,
+        height: u32,
+        actual: usize,
+    },
 }
 
 /// A LiDAR boundary: where the range jumps between two neighbouring returns of one ring.
@@ -184,8 +190,20 @@ impl DepthEdges {
     /// at a local maximum of the log-depth gradient. The boundary is where the depth crosses
     /// halfway between the two sides: an estimator's smeared band (a symmetric blur) keeps
     /// that crossing where the step was. Pixels without depth (0) make no edge.
-    pub fn detect(depth: &[f32], width: u32, height: u32, p: &EdgeRefineParams) -> DepthEdges {
+    pub fn detect(
+        depth: &[f32],
+        width: u32,
+        height: u32,
+        p: &EdgeRefineParams,
+    ) -> Result<DepthEdges, EdgeRefineError> {
         let (w, s) = (width as usize, p.camera_span_px.max(1));
+        if depth.len() != w * height as usize {
+            return Err(EdgeRefineError::DepthSize {
+                width,
+                height,
+                actual: depth.len(),
+            });
+        }
         let mut rows = Vec::with_capacity(height as usize);
         for y in 0..height as usize {
             let d = &depth[y * w..(y + 1) * w];
@@ -232,7 +250,7 @@ impl DepthEdges {
             }
             rows.push(row);
         }
-        DepthEdges { rows }
+        Ok(DepthEdges { rows })
     }
 
     /// The nearest edge of `sign` to column `u` in row `r`, within `radius`.
@@ -381,7 +399,7 @@ mod tests {
     fn a_depth_step_is_one_edge_halfway_between_the_pixels_with_the_nearer_side_as_sign() {
         let p = EdgeRefineParams::DEFAULT;
         for (near_left, smear) in [(true, false), (false, false), (true, true), (false, true)] {
-            let e = DepthEdges::detect(&step(near_left, smear), 40, 3, &p);
+            let e = DepthEdges::detect(&step(near_left, smear), 40, 3, &p).unwrap();
             for row in &e.rows {
                 assert_eq!(row.len(), 1, "{near_left} {smear}: {row:?}");
                 let edge = row[0];
@@ -401,8 +419,12 @@ mod tests {
         let mut d = step(true, false);
         // Row 1 loses its depth next to the step (an estimator's cut): no edge there.
         d[40 + 23] = 0.0;
-        let e = DepthEdges::detect(&d, 40, 3, &p);
+        let e = DepthEdges::detect(&d, 40, 3, &p).unwrap();
         assert!(e.rows[1].is_empty());
+        assert!(matches!(
+            DepthEdges::detect(&d[1..], 40, 3, &p),
+            Err(EdgeRefineError::DepthSize { actual: 119, .. })
+        ));
         assert_eq!(e.nearest(0, 22.0, 1, 4.0).map(|e| e.u), Some(20.5));
         assert!(e.nearest(0, 22.0, -1, 4.0).is_none(), "wrong sign");
         assert!(e.nearest(0, 25.0, 1, 4.0).is_none(), "beyond the radius");

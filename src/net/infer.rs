@@ -677,22 +677,26 @@ pub fn calibrate_frames(
             ..stage_data.last().expect("at least one stage").clone()
         };
         let cam = frame.camera;
-        let evidence: Vec<(Vec<_>, DepthEdges)> = (frames.iter().enumerate())
+        let evidence: Result<Vec<(Vec<_>, DepthEdges)>, _> = (frames.iter().enumerate())
             .map(|(j, f)| {
                 let d = camera_depth_at(f, &full, seed.wrapping_add((j as u64) << 48));
-                (
+                let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
+                Ok((
                     lidar_boundaries(&f.points, &cam, &r.cam_from_lidar, ep),
-                    DepthEdges::detect(&d, cam.width, cam.height, ep),
-                )
+                    edges,
+                ))
             })
             .collect();
-        let views: Vec<FrameEdges> = (evidence.iter())
-            .map(|(b, e)| FrameEdges {
-                boundaries: b,
-                edges: e,
-            })
-            .collect();
-        match refine_with_edges(&views, &cam, &r.cam_from_lidar, ep) {
+        let refined = evidence.and_then(|ev| {
+            let views: Vec<FrameEdges> = (ev.iter())
+                .map(|(b, e)| FrameEdges {
+                    boundaries: b,
+                    edges: e,
+                })
+                .collect();
+            refine_with_edges(&views, &cam, &r.cam_from_lidar, ep)
+        });
+        match refined {
             Ok(e) => {
                 r.cam_from_lidar = e.cam_from_lidar;
                 r.correction = e.cam_from_lidar * t_init.inverse();
