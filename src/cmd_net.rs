@@ -610,8 +610,8 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         print!("per frame: ");
     }
     println!(
-        "projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, edge refinement {:.1} ms, total {:.1} ms ({:.2} frames/s)",
-        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.edge_ms, t.total_ms, a.joint as f64 * 1e3 / t.total_ms
+        "projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, edge refinement {:.1} ms, motion compensation {:.1} ms, total {:.1} ms ({:.2} frames/s)",
+        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.edge_ms, t.deskew_ms, t.total_ms, a.joint as f64 * 1e3 / t.total_ms
     );
     let report = serde_json::json!({
         "data": a.data.display().to_string(),
@@ -728,7 +728,13 @@ pub fn calibrate_model(
             &f.camera,
             gt,
             depth,
-        ) {
+        )
+        .and_then(|fd| {
+            // unicalib's own sequences carry the sweep's timing and the rig's motion.
+            let sweep =
+                unicalib::depth::deskew::SweepMotion::from_sequence(&layout, i, fd.points.len())?;
+            fd.with_sweep(sweep)
+        }) {
             Ok(fd) => fd,
             // A frame that cannot be prepared (an empty scan) is that frame's failure; a joint
             // calibration needs every frame it was given.
@@ -822,6 +828,9 @@ pub struct SelftestArgs {
     /// A TOML file of `calib::edges::EdgeRefineParams` fields (missing ones take the defaults).
     #[arg(long)]
     pub edge_params: Option<PathBuf>,
+    /// Use the sweeps as measured: no compensation of the rig's motion during each sweep.
+    #[arg(long)]
+    pub no_deskew: bool,
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
@@ -854,6 +863,7 @@ pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     let opts = InferOptions {
         max_correction: max_correction(a.max_correction)?,
         edge_refine: edge_params(a.no_edge_refine, a.edge_params.as_deref())?,
+        deskew: !a.no_deskew,
         ..opts
     };
     let loaded = load_nets_with_depth_error(&paths, device, a.camera_depth_error.as_deref())?;

@@ -230,6 +230,11 @@ struct FlowArgs {
     /// (missing ones take the defaults).
     #[arg(long)]
     edge_params: Option<PathBuf>,
+    /// Use the sweeps as measured: no compensation of the rig's motion during each sweep (by
+    /// default, where a sequence has per-point times and poses, each pass moves the points to
+    /// the camera's exposure under its estimate, see depth::deskew).
+    #[arg(long)]
+    no_deskew: bool,
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -274,6 +279,7 @@ impl FlowArgs {
             iters: self.iters,
             max_correction: cmd_net::max_correction(self.max_correction)?,
             edge_refine: cmd_net::edge_params(self.no_edge_refine, self.edge_params.as_deref())?,
+            deskew: !self.no_deskew,
             ..passes
         })
     }

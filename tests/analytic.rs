@@ -335,3 +335,54 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
         Err(EdgeRefineError::InsufficientMatches { required: 30, .. })
     ));
 }
+
+#[test]
+fn compensating_the_ego_motion_puts_a_static_wall_back_at_its_distance_at_the_exposure() {
+    // The rig drives towards a wall 30 m ahead at 15 m/s (the LiDAR's x forward, a camera
+    // looking along it); the camera exposes 0.05 s into the sweep. Measured, the wall's x
+    // spans up to 15 m/s x 0.1 s = 1.5 m (0.6 m of it faces the wall); compensated with the camera's velocity from its poses,
+    // every point is at 30 - 15 x 0.05 m, whichever way the extrinsic turns the motion.
+    use unicalib::depth::deskew::SweepMotion;
+    let (d, v, exposure) = (30.0, 15.0, 0.05);
+    let mut b = builder();
+    add_static(&mut b, "wall", &wall_x(d as f32, 200.0));
+    let scene = build(b);
+    let lidar = SpinningLidar::new(SpinningLidarParams::vlp16().ideal()).unwrap();
+    let world_from_lidar = |t: f64| Se3::from_translation(DVec3::new(v * t, 0.0, 0.0));
+    let scan = scan_lidar(&scene, &lidar, world_from_lidar, 0.0, 1, 0);
+    let points: Vec<[f32; 4]> = (scan.points.iter())
+        .map(|p| [p.x, p.y, p.z, p.intensity])
+        .collect();
+    let (lo, hi) = points
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+    assert!(hi - lo > 0.4, "the raw sweep is skewed: x in {lo}..{hi}");
+    // KITTI's axes: camera z forward = LiDAR x, camera x right = -LiDAR y.
+    let cam_from_lidar = Se3::new(
+        glam::DQuat::from_mat3(&glam::DMat3::from_cols(
+            DVec3::Z,
+            DVec3::NEG_X,
+            DVec3::NEG_Y,
+        )),
+        DVec3::new(0.02, -0.08, -0.27),
+    );
+    // Camera poses half a second apart around the exposure, as poses.txt gives them.
+    let times = [exposure - 0.5, exposure, exposure + 0.5];
+    let poses: Vec<Se3> = (times.iter())
+        .map(|&t| world_from_lidar(t) * cam_from_lidar.inverse())
+        .collect();
+    let sweep = SweepMotion {
+        dt: (scan.points.iter())
+            .map(|p| (p.time as f64 - exposure) as f32)
+            .collect(),
+        cam_twist: SweepMotion::camera_twist(&poses, &times, 1).unwrap(),
+    };
+    let want = d - v * exposure;
+    for p in sweep.compensate(&points, &cam_from_lidar) {
+        assert!(
+            (p[0] as f64 - want).abs() < 2e-3,
+            "x {} (want {want})",
+            p[0]
+        );
+    }
+}

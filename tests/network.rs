@@ -865,3 +865,93 @@ fn overfit_fixed_real_samples() {
         }
     }
 }
+
+#[test]
+fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_camera_depth() {
+    use unicalib::io::sequence::SequenceLayout;
+    let dir = tempfile::tempdir().unwrap();
+    // Five seconds into the bundled scene its ego drives at 7.5 m/s: the sweep is skewed by
+    // up to 8 cm across the camera's view.
+    let rig = dir.path().join("rig.toml");
+    std::fs::write(&rig, "[timing]\nstart_time = 5.0\n").unwrap();
+    let seq = dir.path().join("seq");
+    let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .args(["render", "--frames", "2", "--out"])
+        .arg(&seq)
+        .arg("--scene")
+        .arg(common::bundled_scene())
+        .arg("--config")
+        .arg(&rig)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let layout = SequenceLayout::new(&seq);
+    let f = FrameData::from_sequence(&layout, 1).unwrap();
+    let sweep = (f.sweep.as_ref()).expect("velodyne_meta, sequence.json and poses are there");
+    assert_eq!(sweep.dt.len(), f.points.len());
+    assert!(sweep.dt.iter().all(|t| t.abs() <= 0.1), "within one sweep");
+    // Static points projected under the true extrinsic, against the camera's ground-truth
+    // depth: the skew makes the left third of the view read deeper than the right (by 1 cm
+    // in the median: points on the road and on walls along it slide along their surface and
+    // keep their depth, only surfaces facing the rig show it); compensated, the sides agree.
+    let (_, _, depth) = unicalib::io::images::read_depth_exr(&layout.depth(1)).unwrap();
+    let meta = unicalib::io::point_meta::read_point_meta(&layout.velodyne_meta(1)).unwrap();
+    let w = f.camera.width;
+    let asymmetry = |points: &[[f32; 4]]| -> f64 {
+        let (mut left, mut right) = (vec![], vec![]);
+        for (p, m) in points.iter().zip(&meta) {
+            let q = f.cam_from_lidar.transform_point(glam::DVec3::new(
+                p[0] as f64,
+                p[1] as f64,
+                p[2] as f64,
+            ));
+            let Some((u, v)) = f
+                .camera
+                .project(q, 1.0)
+                .and_then(|uv| f.camera.pixel_of(uv))
+            else {
+                continue;
+            };
+            let g = depth[(v * w + u) as usize] as f64;
+            if m.instance == 0 && g > 0.0 && g < 30.0 {
+                match u {
+                    u if u < w / 3 => left.push(q.z - g),
+                    u if u > 2 * w / 3 => right.push(q.z - g),
+                    _ => {}
+                }
+            }
+        }
+        let median = |mut v: Vec<f64>| {
+            assert!(v.len() > 300, "{} points", v.len());
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        median(left) - median(right)
+    };
+    let (raw, moved) = (
+        asymmetry(&f.points),
+        asymmetry(&f.compensated(&f.cam_from_lidar).points),
+    );
+    assert!(
+        raw.abs() > 0.005 && moved.abs() < 0.3 * raw.abs(),
+        "left - right depth misfit {raw} m -> {moved} m"
+    );
+    // A side file that does not fit the cloud is an error, and without poses there is none.
+    let m = layout.velodyne_meta(1);
+    let bytes = std::fs::read(&m).unwrap();
+    std::fs::write(&m, &bytes[..bytes.len() - 8]).unwrap();
+    let e = FrameData::from_sequence(&layout, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("velodyne_meta"), "{e}");
+    std::fs::write(&m, &bytes).unwrap();
+    std::fs::remove_file(layout.poses()).unwrap();
+    assert!(FrameData::from_sequence(&layout, 1)
+        .unwrap()
+        .sweep
+        .is_none());
+}

@@ -99,21 +99,6 @@ fn load(
     })
 }
 
-fn times(path: &Path) -> Result<Vec<f64>, IoError> {
-    let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            l.trim().parse::<f64>().map_err(|_| IoError::Line {
-                path: path.into(),
-                line: i + 1,
-                reason: format!("not a time: {l:?}"),
-            })
-        })
-        .collect()
-}
-
 /// Parses KITTI raw's "2011-09-26 13:02:25.964389445" into seconds of the day.
 fn raw_timestamp(line: &str) -> Option<f64> {
     let t = line.split_whitespace().nth(1)?;
@@ -145,7 +130,9 @@ pub fn read_frame(
             let tr = rigid(&c.get_3x4("Tr", &calib_path)?, &calib_path, "Tr")?;
             let ts = root.join("times.txt");
             let t = if ts.exists() {
-                times(&ts)?.get(index as usize).copied()
+                crate::io::kitti::read_times(&ts)?
+                    .get(index as usize)
+                    .copied()
             } else {
                 None
             };

@@ -176,6 +176,22 @@ pub fn read_poses(path: &Path) -> Result<Vec<Se3>, IoError> {
 }
 
 /// KITTI `times.txt`: one timestamp (seconds) per line.
+pub fn read_times(path: &Path) -> Result<Vec<f64>, IoError> {
+    let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            l.trim().parse::<f64>().map_err(|_| IoError::Line {
+                path: path.into(),
+                line: i + 1,
+                reason: format!("not a time: {l:?}"),
+            })
+        })
+        .collect()
+}
+
+/// KITTI `times.txt`: one timestamp (seconds) per line.
 pub fn write_times(path: &Path, times: &[f64]) -> Result<(), IoError> {
     let s: String = times.iter().map(|t| format!("{t:.6e}\n")).collect();
     write_atomic(path, s.as_bytes())

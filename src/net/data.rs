@@ -14,6 +14,7 @@ use crate::calib::flow::{
 };
 use crate::calib::perturb::Perturbation;
 use crate::depth::completion::{fill_in_fast, DepthImage, FastOptions};
+use crate::depth::deskew::SweepMotion;
 use crate::depth::normalize_log_depth;
 use crate::error::NetError;
 use crate::geometry::Se3;
@@ -22,6 +23,7 @@ use crate::io::images::read_depth_exr;
 use crate::io::kitti::read_velodyne_bin;
 use crate::io::sequence::{read_calib, SequenceLayout};
 use crate::sensor::PinholeCamera;
+use std::borrow::Cow;
 use std::path::Path;
 use std::time::Instant;
 use tch::Tensor;
@@ -50,6 +52,10 @@ pub struct FrameData {
     pub depth: CameraDepthSource,
     /// Stream index for the emulator's draws.
     pub index: u32,
+    /// The sweep's timing and the rig's motion, when the data has them: calibration then
+    /// compensates the points for the motion under its current estimate
+    /// ([`FrameData::compensated`]). Training uses the points as they are.
+    pub sweep: Option<SweepMotion>,
 }
 
 /// Intrinsics of an image downscaled by an integer factor (pixel centres at integers:
@@ -123,7 +129,43 @@ impl FrameData {
             cam_from_lidar,
             depth,
             index,
+            sweep: None,
         })
+    }
+
+    /// The frame with its sweep's motion (one time per point).
+    pub fn with_sweep(mut self, sweep: Option<SweepMotion>) -> Result<Self, NetError> {
+        if let Some(s) = &sweep {
+            if s.dt.len() != self.points.len() {
+                return Err(NetError::Data(format!(
+                    "{}: {} point times for {} points",
+                    self.name,
+                    s.dt.len(),
+                    self.points.len()
+                )));
+            }
+        }
+        self.sweep = sweep;
+        Ok(self)
+    }
+
+    /// The frame with its points in the LiDAR frame at the camera's exposure, the motion
+    /// taken through the extrinsic estimate `cam_from_lidar` ([`SweepMotion::compensate`]);
+    /// the frame itself when it has no sweep motion.
+    pub fn compensated(&self, cam_from_lidar: &Se3) -> Cow<'_, FrameData> {
+        match &self.sweep {
+            None => Cow::Borrowed(self),
+            // Compensated once: the copy has no motion left to take out.
+            Some(s) => Cow::Owned(FrameData {
+                name: self.name.clone(),
+                points: s.compensate(&self.points, cam_from_lidar),
+                camera: self.camera,
+                cam_from_lidar: self.cam_from_lidar,
+                depth: self.depth.clone(),
+                index: self.index,
+                sweep: None,
+            }),
+        }
     }
 
     /// The camera as a network of that config sees it (downscaled intrinsics).
@@ -132,19 +174,21 @@ impl FrameData {
     }
 
     /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR to emulate the
-    /// monocular estimator from, calib).
+    /// monocular estimator from, calib, and the sweep's motion where the sequence has it).
     pub fn from_sequence(layout: &SequenceLayout, i: u32) -> Result<Self, NetError> {
         let points = read_velodyne_bin(&layout.velodyne(i))?;
         let (w, h, depth) = read_depth_exr(&layout.depth(i))?;
         let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h)?;
-        FrameData::new(
+        let frame = FrameData::new(
             format!("{}/{i:06}", layout.root.display()),
             i,
             points,
             &camera,
             cam_from_lidar,
             CameraDepthSource::Emulate(depth),
-        )
+        )?;
+        let sweep = SweepMotion::from_sequence(layout, i, frame.points.len())?;
+        frame.with_sweep(sweep)
     }
 }
 

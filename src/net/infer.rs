@@ -20,8 +20,10 @@ use crate::calib::pnp::{solve_pnp_ransac, Correspondence, PnpError, PnpParams};
 use crate::depth::camera_depth::MonoDepthErrorModel;
 use crate::depth::projection::NO_POINT;
 use crate::error::NetError;
+use crate::geometry::Se3;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::time::Instant;
 use tch::{Device, Tensor};
 
@@ -69,6 +71,10 @@ pub struct InferOptions {
     /// ([`crate::calib::edges`]) with these settings (None: the network's estimate is final).
     #[serde(default)]
     pub edge_refine: Option<EdgeRefineParams>,
+    /// Compensate each frame's sweep for the rig's motion, where the frame has it
+    /// ([`FrameData::sweep`]), under each pass's estimate ([`crate::depth::deskew`]).
+    #[serde(default)]
+    pub deskew: bool,
 }
 
 impl Default for InferOptions {
@@ -82,6 +88,7 @@ impl Default for InferOptions {
             view_passes: 0,
             max_correction: Some(DEFAULT_MAX_CORRECTION),
             edge_refine: None,
+            deskew: false,
         }
     }
 }
@@ -90,6 +97,15 @@ impl Default for InferOptions {
 /// bundled cascade on `datasets/val` or in the selftest comes near it; a truck filling the
 /// view gave 78 m (docs/results.md, "Frames that cannot be calibrated").
 pub const DEFAULT_MAX_CORRECTION: f64 = 2.0;
+
+/// The frame as a pass sees it: motion-compensated under `estimate` when asked and possible.
+fn compensated<'a>(f: &'a FrameData, estimate: &Se3, opts: &InferOptions) -> Cow<'a, FrameData> {
+    if opts.deskew {
+        f.compensated(estimate)
+    } else {
+        Cow::Borrowed(f)
+    }
+}
 
 /// Why a sample has no estimate.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -380,6 +396,10 @@ pub struct StageTimes {
     /// The depth-edge refinement ([`InferOptions::edge_refine`]), camera depth included.
     #[serde(default)]
     pub edge_ms: f64,
+    /// Motion compensation of the sweeps ([`InferOptions::deskew`]) for the passes (the
+    /// edge step's is in `edge_ms`).
+    #[serde(default)]
+    pub deskew_ms: f64,
     pub total_ms: f64,
 }
 
@@ -577,7 +597,12 @@ pub fn calibrate_frames(
         let m = &net.config;
         let mut corr = vec![];
         let mut camera = None;
-        for (j, f) in frames.iter().enumerate() {
+        let estimate = residual.initial_extrinsic(&frame.cam_from_lidar);
+        for (j, &f) in frames.iter().enumerate() {
+            let t = Instant::now();
+            let moved = compensated(f, &estimate, opts);
+            times.deskew_ms += t.elapsed().as_secs_f64() * 1e3;
+            let f: &FrameData = &moved;
             let cached = depths[j]
                 .as_ref()
                 .is_some_and(|(k, model, _)| (*k, model) == (data.downscale, &data.mono_depth));
@@ -681,6 +706,7 @@ pub fn calibrate_frames(
             .map(|(j, f)| {
                 let d = camera_depth_at(f, &full, seed.wrapping_add((j as u64) << 48));
                 let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
+                let f = compensated(f, &r.cam_from_lidar, opts);
                 Ok((
                     lidar_boundaries(&f.points, &cam, &r.cam_from_lidar, ep),
                     edges,
@@ -804,6 +830,7 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
             network_ms: mean(|t| t.network_ms),
             pnp_ms: mean(|t| t.pnp_ms),
             edge_ms: mean(|t| t.edge_ms),
+            deskew_ms: mean(|t| t.deskew_ms),
             total_ms: mean(|t| t.total_ms),
         },
     }
