@@ -264,7 +264,7 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
             let points: Vec<[f32; 4]> = (scan.points.iter())
                 .map(|q| [q.x, q.y, q.z, q.intensity])
                 .collect();
-            (lidar_boundaries(&points, &cam, &init, &p), f.depth)
+            (lidar_boundaries(&points, &points, &cam, &init, &p), f.depth)
         })
         .collect();
     assert!(

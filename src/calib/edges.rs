@@ -6,17 +6,21 @@
 //! beams of one ring, the object's boundary lies between them; the camera's depth map has
 //! the same boundary, found per row to a fraction of a pixel at full resolution. This module
 //! finds the LiDAR boundaries ([`lidar_boundaries`]), the camera's depth edges
-//! ([`DepthEdges::detect`]), and minimises the horizontal distance between matched pairs over
-//! the six extrinsic parameters ([`refine_with_edges`]), with the estimate being refined as a
-//! Gaussian prior: boundaries found along a ring are near-vertical, so they fix yaw, x, z and
-//! roll, and the prior holds pitch and y where they say nothing.
+//! ([`DepthEdges::detect`]), and minimises the distance between matched pairs over the six
+//! extrinsic parameters ([`refine_with_edges`]), with the estimate being refined as a
+//! Gaussian prior. Boundaries along a ring are near-vertical edges, matched along image rows:
+//! they fix yaw, x, z and roll. Boundaries between neighbouring rings of one column
+//! ([`Along::Column`]: the tops of cars, walls and posts) are near-horizontal, matched along
+//! image columns, and fix pitch and y; the rings are farther apart than the columns, so they
+//! weigh less. The prior holds what neither sees.
 //!
-//! Sign of an edge: +1 where depth grows to the right in the image (the nearer side is on the
-//! left), -1 where it falls. A boundary only matches an edge of its own sign.
+//! Sign of an edge: +1 where depth grows along the line (to the right in a row, downwards in
+//! a column: the nearer side comes first), -1 where it falls. A boundary only matches an edge
+//! of its own sign.
 use crate::calib::pnp::refine::projection_jacobian;
 use crate::geometry::Se3;
 use crate::sensor::PinholeCamera;
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 use nalgebra::{Matrix6, Vector6};
 
 /// Everything the refinement is tuned by. [`EdgeRefineParams::DEFAULT`] is what
@@ -34,6 +38,20 @@ pub struct EdgeRefineParams {
     pub max_azimuth_gap_deg: f64,
     /// Largest elevation difference of two returns of one ring, degrees.
     pub ring_tolerance_deg: f64,
+    /// Also use boundaries between neighbouring rings of one column (near-horizontal edges:
+    /// the tops of cars, walls and posts), matched to the depth edges along image columns:
+    /// they see the tilt and the height that boundaries along rings do not.
+    pub column_edges: bool,
+    /// Largest azimuth difference of two returns of one column, degrees.
+    pub column_tolerance_deg: f64,
+    /// Largest elevation gap between two neighbouring rings, degrees: across a larger gap
+    /// (a ring without a return there) the boundary could lie anywhere.
+    pub max_elevation_gap_deg: f64,
+    /// Standard deviation of one column match's (vertical) residual, pixels. The rings are
+    /// 2-3 times farther apart than the columns (0.33-0.5 deg, 4-6 px), so the boundary
+    /// between two is that much vaguer; measured on datasets/val, 3 px weighs them best (1.5
+    /// px pulls the height off: docs/results.md, "Boundaries along columns").
+    pub column_sigma_px: f64,
     /// Log-depth jump across `2 * camera_span_px` pixels of a row that makes a camera edge.
     pub camera_jump: f64,
     /// Half-width of the window an edge is judged over, pixels (wider than the estimator's
@@ -67,6 +85,10 @@ impl EdgeRefineParams {
         lidar_jump_min_m: 0.3,
         max_azimuth_gap_deg: 0.4,
         ring_tolerance_deg: 0.1,
+        column_edges: true,
+        column_tolerance_deg: 0.05,
+        max_elevation_gap_deg: 0.6,
+        column_sigma_px: 3.0,
         camera_jump: 0.08,
         camera_span_px: 3,
         max_depth_m: 60.0,
@@ -101,52 +123,88 @@ pub enum EdgeRefineError {
     },
 }
 
-/// A LiDAR boundary: where the range jumps between two neighbouring returns of one ring.
+/// Which neighbours a boundary lies between, and so which image coordinate it fixes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Along {
+    /// Two returns of one ring (neighbouring azimuths): a near-vertical edge, matched along
+    /// its image row (its column is the evidence).
+    Ring,
+    /// Two returns of one column (neighbouring rings): a near-horizontal edge, matched along
+    /// its image column (its row is the evidence).
+    Column,
+}
+
+/// A LiDAR boundary: where the range jumps between two neighbouring returns.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Boundary {
     /// LiDAR frame: the direction halfway between the two returns, at the nearer range.
     pub point: DVec3,
-    /// +1 when the nearer return is on the left in the image.
+    /// +1 when the nearer return is on the left (along a ring) or on top (along a column) in
+    /// the image.
     pub sign: i8,
+    pub along: Along,
 }
 
 /// Finds the boundaries whose nearer return the camera sees under `cam_from_lidar` (an
-/// estimate: which side is left does not change under a small error).
+/// estimate: which side is left or on top does not change under a small error).
+///
+/// `points` are where the returns are (motion-compensated, if they were: [`crate::depth::deskew`]);
+/// `measured` is the same cloud as the sensor gave it, whose azimuths and elevations say which
+/// returns are neighbours (compensation moves a near return of a column more than a far one,
+/// so the compensated cloud's columns no longer line up). Pass the same cloud twice when it
+/// was not compensated.
 pub fn lidar_boundaries(
     points: &[[f32; 4]],
+    measured: &[[f32; 4]],
     camera: &PinholeCamera,
     cam_from_lidar: &Se3,
     p: &EdgeRefineParams,
 ) -> Vec<Boundary> {
-    // Returns in view, with (azimuth, elevation) from the LiDAR origin.
+    // Returns in view, with the measured (azimuth, elevation) from the LiDAR origin.
     struct Ret {
         az: f64,
         el: f64,
         range: f64,
         dir: DVec3,
-        u: f64,
+        uv: DVec2,
     }
-    let mut rets: Vec<Ret> = points
-        .iter()
-        .filter_map(|q| {
-            let x = DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64);
-            let range = x.length();
-            if !(range > 1e-3 && range.is_finite()) {
+    let vec3 = |q: &[f32; 4]| DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64);
+    let mut rets: Vec<Ret> = (points.iter().zip(measured))
+        .filter_map(|(q, m)| {
+            let (x, m) = (vec3(q), vec3(m));
+            let (range, measured_range) = (x.length(), m.length());
+            if !(range > 1e-3 && range.is_finite() && measured_range > 1e-3) {
                 return None;
             }
             let uv = camera.project(cam_from_lidar.transform_point(x), 0.5)?;
             camera.pixel_of(uv)?;
             Some(Ret {
-                az: x.y.atan2(x.x).to_degrees(),
-                el: (x.z / range).asin().to_degrees(),
+                az: m.y.atan2(m.x).to_degrees(),
+                el: (m.z / measured_range).asin().to_degrees(),
                 range,
                 dir: x / range,
-                u: uv.x,
+                uv,
             })
         })
         .collect();
     rets.sort_by(|a, b| a.az.total_cmp(&b.az));
     let mut out = vec![];
+    let mut push = |a: &Ret, b: &Ret, along: Along| {
+        let (near, far) = if a.range < b.range { (a, b) } else { (b, a) };
+        let jump = far.range - near.range;
+        if jump < p.lidar_jump_min_m.max(p.lidar_jump * near.range) || near.range > p.max_depth_m {
+            return;
+        }
+        let first = match along {
+            Along::Ring => near.uv.x < far.uv.x,
+            Along::Column => near.uv.y < far.uv.y,
+        };
+        out.push(Boundary {
+            point: (a.dir + b.dir).normalize() * near.range,
+            sign: if first { 1 } else { -1 },
+            along,
+        });
+    };
     for i in 0..rets.len() {
         let a = &rets[i];
         // The next return of the same ring in azimuth (the camera sees less than 180
@@ -155,125 +213,152 @@ pub fn lidar_boundaries(
             .iter()
             .take_while(|b| b.az - a.az <= p.max_azimuth_gap_deg)
             .find(|b| (b.el - a.el).abs() <= p.ring_tolerance_deg);
-        let Some(b) = next else { continue };
-        let (near, far) = if a.range < b.range { (a, b) } else { (b, a) };
-        let jump = far.range - near.range;
-        if jump < p.lidar_jump_min_m.max(p.lidar_jump * near.range) || near.range > p.max_depth_m {
+        if let Some(b) = next {
+            push(a, b, Along::Ring);
+        }
+        if !p.column_edges {
             continue;
         }
-        out.push(Boundary {
-            point: (a.dir + b.dir).normalize() * near.range,
-            sign: if near.u < far.u { 1 } else { -1 },
-        });
+        // The return of the next ring up in the same column (azimuth within tolerance).
+        let lo = rets[..i]
+            .iter()
+            .rev()
+            .take_while(|b| a.az - b.az <= p.column_tolerance_deg)
+            .count();
+        let above = rets[i - lo..]
+            .iter()
+            .take_while(|b| b.az - a.az <= p.column_tolerance_deg)
+            .filter(|b| b.el > a.el + p.ring_tolerance_deg)
+            .min_by(|x, y| x.el.total_cmp(&y.el));
+        if let Some(b) = above.filter(|b| b.el - a.el <= p.max_elevation_gap_deg) {
+            push(a, b, Along::Column);
+        }
     }
     out
 }
 
-/// One camera depth edge in a row.
+/// One camera depth edge along a row or a column.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Edge {
-    /// Column of the boundary, sub-pixel (pixel centres at integers).
-    pub u: f32,
+    /// Where along its line the boundary is, sub-pixel (pixel centres at integers): the
+    /// column of an edge in a row, the row of an edge in a column.
+    pub at: f32,
     pub sign: i8,
     /// Depth on the nearer side, metres.
     pub near_depth: f32,
 }
 
-/// A depth map's edges along its rows, each row sorted by column.
+/// A depth map's edges along its rows (each sorted by column) and along its columns (each
+/// sorted by row; empty without [`EdgeRefineParams::column_edges`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DepthEdges {
     pub rows: Vec<Vec<Edge>>,
+    pub cols: Vec<Vec<Edge>>,
 }
 
 impl DepthEdges {
-    /// Edges where the log-depth across `2 * camera_span_px` pixels jumps by `camera_jump`,
-    /// at a local maximum of the log-depth gradient. The boundary is where the depth crosses
-    /// halfway between the two sides: an estimator's smeared band (a symmetric blur) keeps
-    /// that crossing where the step was. Pixels without depth (0) make no edge.
+    /// Edges along every row (and column) where the log-depth across `2 * camera_span_px`
+    /// pixels jumps by `camera_jump`, at a local maximum of the log-depth gradient
+    /// ([`line_edges`]). Pixels without depth (0) make no edge.
     pub fn detect(
         depth: &[f32],
         width: u32,
         height: u32,
         p: &EdgeRefineParams,
     ) -> Result<DepthEdges, EdgeRefineError> {
-        let (w, s) = (width as usize, p.camera_span_px.max(1));
-        if depth.len() != w * height as usize {
+        let (w, h) = (width as usize, height as usize);
+        if depth.len() != w * h {
             return Err(EdgeRefineError::DepthSize {
                 width,
                 height,
                 actual: depth.len(),
             });
         }
-        let mut rows = Vec::with_capacity(height as usize);
-        for y in 0..height as usize {
-            let d = &depth[y * w..(y + 1) * w];
-            // Missing depth (0) gives -inf, and the validity check below skips it.
-            let ln: Vec<f32> = d.iter().map(|v| v.ln()).collect();
-            let mut row: Vec<Edge> = vec![];
-            let grad = |x: usize| (ln[x + 1] - ln[x - 1]).abs();
-            // The two sides' levels are read this far out: beyond a smeared band, even when
-            // the gradient's maximum sits a pixel or two off the step (toward the near side).
-            let l = s + 2;
-            for x in l..w.saturating_sub(l) {
-                if d[x - l..=x + l].iter().any(|&v| v.is_nan() || v <= 0.0) {
-                    continue;
-                }
-                let jump = ln[x + s] - ln[x - s];
-                if (jump.abs() as f64) < p.camera_jump {
-                    continue;
-                }
-                let g = grad(x);
-                if !(g >= grad(x - 1) && g > grad(x + 1)) {
-                    continue;
-                }
-                let (left, right) = (d[x - l], d[x + l]);
-                let mid = 0.5 * (left + right);
-                // The crossing nearest to x.
-                let crossing = (x - s..x + s + 1)
-                    .filter(|&k| (d[k] - mid) * (d[k + 1] - mid) <= 0.0 && d[k] != d[k + 1])
-                    .map(|k| k as f32 + (mid - d[k]) / (d[k + 1] - d[k]))
-                    .min_by(|a, b| (a - x as f32).abs().total_cmp(&(b - x as f32).abs()));
-                let Some(u) = crossing else { continue };
-                let sign = if jump > 0.0 { 1 } else { -1 };
-                // Noise can make two maxima of one smeared edge: keep one.
-                if row
-                    .last()
-                    .is_some_and(|e| e.sign == sign && (u - e.u).abs() < 1.0)
-                {
-                    continue;
-                }
-                row.push(Edge {
-                    u,
-                    sign,
-                    near_depth: left.min(right),
-                });
-            }
-            rows.push(row);
-        }
-        Ok(DepthEdges { rows })
+        let rows = (0..h)
+            .map(|y| line_edges(&depth[y * w..(y + 1) * w], p))
+            .collect();
+        let cols = match p.column_edges {
+            true => (0..w)
+                .map(|x| {
+                    let col: Vec<f32> = (0..h).map(|y| depth[y * w + x]).collect();
+                    line_edges(&col, p)
+                })
+                .collect(),
+            false => vec![vec![]; w],
+        };
+        Ok(DepthEdges { rows, cols })
     }
+}
 
-    /// The nearest edge of `sign` to column `u` in row `r`, within `radius`.
-    fn nearest(&self, r: usize, u: f64, sign: i8, radius: f64) -> Option<&Edge> {
-        let row = self.rows.get(r)?;
-        let k = row.partition_point(|e| (e.u as f64) < u);
-        let lo = row[..k]
-            .iter()
-            .rev()
-            .take_while(|e| u - e.u as f64 <= radius)
-            .find(|e| e.sign == sign);
-        let hi = row[k..]
-            .iter()
-            .take_while(|e| e.u as f64 - u <= radius)
-            .find(|e| e.sign == sign);
-        match (lo, hi) {
-            (Some(a), Some(b)) => Some(if u - a.u as f64 <= b.u as f64 - u {
-                a
-            } else {
-                b
-            }),
-            (a, b) => a.or(b),
+/// The edges along one line of a depth map, in order. The boundary is where the depth
+/// crosses halfway between the two sides: an estimator's smeared band (a symmetric blur)
+/// keeps that crossing where the step was.
+fn line_edges(d: &[f32], p: &EdgeRefineParams) -> Vec<Edge> {
+    let (n, s) = (d.len(), p.camera_span_px.max(1));
+    // Missing depth (0) gives -inf, and the validity check below skips it.
+    let ln: Vec<f32> = d.iter().map(|v| v.ln()).collect();
+    let mut line: Vec<Edge> = vec![];
+    let grad = |x: usize| (ln[x + 1] - ln[x - 1]).abs();
+    // The two sides' levels are read this far out: beyond a smeared band, even when the
+    // gradient's maximum sits a pixel or two off the step (toward the near side).
+    let l = s + 2;
+    for x in l..n.saturating_sub(l) {
+        if d[x - l..=x + l].iter().any(|&v| v.is_nan() || v <= 0.0) {
+            continue;
         }
+        let jump = ln[x + s] - ln[x - s];
+        if (jump.abs() as f64) < p.camera_jump {
+            continue;
+        }
+        let g = grad(x);
+        if !(g >= grad(x - 1) && g > grad(x + 1)) {
+            continue;
+        }
+        let (before, after) = (d[x - l], d[x + l]);
+        let mid = 0.5 * (before + after);
+        // The crossing nearest to x.
+        let crossing = (x - s..x + s + 1)
+            .filter(|&k| (d[k] - mid) * (d[k + 1] - mid) <= 0.0 && d[k] != d[k + 1])
+            .map(|k| k as f32 + (mid - d[k]) / (d[k + 1] - d[k]))
+            .min_by(|a, b| (a - x as f32).abs().total_cmp(&(b - x as f32).abs()));
+        let Some(at) = crossing else { continue };
+        let sign = if jump > 0.0 { 1 } else { -1 };
+        // Noise can make two maxima of one smeared edge: keep one.
+        if line
+            .last()
+            .is_some_and(|e| e.sign == sign && (at - e.at).abs() < 1.0)
+        {
+            continue;
+        }
+        line.push(Edge {
+            at,
+            sign,
+            near_depth: before.min(after),
+        });
+    }
+    line
+}
+
+/// The nearest edge of `sign` to position `at` on line `k` of `lines`, within `radius`.
+fn nearest(lines: &[Vec<Edge>], k: usize, at: f64, sign: i8, radius: f64) -> Option<&Edge> {
+    let line = lines.get(k)?;
+    let i = line.partition_point(|e| (e.at as f64) < at);
+    let lo = line[..i]
+        .iter()
+        .rev()
+        .take_while(|e| at - e.at as f64 <= radius)
+        .find(|e| e.sign == sign);
+    let hi = line[i..]
+        .iter()
+        .take_while(|e| e.at as f64 - at <= radius)
+        .find(|e| e.sign == sign);
+    match (lo, hi) {
+        (Some(a), Some(b)) => Some(if at - a.at as f64 <= b.at as f64 - at {
+            a
+        } else {
+            b
+        }),
+        (a, b) => a.or(b),
     }
 }
 
@@ -309,7 +394,6 @@ pub fn refine_with_edges(
         );
         Matrix6::from_diagonal(&Vector6::new(t, t, t, r, r, r))
     };
-    let inv_var = 1.0 / p.sigma_px.powi(2);
     let mut pose = *init;
     let (mut matches, mut rms, mut rounds) = (0, 0.0, 0);
     for round in 0..p.iterations.max(1) {
@@ -322,26 +406,37 @@ pub fn refine_with_edges(
                 let Some(uv) = camera.project(x, 0.5) else {
                     continue;
                 };
-                let r = (uv.y + 0.5).floor();
-                if r < 0.0 {
+                // A ring's boundary is sought along its row, a column's along its column.
+                let (lines, line, at, sigma) = match b.along {
+                    Along::Ring => (&f.edges.rows, uv.y, uv.x, p.sigma_px),
+                    Along::Column => (&f.edges.cols, uv.x, uv.y, p.column_sigma_px),
+                };
+                let k = (line + 0.5).floor();
+                if k < 0.0 {
                     continue;
                 }
-                let Some(e) = f.edges.nearest(r as usize, uv.x, b.sign, p.search_px) else {
+                let Some(e) = nearest(lines, k as usize, at, b.sign, p.search_px) else {
                     continue;
                 };
                 if ((e.near_depth as f64) / x.z).ln().abs() > p.max_log_depth_ratio {
                     continue;
                 }
-                let res = uv.x - e.u as f64;
-                let hw = if res.abs() <= p.huber_px {
+                let res = at - e.at as f64;
+                // The Huber threshold scales with the residual's spread.
+                let huber = p.huber_px * sigma / p.sigma_px;
+                let hw = if res.abs() <= huber {
                     1.0
                 } else {
-                    p.huber_px / res.abs()
+                    huber / res.abs()
                 };
-                let (ju, _) = projection_jacobian(camera, x);
-                let ju = Vector6::from_row_slice(&ju);
-                h += (hw * inv_var) * ju * ju.transpose();
-                g += (hw * inv_var * res) * ju;
+                let (ju, jv) = projection_jacobian(camera, x);
+                let j = Vector6::from_row_slice(match b.along {
+                    Along::Ring => &ju,
+                    Along::Column => &jv,
+                });
+                let inv_var = 1.0 / (sigma * sigma);
+                h += (hw * inv_var) * j * j.transpose();
+                g += (hw * inv_var * res) * j;
                 n += 1;
                 sq += res * res;
             }
@@ -404,7 +499,7 @@ mod tests {
                 assert_eq!(row.len(), 1, "{near_left} {smear}: {row:?}");
                 let edge = row[0];
                 assert!(
-                    (edge.u - 20.5).abs() < 1e-4,
+                    (edge.at - 20.5).abs() < 1e-4,
                     "{near_left} {smear}: {edge:?}"
                 );
                 assert_eq!(edge.sign, if near_left { 1 } else { -1 });
@@ -425,10 +520,81 @@ mod tests {
             DepthEdges::detect(&d[1..], 40, 3, &p),
             Err(EdgeRefineError::DepthSize { actual: 119, .. })
         ));
-        assert_eq!(e.nearest(0, 22.0, 1, 4.0).map(|e| e.u), Some(20.5));
-        assert!(e.nearest(0, 22.0, -1, 4.0).is_none(), "wrong sign");
-        assert!(e.nearest(0, 25.0, 1, 4.0).is_none(), "beyond the radius");
-        assert!(e.nearest(7, 20.0, 1, 4.0).is_none(), "no such row");
+        assert_eq!(nearest(&e.rows, 0, 22.0, 1, 4.0).map(|e| e.at), Some(20.5));
+        assert!(nearest(&e.rows, 0, 22.0, -1, 4.0).is_none(), "wrong sign");
+        assert!(
+            nearest(&e.rows, 0, 25.0, 1, 4.0).is_none(),
+            "beyond the radius"
+        );
+        assert!(nearest(&e.rows, 7, 20.0, 1, 4.0).is_none(), "no such row");
+    }
+
+    #[test]
+    fn a_depth_step_down_a_column_is_a_column_edge_and_columns_can_be_left_out() {
+        // The step map transposed: 3 columns of 40 rows, near on top.
+        let rows = step(true, true);
+        let d: Vec<f32> = (0..40).flat_map(|y| [rows[y]; 3]).collect();
+        let e = DepthEdges::detect(&d, 3, 40, &EdgeRefineParams::DEFAULT).unwrap();
+        assert!(
+            e.rows.iter().all(|r| r.is_empty()),
+            "no edge along the rows"
+        );
+        for col in &e.cols {
+            assert_eq!(col.len(), 1, "{col:?}");
+            assert!(
+                (col[0].at - 20.5).abs() < 1e-4 && col[0].sign == 1,
+                "{col:?}"
+            );
+        }
+        let p = EdgeRefineParams {
+            column_edges: false,
+            ..EdgeRefineParams::DEFAULT
+        };
+        let e = DepthEdges::detect(&d, 3, 40, &p).unwrap();
+        assert!(e.cols.iter().all(|c| c.is_empty()));
+    }
+
+    #[test]
+    fn a_range_jump_between_rings_of_a_column_is_a_boundary_on_the_nearer_side() {
+        // One column looking forward (LiDAR x), rings every 0.4 deg: a wall 5 m away whose top
+        // is at 1 deg, the background at 20 m above it; KITTI's camera axes.
+        let cam = PinholeCamera::new(200, 100, 100.0, 100.0, 99.5, 49.5).unwrap();
+        let cam_from_lidar = Se3::from_row_major_3x4(&[
+            0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0,
+        ])
+        .unwrap();
+        let points: Vec<[f32; 4]> = (-10..=10)
+            .map(|i| {
+                let el = (i as f64 * 0.4).to_radians();
+                let r = if i as f64 * 0.4 < 1.0 { 5.0 } else { 20.0 };
+                [(r * el.cos()) as f32, 0.0, (r * el.sin()) as f32, 0.5]
+            })
+            .collect();
+        let b = lidar_boundaries(
+            &points,
+            &points,
+            &cam,
+            &cam_from_lidar,
+            &EdgeRefineParams::DEFAULT,
+        );
+        assert_eq!(b.len(), 1, "{b:?}");
+        let el = b[0].point.z.atan2(b[0].point.x).to_degrees();
+        assert!((el - 1.0).abs() < 1e-6 && (b[0].point.length() - 5.0).abs() < 1e-6);
+        // The near side (the wall) is below in the image: the boundary's sign is -1.
+        assert_eq!((b[0].along, b[0].sign), (Along::Column, -1));
+        // A ring missing in between: the gap is too wide to place the boundary.
+        let gappy: Vec<[f32; 4]> = (points.iter().enumerate())
+            .filter(|(i, _)| *i != 12 && *i != 13)
+            .map(|(_, p)| *p)
+            .collect();
+        assert!(lidar_boundaries(
+            &gappy,
+            &gappy,
+            &cam,
+            &cam_from_lidar,
+            &EdgeRefineParams::DEFAULT
+        )
+        .is_empty());
     }
 
     #[test]
@@ -451,7 +617,13 @@ mod tests {
                 [(r * az.cos()) as f32, (r * az.sin()) as f32, 0.0, 0.5]
             })
             .collect();
-        let b = lidar_boundaries(&points, &cam, &cam_from_lidar, &EdgeRefineParams::DEFAULT);
+        let b = lidar_boundaries(
+            &points,
+            &points,
+            &cam,
+            &cam_from_lidar,
+            &EdgeRefineParams::DEFAULT,
+        );
         assert_eq!(b.len(), 2, "{b:?}");
         for x in &b {
             assert!((x.point.length() - 5.0).abs() < 1e-6);

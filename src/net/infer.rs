@@ -706,9 +706,9 @@ pub fn calibrate_frames(
             .map(|(j, f)| {
                 let d = camera_depth_at(f, &full, seed.wrapping_add((j as u64) << 48));
                 let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
-                let f = compensated(f, &r.cam_from_lidar, opts);
+                let moved = compensated(f, &r.cam_from_lidar, opts);
                 Ok((
-                    lidar_boundaries(&f.points, &cam, &r.cam_from_lidar, ep),
+                    lidar_boundaries(&moved.points, &f.points, &cam, &r.cam_from_lidar, ep),
                     edges,
                 ))
             })
