@@ -834,9 +834,9 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.035 deg / 0.93 cm from 5.8 deg / 13.9 cm with the depth-edge refinement, 0.050 deg /
-/// 1.9 cm without it): rotation must be recovered to 6% of Exp2's initial mean error (5 deg)
-/// and translation to 80% of it (12.5 cm), 5-10x what the bundled cascade reaches, so that a
+/// 0.019 deg / 0.88 cm from 5.8 deg / 13.9 cm with motion compensation and the depth-edge
+/// refinement, 0.050 deg / 1.9 cm with the networks alone): rotation must be recovered to 6% of Exp2's initial mean error (5 deg)
+/// and translation to 80% of it (12.5 cm), 10-15x what the bundled cascade reaches, so that a
 /// regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;

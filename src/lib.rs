@@ -30,7 +30,9 @@
 //!   0 means no surface (sky) in depth maps.
 //! - **Time**: scene time in seconds. A LiDAR sweep starts at `Rig::sweep_start(i)`; each
 //!   point carries its offset from that start. The camera exposes (global shutter) when the
-//!   LiDAR faces along the camera's axis, as on KITTI.
+//!   LiDAR faces along the camera's axis, as on KITTI. Calibration moves each point to the
+//!   exposure ([`depth::deskew`]) under its current extrinsic estimate, where the sequence
+//!   has the points' times and the rig's poses.
 //! - **Depth flow** (the network's output) lives on the LiDAR depth image under T_init: at a
 //!   LiDAR pixel p it is where p's point appears in the camera image minus p, in pixels of the
 //!   network's resolution (`p_gt - p`); the true correction is dT with `T_init = dT^-1 T_gt`.

@@ -75,7 +75,7 @@ pub struct EdgeRefineParams {
     pub prior_rot_deg: f64,
     /// Match / solve rounds.
     pub iterations: usize,
-    /// Fewer matches than this: the estimate is kept ([`EdgeRefineError::TooFewMatches`]).
+    /// Fewer matches than this: the estimate is kept ([`EdgeRefineError::InsufficientMatches`]).
     pub min_matches: usize,
 }
 
@@ -259,7 +259,7 @@ pub struct DepthEdges {
 impl DepthEdges {
     /// Edges along every row (and column) where the log-depth across `2 * camera_span_px`
     /// pixels jumps by `camera_jump`, at a local maximum of the log-depth gradient
-    /// ([`line_edges`]). Pixels without depth (0) make no edge.
+    /// (placed as `line_edges` says). Pixels without depth (0) make no edge.
     pub fn detect(
         depth: &[f32],
         width: u32,
