@@ -664,8 +664,8 @@ pub fn calibrate_model(
     let report = |what: &str, c: &unicalib::net::infer::ModelCalibration| {
         let t = c.times;
         println!(
-            "{what}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms",
-            c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms
+            "{what}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, motion compensation {:.1} ms",
+            c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.deskew_ms
         );
         if let Some(why) = &c.stop {
             println!("{what}: the cascade stopped early, {why}");
@@ -835,9 +835,9 @@ pub struct SelftestArgs {
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
 /// 0.019 deg / 0.88 cm from 5.8 deg / 13.9 cm with motion compensation and the depth-edge
-/// refinement, 0.050 deg / 1.9 cm with the networks alone): rotation must be recovered to 6% of Exp2's initial mean error (5 deg)
-/// and translation to 80% of it (12.5 cm), 10-15x what the bundled cascade reaches, so that a
-/// regression fails.
+/// refinement, 0.050 deg / 1.9 cm with the networks alone): rotation must be recovered to 6%
+/// of Exp2's initial mean error (5 deg) and translation to 80% of it (12.5 cm), 11-16x what
+/// the bundled pipeline reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;
 

@@ -193,7 +193,8 @@ impl FrameData {
 }
 
 /// Every frame of every sequence under `dir` (a dataset or one sequence), at most
-/// `max_per_sequence` per sequence (evenly spaced).
+/// `max_per_sequence` per sequence (evenly spaced), for training: without their sweeps'
+/// motion ([`FrameData::sweep`]).
 pub fn load_frames(
     dir: &Path,
     max_per_sequence: Option<u32>,
@@ -211,7 +212,11 @@ pub fn load_frames(
     }
     let mut out = Vec::with_capacity(jobs.len());
     for (k, (s, i)) in jobs.iter().enumerate() {
-        out.push(FrameData::from_sequence(&SequenceLayout::new(s), *i)?);
+        let mut f = FrameData::from_sequence(&SequenceLayout::new(s), *i)?;
+        // Training samples use the sweeps as measured (the bundled networks were trained so):
+        // the motion would only hold 4 bytes a point for nothing.
+        f.sweep = None;
+        out.push(f);
         progress(k + 1, jobs.len());
     }
     Ok(out)
