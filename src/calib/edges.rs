@@ -50,7 +50,8 @@ pub struct EdgeRefineParams {
     /// Standard deviation of one column match's (vertical) residual, pixels. The rings are
     /// 2-3 times farther apart than the columns (0.33-0.5 deg, 4-6 px), so the boundary
     /// between two is that much vaguer; measured on datasets/val, 3 px weighs them best (1.5
-    /// px pulls the height off: docs/results.md, "Boundaries along columns").
+    /// px pulls the height off: docs/results.md, "Motion compensation and boundaries along
+    /// columns").
     pub column_sigma_px: f64,
     /// Log-depth jump across `2 * camera_span_px` pixels of a row that makes a camera edge.
     pub camera_jump: f64,

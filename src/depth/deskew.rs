@@ -4,8 +4,9 @@
 //! LiDAR frame *at that time*; the camera exposes once. Moving at 6 m/s, the points at the
 //! edges of a KITTI camera's view are taken about 11 ms before or after the exposure and sit
 //! 7 cm off along the motion: a bias that looks like an extrinsic error to whatever compares
-//! the two (on `datasets/val` the depth-edge step's translation error went from 1.59 to 1.38
-//! cm when the sweeps were compensated: docs/results.md, "Motion compensation").
+//! the two (on `datasets/val` the depth-edge step's translation error went from 1.59 to 1.44
+//! cm when the sweeps were compensated, 1.38 with the simulator's true poses: docs/results.md,
+//! "Motion compensation and boundaries along columns").
 //!
 //! [`SweepMotion`] holds each point's time relative to the exposure and the camera's velocity
 //! (a constant twist, from the sequence's poses around the frame). The LiDAR's own motion is
