@@ -152,8 +152,8 @@ pub struct Boundary {
 /// `points` are where the returns are (motion-compensated, if they were: [`crate::depth::deskew`]);
 /// `measured` is the same cloud as the sensor gave it, whose azimuths and elevations say which
 /// returns are neighbours (compensation moves a near return of a column more than a far one,
-/// so the compensated cloud's columns no longer line up). Pass the same cloud twice when it
-/// was not compensated.
+/// so the compensated cloud's columns no longer line up), point for point (a point past the
+/// shorter of the two is not used). Pass the same cloud twice when it was not compensated.
 pub fn lidar_boundaries(
     points: &[[f32; 4]],
     measured: &[[f32; 4]],
