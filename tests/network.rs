@@ -949,6 +949,14 @@ fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_c
         .to_string();
     assert!(e.contains("velodyne_meta"), "{e}");
     std::fs::write(&m, &bytes).unwrap();
+    // Times that stand still give no velocity: an error, not a silent skip.
+    let times = std::fs::read_to_string(layout.times()).unwrap();
+    std::fs::write(layout.times(), "5.0\n5.0\n").unwrap();
+    let e = FrameData::from_sequence(&layout, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("times.txt") && e.contains("increase"), "{e}");
+    std::fs::write(layout.times(), times).unwrap();
     std::fs::remove_file(layout.poses()).unwrap();
     assert!(FrameData::from_sequence(&layout, 1)
         .unwrap()

@@ -62,8 +62,8 @@ impl SweepMotion {
     /// Frame `index` of one of unicalib's sequences: per-point times from `velodyne_meta`,
     /// the exposure from `sequence.json`, the velocity from `poses.txt` and `times.txt`.
     /// `Ok(None)` when the sequence lacks any of these files (KITTI's own layout) or has one
-    /// frame; a file that is there but does not fit (another point count, a frame missing) is
-    /// an error. `points` is the frame's cloud size, to check the side file against.
+    /// frame; a file that is there but does not fit (another point count, a frame missing,
+    /// times that do not increase) is an error. `points` is the frame's cloud size, to check the side file against.
     pub fn from_sequence(
         layout: &SequenceLayout,
         index: u32,
@@ -100,6 +100,14 @@ impl SweepMotion {
                     times.len()
                 ),
             ));
+        }
+        let increases = |w: &[f64]| w[1].partial_cmp(&w[0]) == Some(std::cmp::Ordering::Greater);
+        if let Some(k) = times.windows(2).position(|w| !increases(w)) {
+            return Err(IoError::Line {
+                path: files[3].clone(),
+                line: k + 2,
+                reason: "times must increase from frame to frame".into(),
+            });
         }
         let Some(cam_twist) = Self::camera_twist(&poses, &times, index as usize) else {
             return Ok(None);
