@@ -42,12 +42,18 @@ fn meta(cfg: &Config, step: u64) -> CheckpointMeta {
 
 /// A rendered two-frame sequence of the bundled scene (through the binary).
 fn rendered_sequence(dir: &Path) -> std::path::PathBuf {
+    rendered_sequence_with(dir, &[])
+}
+
+/// The same with more `render` arguments (a rig config).
+fn rendered_sequence_with(dir: &Path, extra: &[&std::ffi::OsStr]) -> std::path::PathBuf {
     let seq = dir.join("seq");
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .args(["render", "--frames", "2", "--out"])
         .arg(&seq)
         .arg("--scene")
         .arg(common::bundled_scene())
+        .args(extra)
         .output()
         .unwrap();
     assert!(
@@ -874,21 +880,7 @@ fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_c
     // up to 8 cm across the camera's view.
     let rig = dir.path().join("rig.toml");
     std::fs::write(&rig, "[timing]\nstart_time = 5.0\n").unwrap();
-    let seq = dir.path().join("seq");
-    let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
-        .args(["render", "--frames", "2", "--out"])
-        .arg(&seq)
-        .arg("--scene")
-        .arg(common::bundled_scene())
-        .arg("--config")
-        .arg(&rig)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let seq = rendered_sequence_with(dir.path(), &["--config".as_ref(), rig.as_os_str()]);
     let layout = SequenceLayout::new(&seq);
     let f = FrameData::from_sequence(&layout, 1).unwrap();
     let sweep = (f.sweep.as_ref()).expect("velodyne_meta, sequence.json and poses are there");

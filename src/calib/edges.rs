@@ -555,15 +555,21 @@ mod tests {
         assert!(e.cols.iter().all(|c| c.is_empty()));
     }
 
-    #[test]
-    fn a_range_jump_between_rings_of_a_column_is_a_boundary_on_the_nearer_side() {
-        // One column looking forward (LiDAR x), rings every 0.4 deg: a wall 5 m away whose top
-        // is at 1 deg, the background at 20 m above it; KITTI's camera axes.
+    /// A 200 x 100 camera with KITTI's axes looking along the LiDAR's x, at its origin.
+    fn looking_forward() -> (PinholeCamera, Se3) {
         let cam = PinholeCamera::new(200, 100, 100.0, 100.0, 99.5, 49.5).unwrap();
         let cam_from_lidar = Se3::from_row_major_3x4(&[
             0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0,
         ])
         .unwrap();
+        (cam, cam_from_lidar)
+    }
+
+    #[test]
+    fn a_range_jump_between_rings_of_a_column_is_a_boundary_on_the_nearer_side() {
+        // One column looking forward (LiDAR x), rings every 0.4 deg: a wall 5 m away whose top
+        // is at 1 deg, the background at 20 m above it; KITTI's camera axes.
+        let (cam, cam_from_lidar) = looking_forward();
         let points: Vec<[f32; 4]> = (-10..=10)
             .map(|i| {
                 let el = (i as f64 * 0.4).to_radians();
@@ -602,11 +608,7 @@ mod tests {
     fn a_range_jump_along_a_ring_is_a_boundary_on_the_nearer_side() {
         // One ring at elevation 0 looking forward (LiDAR x): a post at 5 m on the left of the
         // view (y > 0), the wall at 20 m elsewhere; KITTI's camera axes.
-        let cam = PinholeCamera::new(200, 100, 100.0, 100.0, 99.5, 49.5).unwrap();
-        let cam_from_lidar = Se3::from_row_major_3x4(&[
-            0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0,
-        ])
-        .unwrap();
+        let (cam, cam_from_lidar) = looking_forward();
         let points: Vec<[f32; 4]> = (-100..=100)
             .map(|i| {
                 let az = (i as f64 * 0.2f64).to_radians();

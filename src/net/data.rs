@@ -176,19 +176,24 @@ impl FrameData {
     /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR to emulate the
     /// monocular estimator from, calib, and the sweep's motion where the sequence has it).
     pub fn from_sequence(layout: &SequenceLayout, i: u32) -> Result<Self, NetError> {
+        let frame = Self::from_sequence_as_measured(layout, i)?;
+        let sweep = SweepMotion::from_sequence(layout, i, frame.points.len())?;
+        frame.with_sweep(sweep)
+    }
+
+    /// Frame `i` of a rendered sequence without its sweep's motion (training's view).
+    fn from_sequence_as_measured(layout: &SequenceLayout, i: u32) -> Result<Self, NetError> {
         let points = read_velodyne_bin(&layout.velodyne(i))?;
         let (w, h, depth) = read_depth_exr(&layout.depth(i))?;
         let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h)?;
-        let frame = FrameData::new(
+        FrameData::new(
             format!("{}/{i:06}", layout.root.display()),
             i,
             points,
             &camera,
             cam_from_lidar,
             CameraDepthSource::Emulate(depth),
-        )?;
-        let sweep = SweepMotion::from_sequence(layout, i, frame.points.len())?;
-        frame.with_sweep(sweep)
+        )
     }
 }
 
@@ -212,11 +217,12 @@ pub fn load_frames(
     }
     let mut out = Vec::with_capacity(jobs.len());
     for (k, (s, i)) in jobs.iter().enumerate() {
-        let mut f = FrameData::from_sequence(&SequenceLayout::new(s), *i)?;
         // Training samples use the sweeps as measured (the bundled networks were trained so):
-        // the motion would only hold 4 bytes a point for nothing.
-        f.sweep = None;
-        out.push(f);
+        // their times and the poses are not even read.
+        out.push(FrameData::from_sequence_as_measured(
+            &SequenceLayout::new(s),
+            *i,
+        )?);
         progress(k + 1, jobs.len());
     }
     Ok(out)
