@@ -79,6 +79,7 @@ pub struct LidarConfig {
     pub low_intensity_dropout: Option<f64>,
     pub low_intensity: Option<f64>,
     pub attenuation_per_m: Option<f64>,
+    pub azimuth_offsets_deg: Option<Vec<f64>>,
 }
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
@@ -143,7 +144,8 @@ impl RigConfig {
             dropout_prob,
             low_intensity_dropout,
             low_intensity,
-            attenuation_per_m
+            attenuation_per_m,
+            azimuth_offsets_deg
         );
         p.validate()?;
         Ok(p)

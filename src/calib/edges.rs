@@ -42,7 +42,10 @@ pub struct EdgeRefineParams {
     /// the tops of cars, walls and posts), matched to the depth edges along image columns:
     /// they see the tilt and the height that boundaries along rings do not.
     pub column_edges: bool,
-    /// Largest azimuth difference of two returns of one column, degrees.
+    /// Largest azimuth difference of two returns of neighbouring rings that makes them one
+    /// column's, degrees: half the HDL-64E's column step (0.173 deg) and a little, so a head
+    /// whose lasers have their own azimuth offsets (a real one) pairs each return with the
+    /// nearest of the next ring, and one without pairs exactly one column.
     pub column_tolerance_deg: f64,
     /// Largest elevation gap between two neighbouring rings, degrees: across a larger gap
     /// (a ring without a return there) the boundary could lie anywhere.
@@ -58,6 +61,13 @@ pub struct EdgeRefineParams {
     /// Half-width of the window an edge is judged over, pixels (wider than the estimator's
     /// smeared band).
     pub camera_span_px: usize,
+    /// Pixels per side fitted with a line to read that side's level at the edge: a side
+    /// that slopes (the road below a car, a wall seen at a slant) would otherwise move the
+    /// halfway crossing toward it. 0 or 1: each side's level is the one pixel just beyond the
+    /// band.
+    pub camera_level_fit_px: usize,
+    /// The same along columns.
+    pub column_level_fit_px: usize,
     /// Boundaries whose nearer side is farther than this are not used, metres.
     pub max_depth_m: f64,
     /// A boundary matches the nearest camera edge of its sign in its row within this, pixels.
@@ -87,11 +97,13 @@ impl EdgeRefineParams {
         max_azimuth_gap_deg: 0.4,
         ring_tolerance_deg: 0.1,
         column_edges: true,
-        column_tolerance_deg: 0.05,
+        column_tolerance_deg: 0.09,
         max_elevation_gap_deg: 0.6,
         column_sigma_px: 3.0,
         camera_jump: 0.08,
         camera_span_px: 3,
+        camera_level_fit_px: 0,
+        column_level_fit_px: 0,
         max_depth_m: 60.0,
         search_px: 4.0,
         max_log_depth_ratio: 0.3,
@@ -220,17 +232,25 @@ pub fn lidar_boundaries(
         if !p.column_edges {
             continue;
         }
-        // The return of the next ring up in the same column (azimuth within tolerance).
+        // The return of the next ring up nearest in azimuth (within tolerance: a head whose
+        // lasers have their own azimuth offsets puts the next ring's returns up to half a
+        // column step to either side).
         let lo = rets[..i]
             .iter()
             .rev()
             .take_while(|b| a.az - b.az <= p.column_tolerance_deg)
             .count();
-        let above = rets[i - lo..]
+        let near: Vec<&Ret> = rets[i - lo..]
             .iter()
             .take_while(|b| b.az - a.az <= p.column_tolerance_deg)
             .filter(|b| b.el > a.el + p.ring_tolerance_deg)
-            .min_by(|x, y| x.el.total_cmp(&y.el));
+            .collect();
+        let next_ring = near.iter().map(|b| b.el).min_by(f64::total_cmp);
+        let above = next_ring.and_then(|el| {
+            (near.iter())
+                .filter(|b| b.el - el <= p.ring_tolerance_deg)
+                .min_by(|x, y| (x.az - a.az).abs().total_cmp(&(y.az - a.az).abs()))
+        });
         if let Some(b) = above.filter(|b| b.el - a.el <= p.max_elevation_gap_deg) {
             push(a, b, Along::Column);
         }
@@ -276,13 +296,13 @@ impl DepthEdges {
             });
         }
         let rows = (0..h)
-            .map(|y| line_edges(&depth[y * w..(y + 1) * w], p))
+            .map(|y| line_edges(&depth[y * w..(y + 1) * w], p, p.camera_level_fit_px))
             .collect();
         let cols = match p.column_edges {
             true => (0..w)
                 .map(|x| {
                     let col: Vec<f32> = (0..h).map(|y| depth[y * w + x]).collect();
-                    line_edges(&col, p)
+                    line_edges(&col, p, p.column_level_fit_px)
                 })
                 .collect(),
             false => vec![vec![]; w],
@@ -294,7 +314,7 @@ impl DepthEdges {
 /// The edges along one line of a depth map, in order. The boundary is where the depth
 /// crosses halfway between the two sides: an estimator's smeared band (a symmetric blur)
 /// keeps that crossing where the step was.
-fn line_edges(d: &[f32], p: &EdgeRefineParams) -> Vec<Edge> {
+fn line_edges(d: &[f32], p: &EdgeRefineParams, level_fit_px: usize) -> Vec<Edge> {
     let (n, s) = (d.len(), p.camera_span_px.max(1));
     // Missing depth (0) gives -inf, and the validity check below skips it.
     let ln: Vec<f32> = d.iter().map(|v| v.ln()).collect();
@@ -303,8 +323,13 @@ fn line_edges(d: &[f32], p: &EdgeRefineParams) -> Vec<Edge> {
     // The two sides' levels are read this far out: beyond a smeared band, even when the
     // gradient's maximum sits a pixel or two off the step (toward the near side).
     let l = s + 2;
-    for x in l..n.saturating_sub(l) {
-        if d[x - l..=x + l].iter().any(|&v| v.is_nan() || v <= 0.0) {
+    let m = level_fit_px.max(1);
+    let reach = l + m - 1;
+    for x in reach..n.saturating_sub(reach) {
+        if d[x - reach..=x + reach]
+            .iter()
+            .any(|&v| v.is_nan() || v <= 0.0)
+        {
             continue;
         }
         let jump = ln[x + s] - ln[x - s];
@@ -316,11 +341,32 @@ fn line_edges(d: &[f32], p: &EdgeRefineParams) -> Vec<Edge> {
             continue;
         }
         let (before, after) = (d[x - l], d[x + l]);
-        let mid = 0.5 * (before + after);
+        // Each side's level as a line through its m pixels beyond the band (a constant for
+        // m = 1); the boundary is where the depth crosses halfway between the two lines.
+        let side = |first: usize| {
+            let px = &d[first..first + m];
+            let centre = first as f32 + 0.5 * (m - 1) as f32;
+            let level = px.iter().sum::<f32>() / m as f32;
+            let (mut sxy, mut sxx) = (0.0f32, 0.0f32);
+            for (k, v) in px.iter().enumerate() {
+                let dx = first as f32 + k as f32 - centre;
+                sxy += dx * (v - level);
+                sxx += dx * dx;
+            }
+            let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+            SideLevel {
+                centre,
+                slope,
+                level,
+            }
+        };
+        let (b, a) = (side(x - reach), side(x + l));
+        let mid = |k: usize| 0.5 * (b.at(k) + a.at(k));
+        let off = |k: usize| d[k] - mid(k);
         // The crossing nearest to x.
         let crossing = (x - s..x + s + 1)
-            .filter(|&k| (d[k] - mid) * (d[k + 1] - mid) <= 0.0 && d[k] != d[k + 1])
-            .map(|k| k as f32 + (mid - d[k]) / (d[k + 1] - d[k]))
+            .filter(|&k| off(k) * off(k + 1) <= 0.0 && off(k) != off(k + 1))
+            .map(|k| k as f32 + off(k) / (off(k) - off(k + 1)))
             .min_by(|a, b| (a - x as f32).abs().total_cmp(&(b - x as f32).abs()));
         let Some(at) = crossing else { continue };
         let sign = if jump > 0.0 { 1 } else { -1 };
@@ -338,6 +384,20 @@ fn line_edges(d: &[f32], p: &EdgeRefineParams) -> Vec<Edge> {
         });
     }
     line
+}
+
+/// One side's level along a line: `level + slope * (k - centre)`.
+#[derive(Clone, Copy)]
+struct SideLevel {
+    centre: f32,
+    slope: f32,
+    level: f32,
+}
+
+impl SideLevel {
+    fn at(&self, k: usize) -> f32 {
+        self.level + self.slope * (k as f32 - self.centre)
+    }
 }
 
 /// The nearest edge of `sign` to position `at` on line `k` of `lines`, within `radius`.
@@ -555,6 +615,35 @@ mod tests {
         assert!(e.cols.iter().all(|c| c.is_empty()));
     }
 
+    #[test]
+    fn a_sloping_side_is_read_at_the_edge_when_its_level_is_fitted() {
+        // Near at 10 m up to pixel 20, then a side sloping away by 1 m per pixel from 20 m (the
+        // road seen above a low object): the level read one pixel out beyond the band is too
+        // far, and moves the halfway crossing toward that side; a line through 8 pixels reads
+        // it at the edge.
+        let d: Vec<f32> = (0..48)
+            .map(|k| {
+                if k <= 20 {
+                    10.0
+                } else {
+                    20.0 + (k - 21) as f32
+                }
+            })
+            .collect();
+        let p = EdgeRefineParams::DEFAULT;
+        let at = |m: usize| {
+            let e = line_edges(&d, &p, m);
+            assert_eq!(e.len(), 1, "{e:?}");
+            e[0].at
+        };
+        assert!(at(1) > 20.7, "{}", at(1));
+        assert!((at(8) - 20.5).abs() < 0.05, "{}", at(8));
+        // A flat side is read the same either way.
+        let flat: Vec<f32> = (0..48).map(|k| if k <= 20 { 10.0 } else { 20.0 }).collect();
+        assert_eq!(line_edges(&flat, &p, 1)[0].at, 20.5);
+        assert!((line_edges(&flat, &p, 8)[0].at - 20.5).abs() < 1e-5);
+    }
+
     /// A 200 x 100 camera with KITTI's axes looking along the LiDAR's x, at its origin.
     fn looking_forward() -> (PinholeCamera, Se3) {
         let cam = PinholeCamera::new(200, 100, 100.0, 100.0, 99.5, 49.5).unwrap();
@@ -602,6 +691,46 @@ mod tests {
             &EdgeRefineParams::DEFAULT
         )
         .is_empty());
+    }
+
+    #[test]
+    fn rings_with_their_own_azimuth_offsets_pair_with_the_nearest_return_of_the_next_ring() {
+        // Three columns 0.173 deg apart, rings every 0.4 deg, each ring shifted by its own
+        // fraction of a column step (a real head's per-laser offsets); the wall's top at 1 deg.
+        let (cam, cam_from_lidar) = looking_forward();
+        let step = 0.173;
+        let mut points = vec![];
+        for col in -1..=1 {
+            for i in -10i32..=10 {
+                let el = (i as f64 * 0.4).to_radians();
+                let az = (col as f64 + 0.2 * i.rem_euclid(3) as f64) * step;
+                let az = az.to_radians();
+                let r = if i as f64 * 0.4 < 1.0 { 5.0 } else { 20.0 };
+                let (x, y, z) = (
+                    r * el.cos() * az.cos(),
+                    r * el.cos() * az.sin(),
+                    r * el.sin(),
+                );
+                points.push([x as f32, y as f32, z as f32, 0.5]);
+            }
+        }
+        let columns: Vec<Boundary> = lidar_boundaries(
+            &points,
+            &points,
+            &cam,
+            &cam_from_lidar,
+            &EdgeRefineParams::DEFAULT,
+        )
+        .into_iter()
+        .filter(|b| b.along == Along::Column)
+        .collect();
+        // One boundary per column, between the rings at 0.8 and 1.2 deg, whose returns are 0.4
+        // of a column step apart in azimuth.
+        assert_eq!(columns.len(), 3, "{columns:?}");
+        for b in &columns {
+            let el = b.point.z.atan2(b.point.x.hypot(b.point.y)).to_degrees();
+            assert!((el - 1.0).abs() < 1e-3 && b.sign == -1, "{b:?}");
+        }
     }
 
     #[test]

@@ -37,12 +37,20 @@ pub struct SpinningLidarParams {
     pub low_intensity: f64,
     /// Two-way atmospheric attenuation coefficient per metre in the intensity model.
     pub attenuation_per_m: f64,
+    /// Horizontal offset of each laser from its column's azimuth, degrees (positive
+    /// anticlockwise seen from above, like the azimuth). Real heads have one per laser (the
+    /// "rotational correction" of a Velodyne calibration file): the lasers of one firing do
+    /// not line up, so the rings sample an edge at different azimuths. Empty: every laser at
+    /// its column's azimuth.
+    #[serde(default)]
+    pub azimuth_offsets_deg: Vec<f64>,
 }
 
 impl SpinningLidarParams {
     /// Velodyne HDL-64E as on KITTI: 64 lasers from +2 to -24.8 deg in two blocks (upper 32
     /// at 1/3 deg spacing down to -8.33, lower 32 at about 1/2 deg down to -24.8), 10 Hz,
-    /// 2083 columns (0.173 deg), 120 m, about 2 cm range noise.
+    /// 2083 columns (0.173 deg), 120 m, about 2 cm range noise, and a horizontal offset per
+    /// laser ([`Self::hdl64e_azimuth_offsets`]).
     pub fn hdl64e() -> Self {
         let mut el = Vec::with_capacity(64);
         for i in 0..32 {
@@ -64,7 +72,21 @@ impl SpinningLidarParams {
             low_intensity_dropout: 0.3,
             low_intensity: 0.05,
             attenuation_per_m: 0.004,
+            azimuth_offsets_deg: Self::hdl64e_azimuth_offsets(),
         }
+    }
+
+    /// The HDL-64E's per-laser azimuth offsets, degrees. A real head's lasers sit side by
+    /// side, so each looks a few degrees off the column's azimuth (its calibration file's
+    /// "rotational correction"), and neighbouring rings sample a vertical edge at different
+    /// azimuths. The values here are made up, not one unit's: four horizontal positions 3 deg
+    /// apart, each laser shifted by a fraction of a column step spread by the golden ratio
+    /// (so the rings' sampling phases spread over the whole step).
+    pub fn hdl64e_azimuth_offsets() -> Vec<f64> {
+        let step = 360.0 / 2083.0;
+        (0..64)
+            .map(|i| 3.0 * ((i % 4) as f64 - 1.5) + step * (i as f64 * 0.618_033_988_7).fract())
+            .collect()
     }
 
     /// Velodyne HDL-32E: 32 lasers from +10.67 to -30.67 deg (1.33 deg), 10 Hz, 1800 columns.
@@ -75,6 +97,7 @@ impl SpinningLidarParams {
             columns: 1800,
             max_range: 100.0,
             min_range: 1.0,
+            azimuth_offsets_deg: vec![],
             ..Self::hdl64e()
         }
     }
@@ -88,6 +111,7 @@ impl SpinningLidarParams {
             max_range: 100.0,
             min_range: 0.5,
             range_noise_sigma: 0.03,
+            azimuth_offsets_deg: vec![],
             ..Self::hdl64e()
         }
     }
@@ -120,6 +144,17 @@ impl SpinningLidarParams {
             .any(|e| !e.is_finite() || e.abs() >= 90.0)
         {
             return bad("laser elevations must be finite and within (-90, 90) degrees".into());
+        }
+        let lasers = self.elevations_deg.len();
+        match self.azimuth_offsets_deg.len() {
+            0 => {}
+            n if n != lasers => {
+                return bad(format!("{n} azimuth offsets for {lasers} lasers"));
+            }
+            _ if (self.azimuth_offsets_deg.iter()).any(|o| !o.is_finite() || o.abs() >= 180.0) => {
+                return bad("azimuth offsets must be finite and within (-180, 180) degrees".into());
+            }
+            _ => {}
         }
         if self.columns == 0 {
             return bad("zero columns".into());
@@ -158,6 +193,8 @@ pub struct SpinningLidar {
     pub params: SpinningLidarParams,
     /// (cos elevation, sin elevation) per ring.
     ring_trig: Vec<(f64, f64)>,
+    /// Azimuth offset per ring, radians.
+    ring_azimuth: Vec<f64>,
 }
 
 impl SpinningLidar {
@@ -168,7 +205,19 @@ impl SpinningLidar {
             .iter()
             .map(|e| (e.to_radians().cos(), e.to_radians().sin()))
             .collect();
-        Ok(SpinningLidar { params, ring_trig })
+        let ring_azimuth = (0..params.elevations_deg.len())
+            .map(|i| {
+                params
+                    .azimuth_offsets_deg
+                    .get(i)
+                    .map_or(0.0, |o| o.to_radians())
+            })
+            .collect();
+        Ok(SpinningLidar {
+            params,
+            ring_trig,
+            ring_azimuth,
+        })
     }
 
     pub fn rings(&self) -> usize {
@@ -202,11 +251,12 @@ impl SpinningLidar {
         turn / std::f64::consts::TAU / self.params.rotation_hz
     }
 
-    /// Unit direction of (ring, column) in the LiDAR frame.
+    /// Unit direction of (ring, column) in the LiDAR frame: the column's azimuth plus the
+    /// laser's own offset. Every laser of a column fires at the column's time.
     #[inline]
     pub fn generate_ray(&self, ring: usize, column: u32) -> Vec3A {
         let (ce, se) = self.ring_trig[ring];
-        let az = self.column_azimuth(column);
+        let az = self.column_azimuth(column) + self.ring_azimuth[ring];
         Vec3A::new((ce * az.cos()) as f32, (ce * az.sin()) as f32, se as f32)
     }
 
@@ -240,6 +290,14 @@ mod tests {
         assert!((h.elevations_deg[0] - 2.0).abs() < 1e-9);
         assert!((h.elevations_deg[63] + 24.8).abs() < 1e-9);
         assert!(h.elevations_deg.windows(2).all(|w| w[1] < w[0]));
+        assert_eq!(h.azimuth_offsets_deg.len(), 64);
+        assert!(h.azimuth_offsets_deg.iter().all(|o| o.abs() < 5.0));
+        // The rings' sampling phases within a column step spread over all of it.
+        let mut tenths = [0; 10];
+        for o in &h.azimuth_offsets_deg {
+            tenths[((o / (360.0 / 2083.0)).rem_euclid(1.0) * 10.0) as usize] += 1;
+        }
+        assert!(tenths.iter().all(|&n| (2..=10).contains(&n)), "{tenths:?}");
         assert_eq!(SpinningLidarParams::vlp16().elevations_deg.len(), 16);
         assert_eq!(
             SpinningLidarParams::preset("HDL-32E")
@@ -267,6 +325,27 @@ mod tests {
         assert!(q.y > 0.99, "{q}");
         assert!((l.time_facing(0.0) - 0.05).abs() < 1e-12);
         assert!((l.column_time(2083) - 0.1).abs() < 1e-12);
+    }
+    #[test]
+    fn a_laser_offset_turns_its_ray_about_the_vertical_at_the_column_time() {
+        let mut p = SpinningLidarParams::vlp16();
+        p.azimuth_offsets_deg = (0..16).map(|i| if i == 3 { 2.0 } else { 0.0 }).collect();
+        let l = SpinningLidar::new(p).unwrap();
+        let az = |d: Vec3A| (d.y as f64).atan2(d.x as f64).to_degrees();
+        let col = 1800 / 2; // facing forward
+        assert!((az(l.generate_ray(3, col)) - 2.0).abs() < 1e-4);
+        assert!(az(l.generate_ray(2, col)).abs() < 1e-4);
+        // The elevation stays the laser's.
+        assert!((l.generate_ray(3, col).z as f64 - 9f64.to_radians().sin()).abs() < 1e-6);
+        let bad = |offsets: Vec<f64>| {
+            let mut p = SpinningLidarParams::vlp16();
+            p.azimuth_offsets_deg = offsets;
+            SpinningLidar::new(p).unwrap_err().to_string()
+        };
+        assert!(bad(vec![0.0; 15]).contains("15 azimuth offsets for 16 lasers"));
+        let mut nan = vec![0.0; 16];
+        nan[4] = f64::NAN;
+        assert!(bad(nan).contains("finite"));
     }
     #[test]
     fn rejects_bad_params() {
