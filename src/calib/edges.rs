@@ -61,13 +61,20 @@ pub struct EdgeRefineParams {
     /// Half-width of the window an edge is judged over, pixels (wider than the estimator's
     /// smeared band).
     pub camera_span_px: usize,
-    /// Pixels per side fitted with a line to read that side's level at the edge: a side
-    /// that slopes (the road below a car, a wall seen at a slant) would otherwise move the
-    /// halfway crossing toward it. 0 or 1: each side's level is the one pixel just beyond the
-    /// band.
-    pub camera_level_fit_px: usize,
-    /// The same along columns.
+    /// Pixels per side of a row edge fitted with a line to read that side's level at the
+    /// edge. 0 or 1: each side's level is the one pixel just beyond the band (the default:
+    /// along rows the sides are mostly flat, and a fit only adds noise to x and z; measured
+    /// in docs/results.md).
+    pub row_level_fit_px: usize,
+    /// The same along columns, where one side often slopes (the road seen above a low
+    /// object, below a car): the level read beyond the band is off by the slope, and moved
+    /// the halfway crossing toward that side, which biased the height by -0.8 cm; a line
+    /// through 8 pixels reads the level at the edge.
     pub column_level_fit_px: usize,
+    /// A fitted side whose pixels leave their line by more than this fraction of their depth
+    /// is not one surface (another edge within reach, a thin object): no edge there. The
+    /// estimator's pixel noise is 1%.
+    pub level_fit_tolerance: f64,
     /// Boundaries whose nearer side is farther than this are not used, metres.
     pub max_depth_m: f64,
     /// A boundary matches the nearest camera edge of its sign in its row within this, pixels.
@@ -102,8 +109,9 @@ impl EdgeRefineParams {
         column_sigma_px: 3.0,
         camera_jump: 0.08,
         camera_span_px: 3,
-        camera_level_fit_px: 0,
-        column_level_fit_px: 0,
+        row_level_fit_px: 0,
+        column_level_fit_px: 8,
+        level_fit_tolerance: 0.04,
         max_depth_m: 60.0,
         search_px: 4.0,
         max_log_depth_ratio: 0.3,
@@ -296,7 +304,7 @@ impl DepthEdges {
             });
         }
         let rows = (0..h)
-            .map(|y| line_edges(&depth[y * w..(y + 1) * w], p, p.camera_level_fit_px))
+            .map(|y| line_edges(&depth[y * w..(y + 1) * w], p, p.row_level_fit_px))
             .collect();
         let cols = match p.column_edges {
             true => (0..w)
@@ -341,8 +349,9 @@ fn line_edges(d: &[f32], p: &EdgeRefineParams, level_fit_px: usize) -> Vec<Edge>
             continue;
         }
         let (before, after) = (d[x - l], d[x + l]);
-        // Each side's level as a line through its m pixels beyond the band (a constant for
-        // m = 1); the boundary is where the depth crosses halfway between the two lines.
+        // Each side's level as a line through its m pixels beyond the band (the pixel just
+        // beyond the band for m = 1). A side whose pixels leave their line is not one surface
+        // (another edge within reach, a thin object): no edge.
         let side = |first: usize| {
             let px = &d[first..first + m];
             let centre = first as f32 + 0.5 * (m - 1) as f32;
@@ -353,14 +362,19 @@ fn line_edges(d: &[f32], p: &EdgeRefineParams, level_fit_px: usize) -> Vec<Edge>
                 sxy += dx * (v - level);
                 sxx += dx * dx;
             }
-            let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-            SideLevel {
+            let fit = SideLevel {
                 centre,
-                slope,
+                slope: if sxx > 0.0 { sxy / sxx } else { 0.0 },
                 level,
-            }
+            };
+            let worst = (px.iter().enumerate())
+                .map(|(k, &v)| (v - fit.at(first + k)).abs() / v)
+                .fold(0.0f32, f32::max);
+            ((worst as f64) <= p.level_fit_tolerance).then_some(fit)
         };
-        let (b, a) = (side(x - reach), side(x + l));
+        let (Some(b), Some(a)) = (side(x - reach), side(x + l)) else {
+            continue;
+        };
         let mid = |k: usize| 0.5 * (b.at(k) + a.at(k));
         let off = |k: usize| d[k] - mid(k);
         // The crossing nearest to x.
@@ -642,6 +656,19 @@ mod tests {
         let flat: Vec<f32> = (0..48).map(|k| if k <= 20 { 10.0 } else { 20.0 }).collect();
         assert_eq!(line_edges(&flat, &p, 1)[0].at, 20.5);
         assert!((line_edges(&flat, &p, 8)[0].at - 20.5).abs() < 1e-5);
+        // A side that is not one surface within reach (a thin object: another step 6 pixels
+        // on) has no level to fit: that edge is left out.
+        let thin: Vec<f32> = (0..48)
+            .map(|k| match k {
+                ..=20 => 10.0,
+                21..=26 => 20.0,
+                _ => 40.0,
+            })
+            .collect();
+        assert!(line_edges(&thin, &p, 1).iter().any(|e| e.at == 20.5));
+        assert!(line_edges(&thin, &p, 8)
+            .iter()
+            .all(|e| (e.at - 20.5).abs() > 1.0));
     }
 
     /// A 200 x 100 camera with KITTI's axes looking along the LiDAR's x, at its origin.
