@@ -321,7 +321,9 @@ impl DepthEdges {
 
 /// The edges along one line of a depth map, in order. The boundary is where the depth
 /// crosses halfway between the two sides: an estimator's smeared band (a symmetric blur)
-/// keeps that crossing where the step was.
+/// keeps that crossing where the step was. Each side's level is the pixel just beyond the
+/// band, or with `level_fit_px` > 1 a line through that many pixels (a sloping side read at
+/// the edge instead of a few pixels out).
 fn line_edges(d: &[f32], p: &EdgeRefineParams, level_fit_px: usize) -> Vec<Edge> {
     let (n, s) = (d.len(), p.camera_span_px.max(1));
     // Missing depth (0) gives -inf, and the validity check below skips it.

@@ -77,7 +77,7 @@ impl SpinningLidarParams {
     }
 
     /// The HDL-64E's per-laser azimuth offsets, degrees. A real head's lasers sit side by
-    /// side, so each looks a few degrees off the column's azimuth (its calibration file's
+    /// side, so each looks off the column's azimuth by its own angle (its calibration file's
     /// "rotational correction"), and neighbouring rings sample a vertical edge at different
     /// azimuths. The values here are made up, not one unit's: four horizontal positions 3 deg
     /// apart, each laser shifted by a fraction of a column step spread by the golden ratio
