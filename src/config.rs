@@ -147,6 +147,10 @@ impl RigConfig {
             attenuation_per_m,
             azimuth_offsets_deg
         );
+        // The preset's offsets belong to its lasers: other lasers without their own have none.
+        if l.elevations_deg.is_some() && l.azimuth_offsets_deg.is_none() {
+            p.azimuth_offsets_deg.clear();
+        }
         p.validate()?;
         Ok(p)
     }
@@ -244,5 +248,22 @@ mod tests {
             toml::from_str("seed = 3\n[lidar]\npreset = 'vlp16'\ncolumns = 100").unwrap();
         let p = c.lidar_params().unwrap();
         assert_eq!((p.columns, p.elevations_deg.len()), (100, 16));
+    }
+
+    #[test]
+    fn the_presets_laser_offsets_go_with_its_lasers() {
+        let rig = |text: &str| toml::from_str::<RigConfig>(text).unwrap().lidar_params();
+        assert_eq!(rig("").unwrap().azimuth_offsets_deg.len(), 64);
+        // Other lasers without offsets of their own: none.
+        let p = rig("[lidar]\nelevations_deg = [1.0, -1.0]").unwrap();
+        assert!(p.azimuth_offsets_deg.is_empty());
+        let p = rig("[lidar]\nelevations_deg = [1.0, -1.0]\nazimuth_offsets_deg = [0.5, -0.5]");
+        assert_eq!(p.unwrap().azimuth_offsets_deg, vec![0.5, -0.5]);
+        // Offsets that do not fit the lasers are an error naming both counts.
+        let e = rig("[lidar]\npreset = 'vlp16'\nazimuth_offsets_deg = [0.5]").unwrap_err();
+        assert!(
+            e.to_string().contains("1 azimuth offsets for 16 lasers"),
+            "{e}"
+        );
     }
 }
