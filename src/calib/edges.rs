@@ -248,14 +248,15 @@ pub fn lidar_boundaries(
             .rev()
             .take_while(|b| a.az - b.az <= p.column_tolerance_deg)
             .count();
-        let near: Vec<&Ret> = rets[i - lo..]
-            .iter()
-            .take_while(|b| b.az - a.az <= p.column_tolerance_deg)
-            .filter(|b| b.el > a.el + p.ring_tolerance_deg)
-            .collect();
-        let next_ring = near.iter().map(|b| b.el).min_by(f64::total_cmp);
+        let higher = || {
+            rets[i - lo..]
+                .iter()
+                .take_while(|b| b.az - a.az <= p.column_tolerance_deg)
+                .filter(|b| b.el > a.el + p.ring_tolerance_deg)
+        };
+        let next_ring = higher().map(|b| b.el).min_by(f64::total_cmp);
         let above = next_ring.and_then(|el| {
-            (near.iter())
+            higher()
                 .filter(|b| b.el - el <= p.ring_tolerance_deg)
                 .min_by(|x, y| (x.az - a.az).abs().total_cmp(&(y.az - a.az).abs()))
         });
@@ -683,25 +684,37 @@ mod tests {
         (cam, cam_from_lidar)
     }
 
+    /// The boundaries of an uncompensated cloud seen by [`looking_forward`]'s camera.
+    fn boundaries_looking_forward(points: &[[f32; 4]]) -> Vec<Boundary> {
+        let (cam, cam_from_lidar) = looking_forward();
+        lidar_boundaries(
+            points,
+            points,
+            &cam,
+            &cam_from_lidar,
+            &EdgeRefineParams::DEFAULT,
+        )
+    }
+
+    /// The return of ring `i` (rings every 0.4 deg) at azimuth `az_deg` from a wall 5 m away
+    /// whose top is at 1 deg, the background at 20 m above it.
+    fn wall_top_return(i: i32, az_deg: f64) -> [f32; 4] {
+        let (el, az) = ((i as f64 * 0.4).to_radians(), az_deg.to_radians());
+        let r = if i as f64 * 0.4 < 1.0 { 5.0 } else { 20.0 };
+        let (x, y, z) = (
+            r * el.cos() * az.cos(),
+            r * el.cos() * az.sin(),
+            r * el.sin(),
+        );
+        [x as f32, y as f32, z as f32, 0.5]
+    }
+
     #[test]
     fn a_range_jump_between_rings_of_a_column_is_a_boundary_on_the_nearer_side() {
         // One column looking forward (LiDAR x), rings every 0.4 deg: a wall 5 m away whose top
         // is at 1 deg, the background at 20 m above it; KITTI's camera axes.
-        let (cam, cam_from_lidar) = looking_forward();
-        let points: Vec<[f32; 4]> = (-10..=10)
-            .map(|i| {
-                let el = (i as f64 * 0.4).to_radians();
-                let r = if i as f64 * 0.4 < 1.0 { 5.0 } else { 20.0 };
-                [(r * el.cos()) as f32, 0.0, (r * el.sin()) as f32, 0.5]
-            })
-            .collect();
-        let b = lidar_boundaries(
-            &points,
-            &points,
-            &cam,
-            &cam_from_lidar,
-            &EdgeRefineParams::DEFAULT,
-        );
+        let points: Vec<[f32; 4]> = (-10..=10).map(|i| wall_top_return(i, 0.0)).collect();
+        let b = boundaries_looking_forward(&points);
         assert_eq!(b.len(), 1, "{b:?}");
         let el = b[0].point.z.atan2(b[0].point.x).to_degrees();
         assert!((el - 1.0).abs() < 1e-6 && (b[0].point.length() - 5.0).abs() < 1e-6);
@@ -712,47 +725,24 @@ mod tests {
             .filter(|(i, _)| *i != 12 && *i != 13)
             .map(|(_, p)| *p)
             .collect();
-        assert!(lidar_boundaries(
-            &gappy,
-            &gappy,
-            &cam,
-            &cam_from_lidar,
-            &EdgeRefineParams::DEFAULT
-        )
-        .is_empty());
+        assert!(boundaries_looking_forward(&gappy).is_empty());
     }
 
     #[test]
     fn rings_with_their_own_azimuth_offsets_pair_with_the_nearest_return_of_the_next_ring() {
         // Three columns 0.173 deg apart, rings every 0.4 deg, each ring shifted by its own
         // fraction of a column step (a real head's per-laser offsets); the wall's top at 1 deg.
-        let (cam, cam_from_lidar) = looking_forward();
         let step = 0.173;
-        let mut points = vec![];
-        for col in -1..=1 {
-            for i in -10i32..=10 {
-                let el = (i as f64 * 0.4).to_radians();
-                let az = (col as f64 + 0.2 * i.rem_euclid(3) as f64) * step;
-                let az = az.to_radians();
-                let r = if i as f64 * 0.4 < 1.0 { 5.0 } else { 20.0 };
-                let (x, y, z) = (
-                    r * el.cos() * az.cos(),
-                    r * el.cos() * az.sin(),
-                    r * el.sin(),
-                );
-                points.push([x as f32, y as f32, z as f32, 0.5]);
-            }
-        }
-        let columns: Vec<Boundary> = lidar_boundaries(
-            &points,
-            &points,
-            &cam,
-            &cam_from_lidar,
-            &EdgeRefineParams::DEFAULT,
-        )
-        .into_iter()
-        .filter(|b| b.along == Along::Column)
-        .collect();
+        let points: Vec<[f32; 4]> = (-1..=1)
+            .flat_map(|col| {
+                (-10i32..=10).map(move |i| {
+                    wall_top_return(i, (col as f64 + 0.2 * i.rem_euclid(3) as f64) * step)
+                })
+            })
+            .collect();
+        let columns: Vec<Boundary> = (boundaries_looking_forward(&points).into_iter())
+            .filter(|b| b.along == Along::Column)
+            .collect();
         // One boundary per column, between the rings at 0.8 and 1.2 deg, whose returns are 0.4
         // of a column step apart in azimuth.
         assert_eq!(columns.len(), 3, "{columns:?}");
@@ -766,7 +756,6 @@ mod tests {
     fn a_range_jump_along_a_ring_is_a_boundary_on_the_nearer_side() {
         // One ring at elevation 0 looking forward (LiDAR x): a post at 5 m on the left of the
         // view (y > 0), the wall at 20 m elsewhere; KITTI's camera axes.
-        let (cam, cam_from_lidar) = looking_forward();
         let points: Vec<[f32; 4]> = (-100..=100)
             .map(|i| {
                 let az = (i as f64 * 0.2f64).to_radians();
@@ -778,13 +767,7 @@ mod tests {
                 [(r * az.cos()) as f32, (r * az.sin()) as f32, 0.0, 0.5]
             })
             .collect();
-        let b = lidar_boundaries(
-            &points,
-            &points,
-            &cam,
-            &cam_from_lidar,
-            &EdgeRefineParams::DEFAULT,
-        );
+        let b = boundaries_looking_forward(&points);
         assert_eq!(b.len(), 2, "{b:?}");
         for x in &b {
             assert!((x.point.length() - 5.0).abs() < 1e-6);

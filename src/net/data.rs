@@ -149,16 +149,25 @@ impl FrameData {
         Ok(self)
     }
 
-    /// The frame with its points in the LiDAR frame at the camera's exposure, the motion
-    /// taken through the extrinsic estimate `cam_from_lidar` ([`SweepMotion::compensate`]);
-    /// the frame itself when it has no sweep motion.
+    /// The frame's points in the LiDAR frame at the camera's exposure, the motion taken
+    /// through the extrinsic estimate `cam_from_lidar` ([`SweepMotion::compensate`]); the
+    /// points as measured when it has no sweep motion.
+    pub fn compensated_points(&self, cam_from_lidar: &Se3) -> Cow<'_, [[f32; 4]]> {
+        match &self.sweep {
+            None => Cow::Borrowed(&self.points),
+            Some(s) => Cow::Owned(s.compensate(&self.points, cam_from_lidar)),
+        }
+    }
+
+    /// The frame with [`FrameData::compensated_points`]; the frame itself when it has no
+    /// sweep motion.
     pub fn compensated(&self, cam_from_lidar: &Se3) -> Cow<'_, FrameData> {
         match &self.sweep {
             None => Cow::Borrowed(self),
             // Compensated once: the copy has no motion left to take out.
-            Some(s) => Cow::Owned(FrameData {
+            Some(_) => Cow::Owned(FrameData {
                 name: self.name.clone(),
-                points: s.compensate(&self.points, cam_from_lidar),
+                points: self.compensated_points(cam_from_lidar).into_owned(),
                 camera: self.camera,
                 cam_from_lidar: self.cam_from_lidar,
                 depth: self.depth.clone(),

@@ -706,9 +706,13 @@ pub fn calibrate_frames(
             .map(|(j, f)| {
                 let d = camera_depth_at(f, &full, seed.wrapping_add((j as u64) << 48));
                 let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
-                let moved = compensated(f, &r.cam_from_lidar, opts);
+                // Only the points: the frame's depth map is not copied for this.
+                let moved = match opts.deskew {
+                    true => f.compensated_points(&r.cam_from_lidar),
+                    false => Cow::Borrowed(f.points.as_slice()),
+                };
                 Ok((
-                    lidar_boundaries(&moved.points, &f.points, &cam, &r.cam_from_lidar, ep),
+                    lidar_boundaries(&moved, &f.points, &cam, &r.cam_from_lidar, ep),
                     edges,
                 ))
             })
