@@ -1,6 +1,6 @@
 //! `unicalib bench render`: ray-casting throughput on a scene, printed as JSON.
 use crate::config::RigConfig;
-use crate::render::camera::render_depth;
+use crate::render::camera::{area_depth, render_depth, AreaDepthParams};
 use crate::render::{render_camera, scan_rig, CameraRenderOptions, Lighting};
 use serde::Serialize;
 use std::time::Instant;
@@ -23,11 +23,13 @@ pub struct RenderBench {
     pub camera_geometry_mrays_per_s: f64,
     /// Primary rays with shading and texturing but no shadow rays.
     pub camera_primary_mrays_per_s: f64,
-    /// Full camera frames (primary + shadow rays + texturing).
+    /// Full camera frames (primary + shadow rays + texturing), without the area depth.
     pub camera_shaded_frame_ms: f64,
+    /// The area-averaged depth of a frame (sub-rays at the pixels beside depth jumps).
+    pub area_depth_ms: f64,
     pub lidar_mrays_per_s: f64,
     pub lidar_sweep_ms: f64,
-    /// Camera frame (shaded) + LiDAR sweep.
+    /// Camera frame (shaded, area depth) + LiDAR sweep.
     pub frame_ms: f64,
     pub frames_per_s: f64,
 }
@@ -51,7 +53,8 @@ pub fn bench_render(
         shadows: false,
         ..config.lighting.clone()
     };
-    let (mut geom, mut prim, mut shaded, mut lidar) = (vec![], vec![], vec![], vec![]);
+    let (mut geom, mut prim, mut shaded, mut lidar, mut area) =
+        (vec![], vec![], vec![], vec![], vec![]);
     for f in 0..frames.max(1) {
         let t = rig.camera_time(f);
         let state = scene.state_at(t);
@@ -67,26 +70,40 @@ pub fn bench_render(
             &pose,
             &state,
             &no_shadow,
-            &CameraRenderOptions::default(),
+            &CameraRenderOptions {
+                area_depth_grid: 0,
+                ..Default::default()
+            },
             0,
         );
         prim.push(s.elapsed().as_secs_f64());
         let s = Instant::now();
-        let _ = render_camera(
+        let frame = render_camera(
             &scene,
             cam,
             &pose,
             &state,
             &config.lighting,
-            &config.render,
+            &CameraRenderOptions {
+                area_depth_grid: 0,
+                ..config.render
+            },
             0,
         );
         shaded.push(s.elapsed().as_secs_f64());
         let s = Instant::now();
+        let grid = config.render.area_depth_grid.max(1);
+        let p = AreaDepthParams {
+            grid,
+            ..AreaDepthParams::DEFAULT
+        };
+        let _ = area_depth(&scene, cam, &pose, &state, &frame.depth, 1000.0, &p);
+        area.push(s.elapsed().as_secs_f64());
+        let s = Instant::now();
         let _ = scan_rig(&scene, &rig, f, config.seed);
         lidar.push(s.elapsed().as_secs_f64());
     }
-    let (p, sh, l) = (median(prim), median(shaded), median(lidar));
+    let (p, sh, l, a) = (median(prim), median(shaded), median(lidar), median(area));
     let cam_rays = (cam.width * cam.height) as f64;
     let lidar_rays = rig.lidar.rings() as u64 * rig.lidar.columns() as u64;
     Ok(RenderBench {
@@ -104,10 +121,11 @@ pub fn bench_render(
         camera_geometry_mrays_per_s: cam_rays / median(geom) / 1e6,
         camera_primary_mrays_per_s: cam_rays / p / 1e6,
         camera_shaded_frame_ms: sh * 1e3,
+        area_depth_ms: a * 1e3,
         lidar_mrays_per_s: lidar_rays as f64 / l / 1e6,
         lidar_sweep_ms: l * 1e3,
-        frame_ms: (sh + l) * 1e3,
-        frames_per_s: 1.0 / (sh + l),
+        frame_ms: (sh + a + l) * 1e3,
+        frames_per_s: 1.0 / (sh + a + l),
     })
 }
 

@@ -408,8 +408,10 @@ pub fn edge_params(
         Some(f) => {
             let text = std::fs::read_to_string(f)
                 .with_context(|| format!("cannot read --edge-params {}", f.display()))?;
-            let p =
+            let p: unicalib::calib::edges::EdgeRefineParams =
                 toml::from_str(&text).with_context(|| format!("--edge-params {}", f.display()))?;
+            p.validate()
+                .with_context(|| format!("--edge-params {}", f.display()))?;
             Ok(Some(p))
         }
     }
@@ -834,9 +836,9 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.021 deg / 0.41 cm from 5.8 deg / 13.9 cm with motion compensation and the depth-edge
+/// 0.020 deg / 0.28 cm from 5.8 deg / 13.9 cm with motion compensation and the depth-edge
 /// refinement, 0.050 deg / 1.9 cm with the networks alone): rotation must be recovered to 6%
-/// of Exp2's initial mean error (5 deg) and translation to 80% of it (12.5 cm), 14-24x what
+/// of Exp2's initial mean error (5 deg) and translation to 80% of it (12.5 cm), 15-36x what
 /// the bundled pipeline reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;

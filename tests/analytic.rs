@@ -36,6 +36,75 @@ fn plane_at_known_distance_gives_exact_depth_everywhere() {
 }
 
 #[test]
+fn area_depth_puts_an_edge_where_it_crosses_its_pixel() {
+    // A box 4 m away whose left edge (x = -0.5 m) projects to u = 64.3, in front of a plane at
+    // 10 m: pixel 64 (u 63.5 to 64.5) is 0.2 box and 0.8 plane.
+    let mut b = builder();
+    add_static(&mut b, "back", &horizontal_plane(10.0, 1000.0));
+    let mut cube = MeshBuilder::default();
+    cube.box_(
+        Vec3::new(1.5, 0.0, 4.0),
+        Vec3::new(4.0, 6.0, 1.0),
+        0.0,
+        1.0,
+        true,
+    );
+    add_static(&mut b, "box", &cube);
+    let scene = build(b);
+    let (cam, state) = (camera(), scene.state_at(0.0));
+    let render = |grid| {
+        let options = CameraRenderOptions {
+            area_depth_grid: grid,
+            ..Default::default()
+        };
+        render_camera(
+            &scene,
+            &cam,
+            &Se3::IDENTITY,
+            &state,
+            &Lighting::default(),
+            &options,
+            1,
+        )
+    };
+    let f = render(4);
+    assert!(render(0).depth_area.is_none());
+    let area = f.depth_area.as_ref().expect("the default renders it");
+    let at = |d: &[f32], c: u32| d[(40 * cam.width + c) as usize];
+    // The centre samples: plane up to pixel 64 (its centre is left of the edge), box after.
+    assert_eq!((at(&f.depth, 64), at(&f.depth, 65)), (10.0, 4.0));
+    // Over the area, 4 x 4 sub-rays see a quarter of pixel 64 as box (the sub-ray at 64.375),
+    // 16 x 16 three sixteenths (the exact 0.2 to a sixteenth); pixels off the edge keep the
+    // centre's depth.
+    let mixed = |q: f32| q * 4.0 + (1.0 - q) * 10.0;
+    assert!(
+        (at(area, 64) - mixed(0.25)).abs() < 1e-4,
+        "{}",
+        at(area, 64)
+    );
+    let fine = render(16).depth_area.unwrap();
+    assert!(
+        (at(&fine, 64) - mixed(3.0 / 16.0)).abs() < 1e-4,
+        "{}",
+        at(&fine, 64)
+    );
+    for c in [10, 62, 65, 66, 120] {
+        assert_eq!(at(area, c), at(&f.depth, c), "column {c}");
+    }
+    // A depth edge read from the area depth lies within the pixel, near 64.3 (64.375 from the
+    // exact 0.2 by the halfway crossing's interpolation); the centre samples put it halfway
+    // between pixels 64 and 65.
+    let p = unicalib::calib::edges::EdgeRefineParams::DEFAULT;
+    let edge = |d: &[f32]| {
+        let e = unicalib::calib::edges::DepthEdges::detect(d, cam.width, cam.height, &p).unwrap();
+        assert_eq!(e.rows[40].len(), 1, "{:?}", e.rows[40]);
+        e.rows[40][0].at as f64
+    };
+    assert!((edge(&f.depth) - 64.5).abs() < 1e-4, "{}", edge(&f.depth));
+    assert!((edge(&fine) - 64.3).abs() < 0.1, "{}", edge(&fine));
+}
+
+#[test]
 fn lidar_at_known_height_gives_each_rings_range() {
     let h = 1.73f64;
     let mut b = builder();

@@ -47,6 +47,8 @@ fn digest(cam: &CameraFrame, scan: &LidarScan) -> u64 {
     let mut bytes: Vec<u8> = cam.rgb.iter().flatten().copied().collect();
     bytes.extend(cam.depth.iter().flat_map(|d| d.to_le_bytes()));
     bytes.extend(cam.instance.iter().flat_map(|d| d.to_le_bytes()));
+    let area = cam.depth_area.as_ref().expect("rendered by default");
+    bytes.extend(area.iter().flat_map(|d| d.to_le_bytes()));
     for p in &scan.points {
         for v in [p.x, p.y, p.z, p.intensity, p.time] {
             bytes.extend(v.to_le_bytes());
@@ -92,4 +94,6 @@ fn golden_hashes_of_tiny_renders() {
     assert_eq!(got, GOLDEN_FRAME_30, "tiny render changed: {got:#018x}");
 }
 
-const GOLDEN_FRAME_30: u64 = 0x141dfcfe97f8efb0;
+/// 2026-12-14: the digest takes in the area-averaged depth as well (the sensor models and the
+/// scene are unchanged).
+const GOLDEN_FRAME_30: u64 = 0x977b3013faf6c807;

@@ -87,10 +87,16 @@ pub struct EdgeRefineParams {
     /// Standard deviation of one match's residual, pixels: how much the matches weigh
     /// against the prior.
     pub sigma_px: f64,
-    /// Prior standard deviation of the estimate being refined, per translation axis, metres.
-    pub prior_trans_m: f64,
-    /// Prior standard deviation of the estimate being refined, per rotation axis, degrees.
-    pub prior_rot_deg: f64,
+    /// Prior standard deviation of the estimate being refined along the camera's x (right), y
+    /// (down) and z (forward), metres: the networks' own error differs per axis (on
+    /// datasets/val, RMS 4.1 / 1.05 / 4.6 cm: the height is well seen, the depth and the side
+    /// least), and the prior follows it, times 0.73, since the edge matches' errors are
+    /// correlated along an edge, so that their information is overcounted (measured in
+    /// docs/results.md, "Per-axis prior").
+    pub prior_trans_m: [f64; 3],
+    /// The same about the camera's x, y and z, degrees: the networks' RMS 0.045 / 0.117 /
+    /// 0.071 deg, times 0.89.
+    pub prior_rot_deg: [f64; 3],
     /// Match / solve rounds.
     pub iterations: usize,
     /// Fewer matches than this: the estimate is kept ([`EdgeRefineError::InsufficientMatches`]).
@@ -117,11 +123,37 @@ impl EdgeRefineParams {
         max_log_depth_ratio: 0.3,
         huber_px: 1.0,
         sigma_px: 1.0,
-        prior_trans_m: 0.03,
-        prior_rot_deg: 0.04,
+        prior_trans_m: [0.03, 0.0075, 0.0335],
+        prior_rot_deg: [0.04, 0.104, 0.063],
         iterations: 10,
         min_matches: 30,
     };
+}
+
+impl EdgeRefineParams {
+    /// Settings a refinement can run with: the priors' and the residuals' standard deviations
+    /// positive and finite (a zero prior would make the normal equations infinite).
+    pub fn validate(&self) -> Result<(), EdgeRefineError> {
+        let spreads = [
+            ("prior_trans_m", &self.prior_trans_m[..]),
+            ("prior_rot_deg", &self.prior_rot_deg[..]),
+            ("sigma_px", std::slice::from_ref(&self.sigma_px)),
+            (
+                "column_sigma_px",
+                std::slice::from_ref(&self.column_sigma_px),
+            ),
+            ("huber_px", std::slice::from_ref(&self.huber_px)),
+        ];
+        for (field, values) in spreads {
+            if let Some(v) = values.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                return Err(EdgeRefineError::InvalidParams {
+                    field,
+                    reason: format!("{v} is not a positive, finite standard deviation"),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for EdgeRefineParams {
@@ -136,6 +168,8 @@ pub enum EdgeRefineError {
     InsufficientMatches { required: usize, actual: usize },
     #[error("edge refinement: the normal equations are singular")]
     Singular,
+    #[error("edge refinement setting {field}: {reason}")]
+    InvalidParams { field: &'static str, reason: String },
     #[error("edge refinement: a depth map of {width}x{height} needs {} values, got {actual}", (*width as usize) * (*height as usize))]
     DepthSize {
         width: u32,
@@ -466,11 +500,11 @@ pub fn refine_with_edges(
     p: &EdgeRefineParams,
 ) -> Result<EdgeRefinement, EdgeRefineError> {
     let prior = {
-        let (t, r) = (
-            1.0 / p.prior_trans_m.powi(2),
-            1.0 / p.prior_rot_deg.to_radians().powi(2),
-        );
-        Matrix6::from_diagonal(&Vector6::new(t, t, t, r, r, r))
+        let sigma = |k: usize| match k {
+            0..3 => p.prior_trans_m[k],
+            _ => p.prior_rot_deg[k - 3].to_radians(),
+        };
+        Matrix6::from_diagonal(&Vector6::from_fn(|k, _| 1.0 / sigma(k).powi(2)))
     };
     let mut pose = *init;
     let (mut matches, mut rms, mut rounds) = (0, 0.0, 0);
@@ -776,5 +810,27 @@ mod tests {
         let az = |x: &Boundary| x.point.y.atan2(x.point.x).to_degrees();
         assert!((az(&b[0]) - 3.9).abs() < 1e-6 && b[0].sign == 1, "{b:?}");
         assert!((az(&b[1]) - 7.9).abs() < 1e-6 && b[1].sign == -1, "{b:?}");
+    }
+
+    #[test]
+    fn the_prior_is_per_axis_and_bad_settings_are_named() {
+        let p: EdgeRefineParams =
+            toml::from_str("prior_trans_m = [0.05, 0.01, 0.05]\nsigma_px = 1.5").unwrap();
+        assert_eq!(p.prior_trans_m, [0.05, 0.01, 0.05]);
+        assert_eq!(p.prior_rot_deg, EdgeRefineParams::DEFAULT.prior_rot_deg);
+        assert!(p.validate().is_ok() && EdgeRefineParams::DEFAULT.validate().is_ok());
+        // One number for three axes is a parse error, not a silent default.
+        assert!(toml::from_str::<EdgeRefineParams>("prior_trans_m = 0.05").is_err());
+        for (field, bad) in [
+            ("prior_rot_deg", "prior_rot_deg = [0.04, 0.0, 0.06]"),
+            ("prior_trans_m", "prior_trans_m = [0.03, nan, 0.03]"),
+            ("column_sigma_px", "column_sigma_px = -1.0"),
+        ] {
+            let p: EdgeRefineParams = toml::from_str(bad).unwrap();
+            match p.validate() {
+                Err(EdgeRefineError::InvalidParams { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{bad}: {other:?}"),
+            }
+        }
     }
 }

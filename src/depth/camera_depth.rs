@@ -211,7 +211,7 @@ impl CameraDepth for DepthFiles {
     }
 }
 
-fn check_size(path: &Path, got: (u32, u32), want: (u32, u32)) -> Result<(), IoError> {
+pub(crate) fn check_size(path: &Path, got: (u32, u32), want: (u32, u32)) -> Result<(), IoError> {
     if got != want {
         return Err(IoError::format(
             path,

@@ -8,7 +8,8 @@
 //! OUT/image_2/NNNNNN.png       RGB
 //! OUT/velodyne/NNNNNN.bin      N x (x, y, z, reflectance) f32, LiDAR frame, not motion compensated
 //! OUT/velodyne_meta/NNNNNN.bin per-point time, ring, instance id (see io::point_meta)
-//! OUT/depth_2/NNNNNN.exr       GT planar depth (f32, 0 = sky)
+//! OUT/depth_2/NNNNNN.exr       GT planar depth at the pixel centres (f32, 0 = sky)
+//! OUT/depth_area_2/NNNNNN.exr  the same averaged over each pixel's area (edges sub-pixel)
 //! OUT/instance_2/NNNNNN.png    GT instance ids (u16, 0 = static or sky)
 //! OUT/sequence.json            rig, sensor config, per-frame poses and times, seed, scene, version
 //! ```
@@ -46,6 +47,11 @@ impl SequenceLayout {
     }
     pub fn depth(&self, i: u32) -> PathBuf {
         self.frame_file("depth_2", i, "exr")
+    }
+    /// [`crate::render::CameraFrame::depth_area`]; sequences rendered before 2026-12-14 and
+    /// with `area_depth_grid = 0` have none.
+    pub fn depth_area(&self, i: u32) -> PathBuf {
+        self.frame_file("depth_area_2", i, "exr")
     }
     pub fn instance(&self, i: u32) -> PathBuf {
         self.frame_file("instance_2", i, "png")
@@ -146,6 +152,9 @@ pub fn write_frame(
 ) -> Result<(), IoError> {
     write_rgb_png(&layout.image(index), cam.width, cam.height, &cam.rgb)?;
     write_depth_exr(&layout.depth(index), cam.width, cam.height, &cam.depth)?;
+    if let Some(d) = &cam.depth_area {
+        write_depth_exr(&layout.depth_area(index), cam.width, cam.height, d)?;
+    }
     write_u16_png(
         &layout.instance(index),
         cam.width,

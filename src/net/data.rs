@@ -25,6 +25,7 @@ use crate::io::sequence::{read_calib, SequenceLayout};
 use crate::sensor::PinholeCamera;
 use std::borrow::Cow;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 use tch::Tensor;
 
@@ -56,6 +57,10 @@ pub struct FrameData {
     /// compensates the points for the motion under its current estimate
     /// ([`FrameData::compensated`]). Training uses the points as they are.
     pub sweep: Option<SweepMotion>,
+    /// The ground truth averaged over each pixel's area, where the data has it
+    /// (`depth_area_2/`, [`crate::render::CameraFrame::depth_area`]): for the depth-edge
+    /// refinement's estimator ([`edge_depth_at`]). Shared, as the passes copy the frame.
+    pub depth_area: Option<Arc<[f32]>>,
 }
 
 /// Intrinsics of an image downscaled by an integer factor (pixel centres at integers:
@@ -130,7 +135,23 @@ impl FrameData {
             depth,
             index,
             sweep: None,
+            depth_area: None,
         })
+    }
+
+    /// The frame with its area-averaged ground-truth depth (of the camera's size).
+    pub fn with_depth_area(mut self, depth_area: Option<Vec<f32>>) -> Result<Self, NetError> {
+        if let Some(d) = &depth_area {
+            let (w, h) = (self.camera.width, self.camera.height);
+            if d.len() != (w * h) as usize {
+                return Err(NetError::Shape {
+                    expected: format!("area depth of {w}x{h} (the image size)"),
+                    actual: format!("{} values", d.len()),
+                });
+            }
+        }
+        self.depth_area = depth_area.map(Arc::from);
+        Ok(self)
     }
 
     /// The frame with its sweep's motion (one time per point).
@@ -173,6 +194,7 @@ impl FrameData {
                 depth: self.depth.clone(),
                 index: self.index,
                 sweep: None,
+                depth_area: self.depth_area.clone(),
             }),
         }
     }
@@ -187,7 +209,17 @@ impl FrameData {
     pub fn from_sequence(layout: &SequenceLayout, i: u32) -> Result<Self, NetError> {
         let frame = Self::from_sequence_as_measured(layout, i)?;
         let sweep = SweepMotion::from_sequence(layout, i, frame.points.len())?;
-        frame.with_sweep(sweep)
+        let path = layout.depth_area(i);
+        let area = match path.exists() {
+            true => {
+                let (w, h, d) = read_depth_exr(&path)?;
+                let c = frame.camera;
+                crate::depth::camera_depth::check_size(&path, (w, h), (c.width, c.height))?;
+                Some(d)
+            }
+            false => None,
+        };
+        frame.with_sweep(sweep)?.with_depth_area(area)
     }
 
     /// Frame `i` of a rendered sequence without its sweep's motion (training's view).
@@ -328,6 +360,26 @@ pub fn camera_depth_at(frame: &FrameData, cfg: &DataConfig, mono_seed: u64) -> V
             cfg.mono_depth.cut(&mut d);
             d
         }
+    }
+}
+
+/// The camera depth at the camera's own resolution for the depth-edge refinement
+/// ([`crate::calib::edges`]): [`camera_depth_at`] at `downscale` 1, but emulated from the
+/// area-averaged ground truth where the frame has it ([`FrameData::depth_area`]). An
+/// estimator that sees the anti-aliased image places an edge within a pixel; the centre
+/// samples put every edge on the pixel grid, one error shared by all of a straight edge's
+/// matches. The networks keep the centre samples they were trained on.
+pub fn edge_depth_at(frame: &FrameData, cfg: &DataConfig, mono_seed: u64) -> Vec<f32> {
+    let full = DataConfig {
+        downscale: 1,
+        ..cfg.clone()
+    };
+    match (&frame.depth, &frame.depth_area) {
+        (CameraDepthSource::Emulate(_), Some(area)) => {
+            let c = frame.camera;
+            (full.mono_depth).apply(area, c.width, c.height, mono_seed, frame.index)
+        }
+        _ => camera_depth_at(frame, &full, mono_seed),
     }
 }
 

@@ -5,7 +5,9 @@
 //! the predicted Laplace scale in the refinement (the authors' code uses neither; the paper's
 //! distribution makes both natural). PnP + RANSAC then gives the correction dT.
 use super::config::DataConfig;
-use super::data::{camera_depth_at, collate, make_sample_with_depth, FrameData, Sample, View};
+use super::data::{
+    camera_depth_at, collate, edge_depth_at, make_sample_with_depth, FrameData, Sample, View,
+};
 use super::loss::{learned_log_var, LossKind};
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{Prediction, UniCalibNet};
@@ -697,14 +699,11 @@ pub fn calibrate_frames(
     if let (Some(ep), Ok(r)) = (&opts.edge_refine, &mut result) {
         let t = Instant::now();
         // The last stage's estimator, at the camera's own resolution.
-        let full = DataConfig {
-            downscale: 1,
-            ..stage_data.last().expect("at least one stage").clone()
-        };
+        let last = stage_data.last().expect("at least one stage");
         let cam = frame.camera;
         let evidence: Result<Vec<(Vec<_>, DepthEdges)>, _> = (frames.iter().enumerate())
             .map(|(j, f)| {
-                let d = camera_depth_at(f, &full, seed.wrapping_add((j as u64) << 48));
+                let d = edge_depth_at(f, last, seed.wrapping_add((j as u64) << 48));
                 let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
                 // Only the points: the frame's depth map is not copied for this.
                 let moved = match opts.deskew {

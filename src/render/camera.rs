@@ -62,6 +62,9 @@ pub struct CameraRenderOptions {
     pub samples_per_pixel: u32,
     /// Rays hitting nothing within this distance are sky (depth 0).
     pub max_depth: f32,
+    /// Sub-rays per pixel side of the area-averaged depth (`area_depth`,
+    /// [`CameraFrame::depth_area`]); 0: none.
+    pub area_depth_grid: u32,
 }
 
 impl Default for CameraRenderOptions {
@@ -69,6 +72,7 @@ impl Default for CameraRenderOptions {
         CameraRenderOptions {
             samples_per_pixel: 1,
             max_depth: 1000.0,
+            area_depth_grid: AreaDepthParams::DEFAULT.grid,
         }
     }
 }
@@ -84,6 +88,10 @@ pub struct CameraFrame {
     pub depth: Vec<f32>,
     /// Instance id of the visible surface; 0 for static geometry and sky.
     pub instance: Vec<u16>,
+    /// Planar depth averaged over each pixel's area (`area_depth`): where a depth edge
+    /// crosses a pixel, not only which side its centre is on. `None` when
+    /// [`CameraRenderOptions::area_depth_grid`] is 0.
+    pub depth_area: Option<Vec<f32>>,
 }
 
 impl CameraFrame {
@@ -153,12 +161,28 @@ pub fn render_camera(
                 ];
             }
         });
+    let depth_area = (options.area_depth_grid > 0).then(|| {
+        let p = AreaDepthParams {
+            grid: options.area_depth_grid,
+            ..AreaDepthParams::DEFAULT
+        };
+        area_depth(
+            scene,
+            camera,
+            world_from_cam,
+            state,
+            &depth,
+            options.max_depth,
+            &p,
+        )
+    });
     CameraFrame {
         width: camera.width,
         height: camera.height,
         rgb,
         depth,
         instance,
+        depth_area,
     }
 }
 
@@ -186,6 +210,88 @@ pub fn render_depth(
         }
     });
     depth
+}
+
+/// How [`area_depth`] samples a pixel's area where its centre ray is not enough.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct AreaDepthParams {
+    /// Sub-rays per pixel side (a stratified `grid` x `grid` lattice): the area is known to
+    /// 1 / `grid` of a pixel.
+    pub(crate) grid: u32,
+    /// A pixel is sampled over its area when a 4-neighbour's centre depth differs from its
+    /// own by more than this fraction of the nearer one (or one of them is sky): a depth
+    /// edge may cross it.
+    pub(crate) jump: f32,
+}
+
+impl AreaDepthParams {
+    /// 4 x 4 sub-rays at pixels beside a 5% depth jump: an edge's position to a quarter
+    /// pixel, at 16 rays for the few percent of pixels along edges.
+    pub(crate) const DEFAULT: AreaDepthParams = AreaDepthParams {
+        grid: 4,
+        jump: 0.05,
+    };
+}
+
+/// Planar depth averaged over each pixel's area (a box filter), from `point_depth` (the
+/// centre rays of [`render_camera`]): pixels beside a depth jump are traced again on a
+/// stratified sub-pixel grid and hold the mean depth of the sub-rays that hit; elsewhere the
+/// centre's depth is kept. A depth edge then lies where it crosses the pixel, not on the
+/// pixel grid: what an estimator that sees the anti-aliased image can place (the centre
+/// samples put every edge halfway between two pixel centres). Sky sub-rays are left out of
+/// the mean (an estimator reports no depth there either); a pixel all of whose sub-rays
+/// miss is sky (0). No random draws: bit-identical for any thread count. `point_depth` is
+/// of the camera's size (the renderer's own centre samples: [`render_camera`] calls this).
+pub(crate) fn area_depth(
+    scene: &Scene,
+    camera: &PinholeCamera,
+    world_from_cam: &Se3,
+    state: &SceneState,
+    point_depth: &[f32],
+    max_depth: f32,
+    p: &AreaDepthParams,
+) -> Vec<f32> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    debug_assert_eq!(point_depth.len(), w * h, "point depth of another size");
+    let pose = world_from_cam.to_affine_f32();
+    let origin = pose.translation;
+    let n = p.grid.max(1);
+    let offsets: Vec<f64> = (0..n).map(|i| (i as f64 + 0.5) / n as f64 - 0.5).collect();
+    let jump = |a: f32, b: f32| (a > 0.0) != (b > 0.0) || (a - b).abs() > p.jump * a.min(b);
+    let mut out = point_depth.to_vec();
+    out.par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(row, out_row)| {
+            let mut hint = RayHint::default();
+            let at = |c: usize, r: usize| point_depth[r * w + c];
+            for (col, d) in out_row.iter_mut().enumerate() {
+                let centre = at(col, row);
+                let edge = (col > 0 && jump(centre, at(col - 1, row)))
+                    || (col + 1 < w && jump(centre, at(col + 1, row)))
+                    || (row > 0 && jump(centre, at(col, row - 1)))
+                    || (row + 1 < h && jump(centre, at(col, row + 1)));
+                if !edge {
+                    continue;
+                }
+                let (mut sum, mut hits) = (0.0f64, 0u32);
+                for &dv in &offsets {
+                    for &du in &offsets {
+                        let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
+                        let ray = Ray::new(origin, pose.transform_vector3a(d_cam), 0.0, max_depth);
+                        if let Some(hit) = scene.closest_hit_hinted(&ray, state, &mut hint) {
+                            sum += hit.t as f64; // direction has camera z = 1
+                            hits += 1;
+                        }
+                    }
+                }
+                *d = if hits == 0 {
+                    0.0
+                } else {
+                    (sum / hits as f64) as f32
+                };
+            }
+        });
+    out
 }
 
 fn shade(

@@ -32,13 +32,16 @@ pub fn render_sequence(
     let mut times = vec![];
     for i in 0..job.frames {
         // Resume: a frame whose files all exist was finished (each is written atomically).
-        let files = [
+        let mut files = vec![
             layout.image(i),
             layout.velodyne(i),
             layout.velodyne_meta(i),
             layout.depth(i),
             layout.instance(i),
         ];
+        if job.options.area_depth_grid > 0 {
+            files.push(layout.depth_area(i));
+        }
         let (points, dyn_pts, dyn_px, px) = if files.iter().all(|p| p.exists()) {
             let meta = crate::io::point_meta::read_point_meta(&layout.velodyne_meta(i))?;
             let (_, _, mask) = crate::io::images::read_u16_png(&layout.instance(i))?;

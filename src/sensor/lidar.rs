@@ -79,13 +79,20 @@ impl SpinningLidarParams {
     /// The HDL-64E's per-laser azimuth offsets, degrees. A real head's lasers sit side by
     /// side, so each looks off the column's azimuth by its own angle (its calibration file's
     /// "rotational correction"), and neighbouring rings sample a vertical edge at different
-    /// azimuths. The values here are made up, not one unit's: four horizontal positions 3 deg
-    /// apart, each laser shifted by a fraction of a column step spread by the golden ratio
-    /// (so the rings' sampling phases spread over the whole step).
+    /// azimuths. The values here are made up, not one unit's: four horizontal positions about
+    /// 3 deg apart (17 whole column steps, so they leave the phase alone), each laser shifted
+    /// by a fraction of a column step spread by the golden ratio, so that the sampling phases
+    /// spread over the whole step and neighbouring rings' differ by 0.38 of it or more. (With
+    /// positions exactly 3 deg apart, 17.36 steps, each position's 0.36 of a step and the
+    /// golden 0.62 added up to nearly a whole step: neighbouring rings sampled a vertical edge
+    /// within 0.03 of a step of each other, and their errors did not average.)
     pub fn hdl64e_azimuth_offsets() -> Vec<f64> {
         let step = 360.0 / 2083.0;
         (0..64)
-            .map(|i| 3.0 * ((i % 4) as f64 - 1.5) + step * (i as f64 * 0.618_033_988_7).fract())
+            .map(|i| {
+                let position = 17.0 * ((i % 4) as f64 - 1.5);
+                step * (position + (i as f64 * 0.618_033_988_7).fract())
+            })
             .collect()
     }
 
@@ -298,6 +305,12 @@ mod tests {
             tenths[((o / (360.0 / 2083.0)).rem_euclid(1.0) * 10.0) as usize] += 1;
         }
         assert!(tenths.iter().all(|&n| (2..=10).contains(&n)), "{tenths:?}");
+        // ...and neighbouring rings' phases differ, so that one edge's rings average.
+        let phase = |o: f64| (o / (360.0 / 2083.0)).rem_euclid(1.0);
+        for w in h.azimuth_offsets_deg.windows(2) {
+            let d = (phase(w[1]) - phase(w[0])).rem_euclid(1.0);
+            assert!(d.min(1.0 - d) > 0.3, "{w:?}: phases {d:.3} of a step apart");
+        }
         assert_eq!(SpinningLidarParams::vlp16().elevations_deg.len(), 16);
         assert_eq!(
             SpinningLidarParams::preset("HDL-32E")
