@@ -601,6 +601,18 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
                 n => format!(", {n} kept the network's estimate (too few depth edges)"),
             }
         );
+        if let Some(b) = &s.before_edge {
+            // What the edge step added, from the same run.
+            println!(
+                "  before the edge refinement (the passes alone): {:.3} cm (X/Y/Z {:.3}/{:.3}/{:.3}) / {:.4} deg, {} samples",
+                b.trans_mean_cm,
+                b.trans_axes_cm[0],
+                b.trans_axes_cm[1],
+                b.trans_axes_cm[2],
+                b.rot_mean_deg,
+                b.count
+            );
+        }
     }
     let t = &overall.mean_times;
     if a.joint > 1 {

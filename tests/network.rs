@@ -751,7 +751,10 @@ fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
         3,
         Device::Cpu,
     );
-    match strict.unwrap().result {
+    let strict = strict.unwrap();
+    // The passes' own estimate is out of bounds too: no error to report for it.
+    assert_eq!(strict.network_error, None);
+    match strict.result {
         Err(CalibFailure::BeyondTrainedRange {
             factor, rot_deg, ..
         }) => assert_eq!((factor, rot_deg), (0.01, 10.0)),
@@ -760,10 +763,26 @@ fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
     let unchecked = calibrate_frame(&stages, &frames[0], &p, &pnp, &with(None), 3, Device::Cpu);
     let unchecked = unchecked.unwrap();
     assert_eq!((unchecked.passes, &unchecked.stop), (1, &None));
+    // Without the edge refinement the passes' error is the result's.
+    assert_eq!(unchecked.network_error, Some(single.error));
     assert_eq!(
         unchecked.result.unwrap().cam_from_lidar,
         single.cam_from_lidar
     );
+    // With it, the result moves from the passes' estimate, whose error is still reported.
+    let edged = InferOptions {
+        edge_refine: Some(unicalib::calib::edges::EdgeRefineParams::DEFAULT),
+        ..opts
+    };
+    let refined = calibrate_frame(&stages, &frames[0], &p, &pnp, &edged, 3, Device::Cpu).unwrap();
+    assert_eq!(refined.network_error, Some(single.error));
+    match (&refined.edge, &refined.result) {
+        (Some(unicalib::net::infer::EdgeOutcome::Refined { matches, .. }), Ok(r)) => {
+            assert!(*matches >= 30, "{matches}");
+            assert_ne!(r.cam_from_lidar, single.cam_from_lidar);
+        }
+        r => panic!("expected a refined estimate, got {r:?}"),
+    }
     // Two frames: one PnP over both frames' matches, and a real correction.
     let both = run(&[&frames[0], &frames[1]]).unwrap().result.unwrap();
     assert!(

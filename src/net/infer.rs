@@ -417,6 +417,9 @@ pub struct ModelCalibration {
     pub stop: Option<String>,
     /// What the depth-edge refinement did (None: not asked for, or no estimate to refine).
     pub edge: Option<EdgeOutcome>,
+    /// The passes' own estimate's error, before the depth-edge refinement (None: no estimate,
+    /// or one beyond [`InferOptions::max_correction`]); with the refinement off, the result's.
+    pub network_error: Option<CalibError>,
     pub flow: FlowMetrics,
     pub times: StageTimes,
     pub sample: Sample,
@@ -695,6 +698,30 @@ pub fn calibrate_frames(
             }
         }
     }
+    // Beyond the range the initial error is assumed to lie in (the first network's), the
+    // estimate is a guess. Only the end result is checked: the refining passes can bring back
+    // a first pass that overshot (measured: docs/results.md).
+    let bound = |correction: &Se3| -> Result<(), CalibFailure> {
+        let Some(k) = opts.max_correction else {
+            return Ok(());
+        };
+        let (range, total) = (
+            stages[0].data.perturbation,
+            Perturbation::from_se3(correction),
+        );
+        match range.contains_scaled(&total, k) {
+            true => Ok(()),
+            false => Err(CalibFailure::BeyondTrainedRange {
+                correction: total,
+                factor: k,
+                rot_deg: range.rot_deg,
+                trans_m: range.trans_m,
+            }),
+        }
+    };
+    let network_error = (result.as_ref().ok())
+        .filter(|r| bound(&r.correction).is_ok())
+        .map(|r| r.error);
     let mut edge = None;
     if let (Some(ep), Ok(r)) = (&opts.edge_refine, &mut result) {
         let t = Instant::now();
@@ -740,21 +767,9 @@ pub fn calibrate_frames(
         }
         times.edge_ms = t.elapsed().as_secs_f64() * 1e3;
     }
-    // Beyond the range the initial error is assumed to lie in (the first network's), the
-    // estimate is a guess. Only the end result is checked: the refining passes can bring back
-    // a first pass that overshot (measured: docs/results.md).
-    if let (Some(k), Ok(r)) = (opts.max_correction, &result) {
-        let (range, total) = (
-            stages[0].data.perturbation,
-            Perturbation::from_se3(&r.correction),
-        );
-        if !range.contains_scaled(&total, k) {
-            result = Err(CalibFailure::BeyondTrainedRange {
-                correction: total,
-                factor: k,
-                rot_deg: range.rot_deg,
-                trans_m: range.trans_m,
-            });
+    if let Ok(r) = &result {
+        if let Err(e) = bound(&r.correction) {
+            result = Err(e);
         }
     }
     times.total_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -764,6 +779,7 @@ pub fn calibrate_frames(
         passes: passes_kept,
         stop,
         edge,
+        network_error,
         flow: match first_flow.as_slice() {
             [one] => *one,
             all => super::metrics::combine(all),
@@ -790,6 +806,9 @@ pub struct ModelSampleResult {
     /// What the depth-edge refinement did ([`ModelCalibration::edge`]).
     #[serde(default)]
     pub edge: Option<EdgeOutcome>,
+    /// The passes' estimate's error before that refinement ([`ModelCalibration::network_error`]).
+    #[serde(default)]
+    pub network_error: Option<CalibError>,
     pub correspondences: usize,
     pub inliers: usize,
     pub flow: FlowMetrics,
@@ -809,6 +828,10 @@ pub struct ModelSummary {
     /// Samples where the depth-edge refinement kept the network's estimate.
     #[serde(default)]
     pub edge_kept: usize,
+    /// The networks' passes alone, before the depth-edge refinement, over the samples they
+    /// gave an estimate within the bound for (None: the refinement was off).
+    #[serde(default)]
+    pub before_edge: Option<ErrorSummary>,
     pub flow: FlowMetrics,
     pub mean_times: StageTimes,
 }
@@ -825,6 +848,10 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
         edge_kept: (samples.iter())
             .filter(|s| matches!(s.edge, Some(EdgeOutcome::Kept(_))))
             .count(),
+        before_edge: samples.iter().any(|s| s.edge.is_some()).then(|| {
+            let e: Vec<CalibError> = samples.iter().filter_map(|s| s.network_error).collect();
+            summarize(&e)
+        }),
         flow: super::metrics::combine(&samples.iter().map(|s| s.flow).collect::<Vec<_>>()),
         mean_times: StageTimes {
             projection_ms: mean(|t| t.projection_ms),
@@ -880,6 +907,7 @@ pub fn evaluate_frames(
                 passes: c.passes,
                 stop: c.stop.clone(),
                 edge: c.edge.clone(),
+                network_error: c.network_error,
                 correspondences: c.result.as_ref().map_or(0, |r| r.correspondences),
                 inliers: c.result.as_ref().map_or(0, |r| r.inliers),
                 flow: c.flow,
