@@ -685,10 +685,19 @@ pub fn calibrate_model(
             println!("{what}: the cascade stopped early, {why}");
         }
         match &c.edge {
-            Some(EdgeOutcome::Refined { matches, rms_px }) => println!(
-                "{what}: refined on {matches} depth-edge matches (rms {rms_px:.2} px) in {:.1} ms",
-                t.edge_ms
-            ),
+            Some(EdgeOutcome::Refined { matches, rms_px }) => {
+                println!(
+                    "{what}: refined on {matches} depth-edge matches (rms {rms_px:.2} px) in {:.1} ms",
+                    t.edge_ms
+                );
+                // Against the sequence's ground truth, as the final error is.
+                if let Some(e) = &c.network_error {
+                    println!(
+                        "{what}: before the edge refinement the error was {:.3} cm / {:.4} deg",
+                        e.trans_mean_cm, e.rot_mean_deg
+                    );
+                }
+            }
             Some(EdgeOutcome::Kept(why)) => println!("{what}: kept the network's estimate: {why}"),
             None => {}
         }

@@ -671,6 +671,12 @@ fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
     };
     let (ok, text) = calibrate(&["--all"]);
     assert!(ok && text.contains("failures 0 of 2"), "{text}");
+    // What the edge step started from is shown beside its result.
+    assert!(
+        text.contains("depth-edge matches")
+            && text.contains("before the edge refinement the error was"),
+        "{text}"
+    );
     // At 1% of the first network's range every estimate is out of bounds: each frame is
     // reported as failed, and with none left the command fails.
     let (ok, text) = calibrate(&["--all", "--max-correction", "0.01"]);
