@@ -275,20 +275,24 @@ fn depth_error_label(spec: Option<&str>) -> String {
 /// The bundled weights: the `cpu-variety` stage (the `cpu` network fine-tuned on two LiDAR
 /// models), and the stages that refine its estimate in later passes (`cpu-fine-variety`,
 /// `cpu-finer-variety` and `cpu-finest-variety`, the second to fourth stages fine-tuned on the
-/// same two LiDAR models, then `cpu-polish-wide`), in cascade order. Also bundled, not in the
+/// same two LiDAR models, then `cpu-polish-wide-phased`, the whole-width fifth stage trained
+/// on the HDL-64E's per-laser azimuths), in cascade order. Also bundled, not in the
 /// default cascade: `weights/unicalib-cpu.safetensors` (the first stage before `cpu-variety`,
 /// its init), `weights/unicalib-cpu-fine.safetensors`, `-finer` and `-finest` (the second to
 /// fourth stages before their variety, their inits), `weights/unicalib-cpu-polish.safetensors` and
 /// `weights/unicalib-cpu-polish-mix.safetensors` (the fifth stage before its mixture's
 /// learned component was alive, and after: the inits of `cpu-polish-mix` and
-/// `cpu-polish-wide`) and `weights/unicalib-cpu-full.safetensors`, a full-resolution stage
+/// `cpu-polish-wide`), `weights/unicalib-cpu-polish-wide.safetensors` (the init of
+/// `cpu-polish-wide-phased`) and `weights/unicalib-cpu-full.safetensors`, a full-resolution stage
 /// (over 1 s per frame; docs/results.md).
 pub const BUNDLED_WEIGHTS: &str = "weights/unicalib-cpu-variety.safetensors";
 pub const BUNDLED_REFINE_WEIGHTS: &[&str] = &[
     "weights/unicalib-cpu-fine-variety.safetensors",
     "weights/unicalib-cpu-finer-variety.safetensors",
     "weights/unicalib-cpu-finest-variety.safetensors",
-    "weights/unicalib-cpu-polish-wide.safetensors",
+    // `cpu-polish-wide` trained on for 300 steps on the HDL-64E with per-laser azimuths
+    // (docs/results.md, "The fifth stage on the phased head").
+    "weights/unicalib-cpu-polish-wide-phased.safetensors",
 ];
 
 /// Passes of the bundled cascade: its five networks, then the last one twice more. Each
@@ -857,9 +861,9 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds (see docs/results.md for what the bundled weights reach:
-/// 0.020 deg / 0.28 cm from 5.8 deg / 13.9 cm with motion compensation and the depth-edge
+/// 0.018 deg / 0.35 cm from 5.8 deg / 13.9 cm with motion compensation and the depth-edge
 /// refinement, 0.050 deg / 1.9 cm with the networks alone): rotation must be recovered to 6%
-/// of Exp2's initial mean error (5 deg) and translation to 80% of it (12.5 cm), 15-36x what
+/// of Exp2's initial mean error (5 deg) and translation to 80% of it (12.5 cm), 17-29x what
 /// the bundled pipeline reaches, so that a regression fails.
 pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
 pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;

@@ -40,6 +40,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
         include_str!("../../configs/cpu-polish-wide.toml"),
     ),
     (
+        "cpu-polish-wide-phased",
+        include_str!("../../configs/cpu-polish-wide-phased.toml"),
+    ),
+    (
         "cpu-polish-deep",
         include_str!("../../configs/cpu-polish-deep.toml"),
     ),
