@@ -97,7 +97,8 @@ pub fn bench_render(
             grid,
             ..AreaDepthParams::DEFAULT
         };
-        let _ = area_depth(&scene, cam, &pose, &state, &frame.depth, 1000.0, &p);
+        let max_depth = config.render.max_depth;
+        let _ = area_depth(&scene, cam, &pose, &state, &frame.depth, max_depth, &p);
         area.push(s.elapsed().as_secs_f64());
         let s = Instant::now();
         let _ = scan_rig(&scene, &rig, f, config.seed);

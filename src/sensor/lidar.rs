@@ -300,13 +300,13 @@ mod tests {
         assert_eq!(h.azimuth_offsets_deg.len(), 64);
         assert!(h.azimuth_offsets_deg.iter().all(|o| o.abs() < 5.0));
         // The rings' sampling phases within a column step spread over all of it.
+        let phase = |o: f64| (o / (360.0 / 2083.0)).rem_euclid(1.0);
         let mut tenths = [0; 10];
-        for o in &h.azimuth_offsets_deg {
-            tenths[((o / (360.0 / 2083.0)).rem_euclid(1.0) * 10.0) as usize] += 1;
+        for &o in &h.azimuth_offsets_deg {
+            tenths[(phase(o) * 10.0) as usize] += 1;
         }
         assert!(tenths.iter().all(|&n| (2..=10).contains(&n)), "{tenths:?}");
         // ...and neighbouring rings' phases differ, so that one edge's rings average.
-        let phase = |o: f64| (o / (360.0 / 2083.0)).rem_euclid(1.0);
         for w in h.azimuth_offsets_deg.windows(2) {
             let d = (phase(w[1]) - phase(w[0])).rem_euclid(1.0);
             assert!(d.min(1.0 - d) > 0.3, "{w:?}: phases {d:.3} of a step apart");
