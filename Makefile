@@ -2,7 +2,12 @@
 # Both install CPU libtorch into .deps/ first (once; tools/setup-libtorch.sh).
 CARGO ?= cargo
 
-.PHONY: setup selftest demo test bench
+.PHONY: setup selftest demo test bench setup-cuda build-cuda
+
+# The CUDA build (for `--device cuda` on a machine with an NVIDIA driver): the same wheel's
+# libtorch_cuda.so and its CUDA 13 libraries (about 3 GB more in .deps/), built into its own
+# target folder so the CPU build stays as it is. Binary: target-cuda/release/unicalib.
+CUDA_ENV = LIBTORCH=$(CURDIR)/.deps/torch-wheel/torch CARGO_TARGET_DIR=$(CURDIR)/target-cuda
 
 setup:
 	@bash tools/setup-libtorch.sh
@@ -18,3 +23,9 @@ test: setup
 
 bench: setup
 	$(CARGO) run --release --quiet -- bench render
+
+setup-cuda:
+	@bash tools/setup-libtorch.sh --cuda
+
+build-cuda: setup-cuda
+	$(CUDA_ENV) $(CARGO) build --release

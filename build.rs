@@ -22,4 +22,14 @@ fn main() {
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
     // tch's symbols must be kept even where only the C++ side references them.
     println!("cargo:rustc-link-arg=-Wl,--no-as-needed");
+    // A CUDA libtorch (`make build-cuda`): nothing calls into libtorch_cuda.so directly (its
+    // kernels register themselves when it loads), so the linker's --as-needed, in force where
+    // torch-sys names it, drops it; name it again here, after --no-as-needed.
+    let cuda = std::env::var("LIBTORCH")
+        .map(|lt| PathBuf::from(lt).join("lib/libtorch_cuda.so").exists())
+        .unwrap_or(false);
+    if cuda {
+        println!("cargo:rustc-link-arg=-ltorch_cuda");
+        println!("cargo:rustc-link-arg=-lc10_cuda");
+    }
 }

@@ -44,8 +44,11 @@ pub fn parse_device(s: &str) -> Result<Device> {
     match s {
         "cpu" => Ok(Device::Cpu),
         "cuda" => {
+            if !unicalib::libtorch_has_cuda_library() {
+                bail!("--device cuda: this binary is linked against the CPU-only libtorch (build the CUDA one with `make build-cuda`: target-cuda/release/unicalib)");
+            }
             if !tch::Cuda::is_available() {
-                bail!("--device cuda: libtorch sees no CUDA device (this build of libtorch is CPU-only, or no GPU is present)");
+                bail!("--device cuda: libtorch has CUDA but sees no CUDA device (no NVIDIA GPU, or its driver is not loaded)");
             }
             Ok(Device::Cuda(0))
         }

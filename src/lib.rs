@@ -59,6 +59,15 @@ pub mod sensor;
 pub use error::{IoError, NetError, SceneError, SensorError};
 pub use geometry::Se3;
 
+/// Whether this process has libtorch's CUDA library loaded (a `make build-cuda` binary), read
+/// from the process's own memory map: libtorch itself has no query that answers it without a
+/// GPU (`tch::Cuda::is_available` is false both without the library and without a device).
+pub fn libtorch_has_cuda_library() -> bool {
+    std::fs::read_to_string("/proc/self/maps")
+        .map(|maps| maps.contains("libtorch_cuda.so"))
+        .unwrap_or(false)
+}
+
 /// A tensor op through libtorch, to check that the native libraries load (used by tests and
 /// `unicalib doctor`).
 pub fn libtorch_check() -> Result<f64, tch::TchError> {

@@ -657,6 +657,14 @@ fn run() -> Result<()> {
                 "libtorch OK (matmul check = {v}), {} threads",
                 rayon::current_num_threads()
             );
+            match unicalib::libtorch_has_cuda_library() {
+                false => println!("CUDA: not in this build (CPU-only libtorch; `make build-cuda` builds one with it)"),
+                true => println!(
+                    "CUDA: in this build; {} device(s) visible, cuDNN {}",
+                    tch::Cuda::device_count(),
+                    if tch::Cuda::cudnn_is_available() { "available" } else { "not available" }
+                ),
+            }
         }
     }
     Ok(())

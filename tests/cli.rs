@@ -464,3 +464,30 @@ fn calibrate_and_eval_with_oracle_flow() {
     assert!(text.contains("failures 1 of 2"), "{text}");
     assert_fails(&all(&["--frame", "1"]), "empty point cloud");
 }
+
+/// `doctor` says whether this build has CUDA; where no CUDA device can be used, `--device cuda`
+/// is an error that says which is missing (the library or the device), and an unknown device
+/// names the ones there are.
+#[test]
+fn doctor_and_device_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = unicalib(&["doctor"], d);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("libtorch OK"), "{stdout}");
+    assert!(stdout.contains("CUDA: "), "{stdout}");
+    let cuda_built = stdout.contains("CUDA: in this build");
+    let train = |device: &str| {
+        unicalib(
+            &["train", "--config", "tiny", "--data", "nope", "--out", "run", "--device", device],
+            d,
+        )
+    };
+    if !cuda_built {
+        assert_fails(&train("cuda"), "make build-cuda");
+    } else if stdout.contains(" 0 device(s)") {
+        assert_fails(&train("cuda"), "sees no CUDA device");
+    }
+    assert_fails(&train("mps"), "cpu or cuda");
+}
