@@ -2,7 +2,7 @@
 # Both install CPU libtorch into .deps/ first (once; tools/setup-libtorch.sh).
 CARGO ?= cargo
 
-.PHONY: setup selftest demo test bench setup-cuda build-cuda
+.PHONY: setup selftest demo test bench setup-cuda build-cuda test-cuda
 
 # The CUDA build (for `--device cuda` on a machine with an NVIDIA driver): the same wheel's
 # libtorch_cuda.so and its CUDA 13 libraries (about 3 GB more in .deps/), built into its own
@@ -29,3 +29,8 @@ setup-cuda:
 
 build-cuda: setup-cuda
 	$(CUDA_ENV) $(CARGO) build --release
+
+# The test suite against the CUDA libtorch; on a machine with a GPU it also runs the network,
+# training and the selftest on it (tests/network.rs, on_a_cuda_device_...).
+test-cuda: setup-cuda
+	$(CUDA_ENV) $(CARGO) test --release

@@ -1014,17 +1014,18 @@ pub fn bench_network(
     configs: &[String],
     weights: Option<&std::path::Path>,
     reps: usize,
+    device: Device,
 ) -> Result<()> {
     let mut rows = vec![];
     let mut items: Vec<(Config, tch::nn::VarStore, unicalib::net::UniCalibNet)> = vec![];
     for name in configs {
         let cfg = Config::load(name)?;
-        let vs = tch::nn::VarStore::new(Device::Cpu);
+        let vs = tch::nn::VarStore::new(device);
         let net = unicalib::net::UniCalibNet::new(&vs.root(), &cfg.model);
         items.push((cfg, vs, net));
     }
     if let Some(w) = weights {
-        let l = load_nets(&[w.into()], Device::Cpu)?.remove(0);
+        let l = load_nets(&[w.into()], device)?.remove(0);
         items.push((l.meta.config.clone(), l.vs, l.net));
     }
     for (cfg, vs, net) in &items {
@@ -1033,7 +1034,7 @@ pub fn bench_network(
             320 / cfg.data.downscale as i64,
         );
         let (w, h) = (w / 8 * 8, h / 8 * 8);
-        let x = || Tensor::rand([1, 1, h, w], (tch::Kind::Float, Device::Cpu)) * 2.0 - 1.0;
+        let x = || Tensor::rand([1, 1, h, w], (tch::Kind::Float, device)) * 2.0 - 1.0;
         let input = unicalib::net::NetInput {
             lidar_dense: x(),
             lidar_sparse: x(),
@@ -1044,6 +1045,7 @@ pub fn bench_network(
             let t = std::time::Instant::now();
             // What inference runs: the last iteration's prediction only.
             let p = tch::no_grad(|| net.forward_last(&input, cfg.model.iters));
+            // Reading a value back waits for the device to finish.
             let _ = p.flow.double_value(&[0, 0, 0, 0]);
             if i > 0 {
                 ms.push(t.elapsed().as_secs_f64() * 1e3);
@@ -1056,6 +1058,7 @@ pub fn bench_network(
             "parameters": unicalib::net::model::parameter_count(vs),
             "input": [w, h],
             "iters": cfg.model.iters,
+            "device": format!("{device:?}"),
             "threads": tch::get_num_threads(),
             "forward_ms_median": ms[ms.len() / 2],
             "forward_ms_min": ms[0],

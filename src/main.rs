@@ -135,6 +135,9 @@ enum BenchCommand {
         weights: Option<PathBuf>,
         #[arg(long, default_value_t = 5)]
         reps: usize,
+        /// cpu or cuda.
+        #[arg(long, default_value = "cpu")]
+        device: String,
     },
     /// Per-stage pipeline milliseconds (projection, completion, PnP) at 960x320 and 1241x376,
     /// one thread, with completion accuracy against GT depth.
@@ -477,8 +480,14 @@ fn run() -> Result<()> {
                     configs,
                     weights,
                     reps,
+                    device,
                 },
-        } => cmd_net::bench_network(&configs, weights.as_deref(), reps.max(1))?,
+        } => cmd_net::bench_network(
+            &configs,
+            weights.as_deref(),
+            reps.max(1),
+            cmd_net::parse_device(&device)?,
+        )?,
         Command::Bench {
             what: BenchCommand::Pipeline { scene, reps },
         } => {

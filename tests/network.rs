@@ -980,3 +980,80 @@ fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_c
         .sweep
         .is_none());
 }
+
+/// Where libtorch sees a CUDA device (the `make build-cuda` libtorch on a machine with an
+/// NVIDIA driver: `make test-cuda`), the network gives on it what it gives on the CPU, trains
+/// there (checkpoints read back on the CPU), and `selftest --device cuda` passes. Elsewhere
+/// there is no device to check: the test says so and returns.
+#[test]
+fn on_a_cuda_device_the_network_matches_the_cpu_trains_and_calibrates() {
+    if !tch::Cuda::is_available() {
+        eprintln!("no CUDA device visible to libtorch: nothing to check here");
+        return;
+    }
+    let cuda = Device::Cuda(0);
+    let cfg = tiny();
+    tch::manual_seed(0);
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = UniCalibNet::new(&vs.root(), &cfg.model);
+    let mut vs_cuda = nn::VarStore::new(cuda);
+    let net_cuda = UniCalibNet::new(&vs_cuda.root(), &cfg.model);
+    vs_cuda.copy(&vs).unwrap();
+    let x = random_input(2, 32, 64);
+    let x_cuda = NetInput {
+        lidar_dense: x.lidar_dense.to_device(cuda),
+        lidar_sparse: x.lidar_sparse.to_device(cuda),
+        camera: x.camera.to_device(cuda),
+    };
+    let on_cpu = tch::no_grad(|| net.forward_t(&x, 3, false));
+    let on_cuda = tch::no_grad(|| net_cuda.forward_t(&x_cuda, 3, false));
+    assert_eq!(on_cpu.len(), on_cuda.len());
+    for (a, b) in on_cpu.iter().zip(&on_cuda) {
+        assert_eq!(b.flow.device(), cuda);
+        let b = b.flow.to_device(Device::Cpu);
+        let scale = 1.0 + a.flow.abs().max().double_value(&[]);
+        // cuDNN may compute convolutions in TF32: agreement to about 1e-3, not bit for bit.
+        let diff = (&a.flow - &b).abs().max().double_value(&[]);
+        assert!(diff < 1e-2 * scale, "CPU and CUDA flows differ by {diff}");
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let frames: Vec<FrameData> = (0..2)
+        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
+        .collect();
+    let run = dir.path().join("run");
+    let r = train(
+        TrainOptions {
+            config: cfg.clone(),
+            train_frames: frames.clone(),
+            val_frames: frames[..1].to_vec(),
+            out: run.clone(),
+            resume: false,
+            device: cuda,
+            stop_after: Some(2),
+            data_name: "test".into(),
+            init: None,
+        },
+        |_| {},
+        |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(r.step, 2);
+    checkpoint::load_weights(&run.join("checkpoint.safetensors"), Device::Cpu).unwrap();
+
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .current_dir(root)
+        .args(["selftest", "--frames", "2", "--per-frame", "2", "--device", "cuda", "--out"])
+        .arg(dir.path().join("selftest"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("PASS"),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -44,6 +44,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
         include_str!("../../configs/cpu-polish-wide-phased.toml"),
     ),
     (
+        "cpu-polish-wide-phased-more",
+        include_str!("../../configs/cpu-polish-wide-phased-more.toml"),
+    ),
+    (
         "cpu-polish-deep",
         include_str!("../../configs/cpu-polish-deep.toml"),
     ),
