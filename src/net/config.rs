@@ -27,6 +27,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
         include_str!("../../configs/cpu-finest-variety.toml"),
     ),
     (
+        "cpu-finest-variety-phased",
+        include_str!("../../configs/cpu-finest-variety-phased.toml"),
+    ),
+    (
         "cpu-finest-mix",
         include_str!("../../configs/cpu-finest-mix.toml"),
     ),
