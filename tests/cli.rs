@@ -473,14 +473,20 @@ fn doctor_and_device_errors() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let out = unicalib(&["doctor"], d);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("libtorch OK"), "{stdout}");
     assert!(stdout.contains("CUDA: "), "{stdout}");
     let cuda_built = stdout.contains("CUDA: in this build");
     let train = |device: &str| {
         unicalib(
-            &["train", "--config", "tiny", "--data", "nope", "--out", "run", "--device", device],
+            &[
+                "train", "--config", "tiny", "--data", "nope", "--out", "run", "--device", device,
+            ],
             d,
         )
     };

@@ -1046,7 +1046,16 @@ fn on_a_cuda_device_the_network_matches_the_cpu_trains_and_calibrates() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
-        .args(["selftest", "--frames", "2", "--per-frame", "2", "--device", "cuda", "--out"])
+        .args([
+            "selftest",
+            "--frames",
+            "2",
+            "--per-frame",
+            "2",
+            "--device",
+            "cuda",
+            "--out",
+        ])
         .arg(dir.path().join("selftest"))
         .output()
         .unwrap();

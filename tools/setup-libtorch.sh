@@ -39,31 +39,30 @@ install_cuda() {
   echo "unicalib: CUDA libraries ready; build with: make build-cuda" >&2
 }
 
-if [ -f "$stamp" ] && [ -e "$lt/lib/libtorch_cpu.so" ]; then
-  if [ "${1:-}" = "--cuda" ]; then
-    install_cuda
-  fi
-  exit 0
+install_cpu() {
+  echo "unicalib: installing CPU libtorch 2.13.0 from the PyPI torch wheel into .deps/ (once)" >&2
+  rm -rf "$wheel.tmp"
+  "$py" -m pip install --quiet --disable-pip-version-check --no-deps --target "$wheel.tmp" \
+    "torch==2.13.0" "nvidia-cuda-runtime==13.0.*" "nvidia-cuda-cupti==13.0.*"
+  rm -rf "$wheel" "$cuda_stamp"
+  mv "$wheel.tmp" "$wheel"
+
+  rm -rf "$lt"
+  mkdir -p "$lt/lib"
+  ln -s "$wheel/torch/include" "$lt/include"
+  for f in libtorch_cpu.so libtorch.so libc10.so; do
+    ln -s "$wheel/torch/lib/$f" "$lt/lib/$f"
+  done
+  for f in "$wheel"/torch/lib/libgomp*.so*; do
+    [ -e "$f" ] && ln -s "$f" "$lt/lib/$(basename "$f")"
+  done
+  touch "$stamp"
+  echo "unicalib: libtorch ready at $lt" >&2
+}
+
+if [ ! -f "$stamp" ] || [ ! -e "$lt/lib/libtorch_cpu.so" ]; then
+  install_cpu
 fi
-
-echo "unicalib: installing CPU libtorch 2.13.0 from the PyPI torch wheel into .deps/ (once)" >&2
-rm -rf "$wheel.tmp"
-"$py" -m pip install --quiet --disable-pip-version-check --no-deps --target "$wheel.tmp" \
-  "torch==2.13.0" "nvidia-cuda-runtime==13.0.*" "nvidia-cuda-cupti==13.0.*"
-rm -rf "$wheel" "$cuda_stamp"
-mv "$wheel.tmp" "$wheel"
-
-rm -rf "$lt"
-mkdir -p "$lt/lib"
-ln -s "$wheel/torch/include" "$lt/include"
-for f in libtorch_cpu.so libtorch.so libc10.so; do
-  ln -s "$wheel/torch/lib/$f" "$lt/lib/$f"
-done
-for f in "$wheel"/torch/lib/libgomp*.so*; do
-  [ -e "$f" ] && ln -s "$f" "$lt/lib/$(basename "$f")"
-done
-touch "$stamp"
-echo "unicalib: libtorch ready at $lt" >&2
 if [ "${1:-}" = "--cuda" ]; then
   install_cuda
 fi
