@@ -10,7 +10,9 @@ use unicalib::net::config::Config;
 use unicalib::net::corr::CorrPyramid;
 use unicalib::net::data::{make_sample, FrameData, View};
 use unicalib::net::loss::{pixel_loss, sequence_loss, LossKind};
-use unicalib::net::model::{convex_upsample, coords_grid, parameter_count, NetInput, Prediction};
+use unicalib::net::model::{
+    convex_upsample, coords_grid, parameter_count, CameraFeatureCache, NetInput, Prediction,
+};
 use unicalib::net::optim::{AdamW, OneCycle};
 use unicalib::net::train::{train, TrainOptions};
 use unicalib::net::UniCalibNet;
@@ -94,6 +96,29 @@ fn forward_returns_every_iteration_at_full_resolution() {
     assert!(preds[3].flow.abs().max().double_value(&[]) > 0.0);
     assert!(last.flow.equal(&preds[3].flow) && last.info.equal(&preds[3].info));
     assert!(net.forward_last(&x, 0).flow.equal(&preds[0].flow));
+    // The cascade's repeated passes reuse the camera's features: the same digits, one
+    // encoding per camera map and network.
+    let mut cache = CameraFeatureCache::default();
+    let other_lidar = NetInput {
+        lidar_dense: x.lidar_dense.flip([3]),
+        lidar_sparse: x.lidar_sparse.flip([3]),
+        camera: x.camera.shallow_clone(),
+    };
+    let cached = net.forward_last_cached(&x, 3, &mut cache);
+    assert!(cached.flow.equal(&last.flow) && cached.info.equal(&last.info));
+    let again = net.forward_last_cached(&other_lidar, 3, &mut cache);
+    assert!(again.flow.equal(&net.forward_last(&other_lidar, 3).flow));
+    assert_eq!(cache.len(), 1, "one camera map, one encoding");
+    let other_camera = NetInput {
+        camera: x.camera.flip([2]),
+        ..random_input(2, 32, 64)
+    };
+    let fresh = net.forward_last_cached(&other_camera, 3, &mut cache);
+    assert!(fresh.flow.equal(&net.forward_last(&other_camera, 3).flow));
+    assert_eq!(cache.len(), 2);
+    let net2 = UniCalibNet::new(&nn::VarStore::new(Device::Cpu).root(), &cfg.model);
+    net2.forward_last_cached(&x, 3, &mut cache);
+    assert_eq!(cache.len(), 1, "another network starts afresh");
     // A batch is its samples side by side (eval mode: inference batches a pass's views).
     let one = |i: i64| NetInput {
         lidar_dense: x.lidar_dense.narrow(0, i, 1),

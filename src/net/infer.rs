@@ -10,7 +10,7 @@ use super::data::{
 };
 use super::loss::{learned_log_var, LossKind};
 use super::metrics::{flow_metrics, FlowMetrics};
-use super::model::{Prediction, UniCalibNet};
+use super::model::{CameraFeatureCache, Prediction, UniCalibNet};
 use crate::calib::edges::{
     lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineParams, FrameEdges,
 };
@@ -435,6 +435,7 @@ pub fn predict_batch(
     samples: &[Sample],
     iters: Option<usize>,
     device: Device,
+    cache: &mut CameraFeatureCache,
 ) -> Result<Vec<(Prediction, FlowMetrics)>, NetError> {
     if samples.is_empty() {
         return Ok(vec![]);
@@ -442,7 +443,7 @@ pub fn predict_batch(
     let batch = collate(samples, device);
     UniCalibNet::check_input(&batch.input)?;
     let iters = iters.unwrap_or(net.config.iters).max(1);
-    let last = tch::no_grad(|| net.forward_last(&batch.input, iters));
+    let last = tch::no_grad(|| net.forward_last_cached(&batch.input, iters, cache));
     Ok((0..samples.len() as i64)
         .map(|i| {
             let one = |t: &Tensor| t.narrow(0, i, 1);
@@ -589,6 +590,8 @@ pub fn calibrate_frames(
     // it does not depend on the estimate, so the passes at one resolution make it once.
     let mut depths: Vec<Option<(u32, MonoDepthErrorModel, Vec<f32>)>> = vec![None; frames.len()];
     let passes = opts.passes.max(stages.len());
+    // The passes that repeat a stage encode each frame's camera depth once.
+    let mut camera_features = CameraFeatureCache::default();
     for pass in 0..passes {
         let i = pass.min(stages.len() - 1);
         let (net, data) = (stages[i].net, &stage_data[i]);
@@ -629,7 +632,7 @@ pub fn calibrate_frames(
                     samples.push(s);
                 }
                 let t = Instant::now();
-                let preds = predict_batch(net, &samples, opts.iters, device)?;
+                let preds = predict_batch(net, &samples, opts.iters, device, &mut camera_features)?;
                 let (range, loss) = ((m.log_var_min, m.log_var_max), stages[i].loss);
                 let looks = (samples.into_iter().zip(preds))
                     .map(|(s, (p, flow))| {

@@ -51,6 +51,53 @@ impl Prediction {
     }
 }
 
+/// Camera-branch features of earlier eval-mode calls, for later calls of the same network on
+/// the same camera maps: the passes of a cascade that repeat a stage see one camera depth (it
+/// does not depend on the extrinsic estimate), so its encoding need not run again. Only the
+/// camera's features are kept (the LiDAR maps and the context change every pass); an entry
+/// is used only when the camera maps are equal, so the digits are those of a fresh encoding.
+#[derive(Debug, Default)]
+pub struct CameraFeatureCache {
+    /// Address of the network the entries belong to; another network clears them.
+    network: usize,
+    /// (camera maps, their features).
+    entries: Vec<(Tensor, Tensor)>,
+}
+
+impl CameraFeatureCache {
+    /// Camera maps whose features are kept.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    fn features(
+        &mut self,
+        net: &UniCalibNet,
+        cam: &Tensor,
+        encode: impl FnOnce() -> Tensor,
+    ) -> Tensor {
+        let id = net as *const UniCalibNet as usize;
+        if self.network != id {
+            self.network = id;
+            self.entries.clear();
+        }
+        if let Some((_, f)) = self
+            .entries
+            .iter()
+            .find(|(c, _)| c.size() == cam.size() && c.equal(cam))
+        {
+            return f.shallow_clone();
+        }
+        let f = encode();
+        self.entries.push((cam.shallow_clone(), f.shallow_clone()));
+        f
+    }
+}
+
 #[derive(Debug)]
 pub struct UniCalibNet {
     pub config: NetConfig,
@@ -148,19 +195,38 @@ impl UniCalibNet {
 
     /// Runs `iters` refinement iterations; returns iters + 1 predictions.
     pub fn forward_t(&self, input: &NetInput, iters: usize, train: bool) -> Vec<Prediction> {
-        self.run(input, iters, train, true)
+        self.run(input, iters, train, true, None)
     }
 
     /// Eval mode, the last iteration's prediction only: the same digits as the last of
     /// [`UniCalibNet::forward_t`], without upsampling the iterations inference throws away.
     pub fn forward_last(&self, input: &NetInput, iters: usize) -> Prediction {
-        let mut preds = self.run(input, iters, false, false);
+        let mut preds = self.run(input, iters, false, false, None);
+        preds.pop().expect("the last prediction")
+    }
+
+    /// [`UniCalibNet::forward_last`] taking the camera's features from `cache` where an
+    /// earlier call of this network saw the same camera maps (the same digits).
+    pub fn forward_last_cached(
+        &self,
+        input: &NetInput,
+        iters: usize,
+        cache: &mut CameraFeatureCache,
+    ) -> Prediction {
+        let mut preds = self.run(input, iters, false, false, Some(cache));
         preds.pop().expect("the last prediction")
     }
 
     /// The forward pass; `every` upsamples every iteration's flow (training's loss needs them
     /// all), otherwise only the last one's.
-    fn run(&self, input: &NetInput, iters: usize, train: bool, every: bool) -> Vec<Prediction> {
+    fn run(
+        &self,
+        input: &NetInput,
+        iters: usize,
+        train: bool,
+        every: bool,
+        cache: Option<&mut CameraFeatureCache>,
+    ) -> Vec<Prediction> {
         let (ld, cam) = (&input.lidar_dense, &input.camera);
         let [b, _, h, w] = ld.size()[..] else {
             unreachable!("checked by check_input")
@@ -191,11 +257,16 @@ impl UniCalibNet {
             .as_ref()
             .map(|r| r.forward_t(&input.lidar_sparse, train));
         let f1 = self.fnet.forward_with(ld, gain.as_ref(), train);
-        let f2 = self
-            .fnet_camera
-            .as_ref()
-            .unwrap_or(&self.fnet)
-            .forward_t(cam, train);
+        let encode = || {
+            self.fnet_camera
+                .as_ref()
+                .unwrap_or(&self.fnet)
+                .forward_t(cam, train)
+        };
+        let f2 = match cache {
+            Some(c) if !train => c.features(self, cam, encode),
+            _ => encode(),
+        };
         let corr = CorrPyramid::new(&f1, &f2, self.config.corr_levels, self.config.corr_radius);
         let grid = coords_grid(b, h8, w8, ld.device());
         for i in 0..iters {
