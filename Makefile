@@ -2,7 +2,7 @@
 # Both install CPU libtorch into .deps/ first (once; tools/setup-libtorch.sh).
 CARGO ?= cargo
 
-.PHONY: setup selftest demo test bench setup-cuda build-cuda test-cuda
+.PHONY: setup setup-gpu selftest demo test bench setup-cuda build-cuda test-cuda
 
 # The CUDA build (for `--device cuda` on a machine with an NVIDIA driver): the same wheel's
 # libtorch_cuda.so and its CUDA 13 libraries (about 3 GB more in .deps/), built into its own
@@ -12,14 +12,19 @@ CUDA_ENV = LIBTORCH=$(CURDIR)/.deps/torch-wheel/torch CARGO_TARGET_DIR=$(CURDIR)
 setup:
 	@bash tools/setup-libtorch.sh
 
+# The GPU path's Vulkan runtime (Mesa's llvmpipe where there is no GPU); best effort.
+setup-gpu:
+	@bash tools/setup-gpu.sh
+
 selftest: setup
 	$(CARGO) run --release --quiet -- selftest
 
 demo: setup
 	$(CARGO) run --release --quiet -- demo
 
-test: setup
-	$(CARGO) test --release
+# With the optional GPU path, so its tests (tests/gpu.rs) run wherever a Vulkan device exists.
+test: setup setup-gpu
+	$(CARGO) test --release --features gpu
 
 bench: setup
 	$(CARGO) run --release --quiet -- bench render

@@ -277,3 +277,84 @@ pub fn bench_pipeline(
         Ok(out)
     })
 }
+
+/// `unicalib bench gpu`: camera ground-truth depth on the GPU path against the CPU renderer,
+/// the same frames and rays.
+#[cfg(feature = "gpu")]
+#[derive(Debug, Serialize)]
+pub struct GpuBench {
+    pub scene: String,
+    pub adapter: String,
+    pub camera_width: u32,
+    pub camera_height: u32,
+    pub frames: u32,
+    /// Triangles uploaded per frame (the scene at that frame's time).
+    pub triangles: usize,
+    /// BVH build and upload per frame, ms (the moving objects move).
+    pub gpu_upload_ms: f64,
+    /// Ray upload, dispatch and readback per frame, ms.
+    pub gpu_cast_ms: f64,
+    pub gpu_mrays_per_s: f64,
+    pub cpu_depth_ms: f64,
+    pub cpu_mrays_per_s: f64,
+    /// Pixels whose depths agree to 1e-3 (relative), over all frames.
+    pub agreement: f64,
+}
+
+#[cfg(feature = "gpu")]
+pub fn bench_gpu(
+    scene_path: &std::path::Path,
+    config: &RigConfig,
+    frames: u32,
+) -> anyhow::Result<GpuBench> {
+    use crate::render::gpu::{camera_rays, GpuRaycaster};
+    let scene = crate::scene::load_gltf(scene_path)?;
+    let rig = config.build_rig(&scene)?;
+    let gpu = GpuRaycaster::new()?;
+    let cam = &rig.camera;
+    let (mut up, mut cast, mut cpu, mut agree, mut total, mut tris) = (0.0, 0.0, 0.0, 0, 0, 0);
+    // One warm-up frame: the first dispatch compiles the shader for the adapter.
+    for f in 0..=frames.max(1) {
+        let t = rig.camera_time(f.saturating_sub(1));
+        let (state, pose) = (scene.state_at(t), rig.world_from_cam(&scene, t));
+        let s = Instant::now();
+        let uploaded = gpu.upload(&scene.world_triangles(&state))?;
+        let upload_s = s.elapsed().as_secs_f64();
+        let rays = camera_rays(cam, &pose, 1000.0);
+        let s = Instant::now();
+        let g = gpu.cast(&uploaded, &rays)?;
+        let cast_s = s.elapsed().as_secs_f64();
+        let s = Instant::now();
+        let c = render_depth(&scene, cam, &pose, &state, 1000.0);
+        let cpu_s = s.elapsed().as_secs_f64();
+        if f == 0 {
+            continue;
+        }
+        up += upload_s;
+        cast += cast_s;
+        cpu += cpu_s;
+        tris = uploaded.triangles;
+        total += c.len();
+        agree += c
+            .iter()
+            .zip(&g)
+            .filter(|(a, b)| (*a - *b).abs() <= 1e-3 * a.max(1.0))
+            .count();
+    }
+    let n = frames.max(1) as f64;
+    let rays = (cam.width * cam.height) as f64;
+    Ok(GpuBench {
+        scene: scene_path.display().to_string(),
+        adapter: gpu.adapter.clone(),
+        camera_width: cam.width,
+        camera_height: cam.height,
+        frames: frames.max(1),
+        triangles: tris,
+        gpu_upload_ms: up / n * 1e3,
+        gpu_cast_ms: cast / n * 1e3,
+        gpu_mrays_per_s: rays * n / cast / 1e6,
+        cpu_depth_ms: cpu / n * 1e3,
+        cpu_mrays_per_s: rays * n / cpu / 1e6,
+        agreement: agree as f64 / total.max(1) as f64,
+    })
+}

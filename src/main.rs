@@ -147,6 +147,16 @@ enum BenchCommand {
         #[arg(long, default_value_t = 20)]
         reps: usize,
     },
+    /// Camera depth on the GPU path (wgpu) against the CPU renderer: ms, Mrays/s, agreement.
+    #[cfg(feature = "gpu")]
+    Gpu {
+        #[arg(long, default_value = "scenes/urban.gltf")]
+        scene: PathBuf,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value_t = 5)]
+        frames: u32,
+    },
     /// Ray-casting throughput: camera and LiDAR Mrays/s, frames/s.
     Render {
         #[arg(long, default_value = "scenes/urban.gltf")]
@@ -488,6 +498,19 @@ fn run() -> Result<()> {
             reps.max(1),
             cmd_net::parse_device(&device)?,
         )?,
+        #[cfg(feature = "gpu")]
+        Command::Bench {
+            what:
+                BenchCommand::Gpu {
+                    scene,
+                    config,
+                    frames,
+                },
+        } => {
+            let config = load_config(config.as_deref())?;
+            let r = unicalib::bench::bench_gpu(&scene, &config, frames)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        }
         Command::Bench {
             what: BenchCommand::Pipeline { scene, reps },
         } => {

@@ -1,5 +1,7 @@
 //! Sensor simulation: what the camera and the LiDAR of a rig see in a scene.
 pub mod camera;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod lidar;
 pub mod sequence;
 

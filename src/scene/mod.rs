@@ -408,6 +408,26 @@ impl Scene {
         }
     }
 
+    /// Every triangle in world space at `state` (moving objects where they are then), for
+    /// another ray caster (the GPU path). Spatial splits may list a triangle twice.
+    pub fn world_triangles(&self, state: &SceneState) -> Vec<Triangle> {
+        let mesh_tris = |m: &TriangleMesh| {
+            (0..m.triangle_count() as u32)
+                .map(|i| *m.triangle(i))
+                .collect::<Vec<_>>()
+        };
+        let mut out = self.static_mesh.as_ref().map(mesh_tris).unwrap_or_default();
+        for (d, local_from_world) in self.dynamic_meshes.iter().zip(&state.local_from_world) {
+            let world = local_from_world.inverse();
+            out.extend(mesh_tris(&d.mesh).into_iter().map(|t| Triangle {
+                v0: world.transform_point3a(t.v0),
+                v1: world.transform_point3a(t.v1),
+                v2: world.transform_point3a(t.v2),
+            }));
+        }
+        out
+    }
+
     /// Closest hit of a world-space ray against static and dynamic geometry.
     pub fn closest_hit(&self, ray: &Ray, state: &SceneState) -> Option<Hit> {
         self.closest_hit_hinted(ray, state, &mut RayHint::default())
