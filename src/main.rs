@@ -147,8 +147,8 @@ enum BenchCommand {
         #[arg(long, default_value_t = 20)]
         reps: usize,
     },
-    /// Camera depth on the GPU path (wgpu) against the CPU renderer: ms, Mrays/s, agreement.
-    #[cfg(feature = "gpu")]
+    /// Camera depth on the GPU path (wgpu) against the CPU renderer: ms, Mrays/s, agreement
+    /// (needs a build with `--features gpu`).
     Gpu {
         #[arg(long, default_value = "scenes/urban.gltf")]
         scene: PathBuf,
@@ -511,6 +511,12 @@ fn run() -> Result<()> {
             let r = unicalib::bench::bench_gpu(&scene, &config, frames)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
+        #[cfg(not(feature = "gpu"))]
+        Command::Bench {
+            what: BenchCommand::Gpu { .. },
+        } => bail!(
+            "this binary was built without the GPU path: `cargo run --release --features gpu -- bench gpu`"
+        ),
         Command::Bench {
             what: BenchCommand::Pipeline { scene, reps },
         } => {

@@ -92,3 +92,20 @@ fn an_empty_scene_is_an_error() {
     let Some(gpu) = raycaster() else { return };
     assert!(matches!(gpu.upload(&[]), Err(GpuError::EmptyScene)));
 }
+
+#[test]
+fn bench_gpu_prints_json_or_says_there_is_no_adapter() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .args(["bench", "gpu", "--frames", "1"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if !out.status.success() {
+        assert!(stderr.contains("no GPU adapter"), "{stderr}");
+        return;
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["agreement"].as_f64().unwrap() > 0.999, "{v}");
+    assert!(v["gpu_mrays_per_s"].as_f64().unwrap() > 0.0);
+}
