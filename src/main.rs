@@ -149,23 +149,20 @@ enum BenchCommand {
     },
     /// Camera depth on the GPU path (wgpu) against the CPU renderer: ms, Mrays/s, agreement
     /// (needs a build with `--features gpu`).
-    Gpu {
-        #[arg(long, default_value = "scenes/urban.gltf")]
-        scene: PathBuf,
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long, default_value_t = 5)]
-        frames: u32,
-    },
+    Gpu(RenderBenchArgs),
     /// Ray-casting throughput: camera and LiDAR Mrays/s, frames/s.
-    Render {
-        #[arg(long, default_value = "scenes/urban.gltf")]
-        scene: PathBuf,
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long, default_value_t = 5)]
-        frames: u32,
-    },
+    Render(RenderBenchArgs),
+}
+
+/// The frames both rendering benchmarks time.
+#[derive(clap::Args)]
+struct RenderBenchArgs {
+    #[arg(long, default_value = "scenes/urban.gltf")]
+    scene: PathBuf,
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[arg(long, default_value_t = 5)]
+    frames: u32,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -500,20 +497,15 @@ fn run() -> Result<()> {
         )?,
         #[cfg(feature = "gpu")]
         Command::Bench {
-            what:
-                BenchCommand::Gpu {
-                    scene,
-                    config,
-                    frames,
-                },
+            what: BenchCommand::Gpu(a),
         } => {
-            let config = load_config(config.as_deref())?;
-            let r = unicalib::bench::bench_gpu(&scene, &config, frames)?;
+            let config = load_config(a.config.as_deref())?;
+            let r = unicalib::bench::bench_gpu(&a.scene, &config, a.frames)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         #[cfg(not(feature = "gpu"))]
         Command::Bench {
-            what: BenchCommand::Gpu { .. },
+            what: BenchCommand::Gpu(_),
         } => bail!(
             "this binary was built without the GPU path: `cargo run --release --features gpu -- bench gpu`"
         ),
@@ -524,15 +516,10 @@ fn run() -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Command::Bench {
-            what:
-                BenchCommand::Render {
-                    scene,
-                    config,
-                    frames,
-                },
+            what: BenchCommand::Render(a),
         } => {
-            let config = load_config(config.as_deref())?;
-            let r = unicalib::bench::bench_render(&scene, &config, frames)?;
+            let config = load_config(a.config.as_deref())?;
+            let r = unicalib::bench::bench_render(&a.scene, &config, a.frames)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Command::Scene {

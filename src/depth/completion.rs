@@ -518,10 +518,9 @@ pub fn dilate_cross(src: &[f32], w: usize, h: usize, arm: usize) -> Vec<f32> {
 pub fn dilate_diamond5(src: &[f32], w: usize, h: usize) -> Vec<f32> {
     let h1 = line_filter(src, w, h, 3, true, true);
     // The 5-wide max is the 3-wide max at x - 1 and x + 1 together.
-    let mut out = h1.clone();
+    let mut out = if w > 1 { vec![0.0; w * h] } else { h1.clone() };
     if w > 1 {
-        for row in out.chunks_exact_mut(w).zip(h1.chunks_exact(w)) {
-            let (o, r) = row;
+        for (o, r) in out.chunks_exact_mut(w).zip(h1.chunks_exact(w)) {
             for x in 1..w - 1 {
                 o[x] = if r[x + 1] > r[x - 1] {
                     r[x + 1]

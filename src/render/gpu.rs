@@ -9,6 +9,7 @@
 //! [`super::camera::render_depth`] to float rounding (tests/gpu.rs), but its triangle test
 //! is its own, so a ray that grazes a shared edge may hit the neighbour the CPU did not.
 use crate::geometry::Se3;
+use crate::scene::mesh::is_usable;
 use crate::scene::{Scene, SceneState};
 use crate::sensor::PinholeCamera;
 use glam::Vec3A;
@@ -126,14 +127,7 @@ impl GpuRaycaster {
 
     /// Builds the BVH of `tris` and uploads it.
     pub fn upload(&self, tris: &[Triangle]) -> Result<GpuScene, GpuError> {
-        let tris: Vec<Triangle> = tris
-            .iter()
-            .filter(|t| {
-                let ok = t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite();
-                ok && (t.v1 - t.v0).cross(t.v2 - t.v0).length_squared() > 0.0
-            })
-            .copied()
-            .collect();
+        let tris: Vec<Triangle> = tris.iter().filter(|t| is_usable(t)).copied().collect();
         if tris.is_empty() {
             return Err(GpuError::EmptyScene);
         }

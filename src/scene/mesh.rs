@@ -20,6 +20,12 @@ pub struct TriAttr {
     pub material: u32,
 }
 
+/// Whether a triangle can be hit: finite vertices and a nonzero area.
+pub fn is_usable(t: &Triangle) -> bool {
+    let finite = t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite();
+    finite && (t.v1 - t.v0).cross(t.v2 - t.v0).length_squared() > 0.0
+}
+
 /// A mesh ready for ray queries.
 pub struct TriangleMesh {
     tris: Vec<Triangle>,
@@ -48,10 +54,7 @@ impl TriangleMesh {
         let (tris, attrs): (Vec<_>, Vec<_>) = tris
             .into_iter()
             .zip(attrs)
-            .filter(|(t, _)| {
-                let ok = t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite();
-                ok && (t.v1 - t.v0).cross(t.v2 - t.v0).length_squared() > 0.0
-            })
+            .filter(|(t, _)| is_usable(t))
             .unzip();
         if tris.is_empty() {
             return None;
