@@ -1,13 +1,12 @@
-//! A triangle mesh with its own BVH. The BVH (obvhs' compressed wide BVH8) knows nothing of
-//! triangles beyond their boxes: intersection is a closure. Triangles and their attributes are
+//! A triangle mesh with its own BVH. The BVH (obvhs builds it; [`Bvh8`] is the float-box
+//! tree that rays walk) knows nothing of triangles beyond their boxes: intersection is a
+//! closure. Triangles and their attributes are
 //! reordered once into the BVH's primitive order so the closure indexes them directly.
 //! Closest-hit and any-hit (occlusion) queries are kept apart: shadow rays stop at the first hit.
+use super::bvh8::{Bvh8, Visit};
 use glam::{Vec2, Vec3A};
 use obvhs::{
-    cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
-    ray::{Ray, RayHit},
-    rt_triangle::RtTriangle,
-    triangle::Triangle,
+    cwbvh::builder::build_cwbvh_from_tris, ray::Ray, rt_triangle::RtTriangle, triangle::Triangle,
     BvhBuildParams,
 };
 
@@ -32,7 +31,7 @@ pub struct TriangleMesh {
     /// The same triangles in obvhs' precomputed (v0, edges, normal) form for fast tests.
     rt: Vec<RtTriangle>,
     attrs: Vec<TriAttr>,
-    bvh: CwBvh,
+    bvh: Bvh8,
     bounds_min: Vec3A,
     bounds_max: Vec3A,
 }
@@ -60,16 +59,21 @@ impl TriangleMesh {
             return None;
         }
         let mut build_time = std::time::Duration::ZERO;
-        let bvh = build_cwbvh_from_tris(&tris, params, &mut build_time);
+        let cwbvh = build_cwbvh_from_tris(&tris, params, &mut build_time);
         // Spatial splits may list a triangle in several leaves: primitive_indices can be
         // longer than `tris`, so the reordered arrays follow primitive_indices exactly.
-        let ordered_tris: Vec<Triangle> = bvh
+        let ordered_tris: Vec<Triangle> = cwbvh
             .primitive_indices
             .iter()
             .map(|&i| tris[i as usize])
             .collect();
         let rt = ordered_tris.iter().map(RtTriangle::from).collect();
-        let ordered_attrs = bvh
+        let bvh = Bvh8::from_cwbvh(&cwbvh, |i| {
+            let t = &ordered_tris[i as usize];
+            let (lo, hi) = (t.v0.min(t.v1).min(t.v2), t.v0.max(t.v1).max(t.v2));
+            (lo.to_array(), hi.to_array())
+        })?;
+        let ordered_attrs = cwbvh
             .primitive_indices
             .iter()
             .map(|&i| attrs[i as usize])
@@ -125,15 +129,11 @@ impl TriangleMesh {
                 best = Some(MeshHit { t, prim: h });
             }
         }
-        let mut hit = RayHit::none();
-        if self
+        if let Some((t, prim)) = self
             .bvh
-            .ray_traverse(bounded, &mut hit, |r, id| self.rt[id].intersect(r))
+            .closest_hit(&bounded, |r, id| self.rt[id as usize].intersect(r))
         {
-            best = Some(MeshHit {
-                t: hit.t,
-                prim: hit.primitive_id,
-            });
+            best = Some(MeshHit { t, prim });
         }
         best
     }
@@ -155,12 +155,13 @@ impl TriangleMesh {
             }
         }
         let mut found = None;
-        self.bvh.ray_traverse_miss(*ray, |r, id| {
-            let t = self.rt[id].intersect(r);
-            if t < r.tmax {
-                found = Some(id as u32);
+        self.bvh.any_hit(ray, |r, id| {
+            if self.rt[id as usize].intersect(r) < r.tmax {
+                found = Some(id);
+                Visit::Stop
+            } else {
+                Visit::Continue
             }
-            t
         });
         found
     }

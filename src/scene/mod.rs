@@ -7,6 +7,7 @@
 //! transforms sampled at one time: the camera takes one state per exposure, the LiDAR one per
 //! firing column, so a moving car is where it was when each ray left the sensor.
 pub mod animation;
+pub mod bvh8;
 pub mod generate;
 pub mod gltf_loader;
 pub mod material;
