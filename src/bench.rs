@@ -27,6 +27,10 @@ pub struct RenderBench {
     pub camera_shaded_frame_ms: f64,
     /// The area-averaged depth of a frame (sub-rays at the pixels beside depth jumps).
     pub area_depth_ms: f64,
+    /// The sweep's rays from one pose against the scene at one time, closest hit only (no
+    /// per-column motion, intensity, noise or dropout): the LiDAR figure comparable to Embree.
+    pub lidar_geometry_mrays_per_s: f64,
+    /// Full sweeps: per-column pose and scene state, intensity, noise, dropout.
     pub lidar_mrays_per_s: f64,
     pub lidar_sweep_ms: f64,
     /// Camera frame (shaded, area depth) + LiDAR sweep.
@@ -53,8 +57,8 @@ pub fn bench_render(
         shadows: false,
         ..config.lighting.clone()
     };
-    let (mut geom, mut prim, mut shaded, mut lidar, mut area) =
-        (vec![], vec![], vec![], vec![], vec![]);
+    let (mut geom, mut prim, mut shaded, mut lidar, mut area, mut lidar_geom) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
     for f in 0..frames.max(1) {
         let t = rig.camera_time(f);
         let state = scene.state_at(t);
@@ -103,6 +107,15 @@ pub fn bench_render(
         let s = Instant::now();
         let _ = scan_rig(&scene, &rig, f, config.seed);
         lidar.push(s.elapsed().as_secs_f64());
+        let t = rig.sweep_start(f);
+        let s = Instant::now();
+        std::hint::black_box(lidar_geometry_hits(
+            &scene,
+            &rig.lidar,
+            &rig.world_from_lidar(&scene, t),
+            &scene.state_at(t),
+        ));
+        lidar_geom.push(s.elapsed().as_secs_f64());
     }
     let (p, sh, l, a) = (median(prim), median(shaded), median(lidar), median(area));
     let cam_rays = (cam.width * cam.height) as f64;
@@ -123,11 +136,41 @@ pub fn bench_render(
         camera_primary_mrays_per_s: cam_rays / p / 1e6,
         camera_shaded_frame_ms: sh * 1e3,
         area_depth_ms: a * 1e3,
+        lidar_geometry_mrays_per_s: lidar_rays as f64 / median(lidar_geom) / 1e6,
         lidar_mrays_per_s: lidar_rays as f64 / l / 1e6,
         lidar_sweep_ms: l * 1e3,
         frame_ms: (sh + a + l) * 1e3,
         frames_per_s: 1.0 / (sh + a + l),
     })
+}
+
+/// Casts a sweep's rays from one pose, in the sweep's block and beam order with one hint per
+/// beam (as `scan_lidar` walks them), and counts the hits.
+fn lidar_geometry_hits(
+    scene: &crate::scene::Scene,
+    lidar: &crate::sensor::SpinningLidar,
+    world_from_lidar: &crate::geometry::Se3,
+    state: &crate::scene::SceneState,
+) -> usize {
+    use rayon::prelude::*;
+    let pose = world_from_lidar.to_affine_f32();
+    let max_range = lidar.params.max_range as f32;
+    let columns = lidar.columns();
+    (0..columns.div_ceil(32))
+        .into_par_iter()
+        .map(|block| {
+            let mut hints = vec![crate::scene::RayHint::default(); lidar.rings()];
+            let mut hits = 0;
+            for col in block * 32..(block * 32 + 32).min(columns) {
+                for (ring, hint) in hints.iter_mut().enumerate() {
+                    let dir = pose.transform_vector3a(lidar.generate_ray(ring, col));
+                    let ray = obvhs::ray::Ray::new(pose.translation, dir, 0.0, max_range);
+                    hits += scene.closest_hit_hinted(&ray, state, hint).is_some() as usize;
+                }
+            }
+            hits
+        })
+        .sum()
 }
 
 /// Per-stage pipeline timings at one resolution (single thread).

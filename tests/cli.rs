@@ -137,6 +137,7 @@ fn bench_prints_json() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["lidar_mrays_per_s"].as_f64().unwrap() > 0.0);
+    assert!(v["lidar_geometry_mrays_per_s"].as_f64().unwrap() > 0.0);
     assert_eq!(v["lidar_rays_per_sweep"], 16 * 360);
 }
 
