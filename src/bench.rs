@@ -165,7 +165,7 @@ fn lidar_geometry_hits(
                 for (ring, hint) in hints.iter_mut().enumerate() {
                     let dir = pose.transform_vector3a(lidar.generate_ray(ring, col));
                     let ray = obvhs::ray::Ray::new(pose.translation, dir, 0.0, max_range);
-                    hits += scene.closest_hit_hinted(&ray, state, hint).is_some() as usize;
+                    hits += scene.closest_distance_hinted(&ray, state, hint).is_some() as usize;
                 }
             }
             hits

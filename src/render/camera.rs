@@ -204,8 +204,8 @@ pub fn render_depth(
         for (col, d) in out.iter_mut().enumerate() {
             let dir = pose.transform_vector3a(camera.generate_ray(col as f64, row as f64));
             let ray = Ray::new(origin, dir, 0.0, max_depth);
-            if let Some(hit) = scene.closest_hit_hinted(&ray, state, &mut hint) {
-                *d = hit.t;
+            if let Some(t) = scene.closest_distance_hinted(&ray, state, &mut hint) {
+                *d = t;
             }
         }
     });
@@ -278,8 +278,8 @@ pub(crate) fn area_depth(
                     for &du in &offsets {
                         let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
                         let ray = Ray::new(origin, pose.transform_vector3a(d_cam), 0.0, max_depth);
-                        if let Some(hit) = scene.closest_hit_hinted(&ray, state, &mut hint) {
-                            sum += hit.t as f64; // direction has camera z = 1
+                        if let Some(t) = scene.closest_distance_hinted(&ray, state, &mut hint) {
+                            sum += t as f64; // direction has camera z = 1
                             hits += 1;
                         }
                     }

@@ -441,37 +441,7 @@ impl Scene {
         state: &SceneState,
         hint: &mut RayHint,
     ) -> Option<Hit> {
-        let mut tmax = ray.tmax;
-        // (dynamic mesh index or None for static, primitive)
-        let mut best: Option<(Option<usize>, u32)> = None;
-        if let Some(m) = &self.static_mesh {
-            let h = m.closest_hit_hinted(ray, hint.static_prim);
-            hint.static_prim = h.map(|h| h.prim);
-            if let Some(h) = h {
-                tmax = h.t;
-                best = Some((None, h.prim));
-            }
-        }
-        for (i, d) in self.dynamic_meshes.iter().enumerate() {
-            let (lo, hi) = state.world_bounds[i];
-            if !ray_hits_box(ray, lo, hi, tmax) {
-                continue;
-            }
-            let inv = &state.local_from_world[i];
-            let local = Ray::new(
-                inv.transform_point3a(ray.origin),
-                inv.transform_vector3a(ray.direction),
-                ray.tmin,
-                tmax,
-            );
-            if let Some(h) = d.mesh.closest_hit(&local) {
-                if h.t < tmax {
-                    tmax = h.t;
-                    best = Some((Some(i), h.prim));
-                }
-            }
-        }
-        let (which, prim) = best?;
+        let (tmax, which, prim) = self.closest_primitive(ray, state, hint)?;
         let position = ray.origin + ray.direction * tmax;
         let (mesh, instance_id, to_world) = match which {
             None => (self.static_mesh.as_ref().unwrap(), 0, None),
@@ -507,6 +477,59 @@ impl Scene {
             material: attr.material,
             instance_id,
         })
+    }
+
+    /// The distance of the closest hit alone (depth maps): `closest_hit_hinted(..).t`
+    /// without the hit's normal, texture coordinates and material.
+    #[inline]
+    pub fn closest_distance_hinted(
+        &self,
+        ray: &Ray,
+        state: &SceneState,
+        hint: &mut RayHint,
+    ) -> Option<f32> {
+        self.closest_primitive(ray, state, hint).map(|(t, _, _)| t)
+    }
+
+    /// Distance, dynamic mesh (None for static) and primitive of the closest hit.
+    #[inline]
+    fn closest_primitive(
+        &self,
+        ray: &Ray,
+        state: &SceneState,
+        hint: &mut RayHint,
+    ) -> Option<(f32, Option<usize>, u32)> {
+        let mut tmax = ray.tmax;
+        // (dynamic mesh index or None for static, primitive)
+        let mut best: Option<(Option<usize>, u32)> = None;
+        if let Some(m) = &self.static_mesh {
+            let h = m.closest_hit_hinted(ray, hint.static_prim);
+            hint.static_prim = h.map(|h| h.prim);
+            if let Some(h) = h {
+                tmax = h.t;
+                best = Some((None, h.prim));
+            }
+        }
+        for (i, d) in self.dynamic_meshes.iter().enumerate() {
+            let (lo, hi) = state.world_bounds[i];
+            if !ray_hits_box(ray, lo, hi, tmax) {
+                continue;
+            }
+            let inv = &state.local_from_world[i];
+            let local = Ray::new(
+                inv.transform_point3a(ray.origin),
+                inv.transform_vector3a(ray.direction),
+                ray.tmin,
+                tmax,
+            );
+            if let Some(h) = d.mesh.closest_hit(&local) {
+                if h.t < tmax {
+                    tmax = h.t;
+                    best = Some((Some(i), h.prim));
+                }
+            }
+        }
+        best.map(|(which, prim)| (tmax, which, prim))
     }
 
     /// Whether anything lies on the ray within [tmin, tmax] (shadow and visibility rays).
@@ -574,4 +597,31 @@ fn barycentric(t: &Triangle, p: Vec3A) -> [f32; 3] {
     let v = (d11 * d20 - d01 * d21) / den;
     let w = (d00 * d21 - d01 * d20) / den;
     [1.0 - v - w, v, w]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closest_distance_is_the_closest_hits_distance() {
+        // The bundled scene with its moving objects at two times, rays fanned from the street.
+        let scene = load_gltf(std::path::Path::new("scenes/urban.gltf")).unwrap();
+        let mut hits = 0;
+        for t in [0.0, 2.5] {
+            let state = scene.state_at(t);
+            let (mut h1, mut h2) = (RayHint::default(), RayHint::default());
+            for k in 0..2000 {
+                let az = k as f32 * 0.0031;
+                let el = -0.3 + (k % 40) as f32 * 0.01;
+                let d = Vec3A::new(az.cos() * el.cos(), az.sin() * el.cos(), el.sin());
+                let ray = Ray::new(Vec3A::new(-20.0, -2.5, 1.7), d, 0.0, 120.0);
+                let full = scene.closest_hit_hinted(&ray, &state, &mut h1).map(|h| h.t);
+                let dist = scene.closest_distance_hinted(&ray, &state, &mut h2);
+                assert_eq!(full, dist, "ray {k} at t = {t}");
+                hits += full.is_some() as u32;
+            }
+        }
+        assert!(hits > 2000, "most rays hit ({hits})");
+    }
 }
