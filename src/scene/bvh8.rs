@@ -6,9 +6,9 @@
 //! compressed wide BVH is made for GPUs: child boxes quantised to 8 bits (looser than the
 //! triangles inside, so more nodes and triangles are tested) and children visited in an order
 //! fixed by the ray's octant. On a CPU it pays to store the boxes as floats, laid out so one
-//! node's eight slab tests are a few 8-lane vector instructions (the loops below vectorise with
-//! `target-cpu=native`), and to visit hit children by their entry distance, so a closest-hit
-//! query finds its hit early and culls the rest (as Embree does).
+//! node's eight slab tests are a few 8-lane AVX instructions (a lane-by-lane version serves
+//! targets without AVX and checks the vector one), and to visit hit children by their entry
+//! distance, so a closest-hit query finds its hit early and culls the rest (as Embree does).
 //!
 //! Like obvhs' trees this one knows nothing of primitives: queries take the intersection as a
 //! closure of (ray with the current `tmax`, primitive index). The slab test is pbrt's robust
@@ -634,6 +634,42 @@ mod tests {
             bvh.closest_hit(&down, |r, i| rt[i as usize].intersect(r)),
             None
         );
+    }
+
+    #[test]
+    fn vector_and_lane_by_lane_slab_tests_agree() {
+        let mut rng = Rng::for_index(12, 0, 0);
+        let mut r = |lo: f64, hi: f64| rng.range(lo, hi) as f32;
+        for k in 0..2000 {
+            let mut node = Node8::EMPTY;
+            for c in 0..(k % 8 + 1) {
+                for a in 0..3 {
+                    let (x, e) = (r(-20.0, 20.0), r(0.0, 5.0));
+                    node.planes[2 * a][c] = x;
+                    node.planes[2 * a + 1][c] = x + e;
+                }
+            }
+            let mut d = Vec3A::new(r(-1.0, 1.0), r(-1.0, 1.0), r(-1.0, 1.0));
+            if k % 5 == 0 {
+                d.x = 0.0;
+            }
+            let ray = Ray::new(
+                Vec3A::new(r(-30.0, 30.0), r(-30.0, 30.0), r(-5.0, 5.0)),
+                d,
+                0.0,
+                40.0,
+            );
+            let slabs = RaySlabs::new(&ray);
+            let (near, mask) = slabs.test_portable(&node, 35.0);
+            let (near_v, mask_v) = slabs.test(&node, 35.0);
+            assert_eq!(mask, mask_v, "case {k}");
+            for c in 0..8 {
+                if mask & (1 << c) != 0 {
+                    assert_eq!(near[c], near_v[c], "case {k}, child {c}");
+                }
+            }
+            assert_eq!(mask >> (k % 8 + 1), 0, "empty slots never pass");
+        }
     }
 
     #[test]
