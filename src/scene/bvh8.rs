@@ -235,6 +235,21 @@ impl Bvh8 {
         self.nodes.len()
     }
 
+    /// Tests inner node `index`'s children and returns the nearest one the ray meets,
+    /// pushing the others.
+    #[inline(always)]
+    fn descend(
+        &self,
+        slabs: &RaySlabs,
+        index: u32,
+        tmax: f32,
+        stack: &mut TraversalStack,
+    ) -> Option<u32> {
+        let node = &self.nodes[index as usize];
+        let (tnear, mask) = slabs.test(node, tmax);
+        push_nearest_last(node, &tnear, mask, stack)
+    }
+
     /// Closest hit: `intersect(ray, prim)` returns the hit distance within the ray's
     /// [tmin, tmax] or infinity. Returns the nearest (t, prim) with t < `ray.tmax`.
     #[inline]
@@ -258,13 +273,9 @@ impl Bvh8 {
                         best = Some((t, prim));
                     }
                 }
-            } else {
-                let node = &self.nodes[current as usize];
-                let (tnear, mask) = slabs.test(node, bounded.tmax);
-                if let Some(next) = push_nearest_last(node, &tnear, mask, &mut stack) {
-                    current = next;
-                    continue;
-                }
+            } else if let Some(next) = self.descend(&slabs, current, bounded.tmax, &mut stack) {
+                current = next;
+                continue;
             }
             // Pop the nearest child still in front of the closest hit so far.
             loop {
@@ -295,13 +306,9 @@ impl Bvh8 {
                         return;
                     }
                 }
-            } else {
-                let node = &self.nodes[current as usize];
-                let (tnear, mask) = slabs.test(node, ray.tmax);
-                if let Some(next) = push_nearest_last(node, &tnear, mask, &mut stack) {
-                    current = next;
-                    continue;
-                }
+            } else if let Some(next) = self.descend(&slabs, current, ray.tmax, &mut stack) {
+                current = next;
+                continue;
             }
             match stack.pop() {
                 None => return,
@@ -473,65 +480,23 @@ mod tests {
     /// A street-like world: a tessellated ground at z = 0, boxes on it, and a soup of small
     /// random triangles above, in coordinates up to 300 m (ulps of a few tens of micrometres).
     fn world(rng: &mut Rng) -> Vec<Triangle> {
-        let mut tris = vec![];
-        let quad = |tris: &mut Vec<Triangle>, a: Vec3A, b: Vec3A, c: Vec3A, d: Vec3A| {
-            tris.push(Triangle {
-                v0: a,
-                v1: b,
-                v2: c,
-            });
-            tris.push(Triangle {
-                v0: a,
-                v1: c,
-                v2: d,
-            });
-        };
-        for i in 0..30 {
-            for j in 0..6 {
-                let (x, y) = (i as f32 * 10.0 - 150.0, j as f32 * 10.0 - 30.0);
-                quad(
-                    &mut tris,
-                    vec3a(x, y, 0.0),
-                    vec3a(x + 10.0, y, 0.0),
-                    vec3a(x + 10.0, y + 10.0, 0.0),
-                    vec3a(x, y + 10.0, 0.0),
-                );
-            }
-        }
+        use crate::scene::generate::builder::MeshBuilder;
+        use glam::{Vec2, Vec3};
+        let mut b = MeshBuilder::default();
+        b.ground(
+            Vec2::new(-150.0, -30.0),
+            Vec2::new(150.0, 30.0),
+            0.0,
+            1.0,
+            30,
+            6,
+        );
         for k in 0..40 {
-            let (x, y, h) = (
-                k as f32 * 7.0 - 140.0,
-                if k % 2 == 0 { 12.0 } else { -18.0 },
-                3.0,
-            );
-            let (a, b) = (vec3a(x, y, 0.0), vec3a(x + 4.0, y + 3.0, h));
-            for (p, q, r, s) in [
-                ((a.x, a.y), (b.x, a.y), (b.x, b.y), (a.x, b.y)),
-                ((a.x, a.y), (a.x, b.y), (b.x, b.y), (b.x, a.y)),
-            ] {
-                quad(
-                    &mut tris,
-                    vec3a(p.0, p.1, 0.0),
-                    vec3a(q.0, q.1, 0.0),
-                    vec3a(q.0, q.1, h),
-                    vec3a(p.0, p.1, h),
-                );
-                quad(
-                    &mut tris,
-                    vec3a(r.0, r.1, 0.0),
-                    vec3a(s.0, s.1, 0.0),
-                    vec3a(s.0, s.1, h),
-                    vec3a(r.0, r.1, h),
-                );
-            }
-            quad(
-                &mut tris,
-                vec3a(a.x, a.y, h),
-                vec3a(b.x, a.y, h),
-                vec3a(b.x, b.y, h),
-                vec3a(a.x, b.y, h),
-            );
+            let y = if k % 2 == 0 { 13.5 } else { -16.5 };
+            let bottom = Vec3::new(k as f32 * 7.0 - 138.0, y, 0.0);
+            b.box_(bottom, Vec3::new(4.0, 3.0, 3.0), 0.1 * k as f32, 1.0, false);
         }
+        let mut tris = b.to_mesh_data(0).tris;
         for _ in 0..400 {
             let c = vec3a(
                 rng.range(-150.0, 150.0) as f32,
