@@ -202,7 +202,24 @@ pub struct SpinningLidar {
     ring_trig: Vec<(f64, f64)>,
     /// Azimuth offset per ring, radians.
     ring_azimuth: Vec<f64>,
+    /// `direction(ring, column)` for every firing, column-major (the sweep's order), shared
+    /// by clones; empty for sensors with more than `DIRECTION_TABLE_MAX` firings, whose rays
+    /// are computed as they are cast.
+    directions: DirectionTable,
 }
+
+/// The tabulated directions; its `Debug` says how many, not what they are.
+#[derive(Clone, Default)]
+struct DirectionTable(std::sync::Arc<[Vec3A]>);
+
+impl std::fmt::Debug for DirectionTable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "DirectionTable({} directions)", self.0.len())
+    }
+}
+
+/// Firings per sweep up to which the directions are tabulated (64 MiB).
+const DIRECTION_TABLE_MAX: usize = 1 << 22;
 
 impl SpinningLidar {
     pub fn new(params: SpinningLidarParams) -> Result<Self, SensorError> {
@@ -220,11 +237,22 @@ impl SpinningLidar {
                     .map_or(0.0, |o| o.to_radians())
             })
             .collect();
-        Ok(SpinningLidar {
+        let mut lidar = SpinningLidar {
             params,
             ring_trig,
             ring_azimuth,
-        })
+            directions: DirectionTable::default(),
+        };
+        let firings = lidar.rings() * lidar.columns() as usize;
+        if firings <= DIRECTION_TABLE_MAX {
+            lidar.directions = DirectionTable(
+                (0..lidar.columns())
+                    .flat_map(|c| (0..lidar.rings()).map(move |r| (r, c)))
+                    .map(|(r, c)| lidar.direction(r, c))
+                    .collect(),
+            );
+        }
+        Ok(lidar)
     }
 
     pub fn rings(&self) -> usize {
@@ -260,8 +288,18 @@ impl SpinningLidar {
 
     /// Unit direction of (ring, column) in the LiDAR frame: the column's azimuth plus the
     /// laser's own offset. Every laser of a column fires at the column's time.
+    /// Tabulated when the sensor is built: the sine and cosine of every firing's azimuth took
+    /// a sixth of a geometry-only sweep's time.
     #[inline]
     pub fn generate_ray(&self, ring: usize, column: u32) -> Vec3A {
+        let i = column as usize * self.ring_trig.len() + ring;
+        match self.directions.0.get(i) {
+            Some(&d) if ring < self.ring_trig.len() => d,
+            _ => self.direction(ring, column),
+        }
+    }
+
+    fn direction(&self, ring: usize, column: u32) -> Vec3A {
         let (ce, se) = self.ring_trig[ring];
         let az = self.column_azimuth(column) + self.ring_azimuth[ring];
         Vec3A::new((ce * az.cos()) as f32, (ce * az.sin()) as f32, se as f32)
@@ -360,6 +398,35 @@ mod tests {
         nan[4] = f64::NAN;
         assert!(bad(nan).contains("finite"));
     }
+    #[test]
+    fn tabulated_directions_are_the_computed_ones() {
+        let l = SpinningLidar::new(SpinningLidarParams::hdl64e()).unwrap();
+        assert_eq!(l.directions.0.len(), 64 * l.columns() as usize);
+        for c in 0..l.columns() {
+            for r in 0..l.rings() {
+                assert_eq!(
+                    l.generate_ray(r, c),
+                    l.direction(r, c),
+                    "ring {r}, column {c}"
+                );
+            }
+        }
+        // Past the sweep's columns, and for sensors too big to tabulate, rays are computed.
+        assert_eq!(
+            l.generate_ray(5, l.columns() + 3),
+            l.direction(5, l.columns() + 3)
+        );
+        let mut huge = SpinningLidarParams::vlp16();
+        huge.columns = (DIRECTION_TABLE_MAX / 16 + 1) as u32;
+        let big = SpinningLidar::new(huge).unwrap();
+        assert!(big.directions.0.is_empty());
+        assert_eq!(big.generate_ray(15, 7), big.direction(15, 7));
+        assert!(
+            format!("{l:?}").len() < 20_000,
+            "Debug does not list the table"
+        );
+    }
+
     #[test]
     fn rejects_bad_params() {
         let mut p = SpinningLidarParams::vlp16();
