@@ -107,8 +107,10 @@ impl GpuRaycaster {
     }
 
     fn storage(&self, what: &'static str, bytes: &[u8]) -> Result<wgpu::Buffer, GpuError> {
-        let limit =
-            (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size);
+        let limit = self
+            .limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size);
         if bytes.len() as u64 > limit {
             return Err(GpuError::TooLarge {
                 what,
