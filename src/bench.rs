@@ -156,12 +156,13 @@ fn lidar_geometry_hits(
     let pose = world_from_lidar.to_affine_f32();
     let max_range = lidar.params.max_range as f32;
     let columns = lidar.columns();
-    (0..columns.div_ceil(32))
+    let per_block = crate::render::lidar::COLUMNS_PER_BLOCK;
+    (0..columns.div_ceil(per_block))
         .into_par_iter()
         .map(|block| {
             let mut hints = vec![crate::scene::RayHint::default(); lidar.rings()];
             let mut hits = 0;
-            for col in block * 32..(block * 32 + 32).min(columns) {
+            for col in block * per_block..((block + 1) * per_block).min(columns) {
                 for (ring, hint) in hints.iter_mut().enumerate() {
                     let dir = pose.transform_vector3a(lidar.generate_ray(ring, col));
                     let ray = obvhs::ray::Ray::new(pose.translation, dir, 0.0, max_range);

@@ -43,7 +43,7 @@ const STREAM_LIDAR: u64 = 0x4C49_4441_5200;
 
 /// Columns per parallel task: enough for the beam hints to pay, few enough to balance 2+ cores
 /// (an HDL-64E sweep has about 65 blocks).
-const COLUMNS_PER_BLOCK: u32 = 32;
+pub(crate) const COLUMNS_PER_BLOCK: u32 = 32;
 
 /// Casts one full sweep starting at `sweep_start`. `world_from_lidar(t)` gives the sensor pose.
 pub fn scan_lidar<F>(

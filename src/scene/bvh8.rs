@@ -14,7 +14,7 @@
 //! closure of (ray with the current `tmax`, primitive index). The slab test is pbrt's robust
 //! one and boxes are padded by 0.1 mm, so rounding never culls a triangle that the ray hits:
 //! a query finds what a loop over all the triangles finds.
-use obvhs::{cwbvh::CwBvh, ray::Ray};
+use obvhs::{aabb::Aabb, cwbvh::CwBvh, ray::Ray};
 
 /// An unused child slot. Its box is empty (min +inf, max -inf), so the slab test never passes.
 const EMPTY: u32 = u32::MAX;
@@ -209,10 +209,7 @@ impl Bvh8 {
     /// The tree of obvhs' compressed wide BVH, with float boxes fitted to the primitives.
     /// `prim_bounds(i)` gives the box of primitive `i` in the CwBvh's primitive order (the
     /// index a query hands its closure). Returns `None` for an empty tree.
-    pub fn from_cwbvh(
-        cw: &CwBvh,
-        prim_bounds: impl Fn(u32) -> ([f32; 3], [f32; 3]),
-    ) -> Option<Self> {
+    pub fn from_cwbvh(cw: &CwBvh, prim_bounds: impl Fn(u32) -> Aabb) -> Option<Self> {
         if cw.nodes.is_empty() {
             return None;
         }
@@ -220,7 +217,8 @@ impl Bvh8 {
         // triangle) for rays from anywhere near the scene: 0.1 mm plus 1 ppm of its extent.
         let mut extent = 0.0f32;
         for i in 0..cw.primitive_indices.len() as u32 {
-            let (lo, hi) = prim_bounds(i);
+            let b = prim_bounds(i);
+            let (lo, hi) = (b.min.to_array(), b.max.to_array());
             for a in 0..3 {
                 extent = extent.max(lo[a].abs()).max(hi[a].abs());
             }
@@ -229,10 +227,6 @@ impl Bvh8 {
         let mut nodes = vec![Node8::EMPTY];
         convert(cw, 0, 0, &prim_bounds, pad, &mut nodes);
         Some(Bvh8 { nodes })
-    }
-
-    pub fn node_count(&self) -> usize {
-        self.nodes.len()
     }
 
     /// Tests inner node `index`'s children and returns the nearest one the ray meets,
@@ -382,7 +376,7 @@ fn convert(
     cw: &CwBvh,
     cw_index: usize,
     out: usize,
-    prim_bounds: &impl Fn(u32) -> ([f32; 3], [f32; 3]),
+    prim_bounds: &impl Fn(u32) -> Aabb,
     pad: f32,
     nodes: &mut Vec<Node8>,
 ) -> ([f32; 3], [f32; 3]) {
@@ -412,7 +406,8 @@ fn convert(
             let count = (meta >> 5).count_ones();
             let mut b = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
             for p in first..first + count {
-                let (lo, hi) = prim_bounds(p);
+                let pb = prim_bounds(p);
+                let (lo, hi) = (pb.min.to_array(), pb.max.to_array());
                 for a in 0..3 {
                     b.0[a] = b.0[a].min(lo[a]);
                     b.1[a] = b.1[a].max(hi[a]);
@@ -458,14 +453,7 @@ mod tests {
             .iter()
             .map(|&i| tris[i as usize])
             .collect();
-        let bvh = Bvh8::from_cwbvh(&cw, |i| {
-            let t = &ordered[i as usize];
-            (
-                t.v0.min(t.v1).min(t.v2).to_array(),
-                t.v0.max(t.v1).max(t.v2).to_array(),
-            )
-        })
-        .unwrap();
+        let bvh = Bvh8::from_cwbvh(&cw, |i| ordered[i as usize].aabb()).unwrap();
         (bvh, ordered.iter().map(RtTriangle::from).collect())
     }
 

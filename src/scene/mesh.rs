@@ -1,7 +1,7 @@
 //! A triangle mesh with its own BVH. The BVH (obvhs builds it; [`Bvh8`] is the float-box
 //! tree that rays walk) knows nothing of triangles beyond their boxes: intersection is a
-//! closure. Triangles and their attributes are
-//! reordered once into the BVH's primitive order so the closure indexes them directly.
+//! closure. Triangles and their attributes are reordered once into the BVH's primitive order
+//! so the closure indexes them directly.
 //! Closest-hit and any-hit (occlusion) queries are kept apart: shadow rays stop at the first hit.
 use super::bvh8::{Bvh8, Visit};
 use glam::{Vec2, Vec3A};
@@ -68,11 +68,7 @@ impl TriangleMesh {
             .map(|&i| tris[i as usize])
             .collect();
         let rt = ordered_tris.iter().map(RtTriangle::from).collect();
-        let bvh = Bvh8::from_cwbvh(&cwbvh, |i| {
-            let t = &ordered_tris[i as usize];
-            let (lo, hi) = (t.v0.min(t.v1).min(t.v2), t.v0.max(t.v1).max(t.v2));
-            (lo.to_array(), hi.to_array())
-        })?;
+        let bvh = Bvh8::from_cwbvh(&cwbvh, |i| ordered_tris[i as usize].aabb())?;
         let ordered_attrs = cwbvh
             .primitive_indices
             .iter()
