@@ -373,7 +373,7 @@ pub fn pass_options(
     if passes == 0 {
         bail!("--passes must be at least 1");
     }
-    let networks = cascade_paths(weights, refine, no_refine).len();
+    let networks = cascade_len(weights, refine, no_refine);
     let (views, view_passes) = test_views(
         views,
         view_passes,
@@ -436,27 +436,39 @@ fn views_label(o: &InferOptions) -> String {
 
 /// Which networks run, coarse first: `--weights` (default: the bundled coarse weights) then
 /// each `--refine-weights` (default, with the bundled coarse weights only: the bundled
-/// refining stages; `--no-refine` runs the coarse network alone).
+/// refining stages; `--no-refine` runs the coarse network alone). Bundled weights are found
+/// wherever the binary runs ([`unicalib::bundled`]); a bundled stage that is missing is an
+/// error, not a shorter cascade.
 pub fn cascade_paths(
     weights: Option<&std::path::Path>,
     refine: &[PathBuf],
     no_refine: bool,
-) -> Vec<PathBuf> {
-    let mut out = vec![weights.map_or_else(|| PathBuf::from(BUNDLED_WEIGHTS), PathBuf::from)];
+) -> Result<Vec<PathBuf>> {
+    let first = match weights {
+        Some(w) => w.to_path_buf(),
+        None => unicalib::bundled::locate(BUNDLED_WEIGHTS)?,
+    };
+    let mut out = vec![first];
     if no_refine {
-        return out;
+        return Ok(out);
     }
     if !refine.is_empty() {
         out.extend(refine.iter().cloned());
     } else if weights.is_none() {
-        out.extend(
-            BUNDLED_REFINE_WEIGHTS
-                .iter()
-                .map(PathBuf::from)
-                .filter(|p| p.exists()),
-        );
+        for w in BUNDLED_REFINE_WEIGHTS {
+            out.push(unicalib::bundled::locate(w)?);
+        }
     }
-    out
+    Ok(out)
+}
+
+/// How many networks [`cascade_paths`] names for these flags, without looking for files.
+fn cascade_len(weights: Option<&std::path::Path>, refine: &[PathBuf], no_refine: bool) -> usize {
+    1 + match (no_refine, refine.len(), weights) {
+        (true, _, _) => 0,
+        (false, 0, None) => BUNDLED_REFINE_WEIGHTS.len(),
+        (false, n, _) => n,
+    }
 }
 
 fn load_nets(
@@ -802,9 +814,10 @@ pub fn calibrate_model(
 
 #[derive(clap::Args)]
 pub struct SelftestArgs {
-    /// The bundled scene (no training sequence uses it: training uses other seeds).
-    #[arg(long, default_value = "scenes/urban.gltf")]
-    pub scene: PathBuf,
+    /// The scene (default: the bundled scenes/urban.gltf; no training sequence uses it:
+    /// training uses other seeds).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
     /// The first network (default: the bundled weights/unicalib-cpu-variety.safetensors).
     #[arg(long)]
     pub weights: Option<PathBuf>,
@@ -881,7 +894,7 @@ pub fn selftest_perturbations(n: usize) -> Vec<unicalib::calib::perturb::Perturb
 pub fn selftest(a: &SelftestArgs, seq: &std::path::Path) -> Result<bool> {
     use unicalib::net::infer::calibrate_frame;
     let device = parse_device(&a.device)?;
-    let paths = cascade_paths(a.weights.as_deref(), &a.refine_weights, a.no_refine);
+    let paths = cascade_paths(a.weights.as_deref(), &a.refine_weights, a.no_refine)?;
     let opts = pass_options(
         a.weights.as_deref(),
         &a.refine_weights,
@@ -1164,20 +1177,20 @@ mod tests {
     fn the_cascade_is_the_given_weights_or_the_bundled_stages() {
         let p = |s: &str| PathBuf::from(s);
         assert_eq!(
-            cascade_paths(Some(&p("a")), &[], false),
+            cascade_paths(Some(&p("a")), &[], false).unwrap(),
             vec![p("a")],
             "given weights alone: no bundled refinement behind them"
         );
         assert_eq!(
-            cascade_paths(Some(&p("a")), &[p("b"), p("c")], false),
+            cascade_paths(Some(&p("a")), &[p("b"), p("c")], false).unwrap(),
             vec![p("a"), p("b"), p("c")]
         );
         assert_eq!(
-            cascade_paths(None, &[p("b")], false),
+            cascade_paths(None, &[p("b")], false).unwrap(),
             vec![p(BUNDLED_WEIGHTS), p("b")]
         );
         assert_eq!(
-            cascade_paths(None, &[p("b")], true),
+            cascade_paths(None, &[p("b")], true).unwrap(),
             vec![p(BUNDLED_WEIGHTS)]
         );
         // The bundled cascade repeats its last network; any other runs one pass per network.
@@ -1223,9 +1236,22 @@ mod tests {
             ", views sides-flip"
         );
         assert_eq!(views_label(&o(TestViews::Centre, 7)), "");
-        // Without flags, the bundled stages that exist (run from the repository root).
-        let all = cascade_paths(None, &[], false);
+        // Without flags, every bundled stage (unit tests run in the repository root).
+        let all = cascade_paths(None, &[], false).unwrap();
         assert_eq!(all[0], p(BUNDLED_WEIGHTS));
-        assert!(all[1..].iter().all(|x| x.exists()));
+        assert_eq!(all.len(), 1 + BUNDLED_REFINE_WEIGHTS.len());
+        assert!(all.iter().all(|x| x.is_file()));
+        for (w, r, n) in [
+            (None, vec![], false),
+            (None, vec![], true),
+            (None, vec![p("b")], false),
+            (Some(p("a")), vec![], false),
+            (Some(p("a")), vec![p("b"), p("c")], false),
+        ] {
+            assert_eq!(
+                cascade_len(w.as_deref(), &r, n),
+                cascade_paths(w.as_deref(), &r, n).unwrap().len()
+            );
+        }
     }
 }

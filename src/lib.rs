@@ -8,7 +8,8 @@
 //! scenes), [`sensor`] (one file per sensor model, and the rig), [`render`] (what each sensor
 //! sees), [`io`] (file formats), [`overlay`] (LiDAR on the image), [`geometry`] (SE(3)),
 //! [`depth`] and [`calib`] (the classical geometry around the network), [`net`] (the UniCalib
-//! network, its training and inference).
+//! network, its training and inference), [`bundled`] (finding the shipped scene and weights
+//! from wherever the binary runs).
 //!
 //! # Conventions
 //!
@@ -40,6 +41,7 @@
 //! - **Randomness**: every draw is a pure function of (seed, stream, index) ([`hash`]), so
 //!   renders are bit-identical for a seed whatever the thread count.
 pub mod bench;
+pub mod bundled;
 pub mod calib;
 pub mod check;
 pub mod config;

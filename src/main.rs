@@ -97,8 +97,9 @@ enum Command {
     },
     /// The quick-start job: render the bundled scene and write an overlay picture.
     Demo {
-        #[arg(long, default_value = "scenes/urban.gltf")]
-        scene: PathBuf,
+        /// glTF scene (default: the bundled scenes/urban.gltf, found wherever the binary runs).
+        #[arg(long)]
+        scene: Option<PathBuf>,
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
         #[arg(long, default_value_t = 3)]
@@ -142,8 +143,9 @@ enum BenchCommand {
     /// Per-stage pipeline milliseconds (projection, completion, PnP) at 960x320 and 1241x376,
     /// one thread, with completion accuracy against GT depth.
     Pipeline {
-        #[arg(long, default_value = "scenes/urban.gltf")]
-        scene: PathBuf,
+        /// glTF scene (default: the bundled scenes/urban.gltf, found wherever the binary runs).
+        #[arg(long)]
+        scene: Option<PathBuf>,
         #[arg(long, default_value_t = 20)]
         reps: usize,
     },
@@ -157,8 +159,9 @@ enum BenchCommand {
 /// The frames both rendering benchmarks time.
 #[derive(clap::Args)]
 struct RenderBenchArgs {
-    #[arg(long, default_value = "scenes/urban.gltf")]
-    scene: PathBuf,
+    /// glTF scene (default: the bundled scenes/urban.gltf, found wherever the binary runs).
+    #[arg(long)]
+    scene: Option<PathBuf>,
     #[arg(long)]
     config: Option<PathBuf>,
     #[arg(long, default_value_t = 5)]
@@ -261,7 +264,7 @@ impl FlowArgs {
         )
     }
     /// The cascade of networks, coarse first.
-    fn weights(&self) -> Vec<PathBuf> {
+    fn weights(&self) -> Result<Vec<PathBuf>> {
         cmd_net::cascade_paths(
             self.weights.as_deref(),
             &self.refine_weights,
@@ -500,7 +503,7 @@ fn run() -> Result<()> {
             what: BenchCommand::Gpu(a),
         } => {
             let config = load_config(a.config.as_deref())?;
-            let r = unicalib::bench::bench_gpu(&a.scene, &config, a.frames)?;
+            let r = unicalib::bench::bench_gpu(&scene_or_bundled(a.scene)?, &config, a.frames)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         #[cfg(not(feature = "gpu"))]
@@ -512,14 +515,14 @@ fn run() -> Result<()> {
         Command::Bench {
             what: BenchCommand::Pipeline { scene, reps },
         } => {
-            let r = unicalib::bench::bench_pipeline(&scene, reps)?;
+            let r = unicalib::bench::bench_pipeline(&scene_or_bundled(scene)?, reps)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Command::Bench {
             what: BenchCommand::Render(a),
         } => {
             let config = load_config(a.config.as_deref())?;
-            let r = unicalib::bench::bench_render(&a.scene, &config, a.frames)?;
+            let r = unicalib::bench::bench_render(&scene_or_bundled(a.scene)?, &config, a.frames)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
         }
         Command::Scene {
@@ -569,7 +572,7 @@ fn run() -> Result<()> {
         }
         Command::Demo { scene, out, frames } => {
             let config = RigConfig::default();
-            render(&scene, frames, &out, &config)?;
+            render(&scene_or_bundled(scene)?, frames, &out, &config)?;
             let png = out.join("overlay_000000.png");
             overlay(&out, Layout::Odometry, None, 0, None, &png, 60.0)?;
             let bad = out.join("overlay_000000_perturbed.png");
@@ -671,7 +674,7 @@ fn run() -> Result<()> {
                 },
                 ..Default::default()
             };
-            render(&a.scene, a.frames, &seq, &config)?;
+            render(&scene_or_bundled(a.scene.clone())?, a.frames, &seq, &config)?;
             if !cmd_net::selftest(&a, &seq)? {
                 std::process::exit(1);
             }
@@ -699,6 +702,14 @@ fn load_config(path: Option<&Path>) -> Result<RigConfig> {
     match path {
         Some(p) => RigConfig::load(p),
         None => Ok(RigConfig::default()),
+    }
+}
+
+/// `--scene`, or the bundled scene where none is given.
+fn scene_or_bundled(scene: Option<PathBuf>) -> Result<PathBuf> {
+    match scene {
+        Some(s) => Ok(s),
+        None => Ok(unicalib::bundled::scene()?),
     }
 }
 
@@ -820,7 +831,7 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
                 &a.data,
                 &frames,
                 &p,
-                &a.flow.weights(),
+                &a.flow.weights()?,
                 &pnp,
                 &a.flow.filter()?,
                 a.camera_depth.as_deref(),
@@ -942,7 +953,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
             per_frame: a.per_frame,
             joint: a.joint_frames,
             max_frames: a.max_frames,
-            weights: &a.flow.weights(),
+            weights: &a.flow.weights()?,
             pnp: a.flow.pnp(),
             filter: a.flow.filter()?,
             device: cmd_net::parse_device(&a.flow.device)?,

@@ -110,24 +110,35 @@ fn render_then_overlay() {
     );
     let img = image::open(dir.path().join("ov.png")).unwrap();
     assert_eq!((img.width(), img.height()), (160, 48));
+    // The bundled network weights are found from a folder outside the repository (here the
+    // whole cascade loads, then the 160x48 frame is refused as too small for the network).
+    let out = unicalib(
+        &[
+            "calibrate",
+            "--data",
+            "seq",
+            "--flow",
+            "model",
+            "--passes",
+            "1",
+        ],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("unicalib-cpu-polish-wide-phased") && err.contains("at least 480x160"),
+        "{err}"
+    );
 }
 
+/// Run in a temporary folder without `--scene`: the bundled scene is found from the binary.
 #[test]
 fn bench_prints_json() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("rig.toml"), TINY_RIG).unwrap();
-    let scene = common::bundled_scene();
     let out = unicalib(
-        &[
-            "bench",
-            "render",
-            "--scene",
-            scene.to_str().unwrap(),
-            "--config",
-            "rig.toml",
-            "--frames",
-            "1",
-        ],
+        &["bench", "render", "--config", "rig.toml", "--frames", "1"],
         dir.path(),
     );
     assert!(

@@ -80,6 +80,28 @@ fn calib_poses_and_meta_round_trip() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("line 1"), "{e}");
+    // A number that is not finite is named, not reported as a short row; a text field (as in
+    // KITTI raw's calib_time) is no error until its key is asked for as numbers.
+    let p2 = "P2: 7 0 3 0 0 7 2 0 0 0 1 0\n";
+    std::fs::write(
+        layout.calib(),
+        format!("calib_time: 09-Jan-2012 13:57:47\n{p2}Tr: 1 0 0 0 0 1 0 nan 0 0 1 0\n"),
+    )
+    .unwrap();
+    let e = unicalib::io::sequence::read_calib(&layout.calib(), 6, 4)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("\"Tr\"") && e.contains("\"nan\" is not a finite number"),
+        "{e}"
+    );
+    let c = unicalib::io::kitti::CalibFile::read(&layout.calib()).unwrap();
+    assert!(c
+        .get("calib_time", 2, &layout.calib())
+        .unwrap_err()
+        .to_string()
+        .contains("09-Jan-2012"));
+    assert_eq!(c.get("P2", 12, &layout.calib()).unwrap()[0], 7.0);
 
     let poses: Vec<Se3> = (0..5)
         .map(|i| {
@@ -101,6 +123,18 @@ fn calib_poses_and_meta_round_trip() {
     }
     std::fs::write(&pp, "1 2 3\n").unwrap();
     assert!(read_poses(&pp).unwrap_err().to_string().contains("line 1"));
+    std::fs::write(&pp, "1 0 0 0 0 1 0 0 0 0 1 inf\n").unwrap();
+    let e = read_poses(&pp).unwrap_err().to_string();
+    assert!(
+        e.contains("line 1") && e.contains("inf is not a finite number"),
+        "{e}"
+    );
+    let tp = dir.path().join("times.txt");
+    std::fs::write(&tp, "0.0\n0.1\nnan\n").unwrap();
+    let e = unicalib::io::kitti::read_times(&tp)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 3"), "{e}");
 
     let meta: Vec<PointMeta> = (0..300)
         .map(|i| PointMeta {

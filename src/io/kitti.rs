@@ -48,6 +48,10 @@ pub fn read_velodyne_bin(path: &Path) -> Result<Vec<[f32; 4]>, IoError> {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CalibFile {
     pub entries: BTreeMap<String, Vec<f64>>,
+    /// Keys whose values are not all finite numbers, with the first token that is not: KITTI
+    /// raw files carry text fields (`calib_time: 09-Jan-2012 ...`), which are no error unless
+    /// a caller asks for the key's numbers.
+    pub non_numeric: BTreeMap<String, String>,
 }
 
 impl CalibFile {
@@ -58,6 +62,7 @@ impl CalibFile {
 
     pub fn parse(text: &str, path: &Path) -> Result<Self, IoError> {
         let mut entries = BTreeMap::new();
+        let mut non_numeric = BTreeMap::new();
         for (i, line) in text.lines().enumerate() {
             let line = line.trim();
             if line.is_empty() {
@@ -70,20 +75,30 @@ impl CalibFile {
                     reason: format!("expected 'KEY: values', got {line:?}"),
                 });
             };
+            let key = key.trim().to_string();
             let mut vals = Vec::new();
+            let mut bad = None;
             for tok in rest.split_whitespace() {
                 match tok.parse::<f64>() {
                     Ok(v) if v.is_finite() => vals.push(v),
                     _ => {
-                        // KITTI raw files carry text fields (calib_time: 09-Jan-2012 ...).
                         vals.clear();
+                        bad = Some(tok.to_string());
                         break;
                     }
                 }
             }
-            entries.insert(key.trim().to_string(), vals);
+            // A key given twice means its last line, as for the numbers.
+            match bad {
+                Some(tok) => non_numeric.insert(key.clone(), tok),
+                None => non_numeric.remove(&key),
+            };
+            entries.insert(key, vals);
         }
-        Ok(CalibFile { entries })
+        Ok(CalibFile {
+            entries,
+            non_numeric,
+        })
     }
 
     /// The values of `key`, which must have exactly `n` numbers.
@@ -92,6 +107,12 @@ impl CalibFile {
             .entries
             .get(key)
             .ok_or_else(|| IoError::format(path, format!("missing key {key:?}")))?;
+        if let Some(tok) = self.non_numeric.get(key) {
+            return Err(IoError::format(
+                path,
+                format!("key {key:?}: {tok:?} is not a finite number"),
+            ));
+        }
         if v.len() != n {
             return Err(IoError::format(
                 path,
@@ -107,6 +128,7 @@ impl CalibFile {
     }
 
     pub fn set(&mut self, key: &str, values: &[f64]) {
+        self.non_numeric.remove(key);
         self.entries.insert(key.into(), values.to_vec());
     }
 
@@ -166,6 +188,9 @@ pub fn read_poses(path: &Path) -> Result<Vec<Se3>, IoError> {
             reason,
         };
         let vals = vals.map_err(|e| err(format!("not a number: {e}")))?;
+        if let Some(v) = vals.iter().find(|v| !v.is_finite()) {
+            return Err(err(format!("{v} is not a finite number")));
+        }
         if vals.len() != 12 {
             return Err(err(format!("{} values, expected 12", vals.len())));
         }
@@ -181,12 +206,13 @@ pub fn read_times(path: &Path) -> Result<Vec<f64>, IoError> {
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            l.trim().parse::<f64>().map_err(|_| IoError::Line {
+        .map(|(i, l)| match l.trim().parse::<f64>() {
+            Ok(t) if t.is_finite() => Ok(t),
+            _ => Err(IoError::Line {
                 path: path.into(),
                 line: i + 1,
                 reason: format!("not a time: {l:?}"),
-            })
+            }),
         })
         .collect()
 }
