@@ -199,6 +199,18 @@ impl RigConfig {
         let lidar = SpinningLidar::new(self.lidar_params()?)?;
         let (camera, cam_from_lidar) = self.camera_and_extrinsic()?;
         let t = &self.trajectory;
+        let lidar_position = self.extrinsic.lidar_position.unwrap_or_default();
+        for (name, v) in [
+            ("extrinsic.lidar_position", &lidar_position[..]),
+            ("trajectory.position", &t.position[..]),
+            ("trajectory.velocity", &t.velocity[..]),
+            ("trajectory.yaw_deg", &[t.yaw_deg][..]),
+            ("timing.start_time", &[self.timing.start_time][..]),
+        ] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(SensorError::Rig(format!("{name} {v:?} is not finite")));
+            }
+        }
         let trajectory = match t.kind.as_str() {
             "auto" => match scene.find_node(&t.node) {
                 Some(n) => Trajectory::Node(n),
@@ -240,6 +252,39 @@ impl RigConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    /// Values that would end in a panic, a wrong render or an allocation the machine cannot
+    /// make are refused when the rig is built, each naming itself.
+    #[test]
+    fn a_rig_of_impossible_values_is_refused_by_name() {
+        let scene = crate::scene::load_gltf(Path::new(crate::bundled::SCENE)).unwrap();
+        let build = |text: &str| {
+            let c: RigConfig = toml::from_str(text).unwrap();
+            c.build_rig(&scene).err().map(|e| e.to_string())
+        };
+        assert_eq!(build("[lidar]\npreset = 'vlp16'\ncolumns = 360"), None);
+        for (text, says) in [
+            ("[timing]\nstart_time = nan", "timing.start_time"),
+            (
+                "[extrinsic]\nlidar_position = [0.0, nan, 1.7]",
+                "lidar_position",
+            ),
+            ("[trajectory]\nkind = 'static'\nyaw_deg = inf", "yaw_deg"),
+            (
+                "[trajectory]\nkind = 'linear'\nvelocity = [nan, 0, 0]",
+                "velocity",
+            ),
+            (
+                "[extrinsic]\ncam_from_lidar = [2.0,0,0,0, 0,2,0,0, 0,0,2,0]",
+                "not a rigid transform",
+            ),
+            ("[camera]\nwidth = 4000000000\nheight = 48", "pixels"),
+            ("[lidar]\npreset = 'vlp16'\ncolumns = 4000000000", "firings"),
+        ] {
+            let e = build(text).unwrap_or_else(|| panic!("{text:?} was accepted"));
+            assert!(e.contains(says), "{text:?}: {e}");
+        }
+    }
+
     #[test]
     fn unknown_keys_are_rejected() {
         assert!(toml::from_str::<RigConfig>("[lidar]\ncolums = 3").is_err());

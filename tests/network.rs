@@ -392,6 +392,30 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         .unwrap()
         .to_string();
     assert!(e.contains("no such file"), "{e}");
+    // A weight that is not finite (a flipped bit, a diverged run) is refused by name.
+    let (name, t) = vs
+        .variables()
+        .into_iter()
+        .filter(|(k, _)| k.ends_with(".weight"))
+        .min_by(|a, b| a.0.cmp(&b.0))
+        .unwrap();
+    let kept = t.view(-1).double_value(&[0]);
+    tch::no_grad(|| {
+        t.view(-1).get(0).fill_(f64::NAN);
+    });
+    let nan = dir.path().join("nan.safetensors");
+    checkpoint::save(&nan, &vs, None, &meta(&cfg, 7)).unwrap();
+    tch::no_grad(|| {
+        t.view(-1).get(0).fill_(kept);
+    });
+    let e = checkpoint::load_weights(&nan, Device::Cpu)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains(&name) && e.contains("1 of") && e.contains("not finite"),
+        "{e}"
+    );
     // A cascade's networks all look at the first one's window, each at its own resolution: a
     // finer stage can, one whose resolution cuts the window off the 8x8 grid is an error.
     let two = checkpoint::load_cascade(&[path.clone(), path.clone()], Device::Cpu).unwrap();

@@ -28,19 +28,27 @@ impl Se3 {
         }
     }
 
+    /// How far from orthonormal (largest entry of `R^T R - I`) a rotation block read from a
+    /// file may be: 1e-3, a thousand times what 7 significant digits leave, and 0.06 degrees of
+    /// shear at most.
+    pub const ORTHONORMAL_TOLERANCE: f64 = 1e-3;
+
     pub fn from_translation(t: DVec3) -> Self {
         Se3::new(DQuat::IDENTITY, t)
     }
 
     /// From a 3x4 row-major matrix `[R | t]` (KITTI's layout). The rotation block is projected
     /// onto the nearest rotation (KITTI's published matrices are orthonormal to ~1e-6 only).
-    /// Returns `None` for non-finite input or a block too far from a rotation (det <= 0.5).
+    /// Returns `None` for non-finite input, a mirror, or a block further from a rotation than
+    /// rounding explains (an entry of `R^T R - I` over [`Se3::ORTHONORMAL_TOLERANCE`]): a
+    /// scaled or sheared matrix is an error, not a rotation found for it.
     pub fn from_row_major_3x4(m: &[f64; 12]) -> Option<Se3> {
         if m.iter().any(|v| !v.is_finite()) {
             return None;
         }
         let r = nalgebra::Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
-        if r.determinant() <= 0.5 {
+        let off = (r.transpose() * r - nalgebra::Matrix3::identity()).amax();
+        if r.determinant() <= 0.0 || off > Self::ORTHONORMAL_TOLERANCE {
             return None;
         }
         let svd = r.svd(true, true);
@@ -254,5 +262,18 @@ mod tests {
         assert!(Se3::from_row_major_3x4(&[0.0; 12]).is_none());
         let mirror = [-1.0, 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0.];
         assert!(Se3::from_row_major_3x4(&mirror).is_none());
+        // Scaled by 2 or by 1%, or sheared: not a rotation that rounding explains.
+        let scaled = |k: f64| [k, 0., 0., 0., 0., k, 0., 0., 0., 0., k, 0.];
+        assert!(Se3::from_row_major_3x4(&scaled(2.0)).is_none());
+        assert!(Se3::from_row_major_3x4(&scaled(1.01)).is_none());
+        let shear = [1., 0.01, 0., 0., 0., 1., 0., 0., 0., 0., 1., 0.];
+        assert!(Se3::from_row_major_3x4(&shear).is_none());
+        // A rotation printed to 6 significant digits (KITTI raw's calib_velo_to_cam) is one.
+        let t = Se3::from_euler_xyz(0.3, -1.2, 2.0, DVec3::new(0.1, -0.2, 0.3));
+        let m = t
+            .to_row_major_3x4()
+            .map(|v| format!("{v:.5e}").parse::<f64>().unwrap());
+        let back = Se3::from_row_major_3x4(&m).unwrap();
+        assert!((t.inverse() * back).angle() < 1e-5);
     }
 }

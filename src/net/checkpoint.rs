@@ -134,7 +134,8 @@ fn reject_unexpected(
     }
 }
 
-/// Copies one tensor into its variable; a shape or kind that differs is an error.
+/// Copies one tensor into its variable; a shape or kind that differs, or a value that is not
+/// finite, is an error.
 fn copy_checked(path: &Path, name: &str, src: &Tensor, dst: &mut Tensor) -> Result<(), NetError> {
     if src.size() != dst.size() || src.kind() != dst.kind() {
         return Err(err(
@@ -147,6 +148,20 @@ fn copy_checked(path: &Path, name: &str, src: &Tensor, dst: &mut Tensor) -> Resu
                 dst.kind()
             ),
         ));
+    }
+    // A flipped bit or a run that diverged; caught here, it is not a NaN flow three passes on.
+    if src.is_floating_point() {
+        let bad = src
+            .isfinite()
+            .logical_not()
+            .sum(Kind::Int64)
+            .int64_value(&[]);
+        if bad > 0 {
+            return Err(err(
+                path,
+                format!("{name}: {bad} of {} values are not finite", src.numel()),
+            ));
+        }
     }
     dst.copy_(&src.to_device(dst.device()));
     Ok(())

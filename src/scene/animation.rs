@@ -118,7 +118,8 @@ impl Channel {
     /// Locates t: (k, s) with t in [times[k], times[k+1]) and s in [0, 1); or a clamp.
     fn locate(&self, t: f32) -> Segment {
         let n = self.times.len();
-        if n == 1 || t <= self.times[0] {
+        // `!(t > first)` also clamps a NaN time, which would otherwise index before key 0.
+        if n == 1 || !(t > self.times[0]) {
             return Segment::Clamp(0);
         }
         if t >= self.times[n - 1] {
@@ -226,6 +227,7 @@ mod tests {
         assert_eq!(sample(&c, 2.0).translation, Vec3::new(2.0, -1.0, 4.0));
         assert_eq!(sample(&c, 2.5).translation, Vec3::new(3.0, -1.5, 6.0));
         assert_eq!(sample(&c, 9.0).translation, Vec3::new(4.0, -2.0, 8.0)); // clamped after
+        assert_eq!(sample(&c, f32::NAN).translation, Vec3::ZERO); // no key before the first
     }
 
     #[test]

@@ -16,6 +16,10 @@ pub struct PinholeCamera {
 }
 
 impl PinholeCamera {
+    /// The most pixels an image may have (8192 x 8192): a size beyond it is a typo or a unit
+    /// mistake, and would otherwise end in an allocation the machine cannot make.
+    pub const MAX_PIXELS: u64 = 1 << 26;
+
     pub fn new(
         width: u32,
         height: u32,
@@ -67,6 +71,14 @@ impl PinholeCamera {
             return Err(SensorError::Camera(format!(
                 "image size {}x{} is empty",
                 self.width, self.height
+            )));
+        }
+        if self.width as u64 * self.height as u64 > Self::MAX_PIXELS {
+            return Err(SensorError::Camera(format!(
+                "image size {}x{} has more than {} pixels",
+                self.width,
+                self.height,
+                Self::MAX_PIXELS
             )));
         }
         let vals = [self.fx, self.fy, self.cx, self.cy];

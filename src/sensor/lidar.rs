@@ -166,6 +166,12 @@ impl SpinningLidarParams {
         if self.columns == 0 {
             return bad("zero columns".into());
         }
+        if self.columns as u64 * lasers as u64 > MAX_FIRINGS {
+            return bad(format!(
+                "{} columns x {lasers} lasers is more than {MAX_FIRINGS} firings per sweep",
+                self.columns
+            ));
+        }
         if !(self.rotation_hz > 0.0 && self.rotation_hz.is_finite()) {
             return bad(format!("rotation rate {} Hz", self.rotation_hz));
         }
@@ -220,6 +226,10 @@ impl std::fmt::Debug for DirectionTable {
 
 /// Firings per sweep up to which the directions are tabulated (64 MiB).
 const DIRECTION_TABLE_MAX: usize = 1 << 22;
+
+/// The most firings a sweep may have (columns x lasers): 230 times an HDL-64E's; a sweep's
+/// points alone are then a gigabyte.
+pub const MAX_FIRINGS: u64 = 1 << 26;
 
 impl SpinningLidar {
     pub fn new(params: SpinningLidarParams) -> Result<Self, SensorError> {
