@@ -307,16 +307,19 @@ impl FlowArgs {
             seed: self.seed,
         })
     }
-    fn pnp(&self) -> unicalib::calib::pnp::PnpParams {
+    fn pnp(&self) -> Result<unicalib::calib::pnp::PnpParams> {
         let base = match self.source() {
             FlowSource::Model => unicalib::net::infer::model_pnp_params(),
             FlowSource::Oracle => unicalib::calib::pnp::PnpParams::default(),
         };
-        unicalib::calib::pnp::PnpParams {
+        let p = unicalib::calib::pnp::PnpParams {
             threshold_px: self.threshold_px.unwrap_or(base.threshold_px),
             seed: self.seed,
             ..base
-        }
+        };
+        // Checked here too, so that an evaluation fails at once instead of in every sample.
+        p.validate().context("--threshold-px")?;
+        Ok(p)
     }
 }
 
@@ -774,6 +777,9 @@ fn overlay(
     out: &Path,
     max_depth: f64,
 ) -> Result<()> {
+    if !(max_depth > 0.0 && max_depth.is_finite()) {
+        bail!("--max-depth must be a positive number of metres, not {max_depth}");
+    }
     let delta = perturb
         .map(parse_perturbation)
         .transpose()
@@ -824,7 +830,7 @@ fn calibrate(a: &CalibrateArgs) -> Result<()> {
     if a.joint && !(a.all && matches!(a.flow.source(), FlowSource::Model)) {
         bail!("--joint needs --all and --flow model");
     }
-    let (noise, pnp) = (a.flow.noise()?, a.flow.pnp());
+    let (noise, pnp) = (a.flow.noise()?, a.flow.pnp()?);
     let mut from_model = match a.flow.source() {
         FlowSource::Model => Some(
             cmd_net::calibrate_model(
@@ -923,10 +929,15 @@ fn eval(a: &EvalArgs) -> Result<()> {
     use unicalib::calib::eval::{evaluate_oracle, plot_errors, EvalConfig};
     use unicalib::calib::perturb::PerturbRange;
     let range = match (a.protocol.as_str(), a.rot_deg, a.trans_m) {
-        ("custom", Some(r), Some(t)) => PerturbRange {
-            rot_deg: r,
-            trans_m: t,
-        },
+        ("custom", Some(r), Some(t)) => {
+            if !((0.0..=180.0).contains(&r) && (0.0..=1e3).contains(&t)) {
+                bail!("--rot-deg must be in [0, 180] and --trans-m in [0, 1000], not {r} and {t}");
+            }
+            PerturbRange {
+                rot_deg: r,
+                trans_m: t,
+            }
+        }
         ("custom", _, _) => bail!("--protocol custom needs --rot-deg and --trans-m"),
         (p, None, None) => PerturbRange::protocol(p)
             .with_context(|| format!("unknown protocol {p:?} (exp1, exp2, custom)"))?,
@@ -954,7 +965,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
             joint: a.joint_frames,
             max_frames: a.max_frames,
             weights: &a.flow.weights()?,
-            pnp: a.flow.pnp(),
+            pnp: a.flow.pnp()?,
             filter: a.flow.filter()?,
             device: cmd_net::parse_device(&a.flow.device)?,
             out: &a.out,
@@ -969,7 +980,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
         per_frame: a.per_frame,
         max_frames: a.max_frames,
         noise: a.flow.noise()?,
-        pnp: a.flow.pnp(),
+        pnp: a.flow.pnp()?,
         list_seed,
     };
     let layout = SequenceLayout::new(&a.data);

@@ -302,6 +302,48 @@ fn bad_input_gives_clear_errors() {
         ),
         "perturbation",
     );
+    // Out-of-range numbers are refused before any work, naming the flag.
+    for (args, needle) in [
+        (
+            &["overlay", "--out", "x.png", "--max-depth=0"][..],
+            "--max-depth",
+        ),
+        (&["eval", "--threshold-px=-1"][..], "--threshold-px"),
+        (
+            &[
+                "eval",
+                "--protocol",
+                "custom",
+                "--rot-deg",
+                "nan",
+                "--trans-m",
+                "0.1",
+            ][..],
+            "--rot-deg",
+        ),
+    ] {
+        let mut all = vec![args[0], "--data", "seq"];
+        all.extend_from_slice(&args[1..]);
+        assert_fails(&unicalib(&all, d), needle);
+    }
+    assert_fails(
+        &unicalib(
+            &[
+                "scene",
+                "generate",
+                "--kind",
+                "urban",
+                "--seed",
+                "1",
+                "--out",
+                "g.gltf",
+                "--pedestrians",
+                "100000",
+            ],
+            d,
+        ),
+        "at most",
+    );
     for (flag, needle) in [
         ("--iters", "--iters"),
         ("--passes", "--passes"),

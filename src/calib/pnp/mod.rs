@@ -28,6 +28,8 @@ pub enum PnpError {
     NonFinite { index: usize },
     #[error("degenerate configuration: {0}")]
     Degenerate(String),
+    #[error("invalid PnP parameters: {0}")]
+    InvalidParams(String),
     #[error("no consensus: the best model had {best_inliers} inliers, {required} required")]
     NoConsensus {
         best_inliers: usize,
@@ -48,6 +50,33 @@ pub struct PnpParams {
     pub seed: u64,
     /// LM refinement rounds on the inliers (each recomputes the inlier set).
     pub refine_rounds: usize,
+}
+
+impl PnpParams {
+    /// A threshold, confidence or ratio outside its range would make RANSAC report "no
+    /// consensus" (or never stop), which reads as a property of the data.
+    pub fn validate(&self) -> Result<(), PnpError> {
+        let bad = |s: String| Err(PnpError::InvalidParams(s));
+        if !(self.threshold_px > 0.0 && self.threshold_px.is_finite()) {
+            return bad(format!(
+                "threshold {} px must be positive",
+                self.threshold_px
+            ));
+        }
+        if !(self.confidence > 0.0 && self.confidence < 1.0) {
+            return bad(format!("confidence {} must be in (0, 1)", self.confidence));
+        }
+        if !(0.0..=1.0).contains(&self.min_inlier_ratio) {
+            return bad(format!(
+                "min_inlier_ratio {} must be in [0, 1]",
+                self.min_inlier_ratio
+            ));
+        }
+        if self.max_iterations == 0 {
+            return bad("max_iterations must be at least 1".into());
+        }
+        Ok(())
+    }
 }
 
 impl Default for PnpParams {
@@ -144,6 +173,7 @@ pub fn solve_pnp_ransac(
     p: &PnpParams,
 ) -> Result<PnpResult, PnpError> {
     const REQUIRED: usize = 4;
+    p.validate()?;
     if corr.len() < REQUIRED {
         return Err(PnpError::InsufficientCorrespondences {
             required: REQUIRED,
@@ -329,6 +359,16 @@ mod tests {
             solve_pnp_ransac(&line, &cam, &PnpParams::default()),
             Err(PnpError::Degenerate(_))
         ));
+        for threshold_px in [0.0, -3.0, f64::NAN, f64::INFINITY] {
+            let p = PnpParams {
+                threshold_px,
+                ..Default::default()
+            };
+            assert!(matches!(
+                solve_pnp_ransac(&line, &cam, &p),
+                Err(PnpError::InvalidParams(m)) if m.contains("threshold")
+            ));
+        }
         let mut nan = line.clone();
         nan[3].pixel.x = f64::NAN;
         assert_eq!(

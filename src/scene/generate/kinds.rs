@@ -96,6 +96,55 @@ impl Default for WorldParams {
     }
 }
 
+impl WorldParams {
+    /// The most pedestrians a world may hold: each is a moving object with its own channels,
+    /// and a typo of a few zeros would otherwise take hours to generate.
+    pub const MAX_PEDESTRIANS: u32 = 200;
+    /// Vehicles per 100 m of lane at bumper-to-bumper traffic.
+    pub const MAX_TRAFFIC_DENSITY: f32 = 20.0;
+    /// m/s: twice a motorway's limit.
+    pub const MAX_EGO_SPEED: f32 = 70.0;
+
+    /// Values the generator cannot build a sensible world from, named.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..=Self::MAX_TRAFFIC_DENSITY).contains(&self.traffic_density) {
+            return Err(format!(
+                "traffic_density {} must be in [0, {}] vehicles per 100 m of lane",
+                self.traffic_density,
+                Self::MAX_TRAFFIC_DENSITY
+            ));
+        }
+        if self.pedestrians > Self::MAX_PEDESTRIANS {
+            return Err(format!(
+                "{} pedestrians, at most {}",
+                self.pedestrians,
+                Self::MAX_PEDESTRIANS
+            ));
+        }
+        if !(0.0..=Self::MAX_EGO_SPEED).contains(&self.ego_speed) {
+            return Err(format!(
+                "ego_speed {} must be in [0, {}] m/s",
+                self.ego_speed,
+                Self::MAX_EGO_SPEED
+            ));
+        }
+        for o in &self.occluders {
+            let v: &[f32] = match o {
+                Occluder::PassingTruck { ahead } | Occluder::Cyclist { ahead } => &[*ahead],
+                Occluder::Pole { ahead, lateral } | Occluder::ParkedVan { ahead, lateral } => {
+                    &[*ahead, *lateral]
+                }
+            };
+            if v.iter().any(|x| !x.is_finite() || x.abs() > 1e3) {
+                return Err(format!(
+                    "occluder {o:?} must lie within 1 km of the ego start"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 pub(super) struct Mats {
     pub(super) asphalt: usize,
     pub(super) paving: usize,

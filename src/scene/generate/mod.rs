@@ -30,6 +30,7 @@ pub fn generate_scene_with(
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .ok_or_else(|| IoError::format(out, "output path has no file name"))?;
+    params.validate().map_err(|m| IoError::format(out, m))?;
     if out.extension().and_then(|e| e.to_str()) != Some("gltf") {
         return Err(IoError::format(
             out,
