@@ -56,6 +56,12 @@ impl Recipe {
         if r.sequences.is_empty() {
             bail!("recipe {} lists no sequences", path.display());
         }
+        if let Some(i) = (r.sequences.iter()).position(|s| s.frames.unwrap_or(r.frames) == 0) {
+            bail!(
+                "recipe {}: sequence {i} has 0 frames (frames must be at least 1)",
+                path.display()
+            );
+        }
         Ok(r)
     }
 }

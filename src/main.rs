@@ -669,6 +669,9 @@ fn run() -> Result<()> {
         Command::Eval(a) => eval(&a)?,
         Command::Train(a) => cmd_net::train_cmd(&a)?,
         Command::Selftest(a) => {
+            if a.per_frame == 0 {
+                bail!("--per-frame must be at least 1");
+            }
             let seq = a.out.join("sequence");
             let config = RigConfig {
                 timing: unicalib::config::TimingConfig {

@@ -114,6 +114,13 @@ fn bad_recipes_are_errors() {
         .unwrap_err()
         .to_string()
         .contains("no sequences"));
+    std::fs::write(
+        &p,
+        "name = 'x'\nframes = 2\n[[sequence]]\nkind = 'urban'\nseed = 1\nframes = 0\n",
+    )
+    .unwrap();
+    let e = Recipe::load(&p).unwrap_err().to_string();
+    assert!(e.contains("sequence 0 has 0 frames"), "{e}");
     let r: Recipe =
         toml::from_str("name = 'x'\nframes = 1\n[[sequence]]\nkind = 'moon'\nseed = 1\n").unwrap();
     let e = make_dataset(&r, &dir.path().join("o"), "0/1".parse().unwrap(), |_, _| {}).unwrap_err();

@@ -76,6 +76,18 @@ fn every_layout_round_trips_the_projection() {
         .to_string();
     assert!(e.contains("000007.txt") && e.contains("R0_rect"), "{e}");
     assert!(read_frame(Layout::Kitti360, &dir.path().join("k360"), 7, None).is_err());
+    // A token that is not a number is named, not skipped (which would shift the matrix).
+    let c2v = dir.path().join("k360/calibration/calib_cam_to_velo.txt");
+    let text = std::fs::read_to_string(&c2v).unwrap();
+    std::fs::write(&c2v, format!("{text} 1.0x")).unwrap();
+    let seq360 = Some("2013_05_28_drive_0000_sync");
+    let e = read_frame(Layout::Kitti360, &dir.path().join("k360"), 7, seq360)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("calib_cam_to_velo.txt") && e.contains("\"1.0x\""),
+        "{e}"
+    );
 }
 
 #[test]

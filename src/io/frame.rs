@@ -210,10 +210,12 @@ pub fn read_frame(
             let p0 = c.get_3x4("P_rect_00", &persp)?;
             let r_rect = rotation_from_rows(c.get("R_rect_00", 9, &persp)?, &persp)?;
             let text = std::fs::read_to_string(&c2v_path).map_err(|e| IoError::io(&c2v_path, e))?;
-            let v: Vec<f64> = text
-                .split_whitespace()
-                .filter_map(|t| t.parse().ok())
-                .collect();
+            let v = (text.split_whitespace())
+                .map(|t| {
+                    t.parse::<f64>()
+                        .map_err(|_| IoError::format(&c2v_path, format!("{t:?} is not a number")))
+                })
+                .collect::<Result<Vec<f64>, IoError>>()?;
             if v.len() != 12 {
                 return Err(IoError::format(
                     &c2v_path,
