@@ -164,6 +164,13 @@ pub fn train(
     let net = UniCalibNet::new(&vs.root(), &cfg.model);
     let mut optim = AdamW::new(&vs, t.weight_decay);
     let (mut step, mut seconds) = (0u64, 0f64);
+    if opts.resume && !ckpt.exists() {
+        // A resume loop's first run: say so rather than silently start at step 0.
+        eprintln!(
+            "{}: no checkpoint to resume yet, starting a new run",
+            opts.out.display()
+        );
+    }
     if ckpt.exists() {
         if !opts.resume {
             bail!(
