@@ -130,9 +130,18 @@ pub fn make_dataset(
     let mut entries = vec![];
     for (i, spec) in recipe.sequences.iter().enumerate() {
         let frames = spec.frames.unwrap_or(recipe.frames);
+        // A world of other parameters is another scene file: its frames then never resume
+        // from the old scene's (the render records the scene's digest).
+        let world_tag = match &spec.world {
+            None => String::new(),
+            Some(w) => format!(
+                "_{:08x}",
+                crate::hash::fnv1a64(serde_json::to_string(w)?.as_bytes()) as u32
+            ),
+        };
         let scene_path = out
             .join("scenes")
-            .join(format!("{}_{}.gltf", spec.kind, spec.seed));
+            .join(format!("{}_{}{world_tag}.gltf", spec.kind, spec.seed));
         let folder = format!("sequences/{i:02}");
         entries.push(ManifestEntry {
             index: i,

@@ -89,6 +89,37 @@ fn shards_cover_the_recipe_and_resume_is_exact() {
     for ((name, a), (_, b)) in before.iter().zip(&after) {
         assert!(a == b, "{name} differs after resuming");
     }
+    // Other settings never resume the old frames: a changed rig is refused, naming what
+    // changed; the same recipe with fewer frames keeps the first ones and removes the rest.
+    let mut other = recipe.clone();
+    other.sequences[1].lidar = Some("vlp16".into());
+    let e = make_dataset(&other, &out, "1/2".parse().unwrap(), |_, _| {}).unwrap_err();
+    assert!(
+        format!("{e:#}").contains("other settings (lidar differ)"),
+        "{e:#}"
+    );
+    let mut shorter = recipe.clone();
+    shorter.sequences[1].frames = Some(2);
+    make_dataset(&shorter, &out, "1/2".parse().unwrap(), |_, _| {}).unwrap();
+    let s01 = out.join("sequences/01");
+    assert!(s01.join("velodyne/000001.bin").exists());
+    for f in [
+        "velodyne/000002.bin",
+        "image_2/000002.png",
+        "depth_2_png16/000002.png",
+    ] {
+        assert!(!s01.join(f).exists(), "{f} left behind");
+    }
+    assert_eq!(sequence_stats(&s01).unwrap().frames, 2);
+    make_dataset(&recipe, &out, "1/2".parse().unwrap(), |_, _| {}).unwrap();
+    // Another world is another scene file, so its frames are not the old world's either.
+    let mut world = recipe.clone();
+    world.sequences[1].world = Some(WorldParams {
+        pedestrians: 3,
+        ..WorldParams::for_kind("highway")
+    });
+    let e = make_dataset(&world, &out, "1/2".parse().unwrap(), |_, _| {}).unwrap_err();
+    assert!(format!("{e:#}").contains("scene_digest"), "{e:#}");
     let stats = sequence_stats(&out.join("sequences/01")).unwrap();
     assert_eq!((stats.frames, stats.rings), (3, 32));
     assert!(stats.points_per_sweep_mean > 1000.0);

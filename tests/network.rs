@@ -401,12 +401,12 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         .unwrap();
     let kept = t.view(-1).double_value(&[0]);
     tch::no_grad(|| {
-        t.view(-1).get(0).fill_(f64::NAN);
+        let _ = t.view(-1).get(0).fill_(f64::NAN);
     });
     let nan = dir.path().join("nan.safetensors");
     checkpoint::save(&nan, &vs, None, &meta(&cfg, 7)).unwrap();
     tch::no_grad(|| {
-        t.view(-1).get(0).fill_(kept);
+        let _ = t.view(-1).get(0).fill_(kept);
     });
     let e = checkpoint::load_weights(&nan, Device::Cpu)
         .err()

@@ -68,6 +68,25 @@ impl SequenceLayout {
     pub fn info(&self) -> PathBuf {
         self.root.join("sequence.json")
     }
+    /// The settings the frames were rendered with ([`crate::render::sequence`]).
+    pub fn render_job(&self) -> PathBuf {
+        self.root.join("render_job.json")
+    }
+    /// The per-frame folders, each frame a file named by its index.
+    pub fn frame_dirs(&self) -> Vec<PathBuf> {
+        [
+            "image_2",
+            "velodyne",
+            "velodyne_meta",
+            "depth_2",
+            "depth_area_2",
+            "instance_2",
+        ]
+        .iter()
+        .map(|d| self.root.join(d))
+        .chain([self.root.join("depth_2_png16")])
+        .collect()
+    }
 }
 
 /// Per-frame ground truth.

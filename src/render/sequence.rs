@@ -1,11 +1,14 @@
 //! Rendering a whole sequence to disk (see [`crate::io::sequence`] for the layout).
 use crate::error::IoError;
 use crate::geometry::Se3;
+use crate::io::atomic::write_atomic;
 use crate::io::kitti::{write_poses, write_times};
 use crate::io::sequence::{write_calib, write_frame, FrameInfo, SequenceInfo, SequenceLayout};
 use crate::render::{render_rig_camera, scan_rig, CameraRenderOptions, Lighting};
 use crate::scene::Scene;
-use crate::sensor::Rig;
+use crate::sensor::{PinholeCamera, Rig, SpinningLidarParams};
+use serde::Serialize;
+use serde_json::Value;
 
 /// What to render.
 pub struct SequenceJob<'a> {
@@ -18,14 +21,139 @@ pub struct SequenceJob<'a> {
     pub frames: u32,
 }
 
+/// Everything that decides what a frame holds, written to `render_job.json` before the first
+/// frame. A folder's frames are resumed only under the same settings: a changed rig, scene or
+/// seed with old frames kept would give a sequence whose files disagree with each other.
+#[derive(Debug, Serialize)]
+pub struct RenderSettings<'a> {
+    /// [`Scene::source_digest`]: the scene files' contents (not their path, which may change
+    /// with the folder a dataset is moved to).
+    pub scene_digest: u64,
+    pub seed: u64,
+    pub camera: PinholeCamera,
+    pub lidar: &'a SpinningLidarParams,
+    pub cam_from_lidar: [f64; 12],
+    pub vehicle_from_lidar: [f64; 12],
+    pub trajectory: String,
+    pub start_time: f64,
+    pub frame_rate: f64,
+    pub lighting: &'a Lighting,
+    pub options: &'a CameraRenderOptions,
+}
+
+impl SequenceJob<'_> {
+    pub fn settings(&self) -> RenderSettings<'_> {
+        let rig = self.rig;
+        RenderSettings {
+            scene_digest: self.scene.source_digest,
+            seed: self.seed,
+            camera: rig.camera,
+            lidar: &rig.lidar.params,
+            cam_from_lidar: rig.cam_from_lidar.to_row_major_3x4(),
+            vehicle_from_lidar: rig.vehicle_from_lidar.to_row_major_3x4(),
+            trajectory: format!("{:?}", rig.trajectory),
+            start_time: rig.start_time,
+            frame_rate: rig.frame_rate,
+            lighting: self.lighting,
+            options: self.options,
+        }
+    }
+}
+
+/// The keys of two JSON objects whose values differ.
+fn differing_keys(a: &Value, b: &Value) -> Vec<String> {
+    let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else {
+        return vec!["(the whole file)".into()];
+    };
+    let mut keys: Vec<String> = (a.keys().chain(b.keys()))
+        .filter(|k| a.get(*k) != b.get(*k))
+        .cloned()
+        .collect();
+    keys.sort();
+    keys.dedup();
+    keys
+}
+
+fn has_frames(layout: &SequenceLayout) -> bool {
+    layout
+        .frame_dirs()
+        .iter()
+        .any(|d| std::fs::read_dir(d).is_ok_and(|mut e| e.next().is_some()))
+}
+
+/// Refuses to resume frames rendered with other settings, then records these.
+fn claim_folder(layout: &SequenceLayout, job: &SequenceJob) -> Result<(), IoError> {
+    let path = layout.render_job();
+    let bad = |m: String| IoError::format(&layout.root, m);
+    let new = serde_json::to_value(job.settings()).map_err(|e| bad(e.to_string()))?;
+    if has_frames(layout) {
+        let differ = if path.exists() {
+            let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
+            let old: Value =
+                serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))?;
+            differing_keys(&old, &new)
+        } else {
+            // Frames from before render_job.json existed: resumable where sequence.json (all
+            // of it written after the frames) agrees on what it records.
+            let info =
+                SequenceInfo::read(layout).map_err(|_| {
+                    bad("holds frames but no render_job.json or sequence.json saying how they were \
+                     rendered: delete them or choose another folder"
+                    .into())
+                })?;
+            let old = serde_json::to_value(&info).map_err(|e| bad(e.to_string()))?;
+            let keys = [
+                "seed",
+                "camera",
+                "lidar",
+                "cam_from_lidar",
+                "vehicle_from_lidar",
+            ];
+            let pick = |v: &Value| -> Value {
+                keys.iter().map(|k| (k.to_string(), v[k].clone())).collect()
+            };
+            differing_keys(&pick(&old), &pick(&new))
+        };
+        if !differ.is_empty() {
+            return Err(bad(format!(
+                "holds frames rendered with other settings ({} differ): delete them or choose \
+                 another folder",
+                differ.join(", ")
+            )));
+        }
+    }
+    let text = serde_json::to_string_pretty(&new).map_err(|e| bad(e.to_string()))?;
+    write_atomic(&path, text.as_bytes())
+}
+
+/// Removes the frames from index `first` on: what a longer render of the same settings left.
+fn remove_frames_from(layout: &SequenceLayout, first: u32) -> Result<(), IoError> {
+    for dir in layout.frame_dirs() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            let index =
+                (p.file_stem().and_then(|s| s.to_str())).and_then(|s| s.parse::<u32>().ok());
+            if index.is_some_and(|i| i >= first) {
+                std::fs::remove_file(&p).map_err(|e| IoError::io(&p, e))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Renders every frame, writes it, then the sequence files. `on_frame` is called after each
-/// frame (for progress bars).
+/// frame (for progress bars). Frames already in the folder are kept if they were rendered with
+/// the same settings (a resume) and refused otherwise; frames past the last are removed.
 pub fn render_sequence(
     job: &SequenceJob,
     layout: &SequenceLayout,
     mut on_frame: impl FnMut(u32),
 ) -> Result<SequenceInfo, IoError> {
     let (scene, rig) = (job.scene, job.rig);
+    claim_folder(layout, job)?;
     write_calib(layout, &rig.camera, &rig.cam_from_lidar)?;
     let mut frames = vec![];
     let mut cam_poses = vec![];
@@ -86,6 +214,7 @@ pub fn render_sequence(
     // KITTI poses: each camera pose in the first camera's frame.
     let first_from_world: Se3 = cam_poses.first().map(|p| p.inverse()).unwrap_or_default();
     let rel: Vec<Se3> = cam_poses.iter().map(|p| first_from_world * *p).collect();
+    remove_frames_from(layout, job.frames)?;
     write_poses(&layout.poses(), &rel)?;
     write_times(&layout.times(), &times)?;
     let info = SequenceInfo {

@@ -118,8 +118,8 @@ impl Channel {
     /// Locates t: (k, s) with t in [times[k], times[k+1]) and s in [0, 1); or a clamp.
     fn locate(&self, t: f32) -> Segment {
         let n = self.times.len();
-        // `!(t > first)` also clamps a NaN time, which would otherwise index before key 0.
-        if n == 1 || !(t > self.times[0]) {
+        // A NaN time clamps too: it would otherwise index before key 0.
+        if n == 1 || t <= self.times[0] || t.is_nan() {
             return Segment::Clamp(0);
         }
         if t >= self.times[n - 1] {

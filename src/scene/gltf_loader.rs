@@ -15,6 +15,7 @@ use super::material::{Material, Texture};
 use super::mesh::TriAttr;
 use super::{MeshData, Node, Scene, SceneBuilder};
 use crate::error::SceneError;
+use crate::hash::fnv1a64;
 use glam::{Affine3A, Quat, Vec2, Vec3, Vec3A};
 use gltf::mesh::Mode;
 use obvhs::triangle::Triangle;
@@ -52,11 +53,19 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
     let doc = &gltf.document;
     let mut b = SceneBuilder::new();
     b.root = world_from_gltf();
+    // What the scene is made of, byte for byte: the file, its buffers and its images.
+    let mut digest = vec![fnv1a64(&std::fs::read(path).map_err(|e| {
+        SceneError::Read {
+            path: path.to_path_buf(),
+            source: gltf::Error::Io(e),
+        }
+    })?)];
+    digest.extend(buffers.iter().map(|d| fnv1a64(d)));
 
     // Textures: each glTF image decoded once; failures fall back to the factor.
     let mut image_to_texture = vec![None; doc.images().count()];
     for image in doc.images() {
-        match decode_image(&image, base, &buffers) {
+        match decode_image(&image, base, &buffers, &mut digest) {
             Ok(tex) => {
                 b.textures.push(tex);
                 image_to_texture[image.index()] = Some(b.textures.len() - 1);
@@ -191,7 +200,10 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
             b.channels.push(channel);
         }
     }
-    b.build(path)
+    let mut scene = b.build(path)?;
+    let bytes: Vec<u8> = digest.iter().flat_map(|d| d.to_le_bytes()).collect();
+    scene.source_digest = fnv1a64(&bytes);
+    Ok(scene)
 }
 
 /// Checks that an accessor's bytes lie inside its buffer view and the view inside its buffer,
@@ -334,10 +346,12 @@ fn read_mesh(
     Ok(out)
 }
 
+/// Decodes one image; the digest of its bytes goes into `digest` (also when it does not decode).
 fn decode_image(
     image: &gltf::Image,
     base: &Path,
     buffers: &[gltf::buffer::Data],
+    digest: &mut Vec<u64>,
 ) -> Result<Texture, String> {
     let bytes: Vec<u8> = match image.source() {
         gltf::image::Source::View { view, .. } => {
@@ -364,6 +378,7 @@ fn decode_image(
             }
         }
     };
+    digest.push(fnv1a64(&bytes));
     let img = image::load_from_memory(&bytes).map_err(|e| format!("cannot decode: {e}"))?;
     let rgb = img.to_rgb8();
     Texture::from_srgb8(rgb.width(), rgb.height(), rgb.as_raw()).ok_or_else(|| "empty image".into())

@@ -107,6 +107,9 @@ pub struct Scene {
     pub duration: f32,
     /// World-from-file transform applied above every root node (glTF Y-up to our Z-up).
     pub root: Affine3A,
+    /// Digest of the files the scene was loaded from (glTF, buffers, images); 0 for a scene
+    /// built in code. Renders record it, so that frames of another scene are never resumed.
+    pub source_digest: u64,
     static_mesh: Option<TriangleMesh>,
     dynamic_meshes: Vec<DynamicMesh>,
     channels: Vec<Channel>,
@@ -306,6 +309,7 @@ impl SceneBuilder {
             warnings: self.warnings,
             duration,
             root: self.root,
+            source_digest: 0,
             static_mesh,
             dynamic_meshes,
             channels: self.channels,
