@@ -466,7 +466,7 @@ fn run() -> Result<()> {
             config,
         } => {
             let config = load_config(config.as_deref())?;
-            render(&scene, frames, &out, &config)?;
+            render(&scene, frames, &out, &config, Stale::Refuse)?;
         }
         Command::Overlay {
             data,
@@ -575,7 +575,7 @@ fn run() -> Result<()> {
         }
         Command::Demo { scene, out, frames } => {
             let config = RigConfig::default();
-            render(&scene_or_bundled(scene)?, frames, &out, &config)?;
+            render(&scene_or_bundled(scene)?, frames, &out, &config, Stale::Replace)?;
             let png = out.join("overlay_000000.png");
             overlay(&out, Layout::Odometry, None, 0, None, &png, 60.0)?;
             let bad = out.join("overlay_000000_perturbed.png");
@@ -680,7 +680,13 @@ fn run() -> Result<()> {
                 },
                 ..Default::default()
             };
-            render(&scene_or_bundled(a.scene.clone())?, a.frames, &seq, &config)?;
+            render(
+                &scene_or_bundled(a.scene.clone())?,
+                a.frames,
+                &seq,
+                &config,
+                Stale::Replace,
+            )?;
             if !cmd_net::selftest(&a, &seq)? {
                 std::process::exit(1);
             }
@@ -728,7 +734,22 @@ fn load_scene(path: &Path) -> Result<unicalib::scene::Scene> {
     Ok(scene)
 }
 
-fn render(scene_path: &Path, frames: u32, out: &Path, config: &RigConfig) -> Result<()> {
+/// What `render` does with a folder holding frames of other settings.
+#[derive(Clone, Copy, PartialEq)]
+enum Stale {
+    /// An error (the user named the folder: its frames may be theirs).
+    Refuse,
+    /// Remove those frames and render afresh (the selftest's and demo's own folders).
+    Replace,
+}
+
+fn render(
+    scene_path: &Path,
+    frames: u32,
+    out: &Path,
+    config: &RigConfig,
+    stale: Stale,
+) -> Result<()> {
     if frames == 0 {
         bail!("--frames must be at least 1");
     }
@@ -754,7 +775,19 @@ fn render(scene_path: &Path, frames: u32, out: &Path, config: &RigConfig) -> Res
         seed: config.seed,
         frames,
     };
-    let info = render_sequence(&job, &SequenceLayout::new(out), |_| bar.inc(1))
+    let layout = SequenceLayout::new(out);
+    if stale == Stale::Replace {
+        let differ = unicalib::render::sequence::stale_settings(&layout, &job)?;
+        if !differ.is_empty() {
+            eprintln!(
+                "{}: rendering afresh ({} changed)",
+                out.display(),
+                differ.join(", ")
+            );
+            unicalib::render::sequence::clear_frames(&layout)?;
+        }
+    }
+    let info = render_sequence(&job, &layout, |_| bar.inc(1))
         .with_context(|| format!("writing the sequence to {}", out.display()))?;
     bar.finish();
     let pts: usize = info.frames.iter().map(|f| f.points).sum();

@@ -257,6 +257,28 @@ fn bad_input_gives_clear_errors() {
     )
     .status
     .success());
+    // Into the same folder under another rig: refused, naming what differs (its frames are
+    // not resumed under a new calib.txt).
+    std::fs::write(
+        d.join("rig2.toml"),
+        TINY_RIG.replace("seed = 3", "seed = 4"),
+    )
+    .unwrap();
+    assert_fails(
+        &unicalib(
+            &[
+                "render",
+                "--scene",
+                s,
+                "--out",
+                "seq",
+                "--config",
+                "rig2.toml",
+            ],
+            d,
+        ),
+        "other settings (seed differ)",
+    );
     let bin = d.join("seq/velodyne/000000.bin");
     let bytes = std::fs::read(&bin).unwrap();
     std::fs::write(&bin, &bytes[..bytes.len() - 5]).unwrap();

@@ -12,6 +12,7 @@
 //! OUT/depth_area_2/NNNNNN.exr  the same averaged over each pixel's area (edges sub-pixel)
 //! OUT/instance_2/NNNNNN.png    GT instance ids (u16, 0 = static or sky)
 //! OUT/sequence.json            rig, sensor config, per-frame poses and times, seed, scene, version
+//! OUT/render_job.json          what decides the frames (crate::render::sequence::RenderSettings)
 //! ```
 use super::images::{write_depth_exr, write_rgb_png, write_u16_png};
 use super::kitti::{write_velodyne_bin, CalibFile};

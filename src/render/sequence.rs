@@ -81,49 +81,66 @@ fn has_frames(layout: &SequenceLayout) -> bool {
         .any(|d| std::fs::read_dir(d).is_ok_and(|mut e| e.next().is_some()))
 }
 
+/// The settings in which the frames already in `layout` differ from `job`'s, by name: empty
+/// when the folder holds no frames or frames of the same settings (a resume).
+pub fn stale_settings(layout: &SequenceLayout, job: &SequenceJob) -> Result<Vec<String>, IoError> {
+    let bad = |m: String| IoError::format(&layout.root, m);
+    if !has_frames(layout) {
+        return Ok(vec![]);
+    }
+    let new = serde_json::to_value(job.settings()).map_err(|e| bad(e.to_string()))?;
+    let path = layout.render_job();
+    if path.exists() {
+        let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
+        let old: Value =
+            serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))?;
+        return Ok(differing_keys(&old, &new));
+    }
+    // Frames from before render_job.json existed: resumable where sequence.json (written after
+    // the frames) agrees on what it records.
+    let info = SequenceInfo::read(layout).map_err(|_| {
+        bad(
+            "holds frames but no render_job.json or sequence.json saying how they were \
+             rendered: delete them or choose another folder"
+                .into(),
+        )
+    })?;
+    let old = serde_json::to_value(&info).map_err(|e| bad(e.to_string()))?;
+    let keys = [
+        "seed",
+        "camera",
+        "lidar",
+        "cam_from_lidar",
+        "vehicle_from_lidar",
+    ];
+    let pick = |v: &Value| -> Value {
+        (keys.iter())
+            .map(|k| (k.to_string(), v[k].clone()))
+            .collect()
+    };
+    Ok(differing_keys(&pick(&old), &pick(&new)))
+}
+
 /// Refuses to resume frames rendered with other settings, then records these.
 fn claim_folder(layout: &SequenceLayout, job: &SequenceJob) -> Result<(), IoError> {
-    let path = layout.render_job();
     let bad = |m: String| IoError::format(&layout.root, m);
-    let new = serde_json::to_value(job.settings()).map_err(|e| bad(e.to_string()))?;
-    if has_frames(layout) {
-        let differ = if path.exists() {
-            let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
-            let old: Value =
-                serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))?;
-            differing_keys(&old, &new)
-        } else {
-            // Frames from before render_job.json existed: resumable where sequence.json (all
-            // of it written after the frames) agrees on what it records.
-            let info =
-                SequenceInfo::read(layout).map_err(|_| {
-                    bad("holds frames but no render_job.json or sequence.json saying how they were \
-                     rendered: delete them or choose another folder"
-                    .into())
-                })?;
-            let old = serde_json::to_value(&info).map_err(|e| bad(e.to_string()))?;
-            let keys = [
-                "seed",
-                "camera",
-                "lidar",
-                "cam_from_lidar",
-                "vehicle_from_lidar",
-            ];
-            let pick = |v: &Value| -> Value {
-                keys.iter().map(|k| (k.to_string(), v[k].clone())).collect()
-            };
-            differing_keys(&pick(&old), &pick(&new))
-        };
-        if !differ.is_empty() {
-            return Err(bad(format!(
-                "holds frames rendered with other settings ({} differ): delete them or choose \
-                 another folder",
-                differ.join(", ")
-            )));
-        }
+    let differ = stale_settings(layout, job)?;
+    if !differ.is_empty() {
+        return Err(bad(format!(
+            "holds frames rendered with other settings ({} differ): delete them or choose \
+             another folder",
+            differ.join(", ")
+        )));
     }
+    let new = serde_json::to_value(job.settings()).map_err(|e| bad(e.to_string()))?;
     let text = serde_json::to_string_pretty(&new).map_err(|e| bad(e.to_string()))?;
-    write_atomic(&path, text.as_bytes())
+    write_atomic(&layout.render_job(), text.as_bytes())
+}
+
+/// Removes every frame file (only those: other files in the folder stay), so that the next
+/// render starts afresh.
+pub fn clear_frames(layout: &SequenceLayout) -> Result<(), IoError> {
+    remove_frames_from(layout, 0)
 }
 
 /// Removes the frames from index `first` on: what a longer render of the same settings left.
