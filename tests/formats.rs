@@ -65,6 +65,24 @@ fn every_layout_round_trips_the_projection() {
         assert_eq!(g.points, f.points, "{layout:?}");
         assert_eq!(g.rgb, f.rgb);
     }
+    // KITTI raw's timestamps: read where there, a malformed line an error naming it.
+    let drive = dir.path().join("raw/2011_09_26/2011_09_26_drive_0001_sync");
+    let ts = drive.join("image_02/timestamps.txt");
+    let good = "2011-09-26 13:02:25.964389445\n".repeat(8);
+    std::fs::write(&ts, &good).unwrap();
+    let g = read_frame(Layout::Raw, &drive, 7, None).unwrap();
+    assert!((g.timestamp.unwrap() - (13.0 * 3600.0 + 2.0 * 60.0 + 25.964389445)).abs() < 1e-6);
+    std::fs::write(&ts, good.replacen("13:02:25.964389445", "13:02", 8)).unwrap();
+    let e = read_frame(Layout::Raw, &drive, 7, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("timestamps.txt") && e.contains("line 8"), "{e}");
+    std::fs::write(&ts, "2011-09-26 13:02:25.96\n").unwrap();
+    let e = read_frame(Layout::Raw, &drive, 7, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no line for frame 7"), "{e}");
+    std::fs::remove_file(&ts).unwrap();
     // Missing keys and mismatched image sizes name the file.
     let obj = dir.path().join("object/training/calib/000007.txt");
     let text = std::fs::read_to_string(&obj)

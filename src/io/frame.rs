@@ -108,7 +108,8 @@ fn raw_timestamp(line: &str) -> Option<f64> {
         it.next()?.parse::<f64>().ok()?,
         it.next()?.parse::<f64>().ok()?,
     );
-    Some(h * 3600.0 + m * 60.0 + s)
+    let t = h * 3600.0 + m * 60.0 + s;
+    t.is_finite().then_some(t)
 }
 
 /// Reads frame `index` of a dataset folder in `layout`.
@@ -165,7 +166,14 @@ pub fn read_frame(
             let ts = if ts_path.exists() {
                 let text =
                     std::fs::read_to_string(&ts_path).map_err(|e| IoError::io(&ts_path, e))?;
-                text.lines().nth(index as usize).and_then(raw_timestamp)
+                let line = text.lines().nth(index as usize).ok_or_else(|| {
+                    IoError::format(&ts_path, format!("no line for frame {index}"))
+                })?;
+                Some(raw_timestamp(line).ok_or_else(|| IoError::Line {
+                    path: ts_path.clone(),
+                    line: index as usize + 1,
+                    reason: format!("not a KITTI raw timestamp: {line:?}"),
+                })?)
             } else {
                 None
             };
