@@ -91,6 +91,12 @@ pub fn parse_perturbation(s: &str) -> Result<Se3, String> {
             "perturbation {s:?}: expected 6 finite numbers roll,pitch,yaw (deg),x,y,z (m)"
         ));
     }
+    // Beyond a half turn an angle means another one; beyond a kilometre, a unit mistake.
+    if v[..3].iter().any(|a| a.abs() > 180.0) || v[3..].iter().any(|t| t.abs() > 1e3) {
+        return Err(format!(
+            "perturbation {s:?}: angles must lie within +-180 deg and offsets within +-1000 m"
+        ));
+    }
     Ok(Se3::from_euler_xyz(
         v[0].to_radians(),
         v[1].to_radians(),
@@ -130,4 +136,26 @@ pub fn overlay_panels(
         canvas.text(4, y + 3, &label.to_uppercase(), 2, [255, 255, 255]);
     }
     canvas
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn perturbations_parse_in_degrees_and_metres_and_bad_ones_are_named() {
+        let t = parse_perturbation("0, 0, 90, 0.1, -0.2, 0.3").unwrap();
+        assert!((t.transform_vector(DVec3::X) - DVec3::Y).length() < 1e-12);
+        assert_eq!(t.translation, DVec3::new(0.1, -0.2, 0.3));
+        for (bad, says) in [
+            ("1,2,3", "6 finite numbers"),
+            ("nan,0,0,0,0,0", "6 finite numbers"),
+            ("a,0,0,0,0,0", "invalid float"),
+            ("1e308,0,0,0,0,0", "+-180 deg"),
+            ("0,0,0,0,0,5000", "+-1000 m"),
+        ] {
+            let e = parse_perturbation(bad).unwrap_err();
+            assert!(e.contains(says) && e.contains(bad), "{bad}: {e}");
+        }
+    }
 }
