@@ -81,31 +81,37 @@ fn has_frames(layout: &SequenceLayout) -> bool {
         .any(|d| std::fs::read_dir(d).is_ok_and(|mut e| e.next().is_some()))
 }
 
+fn settings_value(layout: &SequenceLayout, job: &SequenceJob) -> Result<Value, IoError> {
+    serde_json::to_value(job.settings()).map_err(|e| IoError::format(&layout.root, e.to_string()))
+}
+
 /// The settings in which the frames already in `layout` differ from `job`'s, by name: empty
 /// when the folder holds no frames or frames of the same settings (a resume).
 pub fn stale_settings(layout: &SequenceLayout, job: &SequenceJob) -> Result<Vec<String>, IoError> {
-    let bad = |m: String| IoError::format(&layout.root, m);
+    differing_settings(layout, &settings_value(layout, job)?)
+}
+
+fn differing_settings(layout: &SequenceLayout, new: &Value) -> Result<Vec<String>, IoError> {
     if !has_frames(layout) {
         return Ok(vec![]);
     }
-    let new = serde_json::to_value(job.settings()).map_err(|e| bad(e.to_string()))?;
+    let read = |path: &std::path::Path| -> Result<Value, IoError> {
+        let text = std::fs::read_to_string(path).map_err(|e| IoError::io(path, e))?;
+        serde_json::from_str(&text).map_err(|e| IoError::format(path, e.to_string()))
+    };
     let path = layout.render_job();
     if path.exists() {
-        let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
-        let old: Value =
-            serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))?;
-        return Ok(differing_keys(&old, &new));
+        return Ok(differing_keys(&read(&path)?, new));
     }
     // Frames from before render_job.json existed: resumable where sequence.json (written after
     // the frames) agrees on what it records.
-    let info = SequenceInfo::read(layout).map_err(|_| {
-        bad(
+    let old = read(&layout.info()).map_err(|_| {
+        IoError::format(
+            &layout.root,
             "holds frames but no render_job.json or sequence.json saying how they were \
-             rendered: delete them or choose another folder"
-                .into(),
+             rendered: delete them or choose another folder",
         )
     })?;
-    let old = serde_json::to_value(&info).map_err(|e| bad(e.to_string()))?;
     let keys = [
         "seed",
         "camera",
@@ -118,13 +124,14 @@ pub fn stale_settings(layout: &SequenceLayout, job: &SequenceJob) -> Result<Vec<
             .map(|k| (k.to_string(), v[k].clone()))
             .collect()
     };
-    Ok(differing_keys(&pick(&old), &pick(&new)))
+    Ok(differing_keys(&pick(&old), &pick(new)))
 }
 
 /// Refuses to resume frames rendered with other settings, then records these.
 fn claim_folder(layout: &SequenceLayout, job: &SequenceJob) -> Result<(), IoError> {
     let bad = |m: String| IoError::format(&layout.root, m);
-    let differ = stale_settings(layout, job)?;
+    let new = settings_value(layout, job)?;
+    let differ = differing_settings(layout, &new)?;
     if !differ.is_empty() {
         return Err(bad(format!(
             "holds frames rendered with other settings ({} differ): delete them or choose \
@@ -132,7 +139,6 @@ fn claim_folder(layout: &SequenceLayout, job: &SequenceJob) -> Result<(), IoErro
             differ.join(", ")
         )));
     }
-    let new = serde_json::to_value(job.settings()).map_err(|e| bad(e.to_string()))?;
     let text = serde_json::to_string_pretty(&new).map_err(|e| bad(e.to_string()))?;
     write_atomic(&layout.render_job(), text.as_bytes())
 }

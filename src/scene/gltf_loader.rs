@@ -28,10 +28,13 @@ pub fn world_from_gltf() -> Affine3A {
 
 /// Loads a glTF 2.0 file. Warnings (skipped parts) are in `Scene::warnings`.
 pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
-    let gltf = gltf::Gltf::open(path).map_err(|source| SceneError::Read {
+    let read_err = |source| SceneError::Read {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    // Read once: the bytes are parsed and go into the scene's digest.
+    let file = std::fs::read(path).map_err(|e| read_err(gltf::Error::Io(e)))?;
+    let gltf = gltf::Gltf::from_slice(&file).map_err(read_err)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone()).map_err(
         |e| match e {
@@ -54,12 +57,7 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
     let mut b = SceneBuilder::new();
     b.root = world_from_gltf();
     // What the scene is made of, byte for byte: the file, its buffers and its images.
-    let mut digest = vec![fnv1a64(&std::fs::read(path).map_err(|e| {
-        SceneError::Read {
-            path: path.to_path_buf(),
-            source: gltf::Error::Io(e),
-        }
-    })?)];
+    let mut digest = vec![fnv1a64(&file)];
     digest.extend(buffers.iter().map(|d| fnv1a64(d)));
 
     // Textures: each glTF image decoded once; failures fall back to the factor.
