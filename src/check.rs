@@ -123,3 +123,67 @@ pub fn depth_consistency(
     }
     r
 }
+
+/// What moves in a frame's view, from its ground truth: of the LiDAR points that project into
+/// the image (at least 0.1 m in front of the camera, under `cam_from_lidar`), the fraction on
+/// moving objects (`point_instance[i] != 0`). `None` when no point lands in the image. The
+/// evaluator reports it per sample, so calibration error can be read against how much of
+/// what both sensors see is moving ([`moving_pixel_fraction`] is the camera's side).
+pub fn moving_points_in_view(
+    points: &[[f32; 4]],
+    point_instance: &[u16],
+    camera: &PinholeCamera,
+    cam_from_lidar: &Se3,
+) -> Option<f64> {
+    let (mut moving, mut in_view) = (0usize, 0usize);
+    for (i, p) in points.iter().enumerate() {
+        let pc = cam_from_lidar.transform_point(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+        let Some(uv) = camera.project(pc, 0.1) else {
+            continue;
+        };
+        if camera.pixel_of(uv).is_none() {
+            continue;
+        }
+        in_view += 1;
+        moving += usize::from(point_instance.get(i).is_some_and(|&id| id != 0));
+    }
+    (in_view > 0).then(|| moving as f64 / in_view as f64)
+}
+
+/// Fraction of an instance mask's pixels that show a moving object (id != 0); 0 for an empty
+/// mask.
+pub fn moving_pixel_fraction(mask: &[u16]) -> f64 {
+    mask.iter().filter(|&&v| v != 0).count() as f64 / mask.len().max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn moving_points_count_only_what_lands_in_the_image() {
+        let camera = PinholeCamera::new(100, 50, 50.0, 50.0, 49.5, 24.5).unwrap();
+        // Camera looking along the LiDAR's x axis (z forward, x right, y down).
+        let cam_from_lidar = Se3::from_row_major_3x4(&[
+            0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0,
+        ])
+        .unwrap();
+        let points = [
+            [10.0, 0.0, 0.0, 0.5],  // ahead, in view, static
+            [10.0, 1.0, 0.0, 0.5],  // ahead, in view, moving
+            [10.0, -1.0, 0.0, 0.5], // ahead, in view, moving
+            [-10.0, 0.0, 0.0, 0.5], // behind the camera, moving: not counted
+            [10.0, 50.0, 0.0, 0.5], // far outside the image, moving: not counted
+        ];
+        let ids = [0, 3, 7, 3, 3];
+        let f = moving_points_in_view(&points, &ids, &camera, &cam_from_lidar).unwrap();
+        assert!((f - 2.0 / 3.0).abs() < 1e-12, "{f}");
+        // Nothing in view: no fraction rather than 0 of 0.
+        assert_eq!(
+            moving_points_in_view(&points[3..], &ids[3..], &camera, &cam_from_lidar),
+            None
+        );
+        assert_eq!(moving_pixel_fraction(&[0, 0, 4, 0]), 0.25);
+        assert_eq!(moving_pixel_fraction(&[]), 0.0);
+    }
+}

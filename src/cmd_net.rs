@@ -1,7 +1,7 @@
 //! The network's commands: `train`, and the model side of `eval` and `selftest`.
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use tch::{Device, Tensor};
 use unicalib::net::data::{load_frames, FrameData};
 use unicalib::net::infer::{EdgeOutcome, InferOptions, TestViews};
@@ -558,8 +558,9 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
             .unwrap_or_default()
             .to_string_lossy()
             .to_string();
+        let moving = moving_in_view(&layout, &frames)?;
         let mut overlay_err = None;
-        let r = evaluate_frames(
+        let mut r = evaluate_frames(
             &stages,
             &frames,
             &list,
@@ -589,6 +590,13 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         )?;
         if let Some(e) = overlay_err {
             return Err(e.context("writing an overlay"));
+        }
+        for (i, s) in r.iter_mut().enumerate() {
+            // A sample's frames: one, or the `joint` calibrated together.
+            let first = i / a.per_frame * a.joint;
+            let group = &moving[first.min(moving.len())..(first + a.joint).min(moving.len())];
+            s.moving_points_in_view = mean_of(group.iter().map(|m| m.0));
+            s.moving_pixels = mean_of(group.iter().map(|m| m.1));
         }
         per_seq.push(summarize_samples(&name, &r));
         all.extend(r);
@@ -620,6 +628,12 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
                 n => format!(", {n} kept the network's estimate (too few depth edges)"),
             }
         );
+        if let Some(m) = s.moving_points_in_view {
+            println!(
+                "  moving objects: {:.1}% of the LiDAR points in view (ground truth)",
+                100.0 * m
+            );
+        }
         if let Some(b) = &s.before_edge {
             // What the edge step added, from the same run.
             println!(
@@ -666,13 +680,117 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     let errors: Vec<unicalib::calib::metrics::CalibError> =
         all.iter().filter_map(|s| s.error).collect();
     unicalib::calib::eval::plot_error_cdf(&errors, &png)?;
+    let scatter = a.out.join("error_vs_moving.png");
+    let wrote_scatter = plot_error_vs_moving(&all, &scatter)?;
     println!(
-        "wrote {}, {} and overlays in {}",
+        "wrote {}, {}{} and overlays in {}",
         json.display(),
         png.display(),
+        match wrote_scatter {
+            true => format!(", {}", scatter.display()),
+            false => String::new(),
+        },
         a.out.display()
     );
     Ok(())
+}
+
+/// Each frame's share of moving objects in view, from the sequence's ground truth: of the
+/// LiDAR points in the image (`velodyne_meta/`'s instance ids) and of the camera's pixels
+/// (`instance_2/`); `None` where the data has no such files (a user's KITTI data).
+fn moving_in_view(
+    layout: &unicalib::io::sequence::SequenceLayout,
+    frames: &[FrameData],
+) -> Result<Vec<(Option<f64>, Option<f64>)>> {
+    use unicalib::check::{moving_pixel_fraction, moving_points_in_view};
+    let mut out = vec![];
+    for (f, frame) in frames.iter().enumerate() {
+        let f = f as u32;
+        let meta_path = layout.velodyne_meta(f);
+        let points = match meta_path.exists() {
+            true => {
+                let meta = unicalib::io::point_meta::read_point_meta(&meta_path)?;
+                if meta.len() != frame.points.len() {
+                    bail!(
+                        "{} describes {} points, the scan holds {}",
+                        meta_path.display(),
+                        meta.len(),
+                        frame.points.len()
+                    );
+                }
+                let ids: Vec<u16> = meta.iter().map(|m| m.instance).collect();
+                moving_points_in_view(&frame.points, &ids, &frame.camera, &frame.cam_from_lidar)
+            }
+            false => None,
+        };
+        let mask_path = layout.instance(f);
+        let pixels = match mask_path.exists() {
+            true => {
+                let (w, h, mask) = unicalib::io::images::read_u16_png(&mask_path)?;
+                let (cw, ch) = (frame.camera.width, frame.camera.height);
+                if (w, h) != (cw, ch) {
+                    bail!("{} is {w}x{h}, the image {cw}x{ch}", mask_path.display());
+                }
+                Some(moving_pixel_fraction(&mask))
+            }
+            false => None,
+        };
+        out.push((points, pixels));
+    }
+    Ok(out)
+}
+
+/// The mean of the values present; `None` if none is.
+fn mean_of(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let (sum, n) = v.flatten().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// Each sample's translation and rotation error against the share of moving objects in its
+/// view (log scale; failures are left out). Written only when some sample has that share;
+/// returns whether it was.
+fn plot_error_vs_moving(
+    samples: &[unicalib::net::infer::ModelSampleResult],
+    path: &Path,
+) -> Result<bool> {
+    use unicalib::plot::{scatter_panel, Canvas};
+    let pts: Vec<(f64, &unicalib::calib::metrics::CalibError)> = (samples.iter())
+        .filter_map(|s| Some((100.0 * s.moving_points_in_view?, s.error.as_ref()?)))
+        .collect();
+    if pts.is_empty() {
+        return Ok(false);
+    }
+    let mut c = Canvas::new(1000, 420);
+    let xlabel = "MOVING OBJECTS, % OF LIDAR POINTS IN VIEW";
+    let t: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.trans_mean_cm)).collect();
+    let r: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.rot_mean_deg)).collect();
+    let (title_t, title_r) = ("TRANSLATION ERROR", "ROTATION ERROR");
+    scatter_panel(
+        &mut c,
+        0,
+        0,
+        500,
+        420,
+        title_t,
+        xlabel,
+        "CM, MEAN OF AXES",
+        &[("", t)],
+        true,
+    );
+    scatter_panel(
+        &mut c,
+        500,
+        0,
+        500,
+        420,
+        title_r,
+        xlabel,
+        "DEG, MEAN OF AXES",
+        &[("", r)],
+        true,
+    );
+    c.save(path)?;
+    Ok(true)
 }
 
 /// `calibrate --flow model`: one frame or all, printing the estimate and writing overlays. Each

@@ -1,5 +1,6 @@
 //! Small raster plots (PNG) with a built-in 3x5 pixel font, so pictures need no system fonts:
-//! line charts for learning curves and cumulative error distributions.
+//! line charts for learning curves and cumulative error distributions, scatter plots of
+//! errors against what a sample holds.
 use crate::error::IoError;
 use std::path::Path;
 
@@ -135,6 +136,15 @@ fn fmt_tick(v: f64) -> String {
     }
 }
 
+/// How a panel draws its series.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mark {
+    /// Consecutive points joined by lines.
+    Line,
+    /// A dot per point, unjoined (a scatter plot).
+    Dot,
+}
+
 /// A panel of line series (x, y) with axes, ticks, title and axis labels, drawn at (ox, oy).
 #[allow(clippy::too_many_arguments)]
 pub fn line_panel(
@@ -148,6 +158,64 @@ pub fn line_panel(
     ylabel: &str,
     series: &[(&str, Vec<(f64, f64)>)],
     log_y: bool,
+) {
+    panel(
+        c,
+        ox,
+        oy,
+        w,
+        h,
+        title,
+        xlabel,
+        ylabel,
+        series,
+        log_y,
+        Mark::Line,
+    )
+}
+
+/// [`line_panel`]'s axes with a dot per point instead of lines.
+#[allow(clippy::too_many_arguments)]
+pub fn scatter_panel(
+    c: &mut Canvas,
+    ox: i64,
+    oy: i64,
+    w: i64,
+    h: i64,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+    log_y: bool,
+) {
+    panel(
+        c,
+        ox,
+        oy,
+        w,
+        h,
+        title,
+        xlabel,
+        ylabel,
+        series,
+        log_y,
+        Mark::Dot,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn panel(
+    c: &mut Canvas,
+    ox: i64,
+    oy: i64,
+    w: i64,
+    h: i64,
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+    log_y: bool,
+    mark: Mark,
 ) {
     let (l, r, t, b) = (ox + 60, ox + w - 15, oy + 44, oy + h - 45);
     let pts = series
@@ -216,10 +284,22 @@ pub fn line_panel(
                 continue;
             }
             let p = (px(x), py(if log_y { y.log10() } else { y }));
-            if let Some(q) = prev {
-                c.line(q.0, q.1, p.0, p.1, col);
+            match mark {
+                Mark::Line => {
+                    if let Some(q) = prev {
+                        c.line(q.0, q.1, p.0, p.1, col);
+                    }
+                    prev = Some(p);
+                }
+                Mark::Dot => {
+                    let (x, y) = (p.0.round() as i64, p.1.round() as i64);
+                    for (dx, dy) in (-2..=2).flat_map(|dx| (-2..=2).map(move |dy| (dx, dy))) {
+                        if dx * dx + dy * dy <= 5 {
+                            c.set(x + dx, y + dy, col);
+                        }
+                    }
+                }
             }
-            prev = Some(p);
         }
         c.text(r - 150, t + 6 + 16 * i as i64, name, 2, col);
     }
@@ -259,5 +339,33 @@ mod tests {
         );
         assert!(c.rgb.iter().any(|p| *p == PALETTE[0]));
         assert!(c.rgb.contains(&[0, 0, 0]));
+    }
+
+    #[test]
+    fn a_scatter_panel_draws_dots_not_lines() {
+        let colour = |mark| {
+            let mut c = Canvas::new(400, 300);
+            let pts = vec![(0.0, 0.0), (1.0, 1.0)];
+            panel(
+                &mut c,
+                0,
+                0,
+                400,
+                300,
+                "",
+                "",
+                "",
+                &[("", pts)],
+                false,
+                mark,
+            );
+            // The series colour, away from the legend (top right).
+            (c.rgb.iter().enumerate())
+                .filter(|&(i, p)| *p == PALETTE[0] && (i as u32 % 400) < 200)
+                .count()
+        };
+        // Two dots of 21 pixels; the line between them is longer than that.
+        assert_eq!(colour(Mark::Dot), 21);
+        assert!(colour(Mark::Line) > 200);
     }
 }

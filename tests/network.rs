@@ -754,6 +754,69 @@ fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
     );
 }
 
+/// `eval --flow model` reports, per sample, the share of moving objects in view from the
+/// data's ground truth (the same number the library computes from the frame's files), plots
+/// the errors against it, and leaves it out where the data has no instance ids.
+#[test]
+fn eval_reports_the_moving_share_of_each_sample() {
+    use unicalib::io::sequence::{read_calib, SequenceLayout};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let out_dir = dir.path().join("eval");
+    let eval = || {
+        let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .current_dir(root)
+            .args(["eval", "--flow", "model", "--weights"])
+            .arg(root.join("weights/unicalib-cpu.safetensors"))
+            .arg("--data")
+            .arg(&seq)
+            .args(["--protocol", "exp2", "--per-frame", "1", "--out"])
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string()
+            + &String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{text}");
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap();
+        (text, report)
+    };
+    let (text, report) = eval();
+    assert!(text.contains("moving objects:"), "{text}");
+    assert!(out_dir.join("error_vs_moving.png").exists());
+    let layout = SequenceLayout::new(&seq);
+    let (w, h, _) = unicalib::io::images::read_rgb_png(&layout.image(0)).unwrap();
+    let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h).unwrap();
+    let samples = report["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 2);
+    let mut any_moving = false;
+    for (f, s) in samples.iter().enumerate() {
+        let points = unicalib::io::kitti::read_velodyne_bin(&layout.velodyne(f as u32)).unwrap();
+        let meta = unicalib::io::point_meta::read_point_meta(&layout.velodyne_meta(f as u32));
+        let ids: Vec<u16> = meta.unwrap().iter().map(|m| m.instance).collect();
+        let want = unicalib::check::moving_points_in_view(&points, &ids, &camera, &cam_from_lidar);
+        let got = s["moving_points_in_view"].as_f64();
+        assert_eq!(got, want, "sample {f}");
+        let px = s["moving_pixels"].as_f64().unwrap();
+        assert!((0.0..1.0).contains(&px), "{px}");
+        any_moving |= got.unwrap() > 0.0;
+    }
+    // The bundled street's traffic is in view.
+    assert!(any_moving, "{samples:?}");
+    // Without ground-truth ids (a user's KITTI data) there is nothing to report or plot.
+    for sub in ["velodyne_meta", "instance_2"] {
+        std::fs::remove_dir_all(seq.join(sub)).unwrap();
+    }
+    std::fs::remove_file(out_dir.join("error_vs_moving.png")).unwrap();
+    let (text, report) = eval();
+    assert!(!text.contains("moving objects:"), "{text}");
+    assert!(!out_dir.join("error_vs_moving.png").exists());
+    for s in report["samples"].as_array().unwrap() {
+        assert!(s["moving_points_in_view"].is_null() && s["moving_pixels"].is_null());
+    }
+}
+
 /// A real correction: the estimate's mean rotation error is under half the perturbation's.
 fn assert_halves_the_rotation_error(
     p: &unicalib::calib::perturb::Perturbation,

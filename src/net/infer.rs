@@ -817,6 +817,15 @@ pub struct ModelSampleResult {
     pub flow: FlowMetrics,
     pub initial_epe: f64,
     pub times: StageTimes,
+    /// What moves in view, from the data's ground truth where it has it (left `None` here;
+    /// the evaluator fills it in from `velodyne_meta/` and `instance_2/`): the fraction of
+    /// the in-image LiDAR points on moving objects ([`crate::check::moving_points_in_view`]),
+    /// the mean over the frames calibrated together.
+    #[serde(default)]
+    pub moving_points_in_view: Option<f64>,
+    /// The same for the camera's pixels ([`crate::check::moving_pixel_fraction`]).
+    #[serde(default)]
+    pub moving_pixels: Option<f64>,
 }
 
 /// Summary of a set of evaluated samples.
@@ -837,6 +846,9 @@ pub struct ModelSummary {
     pub before_edge: Option<ErrorSummary>,
     pub flow: FlowMetrics,
     pub mean_times: StageTimes,
+    /// The samples' mean [`ModelSampleResult::moving_points_in_view`], over those that have it.
+    #[serde(default)]
+    pub moving_points_in_view: Option<f64>,
 }
 
 pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSummary {
@@ -865,6 +877,13 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
             edge_ms: mean(|t| t.edge_ms),
             deskew_ms: mean(|t| t.deskew_ms),
             total_ms: mean(|t| t.total_ms),
+        },
+        moving_points_in_view: {
+            let v: Vec<f64> = samples
+                .iter()
+                .filter_map(|s| s.moving_points_in_view)
+                .collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
         },
     }
 }
@@ -916,6 +935,8 @@ pub fn evaluate_frames(
                 flow: c.flow,
                 initial_epe: e0 / n0.max(1) as f64,
                 times: c.times,
+                moving_points_in_view: None,
+                moving_pixels: None,
             });
             on_sample(i, &c);
         }
