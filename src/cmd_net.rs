@@ -228,6 +228,8 @@ pub struct ModelEvalArgs<'a> {
     pub overlays: usize,
     /// `--camera-depth-error` ([`camera_depth_error`]); None: each network's own.
     pub camera_depth_error: Option<&'a str>,
+    /// `--drop-moving-points`: calibrate without the points on moving objects (ground truth).
+    pub drop_moving_points: bool,
 }
 
 /// The emulated estimator's error model named by `--camera-depth-error`: `perfect`,
@@ -543,6 +545,11 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         let frames: Vec<FrameData> = (0..n)
             .map(|i| FrameData::from_sequence(&layout, i))
             .collect::<Result<_, _>>()?;
+        let moving = moving_in_view(&layout, &frames)?;
+        let frames = match a.drop_moving_points {
+            true => without_moving_points(&layout, frames)?,
+            false => frames,
+        };
         let total = (n as usize).div_ceil(a.joint) * a.per_frame;
         pb.inc_length(total as u64);
         let list = unicalib::calib::eval::sequence_perturbations(
@@ -558,7 +565,6 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
             .unwrap_or_default()
             .to_string_lossy()
             .to_string();
-        let moving = moving_in_view(&layout, &frames)?;
         let mut overlay_err = None;
         let mut r = evaluate_frames(
             &stages,
@@ -604,11 +610,15 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     pb.finish_and_clear();
     let overall = summarize_samples("all", &all);
     let label = format!(
-        "{} (network {}{}{})",
+        "{} (network {}{}{}{})",
         a.protocol,
         cascade_name(&loaded),
         views_label(&a.filter),
-        depth_error_label(a.camera_depth_error)
+        depth_error_label(a.camera_depth_error),
+        match a.drop_moving_points {
+            true => ", without the points on moving objects",
+            false => "",
+        }
     );
     for s in per_seq.iter().chain(std::iter::once(&overall)) {
         print!("{}", s.summary.table(&format!("{label}, {}", s.label)));
@@ -670,6 +680,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         "filter": a.filter,
         // The emulated estimator's error model of each stage (its own, or --camera-depth-error).
         "camera_depth_error": loaded.iter().map(|l| &l.meta.config.data.mono_depth).collect::<Vec<_>>(),
+        "drop_moving_points": a.drop_moving_points,
         "sequences": per_seq,
         "overall": overall,
         "samples": all,
@@ -736,6 +747,27 @@ fn moving_in_view(
             false => None,
         };
         out.push((points, pixels));
+    }
+    Ok(out)
+}
+
+/// The frames without the points the ground truth puts on moving objects (`--drop-moving-points`).
+fn without_moving_points(
+    layout: &unicalib::io::sequence::SequenceLayout,
+    frames: Vec<FrameData>,
+) -> Result<Vec<FrameData>> {
+    let mut out = vec![];
+    for (f, frame) in frames.into_iter().enumerate() {
+        let path = layout.velodyne_meta(f as u32);
+        if !path.exists() {
+            bail!(
+                "--drop-moving-points needs the ground truth's per-point object ids: no {}",
+                path.display()
+            );
+        }
+        let meta = unicalib::io::point_meta::read_point_meta(&path)?;
+        let keep: Vec<bool> = meta.iter().map(|m| m.instance == 0).collect();
+        out.push(frame.retain_points(&keep)?);
     }
     Ok(out)
 }

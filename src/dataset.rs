@@ -242,6 +242,9 @@ pub struct SequenceStats {
     /// the exposure (every 4th pixel in each direction, ray cast in the scene at the exposure
     /// time: the LiDAR faces the camera's view within about 12 ms of it).
     pub hidden_from_lidar_fraction: Option<f64>,
+    /// Why the two hidden fractions are not measured, when they are not (no `sequence.json`,
+    /// as in a user's KITTI data; a scene that no longer loads; no per-point metadata).
+    pub hidden_not_measured: Option<String>,
     pub consistency_agree: f64,
     pub consistency_edge: f64,
     pub consistency_disagree: f64,
@@ -280,6 +283,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
     let (mut counts, mut hist, mut rings) = (vec![], [0u64; 11], std::collections::BTreeSet::new());
     let (mut dyn_pts, mut all_pts, mut dyn_px, mut all_px) = (0u64, 0u64, 0u64, 0u64);
     let (mut agree, mut edge, mut vis, mut dis) = (0usize, 0usize, 0usize, 0usize);
+    // The ray-cast parallax figures, or why they cannot be measured.
     let mut parallax = Parallax::new(&layout);
     for f in 0..n {
         let frame =
@@ -308,14 +312,19 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         } else {
             None
         };
-        let frame_parallax = match (&mut parallax, &meta) {
-            (Some(px), Some(m)) => px
-                .add_frame(f, &pts, m, depth.as_ref().map(|(w, h, d)| (*w, *h, &d[..])))
-                .is_ok(),
-            _ => false,
-        };
-        if !frame_parallax {
-            parallax = None;
+        if let Ok(px) = &mut parallax {
+            let added = match &meta {
+                Some(m) => px
+                    .add_frame(f, &pts, m, depth.as_ref().map(|(w, h, d)| (*w, *h, &d[..])))
+                    .map_err(|e| format!("frame {f}: {e:#}")),
+                None => Err(format!(
+                    "frame {f} has no {}",
+                    layout.velodyne_meta(f).display()
+                )),
+            };
+            if let Err(why) = added {
+                parallax = Err(why);
+            }
         }
         if let (Some((_, _, depth)), true) = (&depth, layout.instance(f).exists()) {
             let (_, _, mask) = read_u16_png(&layout.instance(f))?;
@@ -340,7 +349,10 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         }
     }
     let v = vis.max(1) as f64;
-    let (hidden, hidden_px) = parallax.map_or((None, None), |p| p.fractions());
+    let ((hidden, hidden_px), hidden_not_measured) = match &parallax {
+        Ok(p) => (p.fractions(), None),
+        Err(why) => ((None, None), Some(why.clone())),
+    };
     Ok(SequenceStats {
         folder: folder.display().to_string(),
         frames: n,
@@ -353,6 +365,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         dynamic_pixel_fraction: dyn_px as f64 / all_px.max(1) as f64,
         hidden_from_camera_fraction: hidden,
         hidden_from_lidar_fraction: hidden_px,
+        hidden_not_measured,
         consistency_agree: agree as f64 / v,
         consistency_edge: edge as f64 / v,
         consistency_disagree: dis as f64 / v,
@@ -361,7 +374,8 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
 
 /// Parallax by ray casting, counted frame by frame on the data [`sequence_stats`] has read:
 /// the in-view LiDAR points the camera cannot see, and the camera pixels the LiDAR cannot see
-/// (see [`SequenceStats`]). Needs the sequence's scene; any missing piece turns it off.
+/// (see [`SequenceStats`]). Needs the sequence's scene; any missing piece turns it off, and
+/// the statistics say which.
 struct Parallax {
     info: crate::io::sequence::SequenceInfo,
     scene: crate::scene::Scene,
@@ -374,13 +388,20 @@ struct Parallax {
 }
 
 impl Parallax {
-    fn new(layout: &SequenceLayout) -> Option<Self> {
-        let info = crate::io::sequence::SequenceInfo::read(layout).ok()?;
-        let scene = crate::scene::load_gltf(Path::new(&info.scene)).ok()?;
+    fn new(layout: &SequenceLayout) -> Result<Self, String> {
+        if !layout.info().exists() {
+            return Err(format!(
+                "no {} (not rendered by unicalib)",
+                layout.info().display()
+            ));
+        }
+        let info = crate::io::sequence::SequenceInfo::read(layout).map_err(|e| e.to_string())?;
+        let scene = crate::scene::load_gltf(Path::new(&info.scene))
+            .map_err(|e| format!("its scene {}: {e}", info.scene))?;
         let el = &info.lidar.elevations_deg;
         let lo = el.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = el.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        Some(Parallax {
+        Ok(Parallax {
             elevation: lo.to_radians() - 0.003..=hi.to_radians() + 0.003,
             info,
             scene,

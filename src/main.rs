@@ -384,6 +384,12 @@ struct EvalArgs {
     /// camera depth's quality.
     #[arg(long)]
     camera_depth_error: Option<String>,
+    /// With --flow model, a diagnostic: leave out the LiDAR points that the ground truth
+    /// (velodyne_meta/) puts on moving objects, as a perfect segmenter of moving objects
+    /// would. Against a run without it, this tells how much of the error moving objects cause
+    /// through their points, and how much through what they hide.
+    #[arg(long)]
+    drop_moving_points: bool,
     #[command(flatten)]
     flow: FlowArgs,
     /// Folder for report.json and error_cdf.png.
@@ -658,6 +664,11 @@ fn run() -> Result<()> {
                         s.hidden_from_lidar_fraction.map_or("n/a".to_string(), |h| format!("{:.2}%", 100.0 * h)),
                         100.0 * s.consistency_agree, 100.0 * s.consistency_edge, 100.0 * s.consistency_disagree
                     );
+                }
+                for s in &all {
+                    if let Some(why) = &s.hidden_not_measured {
+                        println!("{}: hidden fractions not measured: {why}", s.folder);
+                    }
                 }
                 println!("range histogram (returns per 10 m bin, last bin > 100 m):");
                 for s in &all {
@@ -989,6 +1000,9 @@ fn eval(a: &EvalArgs) -> Result<()> {
     if a.joint_frames > 1 && !matches!(a.flow.source(), FlowSource::Model) {
         bail!("--joint-frames needs --flow model");
     }
+    if a.drop_moving_points && !matches!(a.flow.source(), FlowSource::Model) {
+        bail!("--drop-moving-points needs --flow model");
+    }
     if a.camera_depth_error.is_some() && !matches!(a.flow.source(), FlowSource::Model) {
         bail!("--camera-depth-error needs --flow model (the oracle uses no camera depth)");
     }
@@ -1008,6 +1022,7 @@ fn eval(a: &EvalArgs) -> Result<()> {
             list_seed,
             overlays: 2,
             camera_depth_error: a.camera_depth_error.as_deref(),
+            drop_moving_points: a.drop_moving_points,
         });
     }
     let cfg = EvalConfig {

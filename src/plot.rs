@@ -263,7 +263,10 @@ fn panel(
         let fx = x0 + (x1 - x0) * k as f64 / 5.0;
         let xx = px(fx);
         c.line(xx, t as f64, xx, b as f64, grey);
-        c.text(xx as i64 - 10, b + 6, &fmt_tick(fx), 2, [0, 0, 0]);
+        // Kept inside the panel (the last tick's label would run into the next one).
+        let label = fmt_tick(fx);
+        let lx = (xx as i64 - 10).min(ox + w - 8 * label.len() as i64);
+        c.text(lx, b + 6, &label, 2, [0, 0, 0]);
     }
     c.line(l as f64, b as f64, r as f64, b as f64, [0, 0, 0]);
     c.line(l as f64, t as f64, l as f64, b as f64, [0, 0, 0]);

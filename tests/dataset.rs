@@ -131,6 +131,27 @@ fn shards_cover_the_recipe_and_resume_is_exact() {
         urban.hidden_from_lidar_fraction.expect("scene found"),
     );
     assert!(a > 0.0 && a < 0.2 && b > 0.0 && b < 0.2, "{a} {b}");
+    assert_eq!(urban.hidden_not_measured, None);
+    // Without what the ray casting needs, the statistics say why there is no figure.
+    let s00 = out.join("sequences/00");
+    let info = std::fs::read(s00.join("sequence.json")).unwrap();
+    std::fs::write(s00.join("sequence.json"), b"{").unwrap();
+    let why = sequence_stats(&s00).unwrap().hidden_not_measured.unwrap();
+    assert!(why.contains("sequence.json"), "{why}");
+    std::fs::remove_file(s00.join("sequence.json")).unwrap();
+    let s = sequence_stats(&s00).unwrap();
+    assert_eq!(s.hidden_from_camera_fraction, None);
+    assert!(s
+        .hidden_not_measured
+        .unwrap()
+        .contains("not rendered by unicalib"));
+    std::fs::write(s00.join("sequence.json"), info).unwrap();
+    std::fs::remove_file(s00.join("velodyne_meta/000001.bin")).unwrap();
+    let why = sequence_stats(&s00).unwrap().hidden_not_measured.unwrap();
+    assert!(
+        why.contains("frame 1 has no") && why.contains("velodyne_meta"),
+        "{why}"
+    );
     assert_eq!(sequence_folders(&out).unwrap().len(), 2);
     assert!("2/2".parse::<Shard>().is_err() && "1".parse::<Shard>().is_err());
 }

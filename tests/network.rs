@@ -764,7 +764,7 @@ fn eval_reports_the_moving_share_of_each_sample() {
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let out_dir = dir.path().join("eval");
-    let eval = || {
+    let run = |extra: &[&str]| {
         let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
             .current_dir(root)
             .args(["eval", "--flow", "model", "--weights"])
@@ -773,16 +773,38 @@ fn eval_reports_the_moving_share_of_each_sample() {
             .arg(&seq)
             .args(["--protocol", "exp2", "--per-frame", "1", "--out"])
             .arg(&out_dir)
+            .args(extra)
             .output()
             .unwrap();
         let text = String::from_utf8_lossy(&out.stdout).to_string()
             + &String::from_utf8_lossy(&out.stderr);
-        assert!(out.status.success(), "{text}");
+        (out.status.success(), text)
+    };
+    let eval = |extra: &[&str]| {
+        let (ok, text) = run(extra);
+        assert!(ok, "{text}");
         let report: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap();
         (text, report)
     };
-    let (text, report) = eval();
+    // The diagnostic without the points on moving objects runs and says so; the share in
+    // view is the scene's, the same with or without.
+    let (text, dropped) = eval(&["--drop-moving-points"]);
+    assert!(
+        text.contains("without the points on moving objects")
+            && dropped["drop_moving_points"] == true,
+        "{text}"
+    );
+    let (text, report) = eval(&[]);
+    assert_eq!(report["drop_moving_points"], false);
+    for (a, b) in report["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(dropped["samples"].as_array().unwrap())
+    {
+        assert_eq!(a["moving_points_in_view"], b["moving_points_in_view"]);
+    }
     assert!(text.contains("moving objects:"), "{text}");
     assert!(out_dir.join("error_vs_moving.png").exists());
     let layout = SequenceLayout::new(&seq);
@@ -809,7 +831,12 @@ fn eval_reports_the_moving_share_of_each_sample() {
         std::fs::remove_dir_all(seq.join(sub)).unwrap();
     }
     std::fs::remove_file(out_dir.join("error_vs_moving.png")).unwrap();
-    let (text, report) = eval();
+    let (ok, text) = run(&["--drop-moving-points"]);
+    assert!(
+        !ok && text.contains("needs the ground truth's per-point object ids"),
+        "{text}"
+    );
+    let (text, report) = eval(&[]);
     assert!(!text.contains("moving objects:"), "{text}");
     assert!(!out_dir.join("error_vs_moving.png").exists());
     for s in report["samples"].as_array().unwrap() {

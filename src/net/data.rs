@@ -154,6 +154,29 @@ impl FrameData {
         Ok(self)
     }
 
+    /// The frame with only the points where `keep` is true (one flag per point; their
+    /// sweep times with them).
+    pub fn retain_points(mut self, keep: &[bool]) -> Result<Self, NetError> {
+        if keep.len() != self.points.len() {
+            return Err(NetError::Data(format!(
+                "{}: {} flags for {} points",
+                self.name,
+                keep.len(),
+                self.points.len()
+            )));
+        }
+        let mut flags = keep.iter();
+        self.points.retain(|_| *flags.next().unwrap_or(&false));
+        if let Some(s) = &mut self.sweep {
+            let mut flags = keep.iter();
+            s.dt.retain(|_| *flags.next().unwrap_or(&false));
+        }
+        if self.points.is_empty() {
+            return Err(NetError::Data(format!("{}: no point left", self.name)));
+        }
+        Ok(self)
+    }
+
     /// The frame with its sweep's motion (one time per point).
     pub fn with_sweep(mut self, sweep: Option<SweepMotion>) -> Result<Self, NetError> {
         if let Some(s) = &sweep {
@@ -513,5 +536,42 @@ pub fn collate(samples: &[Sample], device: tch::Device) -> Batch {
             .view([b, 2, h, w])
             .to_device(device),
         valid: stack(&|s| &s.valid, 1),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn retained_points_keep_their_sweep_times() {
+        let camera = PinholeCamera::new(4, 2, 2.0, 2.0, 1.5, 0.5).unwrap();
+        let points = vec![
+            [1.0, 0.0, 0.0, 0.1],
+            [2.0, 0.0, 0.0, 0.2],
+            [3.0, 0.0, 0.0, 0.3],
+        ];
+        let depth = CameraDepthSource::Given(vec![5.0; 8]);
+        let frame = FrameData::new("f".into(), 0, points, &camera, Se3::IDENTITY, depth)
+            .unwrap()
+            .with_sweep(Some(SweepMotion {
+                dt: vec![-0.01, 0.0, 0.01],
+                cam_twist: [0.0; 6],
+            }))
+            .unwrap();
+        let kept = frame.clone().retain_points(&[true, false, true]).unwrap();
+        assert_eq!(
+            kept.points,
+            vec![[1.0, 0.0, 0.0, 0.1], [3.0, 0.0, 0.0, 0.3]]
+        );
+        assert_eq!(kept.sweep.unwrap().dt, vec![-0.01, 0.01]);
+        let e = frame
+            .clone()
+            .retain_points(&[true])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1 flags for 3 points"), "{e}");
+        let e = frame.retain_points(&[false; 3]).unwrap_err().to_string();
+        assert!(e.contains("no point left"), "{e}");
     }
 }
