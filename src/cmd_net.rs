@@ -785,7 +785,7 @@ fn plot_error_vs_moving(
     samples: &[unicalib::net::infer::ModelSampleResult],
     path: &Path,
 ) -> Result<bool> {
-    use unicalib::plot::{scatter_panel, Canvas};
+    use unicalib::plot::{panel, Canvas, Mark};
     let pts: Vec<(f64, &unicalib::calib::metrics::CalibError)> = (samples.iter())
         .filter_map(|s| Some((100.0 * s.moving_points_in_view?, s.error.as_ref()?)))
         .collect();
@@ -796,31 +796,26 @@ fn plot_error_vs_moving(
     let xlabel = "MOVING OBJECTS, % OF LIDAR POINTS IN VIEW";
     let t: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.trans_mean_cm)).collect();
     let r: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.rot_mean_deg)).collect();
-    let (title_t, title_r) = ("TRANSLATION ERROR", "ROTATION ERROR");
-    scatter_panel(
-        &mut c,
-        0,
-        0,
-        500,
-        420,
-        title_t,
-        xlabel,
-        "CM, MEAN OF AXES",
-        &[("", t)],
-        true,
-    );
-    scatter_panel(
-        &mut c,
-        500,
-        0,
-        500,
-        420,
-        title_r,
-        xlabel,
-        "DEG, MEAN OF AXES",
-        &[("", r)],
-        true,
-    );
+    let labels = [
+        ("TRANSLATION ERROR", "CM, MEAN OF AXES", t),
+        ("ROTATION ERROR", "DEG, MEAN OF AXES", r),
+    ];
+    for (k, (title, ylabel, series)) in labels.into_iter().enumerate() {
+        let ox = 500 * k as i64;
+        panel(
+            &mut c,
+            ox,
+            0,
+            500,
+            420,
+            title,
+            xlabel,
+            ylabel,
+            &[("", series)],
+            true,
+            Mark::Dot,
+        );
+    }
     c.save(path)?;
     Ok(true)
 }

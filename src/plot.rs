@@ -174,37 +174,9 @@ pub fn line_panel(
     )
 }
 
-/// [`line_panel`]'s axes with a dot per point instead of lines.
+/// [`line_panel`] with the choice of how the series are drawn (`Mark::Dot`: a scatter plot).
 #[allow(clippy::too_many_arguments)]
-pub fn scatter_panel(
-    c: &mut Canvas,
-    ox: i64,
-    oy: i64,
-    w: i64,
-    h: i64,
-    title: &str,
-    xlabel: &str,
-    ylabel: &str,
-    series: &[(&str, Vec<(f64, f64)>)],
-    log_y: bool,
-) {
-    panel(
-        c,
-        ox,
-        oy,
-        w,
-        h,
-        title,
-        xlabel,
-        ylabel,
-        series,
-        log_y,
-        Mark::Dot,
-    )
-}
-
-#[allow(clippy::too_many_arguments)]
-fn panel(
+pub fn panel(
     c: &mut Canvas,
     ox: i64,
     oy: i64,
@@ -246,6 +218,11 @@ fn panel(
     }
     if !log_y && y0 > 0.0 {
         y0 = 0.0;
+    }
+    if mark == Mark::Dot {
+        // A margin, so that the dots at the extremes are not cut by the axes.
+        let (mx, my) = (0.04 * (x1 - x0), 0.04 * (y1 - y0));
+        (x0, x1, y0, y1) = (x0 - mx, x1 + mx, y0 - my, y1 + my);
     }
     let px = |x: f64| l as f64 + (x - x0) / (x1 - x0) * (r - l) as f64;
     let py = |y: f64| b as f64 - (y - y0) / (y1 - y0) * (b - t) as f64;
