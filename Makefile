@@ -2,7 +2,7 @@
 # Both install CPU libtorch into .deps/ first (once; tools/setup-libtorch.sh).
 CARGO ?= cargo
 
-.PHONY: setup setup-gpu selftest demo test bench setup-cuda build-cuda test-cuda
+.PHONY: setup setup-gpu selftest demo stress test bench setup-cuda build-cuda test-cuda
 
 # The CUDA build (for `--device cuda` on a machine with an NVIDIA driver): the same wheel's
 # libtorch_cuda.so and its CUDA 13 libraries (about 3 GB more in .deps/), built into its own
@@ -21,6 +21,14 @@ selftest: setup
 
 demo: setup
 	$(CARGO) run --release --quiet -- demo
+
+# How calibration holds up under traffic, crowds and near occluders (docs/results.md,
+# "Robustness to moving objects and occlusion"): 80 frames rendered, then 320 calibrations,
+# about 11 minutes on 2 cores. Results in out/eval-stress/ (report.json, error_vs_moving.png).
+stress: setup
+	$(CARGO) run --release --quiet -- dataset make --recipe recipes/stress.toml --out datasets/stress
+	$(CARGO) run --release --quiet -- eval --flow model --data datasets/stress --protocol exp2 \
+		--max-frames 10 --per-frame 4 --out out/eval-stress
 
 # With the optional GPU path, so its tests (tests/gpu.rs) run wherever a Vulkan device exists.
 test: setup setup-gpu

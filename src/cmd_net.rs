@@ -532,7 +532,7 @@ pub fn write_sample_overlay(
 }
 
 pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
-    use unicalib::net::infer::{evaluate_frames, summarize_samples};
+    use unicalib::net::infer::{evaluate_frames, mean_present, summarize_samples};
     let loaded = load_nets_with_depth_error(a.weights, a.device, a.camera_depth_error)?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let seqs = unicalib::dataset::sequence_folders(a.data)?;
@@ -545,7 +545,13 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         let frames: Vec<FrameData> = (0..n)
             .map(|i| FrameData::from_sequence(&layout, i))
             .collect::<Result<_, _>>()?;
-        let moving = moving_in_view(&layout, &frames)?;
+        let (shares, hidden_not_measured) = view_shares(&layout, &frames)?;
+        if let Some(why) = hidden_not_measured {
+            pb.println(format!(
+                "{}: the share hidden from the camera is not measured: {why}",
+                seq.display()
+            ));
+        }
         let frames = match a.drop_moving_points {
             true => without_moving_points(&layout, frames)?,
             false => frames,
@@ -599,10 +605,11 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         }
         for (i, s) in r.iter_mut().enumerate() {
             // A sample's frames: one, or the `joint` calibrated together.
-            let first = i / a.per_frame * a.joint;
-            let group = &moving[first.min(moving.len())..(first + a.joint).min(moving.len())];
-            s.moving_points_in_view = mean_of(group.iter().map(|m| m.0));
-            s.moving_pixels = mean_of(group.iter().map(|m| m.1));
+            let first = (i / a.per_frame * a.joint).min(shares.len());
+            let group = &shares[first..(first + a.joint).min(shares.len())];
+            s.moving_points_in_view = mean_present(group.iter().map(|v| v.moving_points));
+            s.moving_pixels = mean_present(group.iter().map(|v| v.moving_pixels));
+            s.hidden_from_camera = mean_present(group.iter().map(|v| v.hidden_from_camera));
         }
         per_seq.push(summarize_samples(&name, &r));
         all.extend(r);
@@ -640,8 +647,12 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         );
         if let Some(m) = s.moving_points_in_view {
             println!(
-                "  moving objects: {:.1}% of the LiDAR points in view (ground truth)",
-                100.0 * m
+                "  moving objects: {:.1}% of the LiDAR points in view (ground truth){}",
+                100.0 * m,
+                match s.hidden_from_camera {
+                    Some(h) => format!("; hidden from the camera: {:.1}%", 100.0 * h),
+                    None => String::new(),
+                }
             );
         }
         if let Some(b) = &s.before_edge {
@@ -691,64 +702,97 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
     let errors: Vec<unicalib::calib::metrics::CalibError> =
         all.iter().filter_map(|s| s.error).collect();
     unicalib::calib::eval::plot_error_cdf(&errors, &png)?;
-    let scatter = a.out.join("error_vs_moving.png");
-    let wrote_scatter = plot_error_vs_moving(&all, &scatter)?;
+    type Share = fn(&unicalib::net::infer::ModelSampleResult) -> Option<f64>;
+    let scatters: [(&str, &str, Share); 2] = [
+        ("error_vs_moving.png", "MOVING OBJECTS", |s| {
+            s.moving_points_in_view
+        }),
+        ("error_vs_hidden.png", "HIDDEN FROM THE CAMERA", |s| {
+            s.hidden_from_camera
+        }),
+    ];
+    let mut wrote = vec![json.display().to_string(), png.display().to_string()];
+    for (file, what, share) in scatters {
+        let path = a.out.join(file);
+        if plot_errors_against(
+            &all,
+            share,
+            &format!("{what}, % OF LIDAR POINTS IN VIEW"),
+            &path,
+        )? {
+            wrote.push(path.display().to_string());
+        }
+    }
     println!(
-        "wrote {}, {}{} and overlays in {}",
-        json.display(),
-        png.display(),
-        match wrote_scatter {
-            true => format!(", {}", scatter.display()),
-            false => String::new(),
-        },
+        "wrote {} and overlays in {}",
+        wrote.join(", "),
         a.out.display()
     );
     Ok(())
 }
 
-/// Each frame's share of moving objects in view, from the sequence's ground truth: of the
-/// LiDAR points in the image (`velodyne_meta/`'s instance ids) and of the camera's pixels
-/// (`instance_2/`); `None` where the data has no such files (a user's KITTI data).
-fn moving_in_view(
+/// What a frame's view holds, from the sequence's ground truth (`None` where the data lacks
+/// it, as a user's KITTI data does).
+#[derive(Clone, Copy, Debug, Default)]
+struct ViewShares {
+    /// Of the LiDAR points in the image, those on moving objects (`velodyne_meta/`'s ids).
+    moving_points: Option<f64>,
+    /// Of the camera's pixels, those showing a moving object (`instance_2/`).
+    moving_pixels: Option<f64>,
+    /// Of the LiDAR points in the image, those the camera cannot see (ray cast in the
+    /// sequence's scene: parallax, or something in between; [`unicalib::dataset::Parallax`]).
+    hidden_from_camera: Option<f64>,
+}
+
+/// Each frame's [`ViewShares`], and why the hidden share is not measured where it is not
+/// although the data has per-point ground truth.
+fn view_shares(
     layout: &unicalib::io::sequence::SequenceLayout,
     frames: &[FrameData],
-) -> Result<Vec<(Option<f64>, Option<f64>)>> {
+) -> Result<(Vec<ViewShares>, Option<String>)> {
     use unicalib::check::{moving_pixel_fraction, moving_points_in_view};
+    let mut parallax = None;
+    let mut why_not = None;
     let mut out = vec![];
     for (f, frame) in frames.iter().enumerate() {
         let f = f as u32;
+        let mut v = ViewShares::default();
         let meta_path = layout.velodyne_meta(f);
-        let points = match meta_path.exists() {
-            true => {
-                let meta = unicalib::io::point_meta::read_point_meta(&meta_path)?;
-                if meta.len() != frame.points.len() {
-                    bail!(
-                        "{} describes {} points, the scan holds {}",
-                        meta_path.display(),
-                        meta.len(),
-                        frame.points.len()
-                    );
-                }
-                let ids: Vec<u16> = meta.iter().map(|m| m.instance).collect();
-                moving_points_in_view(&frame.points, &ids, &frame.camera, &frame.cam_from_lidar)
+        if meta_path.exists() {
+            let meta = unicalib::io::point_meta::read_point_meta(&meta_path)?;
+            if meta.len() != frame.points.len() {
+                bail!(
+                    "{} describes {} points, the scan holds {}",
+                    meta_path.display(),
+                    meta.len(),
+                    frame.points.len()
+                );
             }
-            false => None,
-        };
+            let ids: Vec<u16> = meta.iter().map(|m| m.instance).collect();
+            let (camera, cam_from_lidar) = (&frame.camera, &frame.cam_from_lidar);
+            v.moving_points = moving_points_in_view(&frame.points, &ids, camera, cam_from_lidar);
+            // The scene is loaded once per sequence, on the first frame that needs it.
+            let probe = parallax.get_or_insert_with(|| unicalib::dataset::Parallax::new(layout));
+            match probe {
+                Ok(p) => match p.frame(f, &frame.points, &meta, None) {
+                    Ok(c) => v.hidden_from_camera = c.fractions().0,
+                    Err(e) => why_not = Some(format!("frame {f}: {e:#}")),
+                },
+                Err(why) => why_not = Some(why.clone()),
+            }
+        }
         let mask_path = layout.instance(f);
-        let pixels = match mask_path.exists() {
-            true => {
-                let (w, h, mask) = unicalib::io::images::read_u16_png(&mask_path)?;
-                let (cw, ch) = (frame.camera.width, frame.camera.height);
-                if (w, h) != (cw, ch) {
-                    bail!("{} is {w}x{h}, the image {cw}x{ch}", mask_path.display());
-                }
-                Some(moving_pixel_fraction(&mask))
+        if mask_path.exists() {
+            let (w, h, mask) = unicalib::io::images::read_u16_png(&mask_path)?;
+            let (cw, ch) = (frame.camera.width, frame.camera.height);
+            if (w, h) != (cw, ch) {
+                bail!("{} is {w}x{h}, the image {cw}x{ch}", mask_path.display());
             }
-            false => None,
-        };
-        out.push((points, pixels));
+            v.moving_pixels = Some(moving_pixel_fraction(&mask));
+        }
+        out.push(v);
     }
-    Ok(out)
+    Ok((out, why_not))
 }
 
 /// The frames without the points the ground truth puts on moving objects (`--drop-moving-points`).
@@ -772,28 +816,23 @@ fn without_moving_points(
     Ok(out)
 }
 
-/// The mean of the values present; `None` if none is.
-fn mean_of(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {
-    let (sum, n) = v.flatten().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    (n > 0).then(|| sum / n as f64)
-}
-
-/// Each sample's translation and rotation error against the share of moving objects in its
-/// view (log scale; failures are left out). Written only when some sample has that share;
-/// returns whether it was.
-fn plot_error_vs_moving(
+/// Each sample's translation and rotation error against a share of its view (`share`, a
+/// fraction; log scale; failures are left out). Written only when some sample has that
+/// share; returns whether it was.
+fn plot_errors_against(
     samples: &[unicalib::net::infer::ModelSampleResult],
+    share: impl Fn(&unicalib::net::infer::ModelSampleResult) -> Option<f64>,
+    xlabel: &str,
     path: &Path,
 ) -> Result<bool> {
     use unicalib::plot::{panel, Canvas, Mark};
     let pts: Vec<(f64, &unicalib::calib::metrics::CalibError)> = (samples.iter())
-        .filter_map(|s| Some((100.0 * s.moving_points_in_view?, s.error.as_ref()?)))
+        .filter_map(|s| Some((100.0 * share(s)?, s.error.as_ref()?)))
         .collect();
     if pts.is_empty() {
         return Ok(false);
     }
     let mut c = Canvas::new(1000, 420);
-    let xlabel = "MOVING OBJECTS, % OF LIDAR POINTS IN VIEW";
     let t: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.trans_mean_cm)).collect();
     let r: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.rot_mean_deg)).collect();
     let labels = [

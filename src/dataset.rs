@@ -285,6 +285,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
     let (mut agree, mut edge, mut vis, mut dis) = (0usize, 0usize, 0usize, 0usize);
     // The ray-cast parallax figures, or why they cannot be measured.
     let mut parallax = Parallax::new(&layout);
+    let mut hidden_counts = ParallaxCounts::default();
     for f in 0..n {
         let frame =
             crate::io::frame::read_frame(crate::io::frame::Layout::Odometry, folder, f, None)?;
@@ -312,18 +313,19 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         } else {
             None
         };
-        if let Ok(px) = &mut parallax {
-            let added = match &meta {
+        if let Ok(px) = &parallax {
+            let counted = match &meta {
                 Some(m) => px
-                    .add_frame(f, &pts, m, depth.as_ref().map(|(w, h, d)| (*w, *h, &d[..])))
+                    .frame(f, &pts, m, depth.as_ref().map(|(w, h, d)| (*w, *h, &d[..])))
                     .map_err(|e| format!("frame {f}: {e:#}")),
                 None => Err(format!(
                     "frame {f} has no {}",
                     layout.velodyne_meta(f).display()
                 )),
             };
-            if let Err(why) = added {
-                parallax = Err(why);
+            match counted {
+                Ok(c) => hidden_counts.add(&c),
+                Err(why) => parallax = Err(why),
             }
         }
         if let (Some((_, _, depth)), true) = (&depth, layout.instance(f).exists()) {
@@ -350,7 +352,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
     }
     let v = vis.max(1) as f64;
     let ((hidden, hidden_px), hidden_not_measured) = match &parallax {
-        Ok(p) => (p.fractions(), None),
+        Ok(_) => (hidden_counts.fractions(), None),
         Err(why) => ((None, None), Some(why.clone())),
     };
     Ok(SequenceStats {
@@ -372,23 +374,50 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
     })
 }
 
-/// Parallax by ray casting, counted frame by frame on the data [`sequence_stats`] has read:
-/// the in-view LiDAR points the camera cannot see, and the camera pixels the LiDAR cannot see
-/// (see [`SequenceStats`]). Needs the sequence's scene; any missing piece turns it off, and
-/// the statistics say which.
-struct Parallax {
+/// Parallax by ray casting in a rendered sequence's scene, frame by frame: the in-view LiDAR
+/// points the camera cannot see, and the camera pixels the LiDAR cannot see (see
+/// [`SequenceStats`]; the evaluator reports the first per sample). Needs the sequence's
+/// `sequence.json` and scene; [`Parallax::new`] says which is missing.
+pub struct Parallax {
     info: crate::io::sequence::SequenceInfo,
     scene: crate::scene::Scene,
     /// The LiDAR's elevation range, radians, with a little slack.
     elevation: std::ops::RangeInclusive<f64>,
-    hidden: usize,
-    total: usize,
-    hidden_px: usize,
-    total_px: usize,
+}
+
+/// What [`Parallax::frame`] counted (or a sum over frames).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ParallaxCounts {
+    /// In-view LiDAR points hidden from the camera, of `total`.
+    pub hidden: usize,
+    pub total: usize,
+    /// Camera pixels (every 4th each way) the LiDAR cannot see, of `total_px`.
+    pub hidden_px: usize,
+    pub total_px: usize,
+}
+
+impl ParallaxCounts {
+    pub fn add(&mut self, o: &ParallaxCounts) {
+        self.hidden += o.hidden;
+        self.total += o.total;
+        self.hidden_px += o.hidden_px;
+        self.total_px += o.total_px;
+    }
+
+    /// (points hidden from the camera, pixels hidden from the LiDAR), each None of nothing.
+    pub fn fractions(&self) -> (Option<f64>, Option<f64>) {
+        let frac = |a: usize, n: usize| (n > 0).then(|| a as f64 / n as f64);
+        (
+            frac(self.hidden, self.total),
+            frac(self.hidden_px, self.total_px),
+        )
+    }
 }
 
 impl Parallax {
-    fn new(layout: &SequenceLayout) -> Result<Self, String> {
+    /// The probe for a sequence folder, or why there can be none (no `sequence.json`, as in a
+    /// user's KITTI data; one that does not parse; a scene that does not load).
+    pub fn new(layout: &SequenceLayout) -> Result<Self, String> {
         if !layout.info().exists() {
             return Err(format!(
                 "no {} (not rendered by unicalib)",
@@ -405,24 +434,24 @@ impl Parallax {
             elevation: lo.to_radians() - 0.003..=hi.to_radians() + 0.003,
             info,
             scene,
-            hidden: 0,
-            total: 0,
-            hidden_px: 0,
-            total_px: 0,
         })
     }
 
-    fn add_frame(
-        &mut self,
+    /// Counts frame `index`'s hidden points (its scan `pts` as stored, with their `meta`)
+    /// and, given the camera's ground-truth depth, its hidden pixels; nothing for a frame
+    /// that `sequence.json` does not list.
+    pub fn frame(
+        &self,
         index: u32,
         pts: &[[f32; 4]],
         meta: &[crate::io::point_meta::PointMeta],
         depth: Option<(u32, u32, &[f32])>,
-    ) -> Result<()> {
+    ) -> Result<ParallaxCounts> {
         use crate::geometry::Se3;
         use glam::DVec3;
+        let mut n = ParallaxCounts::default();
         let Some(f) = self.info.frames.iter().find(|f| f.index == index) else {
-            return Ok(());
+            return Ok(n);
         };
         let (info, scene) = (&self.info, &self.scene);
         let state = scene.state_at(f.camera_time);
@@ -449,7 +478,7 @@ impl Parallax {
             if info.camera.pixel_of(uv).is_none() {
                 continue;
             }
-            self.total += 1;
+            n.total += 1;
             let d = w - world_from_cam.translation;
             let dist = d.length();
             let ray = obvhs::ray::Ray::new(
@@ -459,12 +488,12 @@ impl Parallax {
                 (dist - 0.05) as f32,
             );
             if scene.occluded(&ray, &state) {
-                self.hidden += 1;
+                n.hidden += 1;
             }
         }
         // Camera pixels: their surface point, seen from the LiDAR's origin at the exposure.
         let Some((w, h, depth)) = depth else {
-            return Ok(());
+            return Ok(n);
         };
         let lidar_from_world = wc.inverse();
         for r in (0..h).step_by(4) {
@@ -483,7 +512,7 @@ impl Parallax {
                 {
                     continue; // outside what the LiDAR can see at all
                 }
-                self.total_px += 1;
+                n.total_px += 1;
                 let ray = obvhs::ray::Ray::new(
                     wc.translation.as_vec3a(),
                     ((p_world - wc.translation) / range).as_vec3a(),
@@ -491,18 +520,10 @@ impl Parallax {
                     (range - (0.05f64).max(0.002 * range)) as f32,
                 );
                 if scene.occluded(&ray, &state) {
-                    self.hidden_px += 1;
+                    n.hidden_px += 1;
                 }
             }
         }
-        Ok(())
-    }
-
-    fn fractions(&self) -> (Option<f64>, Option<f64>) {
-        let frac = |a: usize, n: usize| (n > 0).then(|| a as f64 / n as f64);
-        (
-            frac(self.hidden, self.total),
-            frac(self.hidden_px, self.total_px),
-        )
+        Ok(n)
     }
 }

@@ -754,9 +754,10 @@ fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
     );
 }
 
-/// `eval --flow model` reports, per sample, the share of moving objects in view from the
-/// data's ground truth (the same number the library computes from the frame's files), plots
-/// the errors against it, and leaves it out where the data has no instance ids.
+/// `eval --flow model` reports, per sample, the shares of moving objects in view and of points
+/// hidden from the camera, from the data's ground truth (the same numbers the library
+/// computes from the frame's files and scene), plots the errors against them, and leaves them
+/// out where the data has no per-point ground truth.
 #[test]
 fn eval_reports_the_moving_share_of_each_sample() {
     use unicalib::io::sequence::{read_calib, SequenceLayout};
@@ -807,6 +808,7 @@ fn eval_reports_the_moving_share_of_each_sample() {
     }
     assert!(text.contains("moving objects:"), "{text}");
     assert!(out_dir.join("error_vs_moving.png").exists());
+    assert!(out_dir.join("error_vs_hidden.png").exists());
     let layout = SequenceLayout::new(&seq);
     let (w, h, _) = unicalib::io::images::read_rgb_png(&layout.image(0)).unwrap();
     let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h).unwrap();
@@ -820,6 +822,15 @@ fn eval_reports_the_moving_share_of_each_sample() {
         let want = unicalib::check::moving_points_in_view(&points, &ids, &camera, &cam_from_lidar);
         let got = s["moving_points_in_view"].as_f64();
         assert_eq!(got, want, "sample {f}");
+        // And the share hidden from the camera, ray cast in the sequence's scene.
+        let probe = unicalib::dataset::Parallax::new(&layout).unwrap();
+        let meta = unicalib::io::point_meta::read_point_meta(&layout.velodyne_meta(f as u32));
+        let counts = probe
+            .frame(f as u32, &points, &meta.unwrap(), None)
+            .unwrap();
+        let hidden = s["hidden_from_camera"].as_f64();
+        assert_eq!(hidden, counts.fractions().0, "sample {f}");
+        assert!(hidden.unwrap() < 0.2, "{hidden:?}");
         let px = s["moving_pixels"].as_f64().unwrap();
         assert!((0.0..1.0).contains(&px), "{px}");
         any_moving |= got.unwrap() > 0.0;
@@ -830,7 +841,9 @@ fn eval_reports_the_moving_share_of_each_sample() {
     for sub in ["velodyne_meta", "instance_2"] {
         std::fs::remove_dir_all(seq.join(sub)).unwrap();
     }
-    std::fs::remove_file(out_dir.join("error_vs_moving.png")).unwrap();
+    for png in ["error_vs_moving.png", "error_vs_hidden.png"] {
+        std::fs::remove_file(out_dir.join(png)).unwrap();
+    }
     let (ok, text) = run(&["--drop-moving-points"]);
     assert!(
         !ok && text.contains("needs the ground truth's per-point object ids"),
@@ -839,8 +852,10 @@ fn eval_reports_the_moving_share_of_each_sample() {
     let (text, report) = eval(&[]);
     assert!(!text.contains("moving objects:"), "{text}");
     assert!(!out_dir.join("error_vs_moving.png").exists());
+    assert!(!out_dir.join("error_vs_hidden.png").exists());
     for s in report["samples"].as_array().unwrap() {
         assert!(s["moving_points_in_view"].is_null() && s["moving_pixels"].is_null());
+        assert!(s["hidden_from_camera"].is_null());
     }
 }
 

@@ -826,6 +826,10 @@ pub struct ModelSampleResult {
     /// The same for the camera's pixels ([`crate::check::moving_pixel_fraction`]).
     #[serde(default)]
     pub moving_pixels: Option<f64>,
+    /// Of the in-image LiDAR points, those the camera cannot see (parallax, or something in
+    /// between), ray cast in the sequence's scene ([`crate::dataset::Parallax`]).
+    #[serde(default)]
+    pub hidden_from_camera: Option<f64>,
 }
 
 /// Summary of a set of evaluated samples.
@@ -849,6 +853,15 @@ pub struct ModelSummary {
     /// The samples' mean [`ModelSampleResult::moving_points_in_view`], over those that have it.
     #[serde(default)]
     pub moving_points_in_view: Option<f64>,
+    /// The same for [`ModelSampleResult::hidden_from_camera`].
+    #[serde(default)]
+    pub hidden_from_camera: Option<f64>,
+}
+
+/// The mean of the values present; `None` if none is.
+pub fn mean_present(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let (sum, n) = v.flatten().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    (n > 0).then(|| sum / n as f64)
 }
 
 pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSummary {
@@ -878,13 +891,8 @@ pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSum
             deskew_ms: mean(|t| t.deskew_ms),
             total_ms: mean(|t| t.total_ms),
         },
-        moving_points_in_view: {
-            let v: Vec<f64> = samples
-                .iter()
-                .filter_map(|s| s.moving_points_in_view)
-                .collect();
-            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-        },
+        moving_points_in_view: mean_present(samples.iter().map(|s| s.moving_points_in_view)),
+        hidden_from_camera: mean_present(samples.iter().map(|s| s.hidden_from_camera)),
     }
 }
 
@@ -937,6 +945,7 @@ pub fn evaluate_frames(
                 times: c.times,
                 moving_points_in_view: None,
                 moving_pixels: None,
+                hidden_from_camera: None,
             });
             on_sample(i, &c);
         }
