@@ -5,7 +5,8 @@ Every bad input must end in a clear error (exit status 1 with a message), never 
 (status 101), a signal or a hang. Three sweeps, each in a temporary folder, standard library only:
 
   files  a tiny rendered sequence with one file at a time truncated, emptied, filled with NaN,
-         garbage or removed, then read by overlay, export, calibrate and eval
+         garbage or removed, then read by overlay, export, calibrate and eval (oracle, and the
+         network without the points on moving objects)
   gltf   the bundled parking scene with 1-3 random JSON fields replaced or deleted, rendered
   bin    the same scene with random bytes of its .bin buffer flipped, NaN written or cut short
 
@@ -67,6 +68,8 @@ def sweep_files(binary, work, rng, n):
         "times garbage": ("times.txt", lambda d: b"abc\n"),
         "poses short": ("poses.txt", lambda d: b"1 2 3\n"),
         "sequence.json cut": ("sequence.json", lambda d: d[:len(d) // 2]),
+        "instance mask truncated": ("instance_2/000000.png", lambda d: d[:len(d) // 3]),
+        "point meta removed": ("velodyne_meta/000000.bin", None),
         "scan removed": (scan, None),
         "image removed": ("image_2/000000.png", None),
     }
@@ -76,6 +79,8 @@ def sweep_files(binary, work, rng, n):
         ["calibrate", "--data", "D"],
         ["calibrate", "--data", "D", "--flow", "model", "--passes", "1"],
         ["eval", "--data", "D", "--protocol", "exp2", "--max-frames", "2", "--per-frame", "1"],
+        ["eval", "--data", "D", "--flow", "model", "--passes", "1", "--max-frames", "1",
+         "--per-frame", "1", "--drop-moving-points"],
     ]
     failures = 0
     for name, (rel, f) in list(mutations.items())[:n]:
