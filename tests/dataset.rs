@@ -282,3 +282,23 @@ fn intersection_traffic_turns_and_the_ego_waits_at_the_red_light() {
         .count();
     assert!(turned >= 2, "{turned} vehicles turned");
 }
+
+/// Every bundled recipe parses, and its worlds are within the generator's bounds.
+#[test]
+fn bundled_recipes_load() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("recipes");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let path = e.unwrap().path();
+        if path.extension().is_none_or(|x| x != "toml") {
+            continue;
+        }
+        let r = Recipe::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        for s in r.sequences.iter().filter_map(|s| s.world.as_ref()) {
+            s.validate()
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        }
+        n += 1;
+    }
+    assert!(n >= 10, "{n} recipes");
+}
