@@ -545,7 +545,8 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
         let frames: Vec<FrameData> = (0..n)
             .map(|i| FrameData::from_sequence(&layout, i))
             .collect::<Result<_, _>>()?;
-        let (shares, hidden_not_measured) = view_shares(&layout, &frames)?;
+        let metas = point_metas(&layout, &frames)?;
+        let (shares, hidden_not_measured) = view_shares(&layout, &frames, &metas)?;
         if let Some(why) = hidden_not_measured {
             pb.println(format!(
                 "{}: the share hidden from the camera is not measured: {why}",
@@ -553,7 +554,7 @@ pub fn eval_model(a: &ModelEvalArgs) -> Result<()> {
             ));
         }
         let frames = match a.drop_moving_points {
-            true => without_moving_points(&layout, frames)?,
+            true => without_moving_points(&layout, frames, &metas)?,
             false => frames,
         };
         let total = (n as usize).div_ceil(a.joint) * a.per_frame;
@@ -744,37 +745,55 @@ struct ViewShares {
     hidden_from_camera: Option<f64>,
 }
 
+/// Each frame's per-point ground truth (`velodyne_meta/`), where the data has it: read once,
+/// for the shares in view and for `--drop-moving-points`.
+fn point_metas(
+    layout: &unicalib::io::sequence::SequenceLayout,
+    frames: &[FrameData],
+) -> Result<Vec<Option<Vec<unicalib::io::point_meta::PointMeta>>>> {
+    let mut out = vec![];
+    for (f, frame) in frames.iter().enumerate() {
+        let path = layout.velodyne_meta(f as u32);
+        if !path.exists() {
+            out.push(None);
+            continue;
+        }
+        let meta = unicalib::io::point_meta::read_point_meta(&path)?;
+        if meta.len() != frame.points.len() {
+            bail!(
+                "{} describes {} points, the scan holds {}",
+                path.display(),
+                meta.len(),
+                frame.points.len()
+            );
+        }
+        out.push(Some(meta));
+    }
+    Ok(out)
+}
+
 /// Each frame's [`ViewShares`], and why the hidden share is not measured where it is not
-/// although the data has per-point ground truth.
+/// although the data has per-point ground truth (`metas`, from [`point_metas`]).
 fn view_shares(
     layout: &unicalib::io::sequence::SequenceLayout,
     frames: &[FrameData],
+    metas: &[Option<Vec<unicalib::io::point_meta::PointMeta>>],
 ) -> Result<(Vec<ViewShares>, Option<String>)> {
     use unicalib::check::{moving_pixel_fraction, moving_points_in_view};
     let mut parallax = None;
     let mut why_not = None;
     let mut out = vec![];
-    for (f, frame) in frames.iter().enumerate() {
+    for (f, (frame, meta)) in frames.iter().zip(metas).enumerate() {
         let f = f as u32;
         let mut v = ViewShares::default();
-        let meta_path = layout.velodyne_meta(f);
-        if meta_path.exists() {
-            let meta = unicalib::io::point_meta::read_point_meta(&meta_path)?;
-            if meta.len() != frame.points.len() {
-                bail!(
-                    "{} describes {} points, the scan holds {}",
-                    meta_path.display(),
-                    meta.len(),
-                    frame.points.len()
-                );
-            }
+        if let Some(meta) = meta {
             let ids: Vec<u16> = meta.iter().map(|m| m.instance).collect();
             let (camera, cam_from_lidar) = (&frame.camera, &frame.cam_from_lidar);
             v.moving_points = moving_points_in_view(&frame.points, &ids, camera, cam_from_lidar);
             // The scene is loaded once per sequence, on the first frame that needs it.
             let probe = parallax.get_or_insert_with(|| unicalib::dataset::Parallax::new(layout));
             match probe {
-                Ok(p) => match p.frame(f, &frame.points, &meta, None) {
+                Ok(p) => match p.frame(f, &frame.points, meta, None) {
                     Ok(c) => v.hidden_from_camera = c.fractions().0,
                     Err(e) => why_not = Some(format!("frame {f}: {e:#}")),
                 },
@@ -795,21 +814,21 @@ fn view_shares(
     Ok((out, why_not))
 }
 
-/// The frames without the points the ground truth puts on moving objects (`--drop-moving-points`).
+/// The frames without the points the ground truth puts on moving objects (`--drop-moving-points`;
+/// `metas` from [`point_metas`]).
 fn without_moving_points(
     layout: &unicalib::io::sequence::SequenceLayout,
     frames: Vec<FrameData>,
+    metas: &[Option<Vec<unicalib::io::point_meta::PointMeta>>],
 ) -> Result<Vec<FrameData>> {
     let mut out = vec![];
-    for (f, frame) in frames.into_iter().enumerate() {
-        let path = layout.velodyne_meta(f as u32);
-        if !path.exists() {
+    for (f, (frame, meta)) in frames.into_iter().zip(metas).enumerate() {
+        let Some(meta) = meta else {
             bail!(
                 "--drop-moving-points needs the ground truth's per-point object ids: no {}",
-                path.display()
+                layout.velodyne_meta(f as u32).display()
             );
-        }
-        let meta = unicalib::io::point_meta::read_point_meta(&path)?;
+        };
         let keep: Vec<bool> = meta.iter().map(|m| m.instance == 0).collect();
         out.push(frame.retain_points(&keep)?);
     }

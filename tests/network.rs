@@ -697,26 +697,33 @@ fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     assert!(dir.path().join("overlay_000.png").exists());
 }
 
+/// Runs `unicalib SUB --flow model` with the bundled first stage alone on `seq`, writing to
+/// `out`: (success, stdout and stderr).
+fn with_cpu_weights(sub: &str, seq: &Path, out: &Path, args: &[&str]) -> (bool, String) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .current_dir(root)
+        .args([sub, "--flow", "model", "--weights"])
+        .arg(root.join("weights/unicalib-cpu.safetensors"))
+        .arg("--data")
+        .arg(seq)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    (o.status.success(), text)
+}
+
 #[test]
 fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
+    let out_dir = dir.path().join("out");
     let calibrate = |extra: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
-            .current_dir(root)
-            .args(["calibrate", "--flow", "model", "--weights"])
-            .arg(root.join("weights/unicalib-cpu.safetensors"))
-            .arg("--data")
-            .arg(&seq)
-            .args(["--init", "3,-2,4,0.08,-0.05,0.06", "--out"])
-            .arg(dir.path().join("out"))
-            .args(extra)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).to_string()
-            + &String::from_utf8_lossy(&out.stderr);
-        (out.status.success(), text)
+        let args = [&["--init", "3,-2,4,0.08,-0.05,0.06"][..], extra].concat();
+        with_cpu_weights("calibrate", &seq, &out_dir, &args)
     };
     let (ok, text) = calibrate(&["--all"]);
     assert!(ok && text.contains("failures 0 of 2"), "{text}");
@@ -761,25 +768,12 @@ fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
 #[test]
 fn eval_reports_the_moving_share_of_each_sample() {
     use unicalib::io::sequence::{read_calib, SequenceLayout};
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let out_dir = dir.path().join("eval");
     let run = |extra: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
-            .current_dir(root)
-            .args(["eval", "--flow", "model", "--weights"])
-            .arg(root.join("weights/unicalib-cpu.safetensors"))
-            .arg("--data")
-            .arg(&seq)
-            .args(["--protocol", "exp2", "--per-frame", "1", "--out"])
-            .arg(&out_dir)
-            .args(extra)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).to_string()
-            + &String::from_utf8_lossy(&out.stderr);
-        (out.status.success(), text)
+        let args = [&["--protocol", "exp2", "--per-frame", "1"][..], extra].concat();
+        with_cpu_weights("eval", &seq, &out_dir, &args)
     };
     let eval = |extra: &[&str]| {
         let (ok, text) = run(extra);
