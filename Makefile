@@ -2,7 +2,7 @@
 # Both install CPU libtorch into .deps/ first (once; tools/setup-libtorch.sh).
 CARGO ?= cargo
 
-.PHONY: setup setup-gpu selftest demo stress test bench setup-cuda build-cuda test-cuda
+.PHONY: setup setup-gpu selftest demo stress test bench train-cascade setup-cuda build-cuda test-cuda
 
 # The CUDA build (for `--device cuda` on a machine with an NVIDIA driver): the same wheel's
 # libtorch_cuda.so and its CUDA 13 libraries (about 3 GB more in .deps/), built into its own
@@ -30,9 +30,20 @@ stress: setup
 	$(CARGO) run --release --quiet -- eval --flow model --data datasets/stress --protocol exp2 \
 		--max-frames 10 --per-frame 4 --out out/eval-stress
 
-# With the optional GPU path, so its tests (tests/gpu.rs) run wherever a Vulkan device exists.
-test: setup setup-gpu
-	$(CARGO) test --release --features gpu
+# The test suite (what CI runs), with the optional GPU path so its tests run wherever a Vulkan
+# device exists. First the crates that never link libtorch, before libtorch is installed (on a
+# fresh clone this proves they build without it), then the network crate and the binary.
+TCH_FREE = -p unicalib-core -p unicalib-sim -p unicalib-calib
+test: setup-gpu
+	@if $(CARGO) tree $(TCH_FREE) -e normal,build | grep -q torch; then \
+		echo "unicalib-core/-sim/-calib must not depend on tch or torch-sys"; exit 1; fi
+	$(CARGO) test --release $(TCH_FREE) --features unicalib-sim/gpu
+	@bash tools/setup-libtorch.sh
+	$(CARGO) test --release -p unicalib-net -p unicalib --features gpu
+
+# The default cascade's whole stage chain (tools/train-cascade.sh; resumes): about 7 hours.
+train-cascade: setup
+	bash tools/train-cascade.sh runs/cascade
 
 bench: setup
 	$(CARGO) run --release --quiet -- bench render
@@ -46,4 +57,4 @@ build-cuda: setup-cuda
 # The test suite against the CUDA libtorch; on a machine with a GPU it also runs the network,
 # training and the selftest on it (tests/network.rs, on_a_cuda_device_...).
 test-cuda: setup-cuda
-	$(CUDA_ENV) $(CARGO) test --release
+	$(CUDA_ENV) $(CARGO) test --release -p unicalib-net -p unicalib

@@ -1,5 +1,4 @@
 //! Integration tests that run the built binary in temporary folders.
-mod common;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -26,7 +25,10 @@ columns = 360
 fn render_then_overlay() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("rig.toml"), TINY_RIG).unwrap();
-    let scene = common::bundled_scene();
+    let scene = unicalib_core::bundled::scene()
+        .unwrap()
+        .canonicalize()
+        .unwrap();
     let out = unicalib(
         &[
             "render",
@@ -36,7 +38,7 @@ fn render_then_overlay() {
             "2",
             "--out",
             "seq",
-            "--config",
+            "--rig",
             "rig.toml",
         ],
         dir.path(),
@@ -101,7 +103,7 @@ fn render_then_overlay() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let pts = unicalib::io::export::read_points(&dir.path().join("scan.pcd")).unwrap();
+    let pts = unicalib_core::io::export::read_points(&dir.path().join("scan.pcd")).unwrap();
     assert_eq!(
         pts.len() * 16,
         std::fs::metadata(seq.join("velodyne/000001.bin"))
@@ -138,7 +140,7 @@ fn bench_prints_json() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("rig.toml"), TINY_RIG).unwrap();
     let out = unicalib(
-        &["bench", "render", "--config", "rig.toml", "--frames", "1"],
+        &["bench", "render", "--rig", "rig.toml", "--frames", "1"],
         dir.path(),
     );
     assert!(
@@ -200,11 +202,14 @@ fn bad_input_gives_clear_errors() {
         "nope.gltf",
     );
     std::fs::write(d.join("bad.toml"), "[lidar]\ncolums = 5\n").unwrap();
-    let scene = common::bundled_scene();
+    let scene = unicalib_core::bundled::scene()
+        .unwrap()
+        .canonicalize()
+        .unwrap();
     let s = scene.to_str().unwrap();
     assert_fails(
         &unicalib(
-            &["render", "--scene", s, "--out", "o", "--config", "bad.toml"],
+            &["render", "--scene", s, "--out", "o", "--rig", "bad.toml"],
             d,
         ),
         "colums",
@@ -212,15 +217,7 @@ fn bad_input_gives_clear_errors() {
     std::fs::write(d.join("bad2.toml"), "[lidar]\npreset = 'ouster'\n").unwrap();
     assert_fails(
         &unicalib(
-            &[
-                "render",
-                "--scene",
-                s,
-                "--out",
-                "o",
-                "--config",
-                "bad2.toml",
-            ],
+            &["render", "--scene", s, "--out", "o", "--rig", "bad2.toml"],
             d,
         ),
         "ouster",
@@ -228,15 +225,7 @@ fn bad_input_gives_clear_errors() {
     std::fs::write(d.join("bad3.toml"), "[camera]\nwidth = 0\n").unwrap();
     assert_fails(
         &unicalib(
-            &[
-                "render",
-                "--scene",
-                s,
-                "--out",
-                "o",
-                "--config",
-                "bad3.toml",
-            ],
+            &["render", "--scene", s, "--out", "o", "--rig", "bad3.toml"],
             d,
         ),
         "empty",
@@ -252,7 +241,7 @@ fn bad_input_gives_clear_errors() {
     // A sequence whose scan was truncated.
     std::fs::write(d.join("rig.toml"), TINY_RIG).unwrap();
     assert!(unicalib(
-        &["render", "--scene", s, "--out", "seq", "--config", "rig.toml"],
+        &["render", "--scene", s, "--out", "seq", "--rig", "rig.toml"],
         d
     )
     .status
@@ -266,15 +255,7 @@ fn bad_input_gives_clear_errors() {
     .unwrap();
     assert_fails(
         &unicalib(
-            &[
-                "render",
-                "--scene",
-                s,
-                "--out",
-                "seq",
-                "--config",
-                "rig2.toml",
-            ],
+            &["render", "--scene", s, "--out", "seq", "--rig", "rig2.toml"],
             d,
         ),
         "other settings (seed differ)",
@@ -419,7 +400,10 @@ fn calibrate_and_eval_with_oracle_flow() {
             .replace("columns = 360", "columns = 1024"),
     )
     .unwrap();
-    let scene = common::bundled_scene();
+    let scene = unicalib_core::bundled::scene()
+        .unwrap()
+        .canonicalize()
+        .unwrap();
     assert!(unicalib(
         &[
             "render",
@@ -429,7 +413,7 @@ fn calibrate_and_eval_with_oracle_flow() {
             "2",
             "--out",
             "seq",
-            "--config",
+            "--rig",
             "rig.toml"
         ],
         d

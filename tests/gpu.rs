@@ -2,13 +2,12 @@
 //! compute shader's depths against the CPU renderer's. Without an adapter (no Vulkan driver)
 //! each test says so and returns.
 #![cfg(feature = "gpu")]
-mod common;
-use common::*;
-use unicalib::config::RigConfig;
-use unicalib::geometry::Se3;
-use unicalib::render::camera::render_depth;
-use unicalib::render::gpu::{GpuError, GpuRaycaster};
-use unicalib::sensor::PinholeCamera;
+use unicalib_core::geometry::Se3;
+use unicalib_core::sensor::PinholeCamera;
+use unicalib_sim::render::camera::render_depth;
+use unicalib_sim::render::gpu::{GpuError, GpuRaycaster};
+use unicalib_sim::rig_file::RigFile;
+use unicalib_sim::scene::analytic::*;
 
 fn raycaster() -> Option<GpuRaycaster> {
     match GpuRaycaster::new() {
@@ -30,7 +29,7 @@ fn a_plane_at_known_distance_on_the_gpu() {
     for z in [0.7f32, 7.5, 63.0] {
         let mut b = builder();
         add_static(&mut b, "plane", &horizontal_plane(z, 1000.0));
-        let scene = build(b);
+        let scene = build(b).unwrap();
         let state = scene.state_at(0.0);
         let d = gpu
             .render_depth(&scene, &cam, &Se3::IDENTITY, &state, 100.0)
@@ -52,8 +51,14 @@ fn a_plane_at_known_distance_on_the_gpu() {
 #[test]
 fn the_bundled_scene_with_its_moving_objects_matches_the_cpu_renderer() {
     let Some(gpu) = raycaster() else { return };
-    let scene = unicalib::scene::load_gltf(&bundled_scene()).unwrap();
-    let rig = RigConfig::default().build_rig(&scene).unwrap();
+    let scene = unicalib_sim::scene::load_gltf(
+        &unicalib_core::bundled::scene()
+            .unwrap()
+            .canonicalize()
+            .unwrap(),
+    )
+    .unwrap();
+    let rig = RigFile::default().build_rig(&scene).unwrap();
     // A quarter-size KITTI camera at frame 3 (the moving objects away from their rest poses).
     let c = rig.camera;
     let cam = PinholeCamera::new(

@@ -1,24 +1,23 @@
 //! The network: shapes, module behaviour on tiny inputs, losses against hand values,
 //! overfitting one tiny batch, exact checkpoint round trips, strict loading, bit-for-bit
 //! resume, and the bundled weights recovering perturbations on a scene they never saw.
-mod common;
 use std::path::Path;
 use std::process::Command;
 use tch::{nn, Device, Kind, Tensor};
-use unicalib::net::checkpoint::{self, CheckpointMeta};
-use unicalib::net::config::Config;
-use unicalib::net::corr::CorrPyramid;
-use unicalib::net::data::{make_sample, FrameData, View};
-use unicalib::net::loss::{pixel_loss, sequence_loss, LossKind};
-use unicalib::net::model::{
+use unicalib_net::checkpoint::{self, CheckpointMeta};
+use unicalib_net::config::StageConfig;
+use unicalib_net::corr::CorrPyramid;
+use unicalib_net::data::{make_sample, FrameData, View};
+use unicalib_net::loss::{pixel_loss, sequence_loss, LossKind};
+use unicalib_net::model::{
     convex_upsample, coords_grid, parameter_count, CameraFeatureCache, NetInput, Prediction,
 };
-use unicalib::net::optim::{AdamW, OneCycle};
-use unicalib::net::train::{train, TrainOptions};
-use unicalib::net::UniCalibNet;
+use unicalib_net::optim::{AdamW, OneCycle};
+use unicalib_net::train::{train, TrainOptions};
+use unicalib_net::UniCalibNet;
 
-fn tiny() -> Config {
-    Config::load("tiny").unwrap()
+fn tiny() -> StageConfig {
+    StageConfig::load("tiny").unwrap()
 }
 
 fn random_input(b: i64, h: i64, w: i64) -> NetInput {
@@ -31,7 +30,7 @@ fn random_input(b: i64, h: i64, w: i64) -> NetInput {
     }
 }
 
-fn meta(cfg: &Config, step: u64) -> CheckpointMeta {
+fn meta(cfg: &StageConfig, step: u64) -> CheckpointMeta {
     CheckpointMeta {
         unicalib_version: "test".into(),
         config: cfg.clone(),
@@ -54,7 +53,12 @@ fn rendered_sequence_with(dir: &Path, extra: &[&std::ffi::OsStr]) -> std::path::
         .args(["render", "--frames", "2", "--out"])
         .arg(&seq)
         .arg("--scene")
-        .arg(common::bundled_scene())
+        .arg(
+            unicalib_core::bundled::scene()
+                .unwrap()
+                .canonicalize()
+                .unwrap(),
+        )
         .args(extra)
         .output()
         .unwrap();
@@ -141,21 +145,21 @@ fn forward_returns_every_iteration_at_full_resolution() {
 
 #[test]
 fn paper_config_has_about_the_papers_parameter_count() {
-    let cfg = Config::load("paper").unwrap();
+    let cfg = StageConfig::load("paper").unwrap();
     let vs = nn::VarStore::new(Device::Cpu);
     let _net = UniCalibNet::new(&vs.root(), &cfg.model);
     let n = parameter_count(&vs);
     println!("paper config: {n} parameters");
     assert!((12_000_000..26_000_000).contains(&n), "{n}");
     let vs = nn::VarStore::new(Device::Cpu);
-    let _net = UniCalibNet::new(&vs.root(), &Config::load("cpu").unwrap().model);
+    let _net = UniCalibNet::new(&vs.root(), &StageConfig::load("cpu").unwrap().model);
     println!("cpu config: {} parameters", parameter_count(&vs));
 }
 
 #[test]
 fn ablation_switches_change_the_architecture() {
     let mut cfg = tiny();
-    let count = |c: &Config| {
+    let count = |c: &StageConfig| {
         let vs = nn::VarStore::new(Device::Cpu);
         let net = UniCalibNet::new(&vs.root(), &c.model);
         let p = net.forward_t(&random_input(1, 32, 64), 1, false);
@@ -421,11 +425,11 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
     let two = checkpoint::load_cascade(&[path.clone(), path.clone()], Device::Cpu).unwrap();
     assert_eq!(two.len(), 2);
     // The window (at its own resolution) a second stage of this config looks through.
-    let second_window = |second: &Config, name: &str| {
+    let second_window = |second: &StageConfig, name: &str| {
         let second_path = dir.path().join(name);
         checkpoint::save(&second_path, &vs, None, &meta(second, 7)).unwrap();
         let two = checkpoint::load_cascade(&[path.clone(), second_path], Device::Cpu).unwrap();
-        let views = unicalib::net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
+        let views = unicalib_net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
         (views[1].crop_width, views[1].crop_height)
     };
     let mut finer = cfg.clone();
@@ -471,7 +475,7 @@ fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train()
     deep.model.block_scale = true;
     assert!(small.model.grows_into(&deep.model));
     assert!(!deep.model.grows_into(&small.model), "no shrinking");
-    let unscaled = unicalib::net::config::NetConfig {
+    let unscaled = unicalib_net::config::NetConfig {
         block_scale: false,
         ..deep.model.clone()
     };
@@ -479,7 +483,7 @@ fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train()
         !small.model.grows_into(&unscaled),
         "new blocks need a scale"
     );
-    let wider = unicalib::net::config::NetConfig {
+    let wider = unicalib_net::config::NetConfig {
         feature_dim: 24,
         ..deep.model.clone()
     };
@@ -537,16 +541,16 @@ fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train()
 #[test]
 fn configs_reject_unknown_keys_and_bad_values() {
     let text = include_str!("../configs/tiny.toml");
-    assert!(Config::parse(text, "tiny").is_ok());
-    let e = Config::parse(&text.replace("iters = 2", "iters = 2\nitres = 3"), "x")
+    assert!(StageConfig::parse(text, "tiny").is_ok());
+    let e = StageConfig::parse(&text.replace("iters = 2", "iters = 2\nitres = 3"), "x")
         .unwrap_err()
         .to_string();
     assert!(e.contains("itres"), "{e}");
-    let e = Config::parse(&text.replace("crop_width = 64", "crop_width = 60"), "x")
+    let e = StageConfig::parse(&text.replace("crop_width = 64", "crop_width = 60"), "x")
         .unwrap_err()
         .to_string();
     assert!(e.contains("multiple of 8"), "{e}");
-    assert!(Config::load("no-such-config").is_err());
+    assert!(StageConfig::load("no-such-config").is_err());
 }
 
 #[test]
@@ -554,7 +558,7 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let cfg = tiny();
-    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
         .map(|i| FrameData::from_sequence(&layout, i).unwrap())
         .collect();
@@ -639,7 +643,7 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     assert!(a.join("curves.png").exists() && a.join("val.csv").exists());
 
     // A next stage starts from a previous stage's weights (recorded in its meta) ...
-    let stage = |out: &Path, config: Config| {
+    let stage = |out: &Path, config: StageConfig| {
         train(
             TrainOptions {
                 config,
@@ -767,7 +771,7 @@ fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
 /// out where the data has no per-point ground truth.
 #[test]
 fn eval_reports_the_moving_share_of_each_sample() {
-    use unicalib::io::sequence::{read_calib, SequenceLayout};
+    use unicalib_core::io::sequence::{read_calib, SequenceLayout};
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let out_dir = dir.path().join("eval");
@@ -804,21 +808,23 @@ fn eval_reports_the_moving_share_of_each_sample() {
     assert!(out_dir.join("error_vs_moving.png").exists());
     assert!(out_dir.join("error_vs_hidden.png").exists());
     let layout = SequenceLayout::new(&seq);
-    let (w, h, _) = unicalib::io::images::read_rgb_png(&layout.image(0)).unwrap();
+    let (w, h, _) = unicalib_core::io::images::read_rgb_png(&layout.image(0)).unwrap();
     let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h).unwrap();
     let samples = report["samples"].as_array().unwrap();
     assert_eq!(samples.len(), 2);
     let mut any_moving = false;
     for (f, s) in samples.iter().enumerate() {
-        let points = unicalib::io::kitti::read_velodyne_bin(&layout.velodyne(f as u32)).unwrap();
-        let meta = unicalib::io::point_meta::read_point_meta(&layout.velodyne_meta(f as u32));
+        let points =
+            unicalib_core::io::kitti::read_velodyne_bin(&layout.velodyne(f as u32)).unwrap();
+        let meta = unicalib_core::io::point_meta::read_point_meta(&layout.velodyne_meta(f as u32));
         let ids: Vec<u16> = meta.unwrap().iter().map(|m| m.instance).collect();
-        let want = unicalib::check::moving_points_in_view(&points, &ids, &camera, &cam_from_lidar);
+        let want =
+            unicalib_core::check::moving_points_in_view(&points, &ids, &camera, &cam_from_lidar);
         let got = s["moving_points_in_view"].as_f64();
         assert_eq!(got, want, "sample {f}");
         // And the share hidden from the camera, ray cast in the sequence's scene.
-        let probe = unicalib::dataset::Parallax::new(&layout).unwrap();
-        let meta = unicalib::io::point_meta::read_point_meta(&layout.velodyne_meta(f as u32));
+        let probe = unicalib_sim::dataset::Parallax::new(&layout).unwrap();
+        let meta = unicalib_core::io::point_meta::read_point_meta(&layout.velodyne_meta(f as u32));
         let counts = probe
             .frame(f as u32, &points, &meta.unwrap(), None)
             .unwrap();
@@ -855,11 +861,11 @@ fn eval_reports_the_moving_share_of_each_sample() {
 
 /// A real correction: the estimate's mean rotation error is under half the perturbation's.
 fn assert_halves_the_rotation_error(
-    p: &unicalib::calib::perturb::Perturbation,
-    error: &unicalib::calib::metrics::CalibError,
+    p: &unicalib_calib::perturb::Perturbation,
+    error: &unicalib_calib::metrics::CalibError,
 ) {
     let initial =
-        unicalib::calib::metrics::calib_error(&p.to_se3(), &unicalib::geometry::Se3::default());
+        unicalib_calib::metrics::calib_error(&p.to_se3(), &unicalib_core::geometry::Se3::default());
     assert!(
         error.rot_mean_deg < 0.5 * initial.rot_mean_deg,
         "{error:?} from {initial:?}"
@@ -868,7 +874,7 @@ fn assert_halves_the_rotation_error(
 
 #[test]
 fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
-    use unicalib::net::infer::{
+    use unicalib_net::infer::{
         calibrate_frame, calibrate_frames, model_pnp_params, CalibFailure, InferOptions,
     };
     let dir = tempfile::tempdir().unwrap();
@@ -876,11 +882,11 @@ fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let l = checkpoint::load_weights(&root.join("weights/unicalib-cpu.safetensors"), Device::Cpu)
         .unwrap();
-    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
         .map(|i| FrameData::from_sequence(&layout, i).unwrap())
         .collect();
-    let p = unicalib::calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
+    let p = unicalib_calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
     let (pnp, opts, stages) = (model_pnp_params(), InferOptions::default(), [l.stage()]);
     let run = |fs: &[&FrameData]| calibrate_frames(&stages, fs, &p, &pnp, &opts, 3, Device::Cpu);
     // One frame "together" is the per-frame calibration, digit for digit.
@@ -925,13 +931,13 @@ fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
     );
     // With it, the result moves from the passes' estimate, whose error is still reported.
     let edged = InferOptions {
-        edge_refine: Some(unicalib::calib::edges::EdgeRefineParams::DEFAULT),
+        edge_refine: Some(unicalib_calib::edges::EdgeRefineParams::DEFAULT),
         ..opts
     };
     let refined = calibrate_frame(&stages, &frames[0], &p, &pnp, &edged, 3, Device::Cpu).unwrap();
     assert_eq!(refined.network_error, Some(single.error));
     match (&refined.edge, &refined.result) {
-        (Some(unicalib::net::infer::EdgeOutcome::Refined { matches, .. }), Ok(r)) => {
+        (Some(unicalib_net::infer::EdgeOutcome::Refined { matches, .. }), Ok(r)) => {
             assert!(*matches >= 30, "{matches}");
             assert_ne!(r.cam_from_lidar, single.cam_from_lidar);
         }
@@ -956,7 +962,7 @@ fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
 
 #[test]
 fn a_full_resolution_stage_refines_a_half_resolution_one_over_the_same_window() {
-    use unicalib::net::infer::{calibrate_frame, model_pnp_params, stage_views, InferOptions};
+    use unicalib_net::infer::{calibrate_frame, model_pnp_params, stage_views, InferOptions};
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -978,9 +984,9 @@ fn a_full_resolution_stage_refines_a_half_resolution_one_over_the_same_window() 
         .map(|d| (d.crop_width, d.crop_height))
         .collect();
     assert_eq!(sizes, [(480, 160), (960, 320)]);
-    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
     let frame = FrameData::from_sequence(&layout, 0).unwrap();
-    let p = unicalib::calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
+    let p = unicalib_calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
     let (pnp, opts) = (model_pnp_params(), InferOptions::default());
     let first = calibrate_frame(&stages[..1], &frame, &p, &pnp, &opts, 3, Device::Cpu)
         .unwrap()
@@ -1003,14 +1009,14 @@ fn a_full_resolution_stage_refines_a_half_resolution_one_over_the_same_window() 
 fn overfit_fixed_real_samples() {
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
-    let mut cfg = Config::load(&std::env::var("NET_CONFIG").unwrap_or("tiny".into())).unwrap();
+    let mut cfg = StageConfig::load(&std::env::var("NET_CONFIG").unwrap_or("tiny".into())).unwrap();
     cfg.train.batch_size = 4;
-    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
         .map(|i| FrameData::from_sequence(&layout, i).unwrap())
         .collect();
-    let samples = unicalib::net::train::step_samples(&frames, &cfg, 0).unwrap();
-    let batch = unicalib::net::data::collate(&samples, Device::Cpu);
+    let samples = unicalib_net::train::step_samples(&frames, &cfg, 0).unwrap();
+    let batch = unicalib_net::data::collate(&samples, Device::Cpu);
     tch::manual_seed(0);
     let vs = nn::VarStore::new(Device::Cpu);
     let net = UniCalibNet::new(&vs.root(), &cfg.model);
@@ -1033,7 +1039,7 @@ fn overfit_fixed_real_samples() {
             let e: Vec<f64> = preds
                 .iter()
                 .map(|p| {
-                    unicalib::net::metrics::flow_metrics(&p.flow, &batch.flow, &batch.valid).epe
+                    unicalib_net::metrics::flow_metrics(&p.flow, &batch.flow, &batch.valid).epe
                 })
                 .collect();
             println!(
@@ -1047,13 +1053,13 @@ fn overfit_fixed_real_samples() {
 
 #[test]
 fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_camera_depth() {
-    use unicalib::io::sequence::SequenceLayout;
+    use unicalib_core::io::sequence::SequenceLayout;
     let dir = tempfile::tempdir().unwrap();
     // Five seconds into the bundled scene its ego drives at 7.5 m/s: the sweep is skewed by
     // up to 8 cm across the camera's view.
     let rig = dir.path().join("rig.toml");
     std::fs::write(&rig, "[timing]\nstart_time = 5.0\n").unwrap();
-    let seq = rendered_sequence_with(dir.path(), &["--config".as_ref(), rig.as_os_str()]);
+    let seq = rendered_sequence_with(dir.path(), &["--rig".as_ref(), rig.as_os_str()]);
     let layout = SequenceLayout::new(&seq);
     let f = FrameData::from_sequence(&layout, 1).unwrap();
     let sweep = (f.sweep.as_ref()).expect("velodyne_meta, sequence.json and poses are there");
@@ -1063,8 +1069,8 @@ fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_c
     // depth: the skew makes the left third of the view read deeper than the right (by 1 cm
     // in the median: points on the road and on walls along it slide along their surface and
     // keep their depth, only surfaces facing the rig show it); compensated, the sides agree.
-    let (_, _, depth) = unicalib::io::images::read_depth_exr(&layout.depth(1)).unwrap();
-    let meta = unicalib::io::point_meta::read_point_meta(&layout.velodyne_meta(1)).unwrap();
+    let (_, _, depth) = unicalib_core::io::images::read_depth_exr(&layout.depth(1)).unwrap();
+    let meta = unicalib_core::io::point_meta::read_point_meta(&layout.velodyne_meta(1)).unwrap();
     let w = f.camera.width;
     let asymmetry = |points: &[[f32; 4]]| -> f64 {
         let (mut left, mut right) = (vec![], vec![]);
@@ -1167,7 +1173,7 @@ fn on_a_cuda_device_the_network_matches_the_cpu_trains_and_calibrates() {
 
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
-    let layout = unicalib::io::sequence::SequenceLayout::new(&seq);
+    let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
     let frames: Vec<FrameData> = (0..2)
         .map(|i| FrameData::from_sequence(&layout, i).unwrap())
         .collect();

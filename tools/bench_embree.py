@@ -23,7 +23,7 @@ rs.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(tris))
 def world_to_gltf(v):  # unicalib world (z up) -> glTF (y up): (x, y, z) -> (x, z, -y)
     return np.stack([v[..., 0], v[..., 2], -v[..., 1]], axis=-1)
 
-# KITTI 00 camera 2 and extrinsic, as in src/sensor/rig.rs.
+# KITTI 00 camera 2 and extrinsic, as in crates/core/src/sensor/kitti_00.rs.
 tr = np.array([4.276802385584e-04, -9.999672484946e-01, -8.084491683471e-03, -1.198459927713e-02,
                -7.210626507497e-03, 8.081198471645e-03, -9.999413164504e-01, -5.403984729748e-02,
                9.999738645903e-01, 4.859485810390e-04, -7.206933692422e-03, -2.921968648686e-01]).reshape(3, 4)

@@ -48,7 +48,7 @@ def nan_every(data, stride, offset=0):
 def sweep_files(binary, work, rng, n):
     seq = os.path.join(work, "seq")
     bad, rc, msg = run(binary, ["render", "--scene", os.path.join(ROOT, "scenes/urban.gltf"),
-                                "--frames", "2", "--out", seq, "--config", "rig.toml"], work)
+                                "--frames", "2", "--out", seq, "--rig", "rig.toml"], work)
     if rc != 0:
         sys.exit(f"rendering the base sequence failed: {msg}")
     scan = "velodyne/000000.bin"
@@ -140,7 +140,7 @@ def sweep_gltf(binary, work, rng, n):
         scene = os.path.join(work, "m.gltf")
         json.dump(d, open(scene, "w"))
         bad, rc, msg = run(binary, ["render", "--scene", scene, "--frames", "2", "--out", "o",
-                                    "--config", "rig.toml"], work)
+                                    "--rig", "rig.toml"], work)
         failures += report(bad, f"gltf {i}", rc, msg)
         if bad:
             shutil.copy(scene, os.path.join(work, f"failed-{i}.gltf"))
@@ -166,7 +166,7 @@ def sweep_bin(binary, work, rng, n):
             b = b[:rng.randrange(len(b))]
         open(os.path.join(work, "mb.bin"), "wb").write(b)
         bad, rc, msg = run(binary, ["render", "--scene", "mb.gltf", "--frames", "1", "--out", "o",
-                                    "--config", "rig.toml"], work)
+                                    "--rig", "rig.toml"], work)
         failures += report(bad, f"bin {i}", rc, msg)
         if bad:
             shutil.copy(os.path.join(work, "mb.bin"), os.path.join(work, f"failed-{i}.bin"))

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU path's runtime (`--features gpu`, src/render/gpu.rs): a Vulkan loader and a driver.
+# The GPU path's runtime (`--features gpu`, crates/sim/src/render/gpu.rs): a Vulkan loader and a driver.
 # On a machine without a GPU, Mesa's llvmpipe (a Vulkan device on the CPU) lets the GPU tests
 # run for real; with an NVIDIA/AMD/Intel driver wgpu uses that instead. Best effort: where
 # the packages cannot be installed (no root, no apt), the GPU tests say so and skip.

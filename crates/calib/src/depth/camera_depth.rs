@@ -1,0 +1,393 @@
+//! Dense camera depth, the network's second input. UniCalib runs a monocular estimator (MoGe)
+//! on the image; here a [`CameraDepth`] is either an emulator of such an estimator built from
+//! the simulator's ground-truth depth, or depth maps read from files, so a user can plug in any
+//! real estimator's output (EXR, KITTI-style 16-bit PNG, or `.npy`).
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use unicalib_core::error::IoError;
+use unicalib_core::hash::Rng;
+
+/// A source of dense camera depth for frame `index` (planar metres, 0 = invalid).
+pub trait CameraDepth {
+    fn depth(&self, index: u32, width: u32, height: u32) -> Result<Vec<f32>, IoError>;
+}
+
+/// Error model of a monocular depth estimator, applied to ground-truth depth.
+///
+/// Defaults follow what is published for metric monocular estimators on KITTI-like street
+/// scenes (Depth Anything v2 metric, MoGe, ZoeDepth: AbsRel about 0.05-0.07, delta<1.25 above
+/// 0.95): a per-frame global scale error of 4% (1 sigma), a smooth low-frequency warp of up to
+/// 3%, depth-proportional pixel noise of 1%, edges smeared over 2 pixels with flying pixels
+/// between foreground and background, and no depth beyond 80 m or on the sky.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MonoDepthErrorModel {
+    /// Standard deviation of the per-frame multiplicative scale error.
+    pub scale_sigma: f64,
+    /// Amplitude of the smooth multiplicative warp (sum of a few random low-frequency waves).
+    pub warp_amplitude: f64,
+    /// Number of waves in the warp.
+    pub warp_waves: u32,
+    /// Standard deviation of per-pixel noise, as a fraction of depth.
+    pub noise_rel_sigma: f64,
+    /// Half-width in pixels of the band around depth edges that is blurred (flying pixels).
+    pub edge_blur_px: u32,
+    /// Relative depth jump between neighbours that counts as an edge.
+    pub edge_threshold: f64,
+    /// Depths beyond this are invalid (estimators saturate), metres.
+    pub max_depth: f64,
+}
+
+impl Default for MonoDepthErrorModel {
+    fn default() -> Self {
+        MonoDepthErrorModel {
+            scale_sigma: 0.04,
+            warp_amplitude: 0.03,
+            warp_waves: 4,
+            noise_rel_sigma: 0.01,
+            edge_blur_px: 2,
+            edge_threshold: 0.1,
+            max_depth: 80.0,
+        }
+    }
+}
+
+impl MonoDepthErrorModel {
+    /// No error at all: the estimate is the ground truth (cut at max_depth).
+    pub fn perfect() -> Self {
+        MonoDepthErrorModel {
+            scale_sigma: 0.0,
+            warp_amplitude: 0.0,
+            warp_waves: 0,
+            noise_rel_sigma: 0.0,
+            edge_blur_px: 0,
+            edge_threshold: 0.1,
+            max_depth: f64::INFINITY,
+        }
+    }
+
+    /// Whether an estimator with this model reports depth `d` at all (positive, finite, not
+    /// beyond `max_depth`); elsewhere its map holds 0.
+    #[inline]
+    pub fn reports(&self, d: f64) -> bool {
+        d > 0.0 && d <= self.max_depth && d.is_finite()
+    }
+
+    /// A given estimator's map limited to what this model reports: a network trained on
+    /// emulated depth never saw depth beyond `max_depth`, and such depth hurts it (measured:
+    /// docs/results.md, "Camera depth quality"), so a real estimator's map is cut the same way.
+    pub fn cut(&self, depth: &mut [f32]) {
+        for d in depth {
+            if !self.reports(*d as f64) {
+                *d = 0.0;
+            }
+        }
+    }
+
+    /// Applies the model to a ground-truth depth map; all draws come from (seed, frame).
+    pub fn apply(&self, gt: &[f32], width: u32, height: u32, seed: u64, frame: u32) -> Vec<f32> {
+        let (w, h) = (width as usize, height as usize);
+        let mut rng = Rng::for_index(seed, 0x004D_30D3, frame as u64);
+        let scale = 1.0 + self.scale_sigma * rng.normal();
+        let waves: Vec<(f64, f64, f64, f64)> = (0..self.warp_waves)
+            .map(|_| {
+                let fx = rng.range(0.3, 2.0) / w as f64;
+                let fy = rng.range(0.3, 2.0) / h as f64;
+                let ph = rng.range(0.0, std::f64::consts::TAU);
+                (fx, fy, ph, rng.range(-1.0, 1.0))
+            })
+            .collect();
+        let norm = waves.iter().map(|w| w.3.abs()).sum::<f64>().max(1e-9);
+        // Edge smearing: each pixel near a depth jump is replaced by the mean of its
+        // neighbourhood, which mixes foreground and background (flying pixels).
+        let mut src = gt.to_vec();
+        if self.edge_blur_px > 0 {
+            let r = self.edge_blur_px as isize;
+            let is_edge = |x: usize, y: usize| -> bool {
+                let d = gt[y * w + x];
+                [(1isize, 0isize), (0, 1), (-1, 0), (0, -1)]
+                    .iter()
+                    .any(|&(dx, dy)| {
+                        let (xx, yy) = (x as isize + dx, y as isize + dy);
+                        if xx < 0 || yy < 0 || xx >= w as isize || yy >= h as isize {
+                            return false;
+                        }
+                        let e = gt[yy as usize * w + xx as usize];
+                        (d > 0.0) != (e > 0.0)
+                            || (d - e).abs() as f64
+                                > self.edge_threshold * d.min(e).max(1e-3) as f64
+                    })
+            };
+            let mut near_edge = vec![false; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    if is_edge(x, y) {
+                        for dy in -r..=r {
+                            for dx in -r..=r {
+                                let (xx, yy) = (x as isize + dx, y as isize + dy);
+                                if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
+                                    near_edge[yy as usize * w + xx as usize] = true;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            for y in 0..h {
+                for x in 0..w {
+                    if !near_edge[y * w + x] || gt[y * w + x] <= 0.0 {
+                        continue;
+                    }
+                    let (mut s, mut n) = (0.0f64, 0.0f64);
+                    for dy in -r..=r {
+                        for dx in -r..=r {
+                            let (xx, yy) = (x as isize + dx, y as isize + dy);
+                            if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
+                                let v = gt[yy as usize * w + xx as usize];
+                                if v > 0.0 {
+                                    s += v as f64;
+                                    n += 1.0;
+                                }
+                            }
+                        }
+                    }
+                    src[y * w + x] = (s / n) as f32;
+                }
+            }
+        }
+        let mut out = vec![0.0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let d = src[y * w + x] as f64;
+                if !self.reports(d) {
+                    continue;
+                }
+                let warp: f64 = waves
+                    .iter()
+                    .map(|&(fx, fy, ph, a)| {
+                        a * (std::f64::consts::TAU * (fx * x as f64 + fy * y as f64) + ph).cos()
+                    })
+                    .sum::<f64>()
+                    / norm;
+                let mut pr = Rng::for_index(seed ^ 0x006E_015E, frame as u64, (y * w + x) as u64);
+                let noise = self.noise_rel_sigma * pr.normal();
+                let v = d * scale * (1.0 + self.warp_amplitude * warp) * (1.0 + noise);
+                out[y * w + x] = v.max(0.0) as f32;
+            }
+        }
+        out
+    }
+}
+
+/// The emulated estimator over a rendered sequence's ground-truth depth (`depth_2/*.exr`).
+pub struct EmulatedMonoDepth {
+    pub gt_dir: PathBuf,
+    pub model: MonoDepthErrorModel,
+    pub seed: u64,
+}
+
+impl CameraDepth for EmulatedMonoDepth {
+    fn depth(&self, index: u32, width: u32, height: u32) -> Result<Vec<f32>, IoError> {
+        let path = self.gt_dir.join(format!("{index:06}.exr"));
+        let (w, h, gt) = unicalib_core::io::images::read_depth_exr(&path)?;
+        check_size(&path, (w, h), (width, height))?;
+        Ok(self.model.apply(&gt, w, h, self.seed, index))
+    }
+}
+
+/// Depth maps from files named `NNNNNN.<ext>` in a folder: `.exr` (metres), `.png` (16-bit,
+/// metres x 256, KITTI depth-completion style), or `.npy` (2-D float32/float64, metres).
+pub struct DepthFiles {
+    pub dir: PathBuf,
+    pub extension: String,
+}
+
+impl CameraDepth for DepthFiles {
+    fn depth(&self, index: u32, width: u32, height: u32) -> Result<Vec<f32>, IoError> {
+        let path = self.dir.join(format!("{index:06}.{}", self.extension));
+        let (w, h, d) = read_depth_file(&path)?;
+        check_size(&path, (w, h), (width, height))?;
+        Ok(d)
+    }
+}
+
+/// A depth map read from `path` must have the size its frame has: an error naming both.
+pub fn check_size(path: &Path, got: (u32, u32), want: (u32, u32)) -> Result<(), IoError> {
+    if got != want {
+        return Err(IoError::format(
+            path,
+            format!(
+                "depth map is {}x{}, the image is {}x{}",
+                got.0, got.1, want.0, want.1
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Reads a depth map by extension (see [`DepthFiles`]).
+pub fn read_depth_file(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
+    match path.extension().and_then(|e| e.to_str()).unwrap_or("") {
+        "exr" => unicalib_core::io::images::read_depth_exr(path),
+        "png" => {
+            let (w, h, v) = unicalib_core::io::images::read_u16_png(path)?;
+            Ok((w, h, v.iter().map(|&x| x as f32 / 256.0).collect()))
+        }
+        "npy" => read_npy_2d(path),
+        other => Err(IoError::format(
+            path,
+            format!("unknown depth file type {other:?} (exr, png, npy)"),
+        )),
+    }
+}
+
+/// Minimal `.npy` reader for 2-D little-endian float32 / float64 arrays in C order.
+pub fn read_npy_2d(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
+    let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
+    let bad = |r: &str| IoError::format(path, format!("not a supported .npy file: {r}"));
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("missing magic"));
+    }
+    let (hlen, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize,
+            12,
+        ),
+        _ => return Err(bad("unknown version")),
+    };
+    let header = std::str::from_utf8(
+        bytes
+            .get(start..start + hlen)
+            .ok_or_else(|| bad("short header"))?,
+    )
+    .map_err(|_| bad("header not UTF-8"))?;
+    let size = if header.contains("'<f4'") {
+        4
+    } else if header.contains("'<f8'") {
+        8
+    } else {
+        return Err(bad("dtype must be <f4 or <f8"));
+    };
+    if header.contains("'fortran_order': True") {
+        return Err(bad("Fortran order"));
+    }
+    let shape = header
+        .split("'shape':")
+        .nth(1)
+        .and_then(|s| s.split('(').nth(1))
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| bad("no shape"))?;
+    let dims: Vec<usize> = shape
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
+    if dims.len() != 2 {
+        return Err(bad("array is not 2-D"));
+    }
+    let (h, w) = (dims[0], dims[1]);
+    let data = &bytes[start + hlen..];
+    if data.len() != w * h * size {
+        return Err(bad(&format!(
+            "{} data bytes for shape ({h}, {w})",
+            data.len()
+        )));
+    }
+    let v = if size == 4 {
+        data.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect()
+    } else {
+        data.chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32)
+            .collect()
+    };
+    Ok((w as u32, h as u32, v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn perfect_model_is_identity_and_default_has_bounded_error() {
+        let (w, h) = (40u32, 20u32);
+        let gt: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if i < 40 {
+                    0.0
+                } else {
+                    5.0 + (i % 40) as f32 * 0.5
+                }
+            })
+            .collect();
+        assert_eq!(MonoDepthErrorModel::perfect().apply(&gt, w, h, 1, 0), gt);
+        let est = MonoDepthErrorModel::default().apply(&gt, w, h, 1, 0);
+        let rel: Vec<f64> = gt
+            .iter()
+            .zip(&est)
+            .filter(|(g, _)| **g > 0.0)
+            .map(|(g, e)| ((e - g) / g).abs() as f64)
+            .collect();
+        let mean = rel.iter().sum::<f64>() / rel.len() as f64;
+        assert!(mean > 0.001 && mean < 0.3, "mean relative error {mean}");
+        assert!(est[..40].iter().all(|&d| d == 0.0), "sky stays invalid");
+        // Deterministic per (seed, frame).
+        assert_eq!(est, MonoDepthErrorModel::default().apply(&gt, w, h, 1, 0));
+        assert_ne!(est, MonoDepthErrorModel::default().apply(&gt, w, h, 1, 1));
+    }
+
+    #[test]
+    fn a_given_map_is_cut_where_the_emulated_estimator_reports_nothing() {
+        let m = MonoDepthErrorModel::default();
+        let mut d = vec![5.0, 80.0, 80.5, 300.0, 0.0, -1.0, f32::NAN, f32::INFINITY];
+        m.cut(&mut d);
+        assert_eq!(d, vec![5.0, 80.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        // The emulated estimator drops the same pixels (no edge smear, so each pixel is its own).
+        let m = MonoDepthErrorModel {
+            edge_blur_px: 0,
+            ..m
+        };
+        let gt = [5.0, 80.0, 80.5, 300.0];
+        let e = m.apply(&gt, 4, 1, 3, 0);
+        assert!(
+            e[0] > 0.0 && e[1] > 0.0 && e[2] == 0.0 && e[3] == 0.0,
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn npy_and_png16_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (5usize, 3usize);
+        let vals: Vec<f32> = (0..w * h).map(|i| i as f32 * 1.25).collect();
+        let header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({h}, {w}), }}");
+        let mut hdr = header.into_bytes();
+        while (10 + hdr.len() + 1) % 64 != 0 {
+            hdr.push(b' ');
+        }
+        hdr.push(b'\n');
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        bytes.extend((hdr.len() as u16).to_le_bytes());
+        bytes.extend(hdr);
+        bytes.extend(vals.iter().flat_map(|v| v.to_le_bytes()));
+        let p = dir.path().join("000000.npy");
+        std::fs::write(&p, &bytes).unwrap();
+        assert_eq!(
+            read_depth_file(&p).unwrap(),
+            (w as u32, h as u32, vals.clone())
+        );
+        std::fs::write(&p, &bytes[..bytes.len() - 4]).unwrap();
+        assert!(read_depth_file(&p).is_err());
+        let q = dir.path().join("000000.png");
+        unicalib_core::io::images::write_depth_png16(&q, w as u32, h as u32, &vals).unwrap();
+        let (_, _, back) = read_depth_file(&q).unwrap();
+        for (a, b) in vals.iter().zip(&back) {
+            assert!((a - b).abs() <= 0.5 / 256.0);
+        }
+        let files = DepthFiles {
+            dir: dir.path().into(),
+            extension: "png".into(),
+        };
+        assert!(files.depth(0, 7, 3).is_err(), "wrong size is an error");
+    }
+}

@@ -1,0 +1,118 @@
+//! Image files: 8-bit RGB PNG, 16-bit single-channel PNG (instance masks), f32 depth EXR.
+use super::atomic::write_atomic_with;
+use crate::error::IoError;
+use std::path::Path;
+
+pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[[u8; 3]]) -> Result<(), IoError> {
+    let flat: Vec<u8> = rgb.iter().flatten().copied().collect();
+    let img = image::RgbImage::from_raw(width, height, flat)
+        .ok_or_else(|| IoError::format(path, "pixel count does not match the image size"))?;
+    write_atomic_with(path, |tmp| {
+        img.save_with_format(tmp, image::ImageFormat::Png)
+            .map_err(std::io::Error::other)
+    })
+}
+
+pub fn read_rgb_png(path: &Path) -> Result<(u32, u32, Vec<[u8; 3]>), IoError> {
+    let img = image::open(path)
+        .map_err(|source| IoError::Image {
+            path: path.into(),
+            source,
+        })?
+        .to_rgb8();
+    let (w, h) = img.dimensions();
+    Ok((w, h, img.pixels().map(|p| p.0).collect()))
+}
+
+pub fn write_u16_png(path: &Path, width: u32, height: u32, data: &[u16]) -> Result<(), IoError> {
+    let img =
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(width, height, data.to_vec())
+            .ok_or_else(|| IoError::format(path, "pixel count does not match the image size"))?;
+    write_atomic_with(path, |tmp| {
+        img.save_with_format(tmp, image::ImageFormat::Png)
+            .map_err(std::io::Error::other)
+    })
+}
+
+pub fn read_u16_png(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
+    let img = image::open(path)
+        .map_err(|source| IoError::Image {
+            path: path.into(),
+            source,
+        })?
+        .to_luma16();
+    let (w, h) = img.dimensions();
+    Ok((w, h, img.into_raw()))
+}
+
+/// Writes a single-channel f32 depth map as OpenEXR (channel "Z").
+pub fn write_depth_exr(path: &Path, width: u32, height: u32, depth: &[f32]) -> Result<(), IoError> {
+    use exr::prelude::*;
+    if depth.len() != (width * height) as usize {
+        return Err(IoError::format(
+            path,
+            "pixel count does not match the image size",
+        ));
+    }
+    let channel = AnyChannel::new("Z", FlatSamples::F32(depth.to_vec()));
+    let channels = AnyChannels::sort(SmallVec::from_vec(vec![channel]));
+    let image = Image::from_channels((width as usize, height as usize), channels);
+    write_atomic_with(path, |tmp| {
+        // Sequential writing: parallel compression may store chunks in any order, and a
+        // dataset must be bit-identical for a seed.
+        image
+            .write()
+            .non_parallel()
+            .to_file(tmp)
+            .map_err(std::io::Error::other)
+    })
+}
+
+/// Reads a depth EXR written by [`write_depth_exr`] (or any EXR with a "Z" or single channel).
+pub fn read_depth_exr(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| IoError::Exr {
+            path: path.into(),
+            reason: e.to_string(),
+        })?;
+    let layer = &image.layer_data;
+    let size = layer.size;
+    let list = &layer.channel_data.list;
+    let ch = list
+        .iter()
+        .find(|c| c.name.eq("Z"))
+        .or(if list.len() == 1 { list.first() } else { None })
+        .ok_or_else(|| IoError::Exr {
+            path: path.into(),
+            reason: "no Z channel".into(),
+        })?;
+    let data: Vec<f32> = ch.sample_data.values_as_f32().collect();
+    Ok((size.0 as u32, size.1 as u32, data))
+}
+
+/// Writes a depth map as KITTI depth-completion 16-bit PNG (depth x 256, 0 = invalid).
+pub fn write_depth_png16(
+    path: &Path,
+    width: u32,
+    height: u32,
+    depth: &[f32],
+) -> Result<(), IoError> {
+    let v: Vec<u16> = depth
+        .iter()
+        .map(|&d| {
+            if d > 0.0 && d.is_finite() {
+                (d * 256.0).round().min(65535.0) as u16
+            } else {
+                0
+            }
+        })
+        .collect();
+    write_u16_png(path, width, height, &v)
+}

@@ -1,0 +1,311 @@
+//! Camera rendering: RGB (base colour x sun + sky, with shadow rays), planar depth and an
+//! instance mask, one image row per parallel task. The primary ray of every pixel goes
+//! through its centre; extra anti-aliasing samples are jittered by a hash of (seed, pixel,
+//! sample), so the output is bit-identical whatever the thread count.
+use crate::scene::material::linear_to_srgb8;
+use crate::scene::{RayHint, Scene, SceneState};
+use glam::{Vec3, Vec3A};
+use obvhs::ray::Ray;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use unicalib_core::geometry::Se3;
+use unicalib_core::hash::Rng;
+use unicalib_core::measurement::CameraImage;
+use unicalib_core::sensor::PinholeCamera;
+
+/// Sun and sky lighting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Lighting {
+    /// Sun azimuth in the world frame, degrees from +x towards +y.
+    pub sun_azimuth_deg: f64,
+    /// Sun elevation above the horizon, degrees.
+    pub sun_elevation_deg: f64,
+    /// Linear sun irradiance colour.
+    pub sun_color: [f32; 3],
+    /// Linear sky colour at the zenith (ambient light and background).
+    pub sky_color: [f32; 3],
+    /// Cast shadow rays towards the sun.
+    pub shadows: bool,
+}
+
+impl Default for Lighting {
+    fn default() -> Self {
+        Lighting {
+            sun_azimuth_deg: 135.0,
+            sun_elevation_deg: 40.0,
+            sun_color: [1.0, 0.95, 0.85],
+            sky_color: [0.35, 0.5, 0.75],
+            shadows: true,
+        }
+    }
+}
+
+impl Lighting {
+    pub fn sun_direction(&self) -> Vec3A {
+        let (az, el) = (
+            self.sun_azimuth_deg.to_radians(),
+            self.sun_elevation_deg.to_radians(),
+        );
+        Vec3A::new(
+            (el.cos() * az.cos()) as f32,
+            (el.cos() * az.sin()) as f32,
+            el.sin() as f32,
+        )
+    }
+}
+
+/// Rendering options.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraRenderOptions {
+    /// Colour samples per pixel (1 = centre only). Depth and mask always use the centre ray.
+    pub samples_per_pixel: u32,
+    /// Rays hitting nothing within this distance are sky (depth 0).
+    pub max_depth: f32,
+    /// Sub-rays per pixel side of the area-averaged depth (`area_depth`,
+    /// [`CameraImage::depth_area`]); 0: none.
+    pub area_depth_grid: u32,
+}
+
+impl Default for CameraRenderOptions {
+    fn default() -> Self {
+        CameraRenderOptions {
+            samples_per_pixel: 1,
+            max_depth: 1000.0,
+            area_depth_grid: AreaDepthParams::DEFAULT.grid,
+        }
+    }
+}
+
+/// Renders the scene from a camera pose at one scene state (global shutter).
+pub fn render_camera(
+    scene: &Scene,
+    camera: &PinholeCamera,
+    world_from_cam: &Se3,
+    state: &SceneState,
+    lighting: &Lighting,
+    options: &CameraRenderOptions,
+    seed: u64,
+) -> CameraImage {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let pose = world_from_cam.to_affine_f32();
+    let origin = pose.translation;
+    let sun = lighting.sun_direction();
+    let spp = options.samples_per_pixel.max(1);
+    let mut rgb = vec![[0u8; 3]; w * h];
+    let mut depth = vec![0f32; w * h];
+    let mut instance = vec![0u16; w * h];
+    rgb.par_chunks_mut(w)
+        .zip(depth.par_chunks_mut(w))
+        .zip(instance.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(row, ((rgb_row, depth_row), inst_row))| {
+            // Walked left to right by one thread: neighbours share surfaces and occluders.
+            let (mut primary_hint, mut shadow_hint) = (RayHint::default(), RayHint::default());
+            for col in 0..w {
+                let pixel = (row * w + col) as u64;
+                let mut color = Vec3::ZERO;
+                for s in 0..spp {
+                    let (du, dv) = if s == 0 {
+                        (0.0, 0.0)
+                    } else {
+                        let mut r = Rng::for_index(seed, s as u64, pixel);
+                        (r.uniform() - 0.5, r.uniform() - 0.5)
+                    };
+                    let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
+                    let dir = pose.transform_vector3a(d_cam);
+                    let ray = Ray::new(origin, dir, 0.0, options.max_depth);
+                    match scene.closest_hit_hinted(&ray, state, &mut primary_hint) {
+                        Some(hit) => {
+                            if s == 0 {
+                                depth_row[col] = hit.t; // direction has camera z = 1
+                                inst_row[col] = hit.instance_id;
+                            }
+                            color +=
+                                shade(scene, state, &hit, &ray, sun, lighting, &mut shadow_hint);
+                        }
+                        None => color += sky(dir, lighting),
+                    }
+                }
+                let c = color / spp as f32;
+                rgb_row[col] = [
+                    linear_to_srgb8(c.x),
+                    linear_to_srgb8(c.y),
+                    linear_to_srgb8(c.z),
+                ];
+            }
+        });
+    let depth_area = (options.area_depth_grid > 0).then(|| {
+        let p = AreaDepthParams {
+            grid: options.area_depth_grid,
+            ..AreaDepthParams::DEFAULT
+        };
+        area_depth(
+            scene,
+            camera,
+            world_from_cam,
+            state,
+            &depth,
+            options.max_depth,
+            &p,
+        )
+    });
+    CameraImage {
+        width: camera.width,
+        height: camera.height,
+        rgb,
+        depth,
+        instance,
+        depth_area,
+    }
+}
+
+/// Planar depth only (no shading, no shadow rays): the geometry pass, e.g. for benchmarks
+/// against geometry-only ray casters.
+pub fn render_depth(
+    scene: &Scene,
+    camera: &PinholeCamera,
+    world_from_cam: &Se3,
+    state: &SceneState,
+    max_depth: f32,
+) -> Vec<f32> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let pose = world_from_cam.to_affine_f32();
+    let origin = pose.translation;
+    let mut depth = vec![0f32; w * h];
+    depth.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
+        let mut hint = RayHint::default();
+        for (col, d) in out.iter_mut().enumerate() {
+            let dir = pose.transform_vector3a(camera.generate_ray(col as f64, row as f64));
+            let ray = Ray::new(origin, dir, 0.0, max_depth);
+            if let Some(t) = scene.closest_distance_hinted(&ray, state, &mut hint) {
+                *d = t;
+            }
+        }
+    });
+    depth
+}
+
+/// How [`area_depth`] samples a pixel's area where its centre ray is not enough.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct AreaDepthParams {
+    /// Sub-rays per pixel side (a stratified `grid` x `grid` lattice): the area is known to
+    /// 1 / `grid` of a pixel.
+    pub(crate) grid: u32,
+    /// A pixel is sampled over its area when a 4-neighbour's centre depth differs from its
+    /// own by more than this fraction of the nearer one (or one of them is sky): a depth
+    /// edge may cross it.
+    pub(crate) jump: f32,
+}
+
+impl AreaDepthParams {
+    /// 4 x 4 sub-rays at pixels beside a 5% depth jump: an edge's position to a quarter
+    /// pixel, at 16 rays for the few percent of pixels along edges.
+    pub(crate) const DEFAULT: AreaDepthParams = AreaDepthParams {
+        grid: 4,
+        jump: 0.05,
+    };
+}
+
+/// Planar depth averaged over each pixel's area (a box filter), from `point_depth` (the
+/// centre rays of [`render_camera`]): pixels beside a depth jump are traced again on a
+/// stratified sub-pixel grid and hold the mean depth of the sub-rays that hit; elsewhere the
+/// centre's depth is kept. A depth edge then lies where it crosses the pixel, not on the
+/// pixel grid: what an estimator that sees the anti-aliased image can place (the centre
+/// samples put every edge halfway between two pixel centres). Sky sub-rays are left out of
+/// the mean (an estimator reports no depth there either); a pixel all of whose sub-rays
+/// miss is sky (0). No random draws: bit-identical for any thread count. `point_depth` is
+/// of the camera's size (the renderer's own centre samples: [`render_camera`] calls this).
+pub(crate) fn area_depth(
+    scene: &Scene,
+    camera: &PinholeCamera,
+    world_from_cam: &Se3,
+    state: &SceneState,
+    point_depth: &[f32],
+    max_depth: f32,
+    p: &AreaDepthParams,
+) -> Vec<f32> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    debug_assert_eq!(point_depth.len(), w * h, "point depth of another size");
+    let pose = world_from_cam.to_affine_f32();
+    let origin = pose.translation;
+    let n = p.grid.max(1);
+    let offsets: Vec<f64> = (0..n).map(|i| (i as f64 + 0.5) / n as f64 - 0.5).collect();
+    let jump = |a: f32, b: f32| (a > 0.0) != (b > 0.0) || (a - b).abs() > p.jump * a.min(b);
+    let mut out = point_depth.to_vec();
+    out.par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(row, out_row)| {
+            let mut hint = RayHint::default();
+            let at = |c: usize, r: usize| point_depth[r * w + c];
+            for (col, d) in out_row.iter_mut().enumerate() {
+                let centre = at(col, row);
+                let edge = (col > 0 && jump(centre, at(col - 1, row)))
+                    || (col + 1 < w && jump(centre, at(col + 1, row)))
+                    || (row > 0 && jump(centre, at(col, row - 1)))
+                    || (row + 1 < h && jump(centre, at(col, row + 1)));
+                if !edge {
+                    continue;
+                }
+                let (mut sum, mut hits) = (0.0f64, 0u32);
+                for &dv in &offsets {
+                    for &du in &offsets {
+                        let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
+                        let ray = Ray::new(origin, pose.transform_vector3a(d_cam), 0.0, max_depth);
+                        if let Some(t) = scene.closest_distance_hinted(&ray, state, &mut hint) {
+                            sum += t as f64; // direction has camera z = 1
+                            hits += 1;
+                        }
+                    }
+                }
+                *d = if hits == 0 {
+                    0.0
+                } else {
+                    (sum / hits as f64) as f32
+                };
+            }
+        });
+    out
+}
+
+fn shade(
+    scene: &Scene,
+    state: &SceneState,
+    hit: &crate::scene::Hit,
+    ray: &Ray,
+    sun: Vec3A,
+    lighting: &Lighting,
+    shadow_hint: &mut RayHint,
+) -> Vec3 {
+    let albedo = scene.albedo(hit);
+    let n = hit.normal;
+    let sky = Vec3::from(lighting.sky_color);
+    // Hemispherical sky light: full from above, a third from the horizon down.
+    let ambient = sky * (0.55 + 0.45 * n.z.max(-0.5));
+    let cos_sun = n.dot(sun);
+    let mut direct = 0.0;
+    if cos_sun > 0.0 {
+        direct = cos_sun;
+        if lighting.shadows {
+            // Offset along the normal, scaled by distance, to avoid self-shadowing.
+            let eps = 1e-3 * (1.0 + hit.t * ray.direction.length());
+            let shadow = Ray::new(hit.position + n * eps, sun, 0.0, 1e4);
+            if scene.occluded_hinted(&shadow, state, shadow_hint) {
+                direct = 0.0;
+            }
+        }
+    }
+    albedo * (ambient + Vec3::from(lighting.sun_color) * direct)
+}
+
+fn sky(dir: Vec3A, lighting: &Lighting) -> Vec3 {
+    let up = (dir.normalize().z).clamp(-1.0, 1.0);
+    let zenith = Vec3::from(lighting.sky_color);
+    let horizon = Vec3::new(0.75, 0.8, 0.85);
+    if up < 0.0 {
+        horizon * 0.5
+    } else {
+        horizon.lerp(zenith, up.sqrt())
+    }
+}

@@ -1,0 +1,35 @@
+//! Sensor simulation: what the camera and the LiDAR of a rig see in a scene.
+pub mod camera;
+#[cfg(feature = "gpu")]
+pub mod gpu;
+pub mod lidar;
+pub mod sequence;
+
+pub use camera::{render_camera, CameraRenderOptions, Lighting};
+pub use lidar::{scan_lidar, scan_rig};
+pub use unicalib_core::measurement::{CameraImage, LidarPoint, LidarScan};
+
+use crate::rig::Rig;
+use crate::scene::Scene;
+
+/// The camera frame of frame i for a rig: exposure at the rig's trigger time.
+pub fn render_rig_camera(
+    scene: &Scene,
+    rig: &Rig,
+    frame: u32,
+    lighting: &Lighting,
+    options: &CameraRenderOptions,
+    seed: u64,
+) -> CameraImage {
+    let t = rig.camera_time(frame);
+    let state = scene.state_at(t);
+    render_camera(
+        scene,
+        &rig.camera,
+        &rig.world_from_cam(scene, t),
+        &state,
+        lighting,
+        options,
+        unicalib_core::hash::hash4(seed, 0xCA3E, frame as u64, 0),
+    )
+}

@@ -1,0 +1,426 @@
+//! The command line, parsed once: the commands and the flag groups they share, and how flags
+//! become the libraries' options. Each command's own flags live beside it in `cmd/`.
+use crate::cmd;
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use tch::Device;
+use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
+use unicalib_calib::edges::EdgeRefineParams;
+use unicalib_calib::oracle::OracleNoise;
+use unicalib_calib::pnp::PnpParams;
+use unicalib_net::cascade::CascadePlan;
+use unicalib_net::infer::{InferOptions, TestViews, DEFAULT_MAX_CORRECTION};
+
+#[derive(Parser)]
+#[command(
+    name = "unicalib",
+    version,
+    about = "Targetless LiDAR-camera calibration with its own ray-cast world"
+)]
+pub struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Render camera images, GT depth, instance masks and LiDAR sweeps of a scene to a folder.
+    Render(cmd::render::RenderArgs),
+    /// Draw LiDAR points, coloured by depth, on a rendered or KITTI frame's image.
+    Overlay(cmd::render::OverlayArgs),
+    /// Export a rendered scan as PLY or PCD (x, y, z, intensity, ring, time, instance).
+    Export(cmd::render::ExportArgs),
+    /// Benchmarks (JSON on stdout).
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCommand),
+    /// Datasets: render many sequences from a recipe; statistics.
+    #[command(subcommand)]
+    Dataset(cmd::dataset::DatasetCommand),
+    /// Scene tools.
+    #[command(subcommand)]
+    Scene(cmd::scene::SceneCommand),
+    /// The quick-start job: render the bundled scene and write an overlay picture.
+    Demo(cmd::render::DemoArgs),
+    /// Calibrate frames of a sequence from a perturbed initial extrinsic; prints the estimate
+    /// and writes before/after overlays.
+    Calibrate(cmd::calibrate::CalibrateArgs),
+    /// Run an evaluation protocol (fixed perturbation list) and print the paper's table.
+    Eval(cmd::eval::EvalArgs),
+    /// The main job: render the bundled scene, apply known perturbations, recover them with
+    /// the bundled network cascade (depth generation, network, PnP) and print PASS/FAIL.
+    Selftest(cmd::selftest::SelftestArgs),
+    /// Train one stage of the UniCalib network on rendered datasets (checkpoints, resumable).
+    Train(cmd::train::TrainArgs),
+    /// Check that the native libraries (libtorch) load and run.
+    Doctor,
+}
+
+/// Where the flow comes from.
+#[derive(Clone, Copy, Debug, PartialEq, clap::ValueEnum)]
+pub enum FlowSource {
+    /// Ground-truth flow (optionally with --noise-px and --outliers): everything but the network.
+    Oracle,
+    /// The UniCalib network cascade.
+    Model,
+}
+
+/// Which networks run and how their predictions become an extrinsic (`--flow model`).
+#[derive(clap::Args)]
+pub struct CascadeArgs {
+    /// The first network's weights (default: the bundled cascade, weights/cascade.toml).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// The networks of the later passes, which refine the first one's estimate, in order
+    /// (repeat the flag; default, with no --weights: the bundled cascade's later stages).
+    #[arg(long)]
+    pub refine_weights: Vec<PathBuf>,
+    /// Run the first network alone.
+    #[arg(long)]
+    pub no_refine: bool,
+    /// Network + PnP passes (each re-projects with the previous estimate; at least one per
+    /// network, later passes repeat the last network). Default: the bundled cascade's
+    /// manifest, one per network for any other cascade.
+    #[arg(long)]
+    pub passes: Option<usize>,
+    /// Test-time views (centre, flip, sides, sides-flip; see unicalib_net::infer::TestViews)
+    /// in the last --view-passes passes. Default: the manifest's, the trained window otherwise.
+    #[arg(long)]
+    pub views: Option<TestViews>,
+    /// How many of the last passes use --views (default: all of them when --views is given).
+    #[arg(long)]
+    pub view_passes: Option<usize>,
+    /// Update iterations per network pass (default: each network's configured count).
+    #[arg(long)]
+    pub iters: Option<usize>,
+    /// Drop matches whose predicted outlier probability (alpha; with the mixture loss, the
+    /// wide component's weight) is above this, in every pass (1 keeps all). Only networks
+    /// trained with the mixture's learned component alive (the `-mix` lineage) predict a
+    /// usable alpha.
+    #[arg(long, default_value_t = 1.0)]
+    pub max_alpha: f64,
+    /// Do not weight matches by the predicted variance in the refinement.
+    #[arg(long)]
+    pub no_variance_weights: bool,
+    /// The estimated correction must lie within this multiple of the range the first network
+    /// was trained on (the range the initial error is assumed to lie in), on every axis, or
+    /// the sample is a failure instead of a wild estimate (`inf`: no check).
+    #[arg(long, default_value_t = DEFAULT_MAX_CORRECTION)]
+    pub max_correction: f64,
+    /// cpu or cuda.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+}
+
+/// What runs around the network's passes.
+#[derive(clap::Args)]
+pub struct RefineArgs {
+    /// Keep the network's estimate: no depth-edge refinement after the passes (by default the
+    /// estimate is refined by matching LiDAR range boundaries to the camera depth's edges at
+    /// full resolution, see unicalib_calib::edges).
+    #[arg(long)]
+    pub no_edge_refine: bool,
+    /// A TOML file of unicalib_calib::edges::EdgeRefineParams fields for the depth-edge
+    /// refinement (missing ones take the defaults).
+    #[arg(long)]
+    pub edge_params: Option<PathBuf>,
+    /// Use the sweeps as measured: no compensation of the rig's motion during each sweep (by
+    /// default, where a sequence has per-point times and poses, each pass moves the points to
+    /// the camera's exposure under its estimate, see unicalib_calib::depth::deskew).
+    #[arg(long)]
+    pub no_deskew: bool,
+}
+
+/// The flow, the networks and the solver, for `calibrate` and `eval`.
+#[derive(clap::Args)]
+pub struct FlowArgs {
+    /// Where the flow comes from (default: model if --weights or --refine-weights is given,
+    /// else oracle).
+    #[arg(long, value_enum)]
+    pub flow: Option<FlowSource>,
+    /// Gaussian noise added to oracle flow, pixels (1 sigma per component).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise_px: f64,
+    /// Fraction of oracle correspondences replaced by outliers (+-30 px).
+    #[arg(long, default_value_t = 0.0)]
+    pub outliers: f64,
+    /// RANSAC inlier threshold, pixels (default: 3 with oracle flow; with the network, its
+    /// own default at the network's resolution, unicalib_net::infer::model_pnp_params).
+    #[arg(long)]
+    pub threshold_px: Option<f64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub cascade: CascadeArgs,
+    #[command(flatten)]
+    pub refine: RefineArgs,
+}
+
+impl CascadeArgs {
+    /// The networks, coarse first, with their default passes and views.
+    pub fn plan(&self) -> Result<CascadePlan> {
+        Ok(CascadePlan::choose(
+            self.weights.as_deref(),
+            &self.refine_weights,
+            self.no_refine,
+        )?)
+    }
+
+    /// The inference options these flags and `refine` ask for, for the cascade `plan`.
+    pub fn infer_options(&self, plan: &CascadePlan, refine: &RefineArgs) -> Result<InferOptions> {
+        if !(0.0..=1.0).contains(&self.max_alpha) {
+            bail!("--max-alpha must be in [0, 1]");
+        }
+        if self.iters == Some(0) {
+            bail!("--iters must be at least 1");
+        }
+        let passes = self.passes.unwrap_or(plan.passes);
+        if passes == 0 {
+            bail!("--passes must be at least 1");
+        }
+        let all = passes.max(plan.weights.len());
+        let (views, view_passes) = test_views(self.views, self.view_passes, all, plan)?;
+        Ok(InferOptions {
+            max_alpha: self.max_alpha,
+            variance_weights: !self.no_variance_weights,
+            passes,
+            iters: self.iters,
+            views,
+            view_passes,
+            max_correction: max_correction(self.max_correction)?,
+            edge_refine: edge_params(refine.no_edge_refine, refine.edge_params.as_deref())?,
+            deskew: !refine.no_deskew,
+        })
+    }
+
+    pub fn device(&self) -> Result<Device> {
+        parse_device(&self.device)
+    }
+}
+
+impl FlowArgs {
+    pub fn source(&self) -> FlowSource {
+        let c = &self.cascade;
+        self.flow
+            .unwrap_or(if c.weights.is_some() || !c.refine_weights.is_empty() {
+                FlowSource::Model
+            } else {
+                FlowSource::Oracle
+            })
+    }
+
+    pub fn noise(&self) -> Result<OracleNoise> {
+        if !(0.0..=1.0).contains(&self.outliers) || self.noise_px.is_nan() || self.noise_px < 0.0 {
+            bail!("--outliers must be in [0, 1] and --noise-px non-negative");
+        }
+        Ok(OracleNoise {
+            noise_px: self.noise_px,
+            outlier_fraction: self.outliers,
+            outlier_px: 30.0,
+            seed: self.seed,
+        })
+    }
+
+    pub fn pnp(&self) -> Result<PnpParams> {
+        let base = match self.source() {
+            FlowSource::Model => unicalib_net::infer::model_pnp_params(),
+            FlowSource::Oracle => PnpParams::default(),
+        };
+        let p = PnpParams {
+            threshold_px: self.threshold_px.unwrap_or(base.threshold_px),
+            seed: self.seed,
+            ..base
+        };
+        // Checked here too, so that an evaluation fails at once instead of in every sample.
+        p.validate().context("--threshold-px")?;
+        Ok(p)
+    }
+}
+
+/// `--views` and `--view-passes`: views the user names apply to every pass (`all_passes`)
+/// unless `--view-passes` says how many of the last; without `--views`, the plan's.
+fn test_views(
+    views: Option<TestViews>,
+    view_passes: Option<usize>,
+    all_passes: usize,
+    plan: &CascadePlan,
+) -> Result<(TestViews, usize)> {
+    if view_passes == Some(0) {
+        bail!("--view-passes must be at least 1 (--views centre looks at the trained window only)");
+    }
+    Ok(match views {
+        Some(v) => (v, view_passes.unwrap_or(all_passes)),
+        None => (plan.views, view_passes.unwrap_or(plan.view_passes)),
+    })
+}
+
+pub fn parse_device(s: &str) -> Result<Device> {
+    match s {
+        "cpu" => Ok(Device::Cpu),
+        "cuda" => {
+            if !unicalib_net::libtorch_has_cuda_library() {
+                bail!("--device cuda: this binary is linked against the CPU-only libtorch (build the CUDA one with `make build-cuda`: target-cuda/release/unicalib)");
+            }
+            if !tch::Cuda::is_available() {
+                bail!("--device cuda: libtorch has CUDA but sees no CUDA device (no NVIDIA GPU, or its driver is not loaded)");
+            }
+            Ok(Device::Cuda(0))
+        }
+        other => bail!("unknown device {other:?} (cpu or cuda)"),
+    }
+}
+
+/// `--max-correction`: a positive multiple of the first network's trained range, `inf` for no
+/// check.
+pub fn max_correction(k: f64) -> Result<Option<f64>> {
+    match k {
+        k if k == f64::INFINITY => Ok(None),
+        k if k > 0.0 && k.is_finite() => Ok(Some(k)),
+        _ => bail!(
+            "--max-correction must be a positive multiple of the trained range (or inf), not {k}"
+        ),
+    }
+}
+
+/// `--no-edge-refine` / `--edge-params FILE`: the depth-edge refinement's settings, if any
+/// (on by default).
+pub fn edge_params(off: bool, file: Option<&Path>) -> Result<Option<EdgeRefineParams>> {
+    match file {
+        Some(_) if off => bail!("--edge-params and --no-edge-refine contradict each other"),
+        None if off => Ok(None),
+        None => Ok(Some(Default::default())),
+        Some(f) => {
+            let text = std::fs::read_to_string(f)
+                .with_context(|| format!("cannot read --edge-params {}", f.display()))?;
+            let p: EdgeRefineParams =
+                toml::from_str(&text).with_context(|| format!("--edge-params {}", f.display()))?;
+            p.validate()
+                .with_context(|| format!("--edge-params {}", f.display()))?;
+            Ok(Some(p))
+        }
+    }
+}
+
+/// The emulated estimator's error model named by `--camera-depth-error`: `perfect`,
+/// `default`, or a TOML file of [`MonoDepthErrorModel`] fields.
+pub fn camera_depth_error(s: &str) -> Result<MonoDepthErrorModel> {
+    match s {
+        "perfect" => Ok(MonoDepthErrorModel::perfect()),
+        "default" => Ok(MonoDepthErrorModel::default()),
+        file => {
+            let text = std::fs::read_to_string(file).with_context(|| {
+                format!(
+                    "--camera-depth-error {file:?}: not perfect, default or a readable TOML file"
+                )
+            })?;
+            toml::from_str(&text).with_context(|| {
+                format!("--camera-depth-error {file}: not a camera depth error model")
+            })
+        }
+    }
+}
+
+/// `--scene`, or the bundled scene where none is given.
+pub fn scene_or_bundled(scene: Option<PathBuf>) -> Result<PathBuf> {
+    match scene {
+        Some(s) => Ok(s),
+        None => Ok(unicalib_core::bundled::scene()?),
+    }
+}
+
+/// `--rig FILE`, or the default KITTI-like rig.
+pub fn rig_file(path: Option<&Path>) -> Result<unicalib_sim::rig_file::RigFile> {
+    match path {
+        Some(p) => unicalib_sim::rig_file::RigFile::load(p),
+        None => Ok(Default::default()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edge_refinement_is_on_by_default_and_its_settings_file_is_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let (good, bad) = (dir.path().join("good.toml"), dir.path().join("bad.toml"));
+        std::fs::write(&good, "search_px = 2.5\n").unwrap();
+        std::fs::write(&bad, "serch_px = 2.5\n").unwrap();
+        assert_eq!(edge_params(false, None).unwrap(), Some(Default::default()));
+        assert_eq!(edge_params(true, None).unwrap(), None);
+        let p = edge_params(false, Some(&good)).unwrap().unwrap();
+        assert_eq!((p.search_px, p.min_matches), (2.5, 30));
+        let e = format!("{:#}", edge_params(false, Some(&bad)).unwrap_err());
+        assert!(e.contains("serch_px"), "{e}");
+        assert!(
+            edge_params(true, Some(&good)).is_err(),
+            "contradicting flags"
+        );
+        assert!(edge_params(false, Some(&dir.path().join("none.toml"))).is_err());
+    }
+
+    #[test]
+    fn max_correction_is_a_positive_multiple_or_inf_for_no_check() {
+        assert_eq!(max_correction(2.0).unwrap(), Some(2.0));
+        assert_eq!(max_correction(f64::INFINITY).unwrap(), None);
+        for bad in [0.0, -1.0, f64::NAN, f64::NEG_INFINITY] {
+            let e = max_correction(bad).unwrap_err().to_string();
+            assert!(e.contains("--max-correction"), "{e}");
+        }
+    }
+
+    #[test]
+    fn camera_depth_error_is_a_preset_or_a_strict_toml_file() {
+        assert_eq!(
+            camera_depth_error("perfect").unwrap(),
+            MonoDepthErrorModel::perfect()
+        );
+        assert_eq!(
+            camera_depth_error("default").unwrap(),
+            MonoDepthErrorModel::default()
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("e.toml");
+        std::fs::write(&f, "scale_sigma = 0.1\n").unwrap();
+        let m = camera_depth_error(f.to_str().unwrap()).unwrap();
+        assert_eq!(m.scale_sigma, 0.1);
+        assert_eq!(
+            m.noise_rel_sigma,
+            MonoDepthErrorModel::default().noise_rel_sigma
+        );
+        std::fs::write(&f, "scale_sigmaa = 0.1\n").unwrap();
+        let e = format!("{:#}", camera_depth_error(f.to_str().unwrap()).unwrap_err());
+        assert!(e.contains("scale_sigmaa"), "a typo is named: {e}");
+        let e = format!("{:#}", camera_depth_error("no-such-file.toml").unwrap_err());
+        assert!(
+            e.contains("not perfect, default or a readable TOML file"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn views_come_from_the_flags_or_else_from_the_cascade_plan() {
+        let bundled = CascadePlan::choose(None, &[], false).unwrap();
+        let other = CascadePlan::choose(Some(Path::new("a")), &[], false).unwrap();
+        assert_eq!(
+            test_views(None, None, 7, &bundled).unwrap(),
+            (bundled.views, bundled.view_passes)
+        );
+        assert_eq!(
+            test_views(Some(TestViews::Flip), None, 7, &bundled).unwrap(),
+            (TestViews::Flip, 7)
+        );
+        assert_eq!(
+            test_views(Some(TestViews::Flip), Some(2), 3, &other).unwrap(),
+            (TestViews::Flip, 2)
+        );
+        assert_eq!(
+            test_views(None, None, 1, &other).unwrap(),
+            (TestViews::Centre, 0)
+        );
+        assert!(test_views(Some(TestViews::Sides), Some(0), 7, &bundled).is_err());
+    }
+}

@@ -1,0 +1,165 @@
+//! `bench`: the renderer, the classical pipeline, the GPU path and the network, as JSON.
+use crate::args::{parse_device, rig_file, scene_or_bundled};
+use crate::cmd::networks::load_nets;
+use anyhow::Result;
+use clap::Subcommand;
+use std::path::PathBuf;
+use tch::{Device, Tensor};
+use unicalib_net::StageConfig;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Network forward milliseconds per 960x320 frame for each config (random weights).
+    Network {
+        #[arg(long, value_delimiter = ',', default_value = "cpu,paper")]
+        configs: Vec<String>,
+        /// Also time these trained weights.
+        #[arg(long)]
+        weights: Option<PathBuf>,
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+        /// cpu or cuda.
+        #[arg(long, default_value = "cpu")]
+        device: String,
+    },
+    /// Per-stage pipeline milliseconds (projection, completion, PnP) at 960x320 and 1241x376,
+    /// one thread, with completion accuracy against GT depth.
+    Pipeline {
+        /// glTF scene (default: the bundled scenes/urban.gltf, found wherever the binary runs).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 20)]
+        reps: usize,
+    },
+    /// Camera depth on the GPU path (wgpu) against the CPU renderer: ms, Mrays/s, agreement
+    /// (needs a build with `--features gpu`).
+    Gpu(RenderBenchArgs),
+    /// Ray-casting throughput: camera and LiDAR Mrays/s, frames/s.
+    Render(RenderBenchArgs),
+}
+
+/// The frames both rendering benchmarks time.
+#[derive(clap::Args)]
+pub struct RenderBenchArgs {
+    /// glTF scene (default: the bundled scenes/urban.gltf, found wherever the binary runs).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Rig file (default: the KITTI-like rig).
+    #[arg(long)]
+    rig: Option<PathBuf>,
+    #[arg(long, default_value_t = 5)]
+    frames: u32,
+}
+
+pub fn run(c: &BenchCommand) -> Result<()> {
+    let json = match c {
+        BenchCommand::Network {
+            configs,
+            weights,
+            reps,
+            device,
+        } => {
+            return bench_network(
+                configs,
+                weights.as_deref(),
+                (*reps).max(1),
+                parse_device(device)?,
+            )
+        }
+        BenchCommand::Pipeline { scene, reps } => {
+            let f = unicalib_sim::bench::pipeline_frame(&scene_or_bundled(scene.clone())?)?;
+            let r = unicalib_calib::bench::bench_pipeline(
+                &f.points,
+                &f.camera,
+                &f.cam_from_lidar,
+                &f.gt_depth,
+                *reps,
+            )?;
+            serde_json::to_string_pretty(&r)?
+        }
+        BenchCommand::Gpu(a) => bench_gpu(a)?,
+        BenchCommand::Render(a) => {
+            let rig = rig_file(a.rig.as_deref())?;
+            let scene = scene_or_bundled(a.scene.clone())?;
+            let r = unicalib_sim::bench::bench_render(&scene, &rig, a.frames)?;
+            serde_json::to_string_pretty(&r)?
+        }
+    };
+    println!("{json}");
+    Ok(())
+}
+
+#[cfg(feature = "gpu")]
+fn bench_gpu(a: &RenderBenchArgs) -> Result<String> {
+    let rig = rig_file(a.rig.as_deref())?;
+    let scene = scene_or_bundled(a.scene.clone())?;
+    let r = unicalib_sim::bench::bench_gpu(&scene, &rig, a.frames)?;
+    Ok(serde_json::to_string_pretty(&r)?)
+}
+
+#[cfg(not(feature = "gpu"))]
+fn bench_gpu(_: &RenderBenchArgs) -> Result<String> {
+    anyhow::bail!(
+        "this binary was built without the GPU path: `cargo run --release --features gpu -- bench gpu`"
+    )
+}
+
+/// `bench network`: forward milliseconds of each config on one 960x320 frame (the network
+/// sees it at its config's downscale), eval mode, no gradients.
+fn bench_network(
+    configs: &[String],
+    weights: Option<&std::path::Path>,
+    reps: usize,
+    device: Device,
+) -> Result<()> {
+    let mut rows = vec![];
+    let mut items: Vec<(StageConfig, tch::nn::VarStore, unicalib_net::UniCalibNet)> = vec![];
+    for name in configs {
+        let cfg = StageConfig::load(name)?;
+        let vs = tch::nn::VarStore::new(device);
+        let net = unicalib_net::UniCalibNet::new(&vs.root(), &cfg.model);
+        items.push((cfg, vs, net));
+    }
+    if let Some(w) = weights {
+        let l = load_nets(&[w.into()], device)?.remove(0);
+        items.push((l.meta.config.clone(), l.vs, l.net));
+    }
+    for (cfg, vs, net) in &items {
+        let (w, h) = (
+            960 / cfg.data.downscale as i64,
+            320 / cfg.data.downscale as i64,
+        );
+        let (w, h) = (w / 8 * 8, h / 8 * 8);
+        let x = || Tensor::rand([1, 1, h, w], (tch::Kind::Float, device)) * 2.0 - 1.0;
+        let input = unicalib_net::NetInput {
+            lidar_dense: x(),
+            lidar_sparse: x(),
+            camera: x(),
+        };
+        let mut ms = vec![];
+        for i in 0..reps + 1 {
+            let t = std::time::Instant::now();
+            // What inference runs: the last iteration's prediction only.
+            let p = tch::no_grad(|| net.forward_last(&input, cfg.model.iters));
+            // Reading a value back waits for the device to finish.
+            let _ = p.flow.double_value(&[0, 0, 0, 0]);
+            if i > 0 {
+                ms.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        ms.sort_by(f64::total_cmp);
+        rows.push(serde_json::json!({
+            "config": cfg.name,
+            "weights": if weights.is_some() && std::ptr::eq(cfg, &items.last().unwrap().0) { "loaded" } else { "random" },
+            "parameters": unicalib_net::model::parameter_count(vs),
+            "input": [w, h],
+            "iters": cfg.model.iters,
+            "device": format!("{device:?}"),
+            "threads": tch::get_num_threads(),
+            "forward_ms_median": ms[ms.len() / 2],
+            "forward_ms_min": ms[0],
+        }));
+    }
+    println!("{}", serde_json::to_string_pretty(&rows)?);
+    Ok(())
+}

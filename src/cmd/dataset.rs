@@ -1,0 +1,112 @@
+//! `dataset make` and `dataset stats`.
+use crate::progress::bar;
+use anyhow::Result;
+use clap::Subcommand;
+use std::path::PathBuf;
+use unicalib_sim::dataset::{
+    make_dataset, sequence_folders, sequence_stats, Recipe, SequenceStats, Shard,
+};
+
+#[derive(Subcommand)]
+pub enum DatasetCommand {
+    /// Render the recipe's sequences (KITTI odometry layout + ground truth). Resumable: finished
+    /// frames are skipped. With --shard i/n, renders only sequences i, i+n, i+2n, ...
+    Make {
+        #[arg(long)]
+        recipe: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "0/1")]
+        shard: Shard,
+    },
+    /// Points per sweep, rings, range histogram, dynamic fractions and camera/LiDAR
+    /// consistency of a dataset or sequence folder.
+    Stats {
+        dir: PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(c: &DatasetCommand) -> Result<()> {
+    match c {
+        DatasetCommand::Make { recipe, out, shard } => make(recipe, out, *shard),
+        DatasetCommand::Stats { dir, json } => {
+            let mut all = vec![];
+            for f in sequence_folders(dir)? {
+                all.push(sequence_stats(&f)?);
+            }
+            match json {
+                true => println!("{}", serde_json::to_string_pretty(&all)?),
+                false => print_stats(&all),
+            }
+            Ok(())
+        }
+    }
+}
+
+fn make(recipe: &std::path::Path, out: &std::path::Path, shard: Shard) -> Result<()> {
+    let r = Recipe::load(recipe)?;
+    let pb = bar(
+        0,
+        "dataset [{bar:30}] {pos}/{len} frames {elapsed} (eta {eta})",
+    );
+    let t = std::time::Instant::now();
+    let m = make_dataset(&r, out, shard, |d, n| {
+        pb.set_length(n);
+        pb.set_position(d);
+    })?;
+    pb.finish();
+    let mine: Vec<_> = (m.sequences.iter())
+        .filter(|e| e.index % shard.count == shard.index)
+        .collect();
+    let frames: u32 = mine.iter().map(|e| e.frames).sum();
+    println!(
+        "dataset {}: {} sequences ({} in shard {}/{}), {frames} frames in {:.1} s, in {}",
+        r.name,
+        m.sequences.len(),
+        mine.len(),
+        shard.index,
+        shard.count,
+        t.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
+}
+
+fn percent(v: Option<f64>) -> String {
+    v.map_or("n/a".to_string(), |h| format!("{:.2}%", 100.0 * h))
+}
+
+fn print_stats(all: &[SequenceStats]) {
+    println!("| sequence | frames | points/sweep (mean, min-max) | rings | dynamic points | dynamic pixels | in-view points hidden from camera | pixels hidden from LiDAR | agree | edge | disagree |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for s in all {
+        println!(
+            "| {} | {} | {:.0} ({}-{}) | {} | {:.2}% | {:.2}% | {} | {} | {:.2}% | {:.2}% | {:.2}% |",
+            s.folder,
+            s.frames,
+            s.points_per_sweep_mean,
+            s.points_per_sweep_min,
+            s.points_per_sweep_max,
+            s.rings,
+            100.0 * s.dynamic_point_fraction,
+            100.0 * s.dynamic_pixel_fraction,
+            percent(s.hidden_from_camera_fraction),
+            percent(s.hidden_from_lidar_fraction),
+            100.0 * s.consistency_agree,
+            100.0 * s.consistency_edge,
+            100.0 * s.consistency_disagree
+        );
+    }
+    for s in all {
+        if let Some(why) = &s.hidden_not_measured {
+            println!("{}: hidden fractions not measured: {why}", s.folder);
+        }
+    }
+    println!("range histogram (returns per 10 m bin, last bin > 100 m):");
+    for s in all {
+        println!("  {}: {:?}", s.folder, s.range_histogram);
+    }
+}

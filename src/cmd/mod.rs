@@ -1,0 +1,13 @@
+//! One module per command (`render.rs` holds the simulator's four: render, demo, overlay,
+//! export); `networks.rs` loads a cascade for the commands that run one.
+pub mod bench;
+pub mod calibrate;
+pub mod dataset;
+pub mod doctor;
+pub mod eval;
+pub mod eval_model;
+pub mod networks;
+pub mod render;
+pub mod scene;
+pub mod selftest;
+pub mod train;
