@@ -8,6 +8,7 @@ use tch::Device;
 use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
 use unicalib_calib::edges::EdgeRefineParams;
 use unicalib_calib::oracle::OracleNoise;
+use unicalib_calib::pipeline::PipelineOptions;
 use unicalib_calib::pnp::PnpParams;
 use unicalib_net::cascade::CascadePlan;
 use unicalib_net::infer::{InferOptions, TestViews, DEFAULT_MAX_CORRECTION};
@@ -210,6 +211,22 @@ impl FlowArgs {
             } else {
                 FlowSource::Oracle
             })
+    }
+
+    /// The pipeline around the oracle flow: `--passes` (default 1), the edge step and motion
+    /// compensation as for the network; it has no trained range to bound.
+    pub fn oracle_options(&self) -> Result<PipelineOptions> {
+        let passes = self.cascade.passes.unwrap_or(1);
+        if passes == 0 {
+            bail!("--passes must be at least 1");
+        }
+        let r = &self.refine;
+        Ok(PipelineOptions {
+            passes,
+            max_correction: max_correction(self.cascade.max_correction)?,
+            edge_refine: edge_params(r.no_edge_refine, r.edge_params.as_deref())?,
+            deskew: !r.no_deskew,
+        })
     }
 
     pub fn noise(&self) -> Result<OracleNoise> {

@@ -453,6 +453,7 @@ fn calibrate_and_eval_with_oracle_flow() {
             "exp1",
             "--per-frame",
             "3",
+            "--no-edge-refine",
             "--out",
             "ev",
         ],
@@ -466,10 +467,42 @@ fn calibrate_and_eval_with_oracle_flow() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("ev/report.json")).unwrap()).unwrap();
     assert_eq!(report["samples"].as_array().unwrap().len(), 6);
+    // Exact flow without the edge step recovers every perturbation exactly.
+    let overall = &report["overall"]["summary"];
     assert!(
-        report["summary"]["trans_mean_cm"].as_f64().unwrap() < 0.01,
+        overall["trans_mean_cm"].as_f64().unwrap() < 0.01,
+        "{overall}"
+    );
+    // The oracle runs the same pipeline as the network: by default the edge step follows
+    // its pass, and each sample says what it did.
+    let out = unicalib(
+        &[
+            "eval",
+            "--data",
+            "seq",
+            "--protocol",
+            "exp1",
+            "--per-frame",
+            "3",
+            "--out",
+            "ev3",
+        ],
+        d,
+    );
+    assert!(
+        out.status.success(),
         "{}",
-        report["summary"]
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("ev3/report.json")).unwrap()).unwrap();
+    let samples = report["samples"].as_array().unwrap();
+    assert!(
+        samples
+            .iter()
+            .all(|s| !s["edge"].is_null() && !s["network_error"].is_null()),
+        "{}",
+        report["samples"]
     );
     assert!(d.join("ev/error_cdf.png").exists() && d.join("seq/perturbations_exp1.json").exists());
     // The stored list is reused: a second run gives the same perturbations.

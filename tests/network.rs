@@ -4,10 +4,11 @@
 use std::path::Path;
 use std::process::Command;
 use tch::{nn, Device, Kind, Tensor};
+use unicalib_calib::frame::CalibFrame;
+use unicalib_calib::sample::{make_sample, View};
 use unicalib_net::checkpoint::{self, CheckpointMeta};
 use unicalib_net::config::StageConfig;
 use unicalib_net::corr::CorrPyramid;
-use unicalib_net::data::{make_sample, FrameData, View};
 use unicalib_net::loss::{pixel_loss, sequence_loss, LossKind};
 use unicalib_net::model::{
     convex_upsample, coords_grid, parameter_count, CameraFeatureCache, NetInput, Prediction,
@@ -559,8 +560,8 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     let seq = rendered_sequence(dir.path());
     let cfg = tiny();
     let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
-    let frames: Vec<FrameData> = (0..2)
-        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
+    let frames: Vec<CalibFrame> = (0..2)
+        .map(|i| CalibFrame::from_sequence(&layout, i).unwrap())
         .collect();
     // A sample's flow at its LiDAR pixels is the reprojection under the true extrinsic, and a
     // flip mirrors it.
@@ -874,27 +875,27 @@ fn assert_halves_the_rotation_error(
 
 #[test]
 fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
-    use unicalib_net::infer::{
-        calibrate_frame, calibrate_frames, model_pnp_params, CalibFailure, InferOptions,
-    };
+    use unicalib_calib::pipeline::CalibFailure;
+    use unicalib_net::infer::{calibrate_frame, calibrate_frames, model_pnp_params, InferOptions};
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let l = checkpoint::load_weights(&root.join("weights/unicalib-cpu.safetensors"), Device::Cpu)
         .unwrap();
     let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
-    let frames: Vec<FrameData> = (0..2)
-        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
+    let frames: Vec<CalibFrame> = (0..2)
+        .map(|i| CalibFrame::from_sequence(&layout, i).unwrap())
         .collect();
     let p = unicalib_calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
     let (pnp, opts, stages) = (model_pnp_params(), InferOptions::default(), [l.stage()]);
-    let run = |fs: &[&FrameData]| calibrate_frames(&stages, fs, &p, &pnp, &opts, 3, Device::Cpu);
+    let run = |fs: &[&CalibFrame]| calibrate_frames(&stages, fs, &p, &pnp, &opts, 3, Device::Cpu);
     // One frame "together" is the per-frame calibration, digit for digit.
     let single = calibrate_frame(&stages, &frames[0], &p, &pnp, &opts, 3, Device::Cpu)
         .unwrap()
+        .calibration
         .result
         .unwrap();
-    let alone = run(&[&frames[0]]).unwrap().result.unwrap();
+    let alone = run(&[&frames[0]]).unwrap().calibration.result.unwrap();
     assert_eq!(single.cam_from_lidar, alone.cam_from_lidar);
     // An estimate beyond the allowed multiple of the first network's range (Exp2's +-10 deg,
     // +-0.25 m) is a failure, not an estimate: at 1% of it, this Exp1 correction is beyond.
@@ -913,20 +914,20 @@ fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
     );
     let strict = strict.unwrap();
     // The passes' own estimate is out of bounds too: no error to report for it.
-    assert_eq!(strict.network_error, None);
-    match strict.result {
+    assert_eq!(strict.passes_error, None);
+    match &strict.result {
         Err(CalibFailure::BeyondTrainedRange {
             factor, rot_deg, ..
-        }) => assert_eq!((factor, rot_deg), (0.01, 10.0)),
+        }) => assert_eq!((*factor, *rot_deg), (0.01, 10.0)),
         r => panic!("expected a failure beyond the trained range, got {r:?}"),
     }
     let unchecked = calibrate_frame(&stages, &frames[0], &p, &pnp, &with(None), 3, Device::Cpu);
     let unchecked = unchecked.unwrap();
     assert_eq!((unchecked.passes, &unchecked.stop), (1, &None));
     // Without the edge refinement the passes' error is the result's.
-    assert_eq!(unchecked.network_error, Some(single.error));
+    assert_eq!(unchecked.passes_error, Some(single.error));
     assert_eq!(
-        unchecked.result.unwrap().cam_from_lidar,
+        unchecked.calibration.result.unwrap().cam_from_lidar,
         single.cam_from_lidar
     );
     // With it, the result moves from the passes' estimate, whose error is still reported.
@@ -935,16 +936,20 @@ fn frames_calibrated_together_give_one_estimate_and_a_wild_one_is_a_failure() {
         ..opts
     };
     let refined = calibrate_frame(&stages, &frames[0], &p, &pnp, &edged, 3, Device::Cpu).unwrap();
-    assert_eq!(refined.network_error, Some(single.error));
+    assert_eq!(refined.passes_error, Some(single.error));
     match (&refined.edge, &refined.result) {
-        (Some(unicalib_net::infer::EdgeOutcome::Refined { matches, .. }), Ok(r)) => {
+        (Some(unicalib_calib::pipeline::EdgeOutcome::Refined { matches, .. }), Ok(r)) => {
             assert!(*matches >= 30, "{matches}");
             assert_ne!(r.cam_from_lidar, single.cam_from_lidar);
         }
         r => panic!("expected a refined estimate, got {r:?}"),
     }
     // Two frames: one PnP over both frames' matches, and a real correction.
-    let both = run(&[&frames[0], &frames[1]]).unwrap().result.unwrap();
+    let both = run(&[&frames[0], &frames[1]])
+        .unwrap()
+        .calibration
+        .result
+        .unwrap();
     assert!(
         both.correspondences > single.correspondences + 1000,
         "{} vs {}",
@@ -985,15 +990,17 @@ fn a_full_resolution_stage_refines_a_half_resolution_one_over_the_same_window() 
         .collect();
     assert_eq!(sizes, [(480, 160), (960, 320)]);
     let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
-    let frame = FrameData::from_sequence(&layout, 0).unwrap();
+    let frame = CalibFrame::from_sequence(&layout, 0).unwrap();
     let p = unicalib_calib::perturb::PerturbRange::EXP1.test_list(5, 1)[0];
     let (pnp, opts) = (model_pnp_params(), InferOptions::default());
     let first = calibrate_frame(&stages[..1], &frame, &p, &pnp, &opts, 3, Device::Cpu)
         .unwrap()
+        .calibration
         .result
         .unwrap();
     let both = calibrate_frame(&stages, &frame, &p, &pnp, &opts, 3, Device::Cpu)
         .unwrap()
+        .calibration
         .result
         .unwrap();
     // The second pass ran (its matches are full-resolution pixels of the bigger window) and
@@ -1012,8 +1019,8 @@ fn overfit_fixed_real_samples() {
     let mut cfg = StageConfig::load(&std::env::var("NET_CONFIG").unwrap_or("tiny".into())).unwrap();
     cfg.train.batch_size = 4;
     let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
-    let frames: Vec<FrameData> = (0..2)
-        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
+    let frames: Vec<CalibFrame> = (0..2)
+        .map(|i| CalibFrame::from_sequence(&layout, i).unwrap())
         .collect();
     let samples = unicalib_net::train::step_samples(&frames, &cfg, 0).unwrap();
     let batch = unicalib_net::data::collate(&samples, Device::Cpu);
@@ -1061,7 +1068,7 @@ fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_c
     std::fs::write(&rig, "[timing]\nstart_time = 5.0\n").unwrap();
     let seq = rendered_sequence_with(dir.path(), &["--rig".as_ref(), rig.as_os_str()]);
     let layout = SequenceLayout::new(&seq);
-    let f = FrameData::from_sequence(&layout, 1).unwrap();
+    let f = CalibFrame::from_sequence(&layout, 1).unwrap();
     let sweep = (f.sweep.as_ref()).expect("velodyne_meta, sequence.json and poses are there");
     assert_eq!(sweep.dt.len(), f.points.len());
     assert!(sweep.dt.iter().all(|t| t.abs() <= 0.1), "within one sweep");
@@ -1115,7 +1122,7 @@ fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_c
     let m = layout.velodyne_meta(1);
     let bytes = std::fs::read(&m).unwrap();
     std::fs::write(&m, &bytes[..bytes.len() - 8]).unwrap();
-    let e = FrameData::from_sequence(&layout, 1)
+    let e = CalibFrame::from_sequence(&layout, 1)
         .unwrap_err()
         .to_string();
     assert!(e.contains("velodyne_meta"), "{e}");
@@ -1123,13 +1130,13 @@ fn a_rendered_sequence_brings_its_sweep_motion_and_compensating_it_matches_the_c
     // Times that stand still give no velocity: an error, not a silent skip.
     let times = std::fs::read_to_string(layout.times()).unwrap();
     std::fs::write(layout.times(), "5.0\n5.0\n").unwrap();
-    let e = FrameData::from_sequence(&layout, 1)
+    let e = CalibFrame::from_sequence(&layout, 1)
         .unwrap_err()
         .to_string();
     assert!(e.contains("times.txt") && e.contains("increase"), "{e}");
     std::fs::write(layout.times(), times).unwrap();
     std::fs::remove_file(layout.poses()).unwrap();
-    assert!(FrameData::from_sequence(&layout, 1)
+    assert!(CalibFrame::from_sequence(&layout, 1)
         .unwrap()
         .sweep
         .is_none());
@@ -1174,8 +1181,8 @@ fn on_a_cuda_device_the_network_matches_the_cpu_trains_and_calibrates() {
     let dir = tempfile::tempdir().unwrap();
     let seq = rendered_sequence(dir.path());
     let layout = unicalib_core::io::sequence::SequenceLayout::new(&seq);
-    let frames: Vec<FrameData> = (0..2)
-        .map(|i| FrameData::from_sequence(&layout, i).unwrap())
+    let frames: Vec<CalibFrame> = (0..2)
+        .map(|i| CalibFrame::from_sequence(&layout, i).unwrap())
         .collect();
     let run = dir.path().join("run");
     let r = train(

@@ -1,19 +1,22 @@
 //! `calibrate`: one frame or all of a sequence, from a perturbed initial extrinsic, with the
 //! oracle flow or the network cascade; prints each estimate and writes before/after overlays.
-use crate::args::{FlowArgs, FlowSource};
-use crate::cmd::networks::load_plan;
+use crate::args::FlowArgs;
+use crate::cmd::networks::{flow_source, networks_for};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use unicalib_calib::depth::camera_depth::{CameraDepth, DepthFiles};
 use unicalib_calib::depth::deskew::SweepMotion;
-use unicalib_calib::oracle::{calibrate_with_oracle, FrameCalibration};
+use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
+use unicalib_calib::metrics::CalibError;
 use unicalib_calib::overlay::{draw_overlay, parse_perturbation, project_points};
 use unicalib_calib::perturb::Perturbation;
+use unicalib_calib::pipeline::{
+    calibrate, Calibration, EdgeOutcome, FlowReport, FlowSource, FrameCalibration, PipelineOptions,
+};
+use unicalib_calib::pnp::PnpParams;
 use unicalib_core::io::frame::{read_frame, Frame, Layout};
 use unicalib_core::io::images::write_rgb_png;
 use unicalib_core::io::sequence::SequenceLayout;
-use unicalib_net::data::{CameraDepthSource, FrameData};
-use unicalib_net::infer::{calibrate_frame, calibrate_frames, EdgeOutcome, ModelCalibration};
 
 #[derive(clap::Args)]
 pub struct CalibrateArgs {
@@ -57,45 +60,26 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         true => (0..layout.frame_count()?).collect(),
         false => vec![a.frame],
     };
-    let model = a.flow.source() == FlowSource::Model;
-    if a.joint && !(a.all && model) {
-        bail!("--joint needs --all and --flow model");
+    if a.joint && !a.all {
+        bail!("--joint needs --all");
     }
-    let (noise, pnp) = (a.flow.noise()?, a.flow.pnp()?);
-    let mut from_model = match model {
-        true => Some(calibrate_model(a, &frames, &p, &pnp)?.into_iter()),
-        false => None,
+    let pnp = a.flow.pnp()?;
+    let nets = networks_for(&a.flow, None)?;
+    let stages = nets.as_ref().map_or(vec![], |n| n.stages());
+    let (mut source, opts) = flow_source(&a.flow, nets.as_ref(), &stages)?;
+    let model = nets.is_some();
+    let run = Run {
+        a,
+        p,
+        pnp,
+        opts,
+        model,
+        layout,
     };
-    let mut errors = vec![];
-    for &i in &frames {
-        let f = read_frame(Layout::Odometry, &a.data, i, None)
-            .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
-        let outcome = if let Some(v) = from_model.as_mut() {
-            v.next().context("one outcome per frame")?
-        } else if f.points.is_empty() {
-            Err(anyhow::anyhow!("frame {i} has an empty point cloud"))
-        } else {
-            // No ground truth is the sequence's problem, not one frame's: the command fails.
-            let gt = f
-                .cam_from_lidar
-                .context("the sequence's calib.txt gives no ground truth")?;
-            calibrate_with_oracle(&f.points, &f.camera, &gt, &p, &noise, &pnp, i as u64)
-                .with_context(|| format!("calibrating frame {i}"))
-        };
-        // One frame of --all that cannot be calibrated (a view filled by a truck, an empty
-        // scan) is reported and skipped, whichever flow; a single frame's failure is the
-        // command's.
-        let r = match outcome {
-            Ok(r) => r,
-            Err(e) if frames.len() > 1 => {
-                println!("frame {i}: FAILED: {e:#}");
-                continue;
-            }
-            Err(e) => return Err(e),
-        };
-        print_estimate(i, &r, &f, &a.out)?;
-        errors.push(r.error);
-    }
+    let errors = match a.joint {
+        true => run.joint(&frames, &mut *source)?,
+        false => run.each(&frames, &mut *source)?,
+    };
     if frames.len() > 1 {
         if errors.is_empty() {
             bail!("none of the {} frames could be calibrated", frames.len());
@@ -111,6 +95,83 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// One `calibrate` command's settings, resolved from its flags.
+struct Run<'a> {
+    a: &'a CalibrateArgs,
+    p: Perturbation,
+    pnp: PnpParams,
+    opts: PipelineOptions,
+    /// The network calibrates (it needs camera depth; the oracle's edge step can do without).
+    model: bool,
+    layout: SequenceLayout,
+}
+
+impl Run<'_> {
+    /// Frame `i` as read, and as the pipeline holds it (`Err`: this frame cannot be prepared,
+    /// such as an empty scan; a sequence without ground truth fails the command).
+    fn read(&self, i: u32) -> Result<(Frame, Result<CalibFrame>)> {
+        let a = self.a;
+        let f = read_frame(Layout::Odometry, &a.data, i, None)
+            .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
+        let gt = f
+            .cam_from_lidar
+            .context("the sequence's calib.txt gives no ground truth")?;
+        let depth = camera_depth(&self.layout, &f, i, a.camera_depth.as_deref(), self.model)?;
+        let name = format!("{}/{i:06}", a.data.display());
+        let cf = CalibFrame::new(name, i, f.points.clone(), &f.camera, gt, depth).and_then(|cf| {
+            // unicalib's own sequences carry the sweep's timing and the rig's motion.
+            let sweep = SweepMotion::from_sequence(&self.layout, i, cf.points.len())?;
+            cf.with_sweep(sweep)
+        });
+        let cf = cf.with_context(|| format!("calibrating frame {i}"));
+        Ok((f, cf))
+    }
+
+    /// Each frame on its own: one frame of several that cannot be calibrated (a view filled
+    /// by a truck, an empty scan) is reported and skipped; a single frame's failure is the
+    /// command's.
+    fn each(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<CalibError>> {
+        let mut errors = vec![];
+        for &i in frames {
+            let (f, cf) = self.read(i)?;
+            let outcome = cf.and_then(|cf| {
+                let c = calibrate(source, &[&cf], &self.p, &self.pnp, &self.opts, i as u64)?;
+                report(&format!("frame {i}"), &c, source.flow_report());
+                c.result.with_context(|| format!("calibrating frame {i}"))
+            });
+            match outcome {
+                Ok(r) => {
+                    print_estimate(i, &r, &f, &self.a.out)?;
+                    errors.push(r.error);
+                }
+                Err(e) if frames.len() > 1 => println!("frame {i}: FAILED: {e:#}"),
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(errors)
+    }
+
+    /// One estimate for the rig from every frame's matches: it applies to each frame.
+    fn joint(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<CalibError>> {
+        let (mut read, mut held) = (vec![], vec![]);
+        for &i in frames {
+            let (f, cf) = self.read(i)?;
+            read.push((i, f));
+            held.push(cf?);
+        }
+        let all: Vec<&CalibFrame> = held.iter().collect();
+        let seed = frames.first().copied().unwrap_or(0) as u64;
+        let c = calibrate(source, &all, &self.p, &self.pnp, &self.opts, seed)?;
+        let what = format!("{} frames together", held.len());
+        report(&what, &c, source.flow_report());
+        let r = c.result.with_context(|| format!("calibrating {what}"))?;
+        for (i, f) in &read {
+            print_estimate(*i, &r, f, &self.a.out)?;
+        }
+        Ok(vec![r.error; read.len()])
+    }
 }
 
 /// Prints one frame's estimate and its error, and writes its before/after overlays.
@@ -148,76 +209,14 @@ fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path) -> Result
     Ok(())
 }
 
-/// `calibrate --flow model`: each frame's outcome is its own (a frame the cascade cannot
-/// calibrate does not stop the others); a joint calibration's one estimate is every frame's.
-fn calibrate_model(
-    a: &CalibrateArgs,
-    frames: &[u32],
-    p: &Perturbation,
-    pnp: &unicalib_calib::pnp::PnpParams,
-) -> Result<Vec<Result<FrameCalibration>>> {
-    let c = &a.flow.cascade;
-    let (plan, device) = (c.plan()?, c.device()?);
-    let filter = c.infer_options(&plan, &a.flow.refine)?;
-    let loaded = load_plan(&plan, device, None)?;
-    let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
-    // Per frame, each frame is calibrated as it is read; only a joint calibration holds them all.
-    let (mut out, mut held) = (vec![], vec![]);
-    let layout = SequenceLayout::new(&a.data);
-    for &i in frames {
-        let f = read_frame(Layout::Odometry, &a.data, i, None)
-            .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
-        let gt = f
-            .cam_from_lidar
-            .context("the sequence's calib.txt gives no ground truth")?;
-        let depth = camera_depth(&layout, &f, i, a.camera_depth.as_deref())?;
-        let name = format!("{}/{i:06}", a.data.display());
-        let fd = FrameData::new(name, i, f.points, &f.camera, gt, depth).and_then(|fd| {
-            // unicalib's own sequences carry the sweep's timing and the rig's motion.
-            let sweep = SweepMotion::from_sequence(&layout, i, fd.points.len())?;
-            fd.with_sweep(sweep)
-        });
-        let fd = match fd {
-            Ok(fd) => fd,
-            // A frame that cannot be prepared (an empty scan) is that frame's failure; a joint
-            // calibration needs every frame it was given.
-            Err(e) if !a.joint => {
-                out.push(Err(
-                    anyhow::Error::from(e).context(format!("calibrating frame {i}"))
-                ));
-                continue;
-            }
-            Err(e) => return Err(e.into()),
-        };
-        if a.joint {
-            held.push(fd);
-            continue;
-        }
-        let c = calibrate_frame(&stages, &fd, p, pnp, &filter, i as u64, device)?;
-        report(&format!("frame {i}"), &c);
-        out.push(c.result.with_context(|| format!("calibrating frame {i}")));
-    }
-    if a.joint {
-        // One estimate for the rig, from every frame's matches: it applies to each frame.
-        let all: Vec<&FrameData> = held.iter().collect();
-        let seed = frames.first().copied().unwrap_or(0) as u64;
-        let c = calibrate_frames(&stages, &all, p, pnp, &filter, seed, device)?;
-        report(&format!("{} frames together", held.len()), &c);
-        let r = c
-            .result
-            .with_context(|| format!("calibrating {} frames together", held.len()))?;
-        out = held.iter().map(|_| Ok(r.clone())).collect();
-    }
-    Ok(out)
-}
-
-/// Frame `i`'s camera depth for the network: `--camera-depth` maps, or the sequence's ground
-/// truth through the emulated estimator.
+/// Frame `i`'s camera depth: `--camera-depth` maps, or the sequence's ground truth through
+/// the emulated estimator; without either, the network fails and the oracle goes without.
 fn camera_depth(
     layout: &SequenceLayout,
     f: &Frame,
     i: u32,
     given: Option<&Path>,
+    needed: bool,
 ) -> Result<CameraDepthSource> {
     if let Some(dir) = given {
         let files = DepthFiles {
@@ -231,6 +230,9 @@ fn camera_depth(
         return Ok(CameraDepthSource::Given(files.depth(i, f.width, f.height)?));
     }
     let path = layout.depth(i);
+    if !path.exists() && !needed {
+        return Ok(CameraDepthSource::Absent);
+    }
     if !path.exists() {
         bail!(
             "{} does not exist: the network needs camera depth; pass --camera-depth DIR with a monocular estimator's maps",
@@ -249,12 +251,14 @@ fn camera_depth(
     Ok(CameraDepthSource::Emulate(d))
 }
 
-/// What the cascade did for one calibration: flow error, stage times, early stop, edge step.
-fn report(what: &str, c: &ModelCalibration) {
+/// What the pipeline did for one calibration: flow error (where the source measures it),
+/// stage times, early stop, edge step.
+fn report(what: &str, c: &Calibration, flow: Option<FlowReport>) {
     let t = c.times;
+    let epe = flow.map_or(String::new(), |f| format!("EPE {:.3} px; ", f.flow.epe));
     println!(
-        "{what}: EPE {:.3} px; projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, motion compensation {:.1} ms",
-        c.flow.epe, t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.deskew_ms
+        "{what}: {epe}projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, motion compensation {:.1} ms",
+        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.deskew_ms
     );
     if let Some(why) = &c.stop {
         println!("{what}: the cascade stopped early, {why}");
@@ -266,14 +270,14 @@ fn report(what: &str, c: &ModelCalibration) {
                 t.edge_ms
             );
             // Against the sequence's ground truth, as the final error is.
-            if let Some(e) = &c.network_error {
+            if let Some(e) = &c.passes_error {
                 println!(
                     "{what}: before the edge refinement the error was {:.3} cm / {:.4} deg",
                     e.trans_mean_cm, e.rot_mean_deg
                 );
             }
         }
-        Some(EdgeOutcome::Kept(why)) => println!("{what}: kept the network's estimate: {why}"),
+        Some(EdgeOutcome::Kept(why)) => println!("{what}: kept the passes' estimate: {why}"),
         None => {}
     }
 }

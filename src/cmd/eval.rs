@@ -1,12 +1,9 @@
-//! `eval`: a protocol's fixed perturbation list over a dataset, with the oracle flow here and
-//! the network cascade in [`crate::cmd::eval_model`].
+//! `eval`: a protocol's fixed perturbation list over a dataset, with the oracle flow or the
+//! network cascade, through one evaluation ([`crate::cmd::evaluation`]).
 use crate::args::{FlowArgs, FlowSource};
-use crate::progress::bar;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
-use unicalib_calib::eval::{evaluate_oracle, plot_errors, EvalConfig};
 use unicalib_calib::perturb::PerturbRange;
-use unicalib_core::io::sequence::SequenceLayout;
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -25,7 +22,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub max_frames: Option<u32>,
     /// Calibrate this many consecutive frames together (one PnP over all their matches per
-    /// pass; --flow model). 1 is the paper's per-frame protocol.
+    /// pass). 1 is the paper's per-frame protocol.
     #[arg(long, default_value_t = 1)]
     pub joint_frames: usize,
     /// With --flow model, the emulated monocular estimator's error for every network:
@@ -34,7 +31,7 @@ pub struct EvalArgs {
     /// defaults). Default: each network's own training setting.
     #[arg(long)]
     pub camera_depth_error: Option<String>,
-    /// With --flow model, a diagnostic: leave out the LiDAR points that the ground truth
+    /// A diagnostic: leave out the LiDAR points that the ground truth
     /// (velodyne_meta/) puts on moving objects, as a perfect segmenter of moving objects
     /// would. Against a run without it, this tells how much of the error moving objects cause
     /// through their points, and how much through what they hide.
@@ -71,17 +68,8 @@ impl EvalArgs {
 
     /// The flags that need the network, refused with the oracle.
     fn check_model_only(&self) -> Result<()> {
-        if self.flow.source() == FlowSource::Model {
-            return Ok(());
-        }
-        if self.joint_frames > 1 {
-            bail!("--joint-frames needs --flow model");
-        }
-        if self.drop_moving_points {
-            bail!("--drop-moving-points needs --flow model");
-        }
-        if self.camera_depth_error.is_some() {
-            bail!("--camera-depth-error needs --flow model (the oracle uses no camera depth)");
+        if self.flow.source() == FlowSource::Oracle && self.camera_depth_error.is_some() {
+            bail!("--camera-depth-error needs --flow model (it replaces the networks' estimator models)");
         }
         Ok(())
     }
@@ -97,41 +85,5 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     a.check_model_only()?;
     let list_seed = 0x5EED_0000 + a.protocol.len() as u64;
-    if a.flow.source() == FlowSource::Model {
-        return crate::cmd::eval_model::run(a, range, list_seed);
-    }
-    let cfg = EvalConfig {
-        protocol: a.protocol.clone(),
-        range,
-        per_frame: a.per_frame,
-        max_frames: a.max_frames,
-        noise: a.flow.noise()?,
-        pnp: a.flow.pnp()?,
-        list_seed,
-    };
-    let layout = SequenceLayout::new(&a.data);
-    let pb = bar(0, "eval [{bar:30}] {pos}/{len} samples {elapsed}");
-    let report = evaluate_oracle(&layout, &cfg, |i, n| {
-        pb.set_length(n as u64);
-        pb.set_position(i as u64);
-    })?;
-    pb.finish_and_clear();
-    let label = format!("{} ({:?} flow)", a.protocol, a.flow.source());
-    println!("{}", report.flow);
-    print!("{}", report.summary.table(&label));
-    println!(
-        "failures: {} of {}; {:.2} ms per sample",
-        report.failures,
-        report.samples.len(),
-        report.mean_ms_per_sample
-    );
-    let json = a.out.join("report.json");
-    unicalib_core::io::atomic::write_atomic(
-        &json,
-        serde_json::to_string_pretty(&report)?.as_bytes(),
-    )?;
-    let png = a.out.join("error_cdf.png");
-    plot_errors(&report, &png)?;
-    println!("wrote {} and {}", json.display(), png.display());
-    Ok(())
+    crate::cmd::evaluation::run(a, range, list_seed)
 }

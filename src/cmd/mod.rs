@@ -5,7 +5,7 @@ pub mod calibrate;
 pub mod dataset;
 pub mod doctor;
 pub mod eval;
-pub mod eval_model;
+pub mod evaluation;
 pub mod networks;
 pub mod render;
 pub mod scene;

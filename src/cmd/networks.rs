@@ -1,12 +1,73 @@
 //! Loading a cascade for a command: the plan's weights, the manifest's checks, the camera
 //! depth error override, and the names tables print.
-use crate::args::camera_depth_error;
+use crate::args::{camera_depth_error, CascadeArgs, FlowArgs, FlowSource as Source, RefineArgs};
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use tch::Device;
+use unicalib_calib::oracle::OracleFlow;
+use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
 use unicalib_net::cascade::CascadePlan;
 use unicalib_net::checkpoint::{load_cascade, LoadedNet};
-use unicalib_net::infer::{InferOptions, TestViews};
+use unicalib_net::infer::{CascadeFlow, InferOptions, Stage, TestViews};
+
+/// A loaded cascade with the options it runs with.
+pub struct Networks {
+    pub plan: CascadePlan,
+    pub loaded: Vec<LoadedNet>,
+    pub filter: InferOptions,
+    pub device: Device,
+}
+
+impl Networks {
+    /// The cascade the flags name, loaded ([`load_plan`]).
+    pub fn load(c: &CascadeArgs, refine: &RefineArgs, depth_error: Option<&str>) -> Result<Self> {
+        let (plan, device) = (c.plan()?, c.device()?);
+        let filter = c.infer_options(&plan, refine)?;
+        let loaded = load_plan(&plan, device, depth_error)?;
+        Ok(Networks {
+            plan,
+            loaded,
+            filter,
+            device,
+        })
+    }
+
+    pub fn stages(&self) -> Vec<Stage<'_>> {
+        self.loaded.iter().map(|l| l.stage()).collect()
+    }
+}
+
+/// The networks when the flags ask for the model flow (None: the oracle).
+pub fn networks_for(flow: &FlowArgs, depth_error: Option<&str>) -> Result<Option<Networks>> {
+    match flow.source() {
+        Source::Model => Ok(Some(Networks::load(
+            &flow.cascade,
+            &flow.refine,
+            depth_error,
+        )?)),
+        Source::Oracle => Ok(None),
+    }
+}
+
+/// The flow source and the pipeline options a command calibrates with: the cascade when
+/// `nets` is loaded (with its `stages`), else the oracle with the flags' noise, passes, edge
+/// step and motion compensation.
+pub fn flow_source<'a>(
+    flow: &FlowArgs,
+    nets: Option<&'a Networks>,
+    stages: &'a [Stage<'a>],
+) -> Result<(Box<dyn FlowSource + 'a>, PipelineOptions)> {
+    Ok(match nets {
+        Some(n) => (
+            Box::new(CascadeFlow::new(stages, &n.filter, n.device)?),
+            n.filter.pipeline(),
+        ),
+        None => (
+            Box::new(OracleFlow::new(flow.noise()?)),
+            flow.oracle_options()?,
+        ),
+    })
+}
 
 /// Loads these weights as one cascade and says what each network is.
 pub fn load_nets(weights: &[PathBuf], device: Device) -> Result<Vec<LoadedNet>> {

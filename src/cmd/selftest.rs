@@ -2,17 +2,18 @@
 //! perturbations, recover them with the cascade (motion compensation, edge step) and print
 //! the true-vs-recovered table with PASS/FAIL against stated thresholds.
 use crate::args::{scene_or_bundled, CascadeArgs, RefineArgs};
-use crate::cmd::eval_model::write_sample_overlay;
+use crate::cmd::evaluation::write_sample_overlay;
 use crate::cmd::networks::{cascade_name, depth_error_label, load_plan, views_label};
 use crate::cmd::render::{render, Stale};
 use anyhow::{bail, Result};
 use std::path::{Path, PathBuf};
+use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::metrics::{calib_error, summarize, CalibError};
 use unicalib_calib::perturb::{PerturbRange, Perturbation};
+use unicalib_calib::pipeline::{EdgeOutcome, StageTimes};
 use unicalib_core::io::sequence::SequenceLayout;
 use unicalib_core::Se3;
-use unicalib_net::data::FrameData;
-use unicalib_net::infer::{calibrate_frame, EdgeOutcome, StageTimes};
+use unicalib_net::infer::calibrate_frame;
 use unicalib_sim::rig_file::{RigFile, TimingConfig};
 
 #[derive(clap::Args)]
@@ -103,7 +104,7 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     let (mut errors, mut failures, mut times) = (vec![], 0, vec![]);
     std::fs::create_dir_all(&a.out)?;
     for i in 0..n {
-        let frame = FrameData::from_sequence(&layout, i)?;
+        let frame = CalibFrame::from_sequence(&layout, i)?;
         for k in 0..a.per_frame {
             let idx = i as usize * a.per_frame + k;
             let p = list[idx];

@@ -5,7 +5,8 @@ use crate::progress::bar;
 use anyhow::{bail, Result};
 use std::path::PathBuf;
 use tch::Device;
-use unicalib_net::data::{load_frames, FrameData};
+use unicalib_calib::frame::CalibFrame;
+use unicalib_net::data::load_frames;
 use unicalib_net::train::{train, TrainOptions};
 use unicalib_net::StageConfig;
 
@@ -82,11 +83,12 @@ pub fn run(a: &TrainArgs) -> Result<()> {
             ));
         },
         |step, v| {
+            let flow = v.flow.unwrap_or_default();
             let line = format!(
                 "step {step}: validation EPE {:.3} px (1px {:.1}%, 3px {:.1}%), calibration {:.3} cm / {:.4} deg (median {:.3} cm / {:.4} deg), {} failures",
-                v.flow.epe,
-                100.0 * v.flow.px1,
-                100.0 * v.flow.px3,
+                flow.epe,
+                100.0 * flow.px1,
+                100.0 * flow.px3,
                 v.summary.trans_mean_cm,
                 v.summary.rot_mean_deg,
                 v.summary.trans_mean_stats.median,
@@ -113,7 +115,7 @@ pub fn run(a: &TrainArgs) -> Result<()> {
 
 /// The training and validation frames of `a`'s data (every 8th sequence held out unless
 /// `--val` names validation data), with a line saying what was loaded.
-fn load_data(a: &TrainArgs, config: &StageConfig) -> Result<(Vec<FrameData>, Vec<FrameData>)> {
+fn load_data(a: &TrainArgs, config: &StageConfig) -> Result<(Vec<CalibFrame>, Vec<CalibFrame>)> {
     let (train_dirs, val_dirs) = split_training_data(&a.data, a.val.as_deref())?;
     if train_dirs.is_empty() {
         bail!("no training sequences left after holding out validation sequences");
@@ -143,7 +145,7 @@ fn load_data(a: &TrainArgs, config: &StageConfig) -> Result<(Vec<FrameData>, Vec
     Ok((train_frames, val_frames))
 }
 
-pub fn load_with_bar(dirs: &[PathBuf], max: Option<u32>, what: &str) -> Result<Vec<FrameData>> {
+pub fn load_with_bar(dirs: &[PathBuf], max: Option<u32>, what: &str) -> Result<Vec<CalibFrame>> {
     let pb = bar(
         0,
         &format!("loading {what} {{bar:30}} {{pos}}/{{len}} frames"),

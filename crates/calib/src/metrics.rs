@@ -164,3 +164,30 @@ mod tests {
         assert_eq!((s.median, s.max, s.mean), (2.0, 3.0, 2.0));
     }
 }
+
+/// Flow accuracy at valid LiDAR pixels (the network crate measures it; the evaluation reports it).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FlowMetrics {
+    /// Mean end-point error, pixels.
+    pub epe: f64,
+    /// Fraction of pixels with EPE under 1 and 3 pixels.
+    pub px1: f64,
+    pub px3: f64,
+    /// Valid pixels counted.
+    pub pixels: f64,
+}
+
+/// Pixel-weighted mean of several batches' metrics.
+pub fn combine(ms: &[FlowMetrics]) -> FlowMetrics {
+    let n: f64 = ms.iter().map(|m| m.pixels).sum();
+    if n == 0.0 {
+        return FlowMetrics::default();
+    }
+    let w = |f: fn(&FlowMetrics) -> f64| ms.iter().map(|m| f(m) * m.pixels).sum::<f64>() / n;
+    FlowMetrics {
+        epe: w(|m| m.epe),
+        px1: w(|m| m.px1),
+        px3: w(|m| m.px3),
+        pixels: n,
+    }
+}

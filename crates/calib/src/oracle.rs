@@ -1,12 +1,18 @@
-//! Calibrating a frame from flow: correspondences (X, pi(X) + flow) into PnP + RANSAC. With
-//! the oracle (ground-truth flow, optionally with noise and outliers) this exercises the whole
-//! pipeline but the network, so any error measured later is the network's.
+//! The oracle flow source: ground-truth flow, optionally with noise and outliers, turned into
+//! correspondences (X, pi(X) + flow) for [`crate::pipeline`]. It exercises the whole pipeline
+//! but the network, so any error measured later is the network's.
+use super::depth::camera_depth::MonoDepthErrorModel;
 use super::flow::{ground_truth_flow, FlowSample};
-use super::metrics::{calib_error, CalibError};
-use super::perturb::Perturbation;
-use super::pnp::{solve_pnp_ransac, Correspondence, PnpError, PnpParams};
+use super::frame::{CalibFrame, CameraDepthSource};
+use super::perturb::{PerturbRange, Perturbation};
+use super::pipeline::{
+    calibrate, CalibFailure, FlowSource, FrameCalibration, PassMatches, PassQuery, PipelineOptions,
+    SourceError, StageTimes,
+};
+use super::pnp::{Correspondence, PnpError, PnpParams};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
+use std::time::Instant;
 use unicalib_core::geometry::Se3;
 use unicalib_core::hash::Rng;
 use unicalib_core::sensor::PinholeCamera;
@@ -33,18 +39,6 @@ impl Default for OracleNoise {
             seed: 0,
         }
     }
-}
-
-/// The result of calibrating one frame.
-#[derive(Clone, Debug)]
-pub struct FrameCalibration {
-    pub t_init: Se3,
-    /// The estimated correction (dT): `cam_from_lidar_est = correction * t_init`.
-    pub correction: Se3,
-    pub cam_from_lidar: Se3,
-    pub error: CalibError,
-    pub correspondences: usize,
-    pub inliers: usize,
 }
 
 /// Correspondences from a flow field at the sample's valid LiDAR pixels.
@@ -93,7 +87,74 @@ pub fn oracle_flow(sample: &FlowSample, noise: &OracleNoise, frame: u64) -> Vec<
         .collect()
 }
 
-/// Calibrates one frame from oracle flow under a perturbation.
+/// The ground-truth flow as a flow source: exact, or corrupted by [`OracleNoise`]. Every pass
+/// projects the (compensated) points under the frame's reference extrinsic and the current
+/// residual, so the pipeline around it is exercised without the network.
+#[derive(Clone, Debug)]
+pub struct OracleFlow {
+    pub noise: OracleNoise,
+    /// The estimator model of the camera depth the edge refinement reads.
+    pub edge_depth_model: MonoDepthErrorModel,
+}
+
+impl OracleFlow {
+    pub fn new(noise: OracleNoise) -> Self {
+        OracleFlow {
+            noise,
+            edge_depth_model: MonoDepthErrorModel::default(),
+        }
+    }
+}
+
+impl FlowSource for OracleFlow {
+    fn assumed_range(&self) -> Option<PerturbRange> {
+        None
+    }
+
+    fn begin(&mut self, _: &[&CalibFrame]) -> Result<(), SourceError> {
+        Ok(())
+    }
+
+    fn matches(
+        &mut self,
+        q: &PassQuery,
+        times: &mut StageTimes,
+    ) -> Result<PassMatches, SourceError> {
+        let f = q.frame;
+        let t = Instant::now();
+        let sample = ground_truth_flow(
+            &f.points,
+            &f.camera,
+            &f.cam_from_lidar,
+            &q.residual.to_se3(),
+        );
+        times.projection_ms += t.elapsed().as_secs_f64() * 1e3;
+        // The first pass of the first frame draws with the calibration's seed.
+        let draw = q.seed.wrapping_add((q.index as u64) << 48) ^ (q.pass as u64) << 32;
+        let flow = oracle_flow(&sample, &self.noise, draw);
+        Ok(PassMatches {
+            matches: correspondences(&sample, &flow, None),
+            camera: f.camera,
+        })
+    }
+
+    fn edge_depth(
+        &self,
+        frame: &CalibFrame,
+        index: usize,
+        seed: u64,
+    ) -> Result<Vec<f32>, SourceError> {
+        let seed = seed.wrapping_add((index as u64) << 48);
+        Ok(crate::sample::edge_depth(
+            frame,
+            &self.edge_depth_model,
+            seed,
+        )?)
+    }
+}
+
+/// Calibrates one frame from oracle flow under a perturbation: one pass of
+/// [`crate::pipeline::calibrate`] with [`OracleFlow`], no motion compensation, no edge step.
 pub fn calibrate_with_oracle(
     points: &[[f32; 4]],
     camera: &PinholeCamera,
@@ -102,26 +163,24 @@ pub fn calibrate_with_oracle(
     noise: &OracleNoise,
     pnp: &PnpParams,
     frame: u64,
-) -> Result<FrameCalibration, PnpError> {
-    let delta = perturbation.to_se3();
-    let sample = ground_truth_flow(points, camera, cam_from_lidar_gt, &delta);
-    let flow = oracle_flow(&sample, noise, frame);
-    let corr = correspondences(&sample, &flow, None);
-    let r = solve_pnp_ransac(
-        &corr,
+) -> Result<FrameCalibration, CalibFailure> {
+    let f = CalibFrame::new(
+        format!("frame {frame}"),
+        frame as u32,
+        points.to_vec(),
         camera,
-        &PnpParams {
-            seed: pnp.seed ^ frame,
-            ..*pnp
-        },
-    )?;
-    let t_init = perturbation.initial_extrinsic(cam_from_lidar_gt);
-    Ok(FrameCalibration {
-        t_init,
-        correction: r.pose,
-        cam_from_lidar: r.pose * t_init,
-        error: calib_error(&delta, &r.pose),
-        correspondences: corr.len(),
-        inliers: r.inliers.len(),
-    })
+        *cam_from_lidar_gt,
+        CameraDepthSource::Absent,
+    )
+    .map_err(|e| PnpError::Degenerate(e.to_string()))?;
+    let opts = PipelineOptions {
+        passes: 1,
+        max_correction: None,
+        edge_refine: None,
+        deskew: false,
+    };
+    let mut source = OracleFlow::new(*noise);
+    calibrate(&mut source, &[&f], perturbation, pnp, &opts, frame)
+        .map_err(|e| PnpError::Degenerate(e.to_string()))?
+        .result
 }

@@ -5,8 +5,7 @@ use super::loss::LossKind;
 use crate::error::NetError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
-use unicalib_calib::perturb::PerturbRange;
+pub use unicalib_calib::sample::DataConfig;
 use unicalib_core::error::IoError;
 
 /// The configs shipped with unicalib, by name: the default cascade's stage chain
@@ -116,26 +115,6 @@ impl NetConfig {
             }
             .same_architecture(other)
     }
-}
-
-/// How training samples are made from rendered frames.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DataConfig {
-    /// The network sees the camera downscaled by this integer factor (intrinsics scaled).
-    pub downscale: u32,
-    /// Crop at the network's resolution (multiples of 8).
-    pub crop_width: u32,
-    pub crop_height: u32,
-    /// Complete the LiDAR depth with IP-Basic ("D"); false feeds the sparse depth.
-    pub completion: bool,
-    /// Probability of a horizontal flip in training.
-    pub flip_probability: f64,
-    /// Perturbation range of the training samples (degrees, metres).
-    pub perturbation: PerturbRange,
-    /// The emulated monocular depth estimator's error model.
-    #[serde(default)]
-    pub mono_depth: MonoDepthErrorModel,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

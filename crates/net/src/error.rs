@@ -17,6 +17,8 @@ pub enum NetError {
     Shape { expected: String, actual: String },
     #[error(transparent)]
     Io(#[from] IoError),
+    #[error(transparent)]
+    Frame(#[from] unicalib_calib::frame::FrameError),
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
 }

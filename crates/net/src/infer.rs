@@ -5,29 +5,28 @@
 //! the predicted Laplace scale in the refinement (the authors' code uses neither; the paper's
 //! distribution makes both natural). PnP + RANSAC then gives the correction dT.
 use super::config::DataConfig;
-use super::data::{
-    camera_depth_at, collate, edge_depth_at, make_sample_with_depth, FrameData, Sample, View,
-};
+use super::data::collate;
 use super::loss::{learned_log_var, LossKind};
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{CameraFeatureCache, Prediction, UniCalibNet};
 use crate::error::NetError;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
-use std::borrow::Cow;
 use std::time::Instant;
 use tch::{Device, Tensor};
 use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
 use unicalib_calib::depth::projection::NO_POINT;
-use unicalib_calib::edges::{
-    lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineParams, FrameEdges,
-};
+use unicalib_calib::edges::EdgeRefineParams;
+use unicalib_calib::eval::{evaluate, Protocol, SampleResult};
 use unicalib_calib::flow::{flip_flow, flip_map};
-use unicalib_calib::metrics::{calib_error, summarize, CalibError, ErrorSummary};
-use unicalib_calib::oracle::FrameCalibration;
-use unicalib_calib::perturb::Perturbation;
-use unicalib_calib::pnp::{solve_pnp_ransac, Correspondence, PnpError, PnpParams};
-use unicalib_core::geometry::Se3;
+use unicalib_calib::frame::CalibFrame;
+use unicalib_calib::perturb::{PerturbRange, Perturbation};
+use unicalib_calib::pipeline::{
+    self, Calibration, FlowReport, FlowSource, PassMatches, PassQuery, PipelineError,
+    PipelineOptions, SourceError, StageTimes,
+};
+use unicalib_calib::pnp::{Correspondence, PnpParams};
+use unicalib_calib::sample::{camera_depth_at, edge_depth, make_sample_with_depth, Sample, View};
 
 /// PnP + RANSAC settings for the network's matches: a 3 px inlier threshold at the network's
 /// resolution (the authors' 8 px, OpenCV's default, measured worse here: docs/results.md) and
@@ -74,7 +73,7 @@ pub struct InferOptions {
     #[serde(default)]
     pub edge_refine: Option<EdgeRefineParams>,
     /// Compensate each frame's sweep for the rig's motion, where the frame has it
-    /// ([`FrameData::sweep`]), under each pass's estimate ([`unicalib_calib::depth::deskew`]).
+    /// ([`CalibFrame::sweep`]), under each pass's estimate ([`unicalib_calib::depth::deskew`]).
     #[serde(default)]
     pub deskew: bool,
 }
@@ -99,38 +98,6 @@ impl Default for InferOptions {
 /// bundled cascade on `datasets/val` or in the selftest comes near it; a truck filling the
 /// view gave 78 m (docs/results.md, "Frames that cannot be calibrated").
 pub const DEFAULT_MAX_CORRECTION: f64 = 2.0;
-
-/// The frame as a pass sees it: motion-compensated under `estimate` when asked and possible.
-fn compensated<'a>(f: &'a FrameData, estimate: &Se3, opts: &InferOptions) -> Cow<'a, FrameData> {
-    if opts.deskew {
-        f.compensated(estimate)
-    } else {
-        Cow::Borrowed(f)
-    }
-}
-
-/// Why a sample has no estimate.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum CalibFailure {
-    #[error(transparent)]
-    Pnp(#[from] PnpError),
-    /// The correction is outside the range the initial error is assumed to lie in.
-    #[error("the correction ({}) is beyond {factor}x the range the first network was trained on (+-{rot_deg} deg, +-{trans_m} m per axis), which the initial error is assumed to lie in: not an estimate to trust", describe(correction))]
-    BeyondTrainedRange {
-        correction: Perturbation,
-        factor: f64,
-        rot_deg: f64,
-        trans_m: f64,
-    },
-}
-
-/// A correction as a person reads it: roll, pitch, yaw in degrees, x, y, z in metres.
-fn describe(p: &Perturbation) -> String {
-    format!(
-        "{:.2}, {:.2}, {:.2} deg, {:.3}, {:.3}, {:.3} m",
-        p.roll_deg, p.pitch_deg, p.yaw_deg, p.x_m, p.y_m, p.z_m
-    )
-}
 
 /// Test-time views: more looks at one frame in one pass, whose matches all go into the pass's
 /// one PnP. Every look is at the size the networks were trained at (a larger window is worse:
@@ -378,52 +345,22 @@ pub fn view_matches(
     out.ok_or_else(|| NetError::Data("no test-time view".into()))
 }
 
-/// What the depth-edge refinement ([`InferOptions::edge_refine`]) did to one calibration.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum EdgeOutcome {
-    /// Refined on this many boundary-edge matches, with this root mean square residual.
-    Refined { matches: usize, rms_px: f64 },
-    /// The network's estimate was kept, for this reason (too few matches).
-    Kept(String),
-}
-
-/// Milliseconds per stage of one calibration.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
-pub struct StageTimes {
-    pub projection_ms: f64,
-    pub completion_ms: f64,
-    pub camera_depth_ms: f64,
-    pub network_ms: f64,
-    pub pnp_ms: f64,
-    /// The depth-edge refinement ([`InferOptions::edge_refine`]), camera depth included.
-    #[serde(default)]
-    pub edge_ms: f64,
-    /// Motion compensation of the sweeps ([`InferOptions::deskew`]) for the passes (the
-    /// edge step's is in `edge_ms`).
-    #[serde(default)]
-    pub deskew_ms: f64,
-    pub total_ms: f64,
-}
-
-/// The outcome of calibrating one sample with the network.
+/// The outcome of calibrating one sample with the network: the pipeline's
+/// [`Calibration`], the flow metrics of the first pass, and its first sample and prediction
+/// (for overlays).
 #[derive(Clone, Debug)]
 pub struct ModelCalibration {
-    pub result: Result<FrameCalibration, CalibFailure>,
-    /// The passes that gave an estimate (the last of them gave `result`, or the correction
-    /// that failed [`InferOptions::max_correction`]).
-    pub passes: usize,
-    /// Why the cascade stopped before its last pass, if it did (the estimate is the earlier
-    /// pass's).
-    pub stop: Option<String>,
-    /// What the depth-edge refinement did (None: not asked for, or no estimate to refine).
-    pub edge: Option<EdgeOutcome>,
-    /// The passes' own estimate's error, before the depth-edge refinement (None: no estimate,
-    /// or one beyond [`InferOptions::max_correction`]); with the refinement off, the result's.
-    pub network_error: Option<CalibError>,
+    pub calibration: Calibration,
     pub flow: FlowMetrics,
-    pub times: StageTimes,
     pub sample: Sample,
     pub prediction: PixelPrediction,
+}
+
+impl std::ops::Deref for ModelCalibration {
+    type Target = Calibration;
+    fn deref(&self) -> &Calibration {
+        &self.calibration
+    }
 }
 
 /// Runs the network on samples of one size in one batch (eval mode, no gradients, `iters`
@@ -528,7 +465,7 @@ pub fn fit_window(data: &DataConfig, camera: &unicalib_core::sensor::PinholeCame
 /// (`stages` is the cascade: coarse first; see [`InferOptions::passes`]).
 pub fn calibrate_frame(
     stages: &[Stage],
-    frame: &FrameData,
+    frame: &CalibFrame,
     p: &Perturbation,
     pnp: &PnpParams,
     opts: &InferOptions,
@@ -538,432 +475,262 @@ pub fn calibrate_frame(
     calibrate_frames(stages, &[frame], p, pnp, opts, seed, device)
 }
 
-/// Calibrates several frames of one rig together under one perturbation: every pass runs the
-/// network on each frame and solves one PnP over all their matches (the extrinsic is the same
-/// for every frame, and so is the correction). That averages out the part of the flow errors
-/// that differs from frame to frame, not a bias that every frame shares (docs/results.md). With
-/// one frame this is [`calibrate_frame`]. The returned sample and prediction are the first
-/// frame's (for overlays); flow metrics cover all frames' first pass.
+/// Calibrates several frames of one rig together under one perturbation through the
+/// pipeline ([`unicalib_calib::pipeline::calibrate`]) with the cascade as its flow source
+/// ([`CascadeFlow`]): every pass runs the network on each frame and solves one PnP over all
+/// their matches. That averages out the part of the flow errors that differs from frame to
+/// frame, not a bias that every frame shares. The returned sample and prediction are the
+/// first frame's (for overlays); flow metrics cover all frames' first pass.
 pub fn calibrate_frames(
     stages: &[Stage],
-    frames: &[&FrameData],
+    frames: &[&CalibFrame],
     p: &Perturbation,
     pnp: &PnpParams,
     opts: &InferOptions,
     seed: u64,
     device: Device,
 ) -> Result<ModelCalibration, NetError> {
-    let t0 = Instant::now();
-    let stage_data = stage_views(stages)?;
-    let Some(&frame) = frames.first() else {
-        return Err(NetError::Data("no frame to calibrate".into()));
-    };
-    for f in &frames[1..] {
-        // The ground truth only scores the result, but frames that disagree on it are not one
-        // rig (or its calibration changed between them).
-        let moved = (f.cam_from_lidar * frame.cam_from_lidar.inverse()).log();
-        if f.camera != frame.camera || moved.iter().any(|x| x.abs() > 1e-9) {
-            return Err(NetError::Data(format!(
-                "{} and {} are not frames of one rig (camera or extrinsic differ): they cannot be calibrated together",
-                frame.name, f.name
-            )));
-        }
-    }
-    // The frames share one camera: each later stage's window fits it once, for every pass.
-    let stage_data: Vec<DataConfig> = (stage_data.iter().enumerate())
-        .map(|(i, d)| match i {
-            0 => d.clone(),
-            _ => fit_window(d, &frame.camera_at(d)),
-        })
-        .collect();
-    let delta = p.to_se3();
-    let t_init = p.initial_extrinsic(&frame.cam_from_lidar);
-    let mut times = StageTimes::default();
-    // The residual perturbation of the current estimate (the true correction still to find).
-    let mut residual = *p;
-    let mut first: Option<(Sample, PixelPrediction)> = None;
-    let mut first_flow = vec![];
-    let mut result: Result<FrameCalibration, CalibFailure> =
-        Err(PnpError::Degenerate("no pass ran".into()).into());
-    let (mut passes_kept, mut stop) = (0, None);
-    // Each frame's camera depth at the resolution (and estimator model) of the current stage:
-    // it does not depend on the estimate, so the passes at one resolution make it once.
-    let mut depths: Vec<Option<(u32, MonoDepthErrorModel, Vec<f32>)>> = vec![None; frames.len()];
-    let passes = opts.passes.max(stages.len());
-    // The passes that repeat a stage encode each frame's camera depth once.
-    let mut camera_features = CameraFeatureCache::default();
-    for pass in 0..passes {
-        let i = pass.min(stages.len() - 1);
-        let (net, data) = (stages[i].net, &stage_data[i]);
-        let stage_camera = frame.camera_at(data);
-        let view = View::centre_bottom(&stage_camera, data)?;
-        let views = if pass >= passes.saturating_sub(opts.view_passes) {
-            opts.views
-        } else {
-            TestViews::Centre
-        };
-        let m = &net.config;
-        let mut corr = vec![];
-        let mut camera = None;
-        let estimate = residual.initial_extrinsic(&frame.cam_from_lidar);
-        for (j, &f) in frames.iter().enumerate() {
-            let t = Instant::now();
-            let moved = compensated(f, &estimate, opts);
-            times.deskew_ms += t.elapsed().as_secs_f64() * 1e3;
-            let f: &FrameData = &moved;
-            let cached = depths[j]
-                .as_ref()
-                .is_some_and(|(k, model, _)| (*k, model) == (data.downscale, &data.mono_depth));
-            if !cached {
-                let t = Instant::now();
-                // Frame 0 keeps the single-frame seed: one frame gives calibrate_frame's digits.
-                let d = camera_depth_at(f, data, seed.wrapping_add((j as u64) << 48));
-                times.camera_depth_ms += t.elapsed().as_secs_f64() * 1e3;
-                depths[j] = Some((data.downscale, data.mono_depth.clone(), d));
-            }
-            let depth = &depths[j].as_ref().expect("made above").2;
-            let mut look = |vs: &[View]| -> Result<Vec<Look>, NetError> {
-                let mut samples = vec![];
-                for &v in vs {
-                    let s = make_sample_with_depth(f, &residual, v, data, depth)?;
-                    times.projection_ms += s.times.projection_ms;
-                    times.completion_ms += s.times.completion_ms;
-                    times.camera_depth_ms += s.times.camera_depth_ms;
-                    samples.push(s);
-                }
-                let t = Instant::now();
-                let preds = predict_batch(net, &samples, opts.iters, device, &mut camera_features)?;
-                let (range, loss) = ((m.log_var_min, m.log_var_max), stages[i].loss);
-                let looks = (samples.into_iter().zip(preds))
-                    .map(|(s, (p, flow))| {
-                        (s, PixelPrediction::from_prediction(&p, loss, range), flow)
-                    })
-                    .collect();
-                times.network_ms += t.elapsed().as_secs_f64() * 1e3;
-                Ok(looks)
-            };
-            let looks = view_matches(
-                views,
-                view,
-                stage_camera.width,
-                data.crop_width,
-                opts,
-                &mut look,
-            )?;
-            times.pnp_ms += looks.match_ms;
-            camera.get_or_insert(looks.camera);
-            corr.extend(looks.matches);
-            if pass == 0 {
-                first_flow.extend(looks.flow);
-                if first.is_none() {
-                    first = looks.first;
-                }
-            }
-        }
-        let t = Instant::now();
-        let r = solve_pnp_ransac(
-            &corr,
-            &camera.expect("at least one frame"),
-            &PnpParams {
-                seed: pnp.seed ^ seed ^ (pass as u64) << 32,
-                ..*pnp
-            },
-        );
-        times.pnp_ms += t.elapsed().as_secs_f64() * 1e3;
-        match r {
-            Ok(r) => {
-                // This pass's estimate of the residual; the total correction composes them.
-                let est = r.pose * residual.initial_extrinsic(&frame.cam_from_lidar);
-                let correction = est * t_init.inverse();
-                result = Ok(FrameCalibration {
-                    t_init,
-                    correction,
-                    cam_from_lidar: est,
-                    error: calib_error(&delta, &correction),
-                    correspondences: corr.len(),
-                    inliers: r.inliers.len(),
-                });
-                // est = residual'^-1 T_gt.
-                residual = Perturbation::from_se3(&(frame.cam_from_lidar * est.inverse()));
-                passes_kept = pass + 1;
-            }
-            Err(e) => {
-                // A later pass that fails keeps the earlier estimate.
-                if result.is_err() {
-                    result = Err(e.into());
-                } else {
-                    stop = Some(format!(
-                        "pass {}: {e}; kept pass {pass}'s estimate",
-                        pass + 1
-                    ));
-                }
-                break;
-            }
-        }
-    }
-    // Beyond the range the initial error is assumed to lie in (the first network's), the
-    // estimate is a guess. Only the end result is checked: the refining passes can bring back
-    // a first pass that overshot (measured: docs/results.md).
-    let bound = |correction: &Se3| -> Result<(), CalibFailure> {
-        let Some(k) = opts.max_correction else {
-            return Ok(());
-        };
-        let (range, total) = (
-            stages[0].data.perturbation,
-            Perturbation::from_se3(correction),
-        );
-        match range.contains_scaled(&total, k) {
-            true => Ok(()),
-            false => Err(CalibFailure::BeyondTrainedRange {
-                correction: total,
-                factor: k,
-                rot_deg: range.rot_deg,
-                trans_m: range.trans_m,
-            }),
-        }
-    };
-    let network_error = (result.as_ref().ok())
-        .filter(|r| bound(&r.correction).is_ok())
-        .map(|r| r.error);
-    let mut edge = None;
-    if let (Some(ep), Ok(r)) = (&opts.edge_refine, &mut result) {
-        let t = Instant::now();
-        // The last stage's estimator, at the camera's own resolution.
-        let last = stage_data.last().expect("at least one stage");
-        let cam = frame.camera;
-        let evidence: Result<Vec<(Vec<_>, DepthEdges)>, _> = (frames.iter().enumerate())
-            .map(|(j, f)| {
-                let d = edge_depth_at(f, last, seed.wrapping_add((j as u64) << 48));
-                let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
-                // Only the points: the frame's depth map is not copied for this.
-                let moved = match opts.deskew {
-                    true => f.compensated_points(&r.cam_from_lidar),
-                    false => Cow::Borrowed(f.points.as_slice()),
-                };
-                Ok((
-                    lidar_boundaries(&moved, &f.points, &cam, &r.cam_from_lidar, ep),
-                    edges,
-                ))
-            })
-            .collect();
-        let refined = evidence.and_then(|ev| {
-            let views: Vec<FrameEdges> = (ev.iter())
-                .map(|(b, e)| FrameEdges {
-                    boundaries: b,
-                    edges: e,
-                })
-                .collect();
-            refine_with_edges(&views, &cam, &r.cam_from_lidar, ep)
-        });
-        match refined {
-            Ok(e) => {
-                r.cam_from_lidar = e.cam_from_lidar;
-                r.correction = e.cam_from_lidar * t_init.inverse();
-                r.error = calib_error(&delta, &r.correction);
-                edge = Some(EdgeOutcome::Refined {
-                    matches: e.matches,
-                    rms_px: e.rms_px,
-                });
-            }
-            // Too little edge evidence (an open highway) keeps the network's estimate.
-            Err(e) => edge = Some(EdgeOutcome::Kept(e.to_string())),
-        }
-        times.edge_ms = t.elapsed().as_secs_f64() * 1e3;
-    }
-    if let Ok(r) = &result {
-        if let Err(e) = bound(&r.correction) {
-            result = Err(e);
-        }
-    }
-    times.total_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let (sample, prediction) = first.expect("at least one pass");
+    let mut source = CascadeFlow::new(stages, opts, device)?;
+    let calibration = pipeline::calibrate(&mut source, frames, p, pnp, &opts.pipeline(), seed)
+        .map_err(pipeline_error)?;
+    let (sample, prediction) = source.first.expect("at least one pass");
     Ok(ModelCalibration {
-        result,
-        passes: passes_kept,
-        stop,
-        edge,
-        network_error,
-        flow: match first_flow.as_slice() {
+        calibration,
+        flow: match source.first_flow.as_slice() {
             [one] => *one,
             all => super::metrics::combine(all),
         },
-        times,
         sample,
         prediction,
     })
 }
 
-/// One evaluated sample.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct ModelSampleResult {
-    pub frame: String,
-    pub perturbation: Perturbation,
-    pub error: Option<CalibError>,
-    pub failure: Option<String>,
-    /// The passes that gave an estimate ([`ModelCalibration::passes`]).
-    #[serde(default)]
-    pub passes: usize,
-    /// Why the cascade stopped early, if it did ([`ModelCalibration::stop`]).
-    #[serde(default)]
-    pub stop: Option<String>,
-    /// What the depth-edge refinement did ([`ModelCalibration::edge`]).
-    #[serde(default)]
-    pub edge: Option<EdgeOutcome>,
-    /// The passes' estimate's error before that refinement ([`ModelCalibration::network_error`]).
-    #[serde(default)]
-    pub network_error: Option<CalibError>,
-    pub correspondences: usize,
-    pub inliers: usize,
-    pub flow: FlowMetrics,
-    pub initial_epe: f64,
-    pub times: StageTimes,
-    /// What moves in view, from the data's ground truth where it has it (left `None` here;
-    /// the evaluator fills it in from `velodyne_meta/` and `instance_2/`): the fraction of
-    /// the in-image LiDAR points on moving objects ([`unicalib_core::check::moving_points_in_view`]),
-    /// the mean over the frames calibrated together.
-    #[serde(default)]
-    pub moving_points_in_view: Option<f64>,
-    /// The same for the camera's pixels ([`unicalib_core::check::moving_pixel_fraction`]).
-    #[serde(default)]
-    pub moving_pixels: Option<f64>,
-    /// Of the in-image LiDAR points, those the camera cannot see (parallax, or something in
-    /// between), ray cast in the sequence's scene ([`unicalib_sim::dataset::Parallax`]).
-    #[serde(default)]
-    pub hidden_from_camera: Option<f64>,
-}
-
-/// Summary of a set of evaluated samples.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct ModelSummary {
-    pub label: String,
-    pub summary: ErrorSummary,
-    pub failures: usize,
-    /// Samples whose cascade stopped before its last pass (their estimate is counted).
-    #[serde(default)]
-    pub stopped_early: usize,
-    /// Samples where the depth-edge refinement kept the network's estimate.
-    #[serde(default)]
-    pub edge_kept: usize,
-    /// The networks' passes alone, before the depth-edge refinement, over the samples they
-    /// gave an estimate within the bound for (None: the refinement was off).
-    #[serde(default)]
-    pub before_edge: Option<ErrorSummary>,
-    pub flow: FlowMetrics,
-    pub mean_times: StageTimes,
-    /// The samples' mean [`ModelSampleResult::moving_points_in_view`], over those that have it.
-    #[serde(default)]
-    pub moving_points_in_view: Option<f64>,
-    /// The same for [`ModelSampleResult::hidden_from_camera`].
-    #[serde(default)]
-    pub hidden_from_camera: Option<f64>,
-}
-
-/// The mean of the values present; `None` if none is.
-pub fn mean_present(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {
-    let (sum, n) = v.flatten().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    (n > 0).then(|| sum / n as f64)
-}
-
-pub fn summarize_samples(label: &str, samples: &[ModelSampleResult]) -> ModelSummary {
-    let errors: Vec<CalibError> = samples.iter().filter_map(|s| s.error).collect();
-    let n = samples.len().max(1) as f64;
-    let mean = |f: fn(&StageTimes) -> f64| samples.iter().map(|s| f(&s.times)).sum::<f64>() / n;
-    ModelSummary {
-        label: label.into(),
-        summary: summarize(&errors),
-        failures: samples.len() - errors.len(),
-        stopped_early: samples.iter().filter(|s| s.stop.is_some()).count(),
-        edge_kept: (samples.iter())
-            .filter(|s| matches!(s.edge, Some(EdgeOutcome::Kept(_))))
-            .count(),
-        before_edge: samples.iter().any(|s| s.edge.is_some()).then(|| {
-            let e: Vec<CalibError> = samples.iter().filter_map(|s| s.network_error).collect();
-            summarize(&e)
-        }),
-        flow: super::metrics::combine(&samples.iter().map(|s| s.flow).collect::<Vec<_>>()),
-        mean_times: StageTimes {
-            projection_ms: mean(|t| t.projection_ms),
-            completion_ms: mean(|t| t.completion_ms),
-            camera_depth_ms: mean(|t| t.camera_depth_ms),
-            network_ms: mean(|t| t.network_ms),
-            pnp_ms: mean(|t| t.pnp_ms),
-            edge_ms: mean(|t| t.edge_ms),
-            deskew_ms: mean(|t| t.deskew_ms),
-            total_ms: mean(|t| t.total_ms),
+/// A pipeline error as the network crate's: a source error is the cascade's own.
+fn pipeline_error(e: PipelineError) -> NetError {
+    match e {
+        PipelineError::Source(e) => match e.downcast::<NetError>() {
+            Ok(e) => *e,
+            Err(e) => NetError::Data(e.to_string()),
         },
-        moving_points_in_view: mean_present(samples.iter().map(|s| s.moving_points_in_view)),
-        hidden_from_camera: mean_present(samples.iter().map(|s| s.hidden_from_camera)),
+        e => NetError::Data(e.to_string()),
     }
 }
 
-/// Evaluates frames, each under its perturbations (`list[i]` for sample i, `per_frame`
-/// samples per calibration unit). A unit is one frame, or `joint` consecutive frames
-/// calibrated together ([`calibrate_frames`]); `joint` = 1 is the paper's per-frame protocol.
+impl InferOptions {
+    /// What the pipeline around the network runs with.
+    pub fn pipeline(&self) -> PipelineOptions {
+        PipelineOptions {
+            passes: self.passes,
+            max_correction: self.max_correction,
+            edge_refine: self.edge_refine,
+            deskew: self.deskew,
+        }
+    }
+}
+
+/// The network cascade as a flow source: pass i runs stage i (the last again past the end),
+/// each at its own resolution over the first stage's window ([`stage_views`]), through the
+/// test-time views of the last passes.
+pub struct CascadeFlow<'a> {
+    stages: &'a [Stage<'a>],
+    opts: &'a InferOptions,
+    device: Device,
+    /// Each stage's data config, its window fitted to the frames' camera.
+    stage_data: Vec<DataConfig>,
+    /// Each frame's camera depth at the resolution (and estimator model) of the current stage:
+    /// it does not depend on the estimate, so the passes at one resolution make it once.
+    depths: Vec<Option<(u32, MonoDepthErrorModel, Vec<f32>)>>,
+    /// The passes that repeat a stage encode each frame's camera depth once.
+    camera_features: CameraFeatureCache,
+    /// The first pass's flow metrics, one per frame and window.
+    pub first_flow: Vec<FlowMetrics>,
+    /// The first frame's first sample and prediction.
+    pub first: Option<(Sample, PixelPrediction)>,
+}
+
+impl<'a> CascadeFlow<'a> {
+    pub fn new(
+        stages: &'a [Stage<'a>],
+        opts: &'a InferOptions,
+        device: Device,
+    ) -> Result<Self, NetError> {
+        Ok(CascadeFlow {
+            stage_data: stage_views(stages)?,
+            stages,
+            opts,
+            device,
+            depths: vec![],
+            camera_features: CameraFeatureCache::default(),
+            first_flow: vec![],
+            first: None,
+        })
+    }
+
+    fn pass_matches(
+        &mut self,
+        q: &PassQuery,
+        times: &mut StageTimes,
+    ) -> Result<PassMatches, NetError> {
+        let (f, j, opts) = (q.frame, q.index, self.opts);
+        let i = q.pass.min(self.stages.len() - 1);
+        let (net, data) = (self.stages[i].net, &self.stage_data[i]);
+        let stage_camera = f.camera_at(data);
+        let view = View::centre_bottom(&stage_camera, data)?;
+        let views = match q.pass >= q.passes.saturating_sub(opts.view_passes) {
+            true => opts.views,
+            false => TestViews::Centre,
+        };
+        let cached = self.depths[j]
+            .as_ref()
+            .is_some_and(|(k, model, _)| (*k, model) == (data.downscale, &data.mono_depth));
+        if !cached {
+            let t = Instant::now();
+            // Frame 0 keeps the single-frame seed: one frame gives calibrate_frame's digits.
+            let d = camera_depth_at(f, data, q.seed.wrapping_add((j as u64) << 48))?;
+            times.camera_depth_ms += t.elapsed().as_secs_f64() * 1e3;
+            self.depths[j] = Some((data.downscale, data.mono_depth.clone(), d));
+        }
+        let depth = &self.depths[j].as_ref().expect("made above").2;
+        let (m, loss, device) = (&net.config, self.stages[i].loss, self.device);
+        let features = &mut self.camera_features;
+        let mut look = |vs: &[View]| -> Result<Vec<Look>, NetError> {
+            let mut samples = vec![];
+            for &v in vs {
+                let s = make_sample_with_depth(f, q.residual, v, data, depth)?;
+                times.projection_ms += s.times.projection_ms;
+                times.completion_ms += s.times.completion_ms;
+                times.camera_depth_ms += s.times.camera_depth_ms;
+                samples.push(s);
+            }
+            let t = Instant::now();
+            let preds = predict_batch(net, &samples, opts.iters, device, features)?;
+            let range = (m.log_var_min, m.log_var_max);
+            let looks = (samples.into_iter().zip(preds))
+                .map(|(s, (p, flow))| (s, PixelPrediction::from_prediction(&p, loss, range), flow))
+                .collect();
+            times.network_ms += t.elapsed().as_secs_f64() * 1e3;
+            Ok(looks)
+        };
+        let width = stage_camera.width;
+        let looks = view_matches(views, view, width, data.crop_width, opts, &mut look)?;
+        times.pnp_ms += looks.match_ms;
+        if q.pass == 0 {
+            self.first_flow.extend(looks.flow);
+            if self.first.is_none() {
+                self.first = looks.first;
+            }
+        }
+        Ok(PassMatches {
+            matches: looks.matches,
+            camera: looks.camera,
+        })
+    }
+}
+
+impl FlowSource for CascadeFlow<'_> {
+    fn min_passes(&self) -> usize {
+        self.stages.len()
+    }
+
+    fn assumed_range(&self) -> Option<PerturbRange> {
+        Some(self.stages[0].data.perturbation)
+    }
+
+    fn begin(&mut self, frames: &[&CalibFrame]) -> Result<(), SourceError> {
+        // The frames share one camera: each later stage's window fits it once, for every pass.
+        let camera = |d: &DataConfig| frames[0].camera_at(d);
+        let views = stage_views(self.stages)?;
+        self.stage_data = (views.iter().enumerate())
+            .map(|(i, d)| match i {
+                0 => d.clone(),
+                _ => fit_window(d, &camera(d)),
+            })
+            .collect();
+        self.depths = vec![None; frames.len()];
+        self.camera_features = CameraFeatureCache::default();
+        (self.first_flow, self.first) = (vec![], None);
+        Ok(())
+    }
+
+    fn flow_report(&mut self) -> Option<FlowReport> {
+        let flow = match self.first_flow.as_slice() {
+            [one] => *one,
+            all => super::metrics::combine(all),
+        };
+        let (s, _) = self.first.as_ref()?;
+        let fs = &s.flow_sample;
+        let (mut e0, mut n0) = (0.0, 0usize);
+        for (k, f) in fs.flow.iter().enumerate() {
+            if fs.valid[k] {
+                e0 += (f[0] as f64).hypot(f[1] as f64);
+                n0 += 1;
+            }
+        }
+        Some(FlowReport {
+            flow,
+            initial_epe: e0 / n0.max(1) as f64,
+        })
+    }
+
+    fn matches(
+        &mut self,
+        q: &PassQuery,
+        times: &mut StageTimes,
+    ) -> Result<PassMatches, SourceError> {
+        Ok(self.pass_matches(q, times)?)
+    }
+
+    fn edge_depth(
+        &self,
+        frame: &CalibFrame,
+        index: usize,
+        seed: u64,
+    ) -> Result<Vec<f32>, SourceError> {
+        // The last stage's estimator, at the camera's own resolution.
+        let last = self.stage_data.last().expect("at least one stage");
+        let seed = seed.wrapping_add((index as u64) << 48);
+        Ok(edge_depth(frame, &last.mono_depth, seed)?)
+    }
+}
+
+/// Evaluates frames with the cascade ([`unicalib_calib::eval::evaluate`] with
+/// [`CascadeFlow`]): `list[i]` for sample i, `per_frame` samples per calibration unit of one
+/// frame or `joint` consecutive frames.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_frames(
     stages: &[Stage],
-    frames: &[FrameData],
+    frames: &[CalibFrame],
     list: &[Perturbation],
     per_frame: usize,
     joint: usize,
     pnp: &PnpParams,
     filter: &InferOptions,
     device: Device,
-    mut on_sample: impl FnMut(usize, &ModelCalibration),
-) -> Result<Vec<ModelSampleResult>, NetError> {
-    let mut out = vec![];
-    for (gi, group) in frames.chunks(joint.max(1)).enumerate() {
-        let group: Vec<&FrameData> = group.iter().collect();
-        for k in 0..per_frame {
-            let i = gi * per_frame + k;
-            let p = list[i % list.len()];
-            let c = calibrate_frames(stages, &group, &p, pnp, filter, i as u64, device)?;
-            let fs = &c.sample.flow_sample;
-            let (mut e0, mut n0) = (0.0, 0usize);
-            for (k, f) in fs.flow.iter().enumerate() {
-                if fs.valid[k] {
-                    e0 += (f[0] as f64).hypot(f[1] as f64);
-                    n0 += 1;
-                }
-            }
-            out.push(ModelSampleResult {
-                frame: match group.len() {
-                    1 => group[0].name.clone(),
-                    n => format!("{} (+{} frames)", group[0].name, n - 1),
-                },
-                perturbation: p,
-                error: c.result.as_ref().ok().map(|r| r.error),
-                failure: c.result.as_ref().err().map(|e| e.to_string()),
-                passes: c.passes,
-                stop: c.stop.clone(),
-                edge: c.edge.clone(),
-                network_error: c.network_error,
-                correspondences: c.result.as_ref().map_or(0, |r| r.correspondences),
-                inliers: c.result.as_ref().map_or(0, |r| r.inliers),
-                flow: c.flow,
-                initial_epe: e0 / n0.max(1) as f64,
-                times: c.times,
-                moving_points_in_view: None,
-                moving_pixels: None,
-                hidden_from_camera: None,
-            });
-            on_sample(i, &c);
-        }
-    }
-    Ok(out)
+    on_sample: impl FnMut(usize, &Calibration),
+) -> Result<Vec<SampleResult>, NetError> {
+    let mut source = CascadeFlow::new(stages, filter, device)?;
+    let protocol = Protocol {
+        list,
+        per_frame,
+        joint,
+        pnp,
+        pipeline: &filter.pipeline(),
+    };
+    evaluate(&mut source, frames, &protocol, on_sample).map_err(pipeline_error)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::{CameraDepthSource, FrameData};
     use crate::StageConfig;
-    use unicalib_calib::perturb::PerturbRange;
+    use unicalib_calib::frame::CameraDepthSource;
+    use unicalib_calib::metrics::calib_error;
+    use unicalib_calib::pnp::solve_pnp_ransac;
     use unicalib_core::hash::Rng;
 
     /// A KITTI-camera frame of points all around (in front of the camera: x forward in the
     /// LiDAR frame) with flat camera depth.
-    fn frame() -> FrameData {
+    fn frame() -> CalibFrame {
         let (cam, gt) = unicalib_core::sensor::kitti_00::kitti_00_camera();
         let mut rng = Rng::new(5);
         let points = (0..20_000)
@@ -978,7 +745,7 @@ mod tests {
             })
             .collect();
         let depth = vec![10.0; (cam.width * cam.height) as usize];
-        FrameData::new(
+        CalibFrame::new(
             "synthetic".into(),
             0,
             points,
@@ -1063,7 +830,7 @@ mod tests {
     fn every_view_with_ground_truth_flow_recovers_the_perturbation() {
         let cfg = StageConfig::load("cpu").unwrap().data;
         let f = frame();
-        let depth = camera_depth_at(&f, &cfg, 0);
+        let depth = camera_depth_at(&f, &cfg, 0).unwrap();
         let p = PerturbRange::EXP2.sample(&mut Rng::new(11));
         let cam = f.camera_at(&cfg);
         let centre = View::centre_bottom(&cam, &cfg).unwrap();

@@ -8,8 +8,8 @@
 //! resumed run computes exactly what an uninterrupted one would.
 use super::checkpoint::{self, CheckpointMeta};
 use super::config::StageConfig;
-use super::data::{collate, make_sample, FrameData, Sample, View};
-use super::infer::{evaluate_frames, summarize_samples, InferOptions, ModelSummary};
+use super::data::collate;
+use super::infer::{evaluate_frames, InferOptions};
 use super::loss::sequence_loss;
 use super::metrics::{flow_metrics, FlowMetrics};
 use super::model::{parameter_count, UniCalibNet};
@@ -19,14 +19,17 @@ use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc};
 use std::time::Instant;
 use tch::{nn, Device};
+use unicalib_calib::eval::{summarize_samples, Summary};
+use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::perturb::Perturbation;
+use unicalib_calib::sample::{make_sample, Sample, View};
 use unicalib_core::hash::Rng;
 use unicalib_core::io::atomic::write_atomic;
 
 pub struct TrainOptions {
     pub config: StageConfig,
-    pub train_frames: Vec<FrameData>,
-    pub val_frames: Vec<FrameData>,
+    pub train_frames: Vec<CalibFrame>,
+    pub val_frames: Vec<CalibFrame>,
     pub out: PathBuf,
     pub resume: bool,
     pub device: Device,
@@ -54,7 +57,7 @@ pub struct TrainOutcome {
     pub step: u64,
     pub parameters: i64,
     pub train_seconds: f64,
-    pub last_validation: Option<ModelSummary>,
+    pub last_validation: Option<Summary>,
 }
 
 pub const CHECKPOINT: &str = "checkpoint.safetensors";
@@ -64,7 +67,7 @@ const VAL_CSV_HEADER: &str =
     "step,epe,px1,px3,trans_mean_cm,rot_mean_deg,trans_median_cm,rot_median_deg,failures,samples";
 
 /// The samples of one step.
-pub fn step_samples(frames: &[FrameData], cfg: &StageConfig, step: u64) -> Result<Vec<Sample>> {
+pub fn step_samples(frames: &[CalibFrame], cfg: &StageConfig, step: u64) -> Result<Vec<Sample>> {
     (0..cfg.train.batch_size)
         .map(|k| {
             let mut rng = Rng::for_index(cfg.train.seed, step, k as u64);
@@ -114,9 +117,9 @@ pub fn validation_list(cfg: &StageConfig, n: usize) -> Vec<Perturbation> {
 pub fn validate(
     net: &UniCalibNet,
     cfg: &StageConfig,
-    frames: &[FrameData],
+    frames: &[CalibFrame],
     device: Device,
-) -> Result<ModelSummary> {
+) -> Result<Summary> {
     let n = frames.len().min(cfg.train.validation_samples);
     let list = validation_list(cfg, n);
     let stage = super::infer::Stage {
@@ -146,7 +149,7 @@ pub fn validate(
 pub fn train(
     opts: TrainOptions,
     mut on_step: impl FnMut(&StepLog),
-    mut on_validation: impl FnMut(u64, &ModelSummary),
+    mut on_validation: impl FnMut(u64, &Summary),
 ) -> Result<TrainOutcome> {
     let cfg = opts.config.clone();
     let t = &cfg.train;
@@ -285,14 +288,14 @@ pub fn train(
         if step % t.validate_every == 0 || (last && step == t.steps) {
             if !opts.val_frames.is_empty() {
                 let v = validate(&net, &cfg, &opts.val_frames, opts.device)?;
-                let s = &v.summary;
+                let (s, flow) = (&v.summary, v.flow.unwrap_or_default());
                 append(
                     &val_csv,
                     &format!(
                         "{step},{:.5},{:.5},{:.5},{:.4},{:.5},{:.4},{:.5},{},{}",
-                        v.flow.epe,
-                        v.flow.px1,
-                        v.flow.px3,
+                        flow.epe,
+                        flow.px1,
+                        flow.px3,
                         s.trans_mean_cm,
                         s.rot_mean_deg,
                         s.trans_mean_stats.median,

@@ -1,20 +1,23 @@
-//! `eval --flow model`: the network cascade under a protocol's perturbations over every
-//! sequence of a dataset: the paper's table per sequence and overall, flow EPE, stage times,
-//! what each view holds (moving objects, what the camera cannot see), report.json and plots.
+//! The evaluation behind `eval`, one for both flow sources: every sequence of a dataset under
+//! a protocol's perturbations through the pipeline (`unicalib_calib::eval::evaluate`): the
+//! paper's table per sequence and overall with failures, flow EPE (the network's), stage
+//! times, what each view holds (moving objects, what the camera cannot see), report.json and
+//! plots.
 use crate::cmd::eval::EvalArgs;
-use crate::cmd::networks::{cascade_name, depth_error_label, load_plan, views_label};
+use crate::cmd::networks::{
+    cascade_name, depth_error_label, flow_source, networks_for, views_label, Networks,
+};
 use crate::progress::bar;
 use anyhow::{bail, Result};
 use indicatif::ProgressBar;
-use std::path::{Path, PathBuf};
-use unicalib_calib::perturb::PerturbRange;
-use unicalib_core::io::sequence::SequenceLayout;
-use unicalib_net::checkpoint::LoadedNet;
-use unicalib_net::data::FrameData;
-use unicalib_net::infer::{
-    evaluate_frames, mean_present, summarize_samples, InferOptions, ModelSampleResult,
-    ModelSummary, Stage,
+use std::path::Path;
+use unicalib_calib::eval::{
+    evaluate, mean_present, summarize_samples, Protocol, SampleResult, Summary,
 };
+use unicalib_calib::frame::CalibFrame;
+use unicalib_calib::perturb::PerturbRange;
+use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
+use unicalib_core::io::sequence::SequenceLayout;
 
 /// Overlay pictures for the first this many samples of each sequence.
 const OVERLAYS: usize = 2;
@@ -25,48 +28,48 @@ struct Setup<'a> {
     range: PerturbRange,
     list_seed: u64,
     pnp: unicalib_calib::pnp::PnpParams,
-    filter: InferOptions,
-    device: tch::Device,
+    opts: PipelineOptions,
+    /// The cascade (None: the oracle flow).
+    nets: Option<&'a Networks>,
 }
 
 pub fn run(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result<()> {
-    let c = &a.flow.cascade;
-    let plan = c.plan()?;
+    let nets = networks_for(&a.flow, a.camera_depth_error.as_deref())?;
+    let stages = nets.as_ref().map_or(vec![], |n| n.stages());
+    let (mut source, opts) = flow_source(&a.flow, nets.as_ref(), &stages)?;
     let s = Setup {
         a,
         range,
         list_seed,
         pnp: a.flow.pnp()?,
-        filter: c.infer_options(&plan, &a.flow.refine)?,
-        device: c.device()?,
+        opts,
+        nets: nets.as_ref(),
     };
-    let loaded = load_plan(&plan, s.device, a.camera_depth_error.as_deref())?;
-    let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let pb = bar(0, "eval {bar:30} {pos}/{len} samples {elapsed} (eta {eta})");
     let (mut all, mut per_seq) = (vec![], vec![]);
     for seq in unicalib_sim::dataset::sequence_folders(&a.data)? {
-        let (name, r) = evaluate_sequence(&s, &stages, &seq, &pb)?;
+        let (name, r) = evaluate_sequence(&s, &mut *source, &seq, &pb)?;
         per_seq.push(summarize_samples(&name, &r));
         all.extend(r);
     }
     pb.finish_and_clear();
     let overall = summarize_samples("all", &all);
-    print_summaries(&s, &loaded, &per_seq, &overall);
-    write_report(&s, &plan.weights, &loaded, &per_seq, &overall, &all)
+    print_summaries(&s, &per_seq, &overall);
+    write_report(&s, &per_seq, &overall, &all)
 }
 
 /// Calibrates every sample of one sequence; its name and results, each with what its view holds.
 fn evaluate_sequence(
     s: &Setup,
-    stages: &[Stage],
+    source: &mut dyn FlowSource,
     seq: &Path,
     pb: &ProgressBar,
-) -> Result<(String, Vec<ModelSampleResult>)> {
+) -> Result<(String, Vec<SampleResult>)> {
     let a = s.a;
     let layout = SequenceLayout::new(seq);
     let n = layout.frame_count()?.min(a.max_frames.unwrap_or(u32::MAX));
-    let frames: Vec<FrameData> = (0..n)
-        .map(|i| FrameData::from_sequence(&layout, i))
+    let frames: Vec<CalibFrame> = (0..n)
+        .map(|i| CalibFrame::from_sequence(&layout, i))
         .collect::<Result<_, _>>()?;
     let metas = point_metas(&layout, &frames)?;
     let (shares, hidden_not_measured) = view_shares(&layout, &frames, &metas)?;
@@ -93,27 +96,24 @@ fn evaluate_sequence(
     std::fs::create_dir_all(&a.out)?;
     let name = (seq.file_name().unwrap_or_default().to_string_lossy()).to_string();
     let mut overlay_err = None;
-    let mut r = evaluate_frames(
-        stages,
-        &frames,
-        &list,
-        a.per_frame,
+    let protocol = Protocol {
+        list: &list,
+        per_frame: a.per_frame,
         joint,
-        &s.pnp,
-        &s.filter,
-        s.device,
-        |i, c| {
-            pb.inc(1);
-            if let (true, Ok(r)) = (i < OVERLAYS, &c.result) {
-                let f = (i / a.per_frame * joint) as u32;
-                let path = a.out.join(format!("overlay_{name}_{i:03}.png"));
-                let gt = &frames[f as usize].cam_from_lidar;
-                if let Err(e) = write_sample_overlay(seq, f, r, gt, &path) {
-                    overlay_err = Some(e);
-                }
+        pnp: &s.pnp,
+        pipeline: &s.opts,
+    };
+    let mut r = evaluate(source, &frames, &protocol, |i, c| {
+        pb.inc(1);
+        if let (true, Ok(r)) = (i < OVERLAYS, &c.result) {
+            let f = (i / a.per_frame * joint) as u32;
+            let path = a.out.join(format!("overlay_{name}_{i:03}.png"));
+            let gt = &frames[f as usize].cam_from_lidar;
+            if let Err(e) = write_sample_overlay(seq, f, r, gt, &path) {
+                overlay_err = Some(e);
             }
-        },
-    )?;
+        }
+    })?;
     if let Some(e) = overlay_err {
         return Err(e.context("writing an overlay"));
     }
@@ -130,19 +130,28 @@ fn evaluate_sequence(
 
 /// The paper's table for each sequence and overall, with failures, EPE, what the views hold,
 /// the edge step's share, and the stage times.
-fn print_summaries(
-    s: &Setup,
-    loaded: &[LoadedNet],
-    per_seq: &[ModelSummary],
-    overall: &ModelSummary,
-) {
+fn print_summaries(s: &Setup, per_seq: &[Summary], overall: &Summary) {
     let a = s.a;
+    let flow = match s.nets {
+        Some(n) => format!(
+            "network {}{}{}",
+            cascade_name(&n.loaded),
+            views_label(&n.filter),
+            depth_error_label(a.camera_depth_error.as_deref())
+        ),
+        None => format!(
+            "oracle flow, noise {} px, {}% outliers",
+            a.flow.noise_px,
+            100.0 * a.flow.outliers
+        ),
+    };
     let label = format!(
-        "{} (network {}{}{}{})",
+        "{} ({flow}{}{})",
         a.protocol,
-        cascade_name(loaded),
-        views_label(&s.filter),
-        depth_error_label(a.camera_depth_error.as_deref()),
+        match s.opts.edge_refine {
+            Some(_) if s.nets.is_none() => ", edge step",
+            _ => "",
+        },
         match a.drop_moving_points {
             true => ", without the points on moving objects",
             false => "",
@@ -166,13 +175,18 @@ fn print_summaries(
     );
 }
 
-fn print_summary(label: &str, s: &ModelSummary) {
+fn print_summary(label: &str, s: &Summary) {
     print!("{}", s.summary.table(label));
+    let flow = s.flow.map_or(String::new(), |f| {
+        format!(
+            "EPE {:.3} px (1px {:.1}%, 3px {:.1}%), ",
+            f.epe,
+            100.0 * f.px1,
+            100.0 * f.px3
+        )
+    });
     println!(
-        "  EPE {:.3} px (1px {:.1}%, 3px {:.1}%), failures {} of {}{}{}",
-        s.flow.epe,
-        100.0 * s.flow.px1,
-        100.0 * s.flow.px3,
+        "  {flow}failures {} of {}{}{}",
         s.failures,
         s.summary.count + s.failures,
         match s.stopped_early {
@@ -181,7 +195,7 @@ fn print_summary(label: &str, s: &ModelSummary) {
         },
         match s.edge_kept {
             0 => String::new(),
-            n => format!(", {n} kept the network's estimate (too few depth edges)"),
+            n => format!(", {n} kept the passes' estimate (too few depth edges)"),
         }
     );
     if let Some(m) = s.moving_points_in_view {
@@ -211,23 +225,37 @@ fn print_summary(label: &str, s: &ModelSummary) {
 /// report.json, the error CDF and the errors against what each view holds.
 fn write_report(
     s: &Setup,
-    weights: &[PathBuf],
-    loaded: &[LoadedNet],
-    per_seq: &[ModelSummary],
-    overall: &ModelSummary,
-    all: &[ModelSampleResult],
+    per_seq: &[Summary],
+    overall: &Summary,
+    all: &[SampleResult],
 ) -> Result<()> {
     let a = s.a;
+    let (weights, filter, depth_models) = match s.nets {
+        Some(n) => (
+            n.plan
+                .weights
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+            serde_json::to_value(n.filter)?,
+            // The emulated estimator's error model of each stage (its own, or --camera-depth-error).
+            (n.loaded.iter().map(|l| &l.meta.config.data.mono_depth))
+                .map(serde_json::to_value)
+                .collect::<Result<Vec<_>, _>>()?,
+        ),
+        None => (vec![], serde_json::to_value(s.opts)?, vec![]),
+    };
     let report = serde_json::json!({
         "data": a.data.display().to_string(),
-        "weights": weights.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "flow": match s.nets { Some(_) => "model", None => "oracle" },
+        "weights": weights,
+        "noise": match s.nets { Some(_) => None, None => Some(a.flow.noise()?) },
         "protocol": a.protocol,
         "joint_frames": a.joint_frames,
         "range": s.range,
         "pnp": s.pnp,
-        "filter": s.filter,
-        // The emulated estimator's error model of each stage (its own, or --camera-depth-error).
-        "camera_depth_error": loaded.iter().map(|l| &l.meta.config.data.mono_depth).collect::<Vec<_>>(),
+        "filter": filter,
+        "camera_depth_error": depth_models,
         "drop_moving_points": a.drop_moving_points,
         "sequences": per_seq,
         "overall": overall,
@@ -241,7 +269,7 @@ fn write_report(
     let png = a.out.join("error_cdf.png");
     let errors: Vec<_> = all.iter().filter_map(|s| s.error).collect();
     unicalib_calib::eval::plot_error_cdf(&errors, &png)?;
-    type Share = fn(&ModelSampleResult) -> Option<f64>;
+    type Share = fn(&SampleResult) -> Option<f64>;
     let scatters: [(&str, &str, Share); 2] = [
         ("error_vs_moving.png", "MOVING OBJECTS", |s| {
             s.moving_points_in_view
@@ -270,7 +298,7 @@ fn write_report(
 pub fn write_sample_overlay(
     seq: &Path,
     frame: u32,
-    c: &unicalib_calib::oracle::FrameCalibration,
+    c: &unicalib_calib::pipeline::FrameCalibration,
     gt: &unicalib_core::Se3,
     path: &Path,
 ) -> Result<()> {
@@ -311,7 +339,7 @@ struct ViewShares {
 /// for the shares in view and for `--drop-moving-points`.
 fn point_metas(
     layout: &SequenceLayout,
-    frames: &[FrameData],
+    frames: &[CalibFrame],
 ) -> Result<Vec<Option<Vec<unicalib_core::io::point_meta::PointMeta>>>> {
     let mut out = vec![];
     for (f, frame) in frames.iter().enumerate() {
@@ -338,7 +366,7 @@ fn point_metas(
 /// although the data has per-point ground truth (`metas`, from [`point_metas`]).
 fn view_shares(
     layout: &SequenceLayout,
-    frames: &[FrameData],
+    frames: &[CalibFrame],
     metas: &[Option<Vec<unicalib_core::io::point_meta::PointMeta>>],
 ) -> Result<(Vec<ViewShares>, Option<String>)> {
     use unicalib_core::check::{moving_pixel_fraction, moving_points_in_view};
@@ -381,9 +409,9 @@ fn view_shares(
 /// `metas` from [`point_metas`]).
 fn without_moving_points(
     layout: &SequenceLayout,
-    frames: Vec<FrameData>,
+    frames: Vec<CalibFrame>,
     metas: &[Option<Vec<unicalib_core::io::point_meta::PointMeta>>],
-) -> Result<Vec<FrameData>> {
+) -> Result<Vec<CalibFrame>> {
     let mut out = vec![];
     for (f, (frame, meta)) in frames.into_iter().zip(metas).enumerate() {
         let Some(meta) = meta else {
@@ -402,8 +430,8 @@ fn without_moving_points(
 /// fraction; log scale; failures are left out). Written only when some sample has that
 /// share; returns whether it was.
 fn plot_errors_against(
-    samples: &[ModelSampleResult],
-    share: impl Fn(&ModelSampleResult) -> Option<f64>,
+    samples: &[SampleResult],
+    share: impl Fn(&SampleResult) -> Option<f64>,
     xlabel: &str,
     path: &Path,
 ) -> Result<bool> {

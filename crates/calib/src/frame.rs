@@ -1,0 +1,310 @@
+//! A frame as calibration holds it: the LiDAR points, the camera at full resolution, the
+//! reference extrinsic (the ground truth of a rendered frame, the initial guess of a
+//! recording), the camera depth source and the sweep's motion. [`crate::sample`] brings it to
+//! a network's resolution; [`crate::pipeline`] calibrates it.
+use crate::depth::deskew::SweepMotion;
+use crate::sample::DataConfig;
+use std::borrow::Cow;
+use std::sync::Arc;
+use unicalib_core::error::IoError;
+use unicalib_core::geometry::Se3;
+use unicalib_core::io::images::read_depth_exr;
+use unicalib_core::io::kitti::read_velodyne_bin;
+use unicalib_core::io::sequence::{read_calib, SequenceLayout};
+use unicalib_core::sensor::PinholeCamera;
+
+/// Why a frame or a sample cannot be made.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    #[error("input shape: expected {expected}, got {actual}")]
+    Shape { expected: String, actual: String },
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Io(#[from] IoError),
+}
+
+/// Where a frame's camera depth comes from.
+#[derive(Clone, Debug)]
+pub enum CameraDepthSource {
+    /// Ground truth; the config's monocular error model is applied per sample.
+    Emulate(Vec<f32>),
+    /// A real estimator's output, used as is but for depth the network never saw (beyond the
+    /// config's `mono_depth.max_depth`: [`MonoDepthErrorModel::cut`]).
+    ///
+    /// [`MonoDepthErrorModel::cut`]: crate::depth::camera_depth::MonoDepthErrorModel::cut
+    Given(Vec<f32>),
+    /// None (a recording without a depth map): the frame calibrates with the oracle's flow,
+    /// and a step that needs camera depth says so.
+    Absent,
+}
+
+/// One frame at the camera's full resolution.
+#[derive(Clone, Debug)]
+pub struct CalibFrame {
+    /// A name for reports: `<sequence folder>/<frame>`.
+    pub name: String,
+    pub points: Vec<[f32; 4]>,
+    /// The camera at full resolution ([`CalibFrame::camera_at`] gives a network's).
+    pub camera: PinholeCamera,
+    pub cam_from_lidar: Se3,
+    pub depth: CameraDepthSource,
+    /// Stream index for the emulator's draws.
+    pub index: u32,
+    /// The sweep's timing and the rig's motion, when the data has them: calibration then
+    /// compensates the points for the motion under its current estimate
+    /// ([`CalibFrame::compensated`]). Training uses the points as they are.
+    pub sweep: Option<SweepMotion>,
+    /// The ground truth averaged over each pixel's area, where the data has it
+    /// (`depth_area_2/`, [`unicalib_core::measurement::CameraImage::depth_area`]): for the depth-edge
+    /// refinement's estimator ([`crate::sample::edge_depth_at`]). Shared, as the passes copy the frame.
+    pub depth_area: Option<Arc<[f32]>>,
+}
+
+/// Intrinsics of an image downscaled by an integer factor (pixel centres at integers:
+/// u' = (u + 0.5) / k - 0.5).
+pub fn downscale_camera(cam: &PinholeCamera, k: u32) -> PinholeCamera {
+    let kf = k as f64;
+    PinholeCamera {
+        width: cam.width / k,
+        height: cam.height / k,
+        fx: cam.fx / kf,
+        fy: cam.fy / kf,
+        cx: (cam.cx + 0.5) / kf - 0.5,
+        cy: (cam.cy + 0.5) / kf - 0.5,
+    }
+}
+
+/// Downscales a depth map by an integer factor: the nearest valid depth of each k x k block
+/// (foreground wins, as it would in an estimator run at the lower resolution); 0 if none.
+pub fn downscale_depth(depth: &[f32], width: u32, height: u32, k: u32) -> Vec<f32> {
+    if k == 1 {
+        return depth.to_vec();
+    }
+    let (w2, h2) = (width / k, height / k);
+    let mut out = vec![0f32; (w2 * h2) as usize];
+    for r in 0..h2 {
+        for c in 0..w2 {
+            let mut best = f32::INFINITY;
+            for dr in 0..k {
+                let row = ((r * k + dr) * width) as usize;
+                for dc in 0..k {
+                    let d = depth[row + (c * k + dc) as usize];
+                    if d > 0.0 && d < best {
+                        best = d;
+                    }
+                }
+            }
+            out[(r * w2 + c) as usize] = if best.is_finite() { best } else { 0.0 };
+        }
+    }
+    out
+}
+
+impl CalibFrame {
+    /// A frame from full-resolution parts (`depth` of the camera's size).
+    pub fn new(
+        name: String,
+        index: u32,
+        points: Vec<[f32; 4]>,
+        camera: &PinholeCamera,
+        cam_from_lidar: Se3,
+        depth: CameraDepthSource,
+    ) -> Result<Self, FrameError> {
+        let (w, h) = (camera.width, camera.height);
+        let d = match &depth {
+            CameraDepthSource::Emulate(d) | CameraDepthSource::Given(d) => d.as_slice(),
+            CameraDepthSource::Absent => &[][..],
+        };
+        if !matches!(depth, CameraDepthSource::Absent) && d.len() != (w * h) as usize {
+            return Err(FrameError::Shape {
+                expected: format!("camera depth of {w}x{h} (the image size)"),
+                actual: format!("{} values", d.len()),
+            });
+        }
+        if points.is_empty() {
+            return Err(FrameError::Invalid(format!("{name}: empty point cloud")));
+        }
+        if let Some(i) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(FrameError::Invalid(format!(
+                "{name}: point {i} is not finite"
+            )));
+        }
+        Ok(CalibFrame {
+            name,
+            points,
+            camera: *camera,
+            cam_from_lidar,
+            depth,
+            index,
+            sweep: None,
+            depth_area: None,
+        })
+    }
+
+    /// The frame with its area-averaged ground-truth depth (of the camera's size).
+    pub fn with_depth_area(mut self, depth_area: Option<Vec<f32>>) -> Result<Self, FrameError> {
+        if let Some(d) = &depth_area {
+            let (w, h) = (self.camera.width, self.camera.height);
+            if d.len() != (w * h) as usize {
+                return Err(FrameError::Shape {
+                    expected: format!("area depth of {w}x{h} (the image size)"),
+                    actual: format!("{} values", d.len()),
+                });
+            }
+        }
+        self.depth_area = depth_area.map(Arc::from);
+        Ok(self)
+    }
+
+    /// The frame with only the points where `keep` is true (one flag per point; their
+    /// sweep times with them).
+    pub fn retain_points(mut self, keep: &[bool]) -> Result<Self, FrameError> {
+        if keep.len() != self.points.len() {
+            return Err(FrameError::Invalid(format!(
+                "{}: {} flags for {} points",
+                self.name,
+                keep.len(),
+                self.points.len()
+            )));
+        }
+        let mut flags = keep.iter();
+        self.points.retain(|_| *flags.next().unwrap_or(&false));
+        if let Some(s) = &mut self.sweep {
+            let mut flags = keep.iter();
+            s.dt.retain(|_| *flags.next().unwrap_or(&false));
+        }
+        if self.points.is_empty() {
+            return Err(FrameError::Invalid(format!("{}: no point left", self.name)));
+        }
+        Ok(self)
+    }
+
+    /// The frame with its sweep's motion (one time per point).
+    pub fn with_sweep(mut self, sweep: Option<SweepMotion>) -> Result<Self, FrameError> {
+        if let Some(s) = &sweep {
+            if s.dt.len() != self.points.len() {
+                return Err(FrameError::Invalid(format!(
+                    "{}: {} point times for {} points",
+                    self.name,
+                    s.dt.len(),
+                    self.points.len()
+                )));
+            }
+        }
+        self.sweep = sweep;
+        Ok(self)
+    }
+
+    /// The frame's points in the LiDAR frame at the camera's exposure, the motion taken
+    /// through the extrinsic estimate `cam_from_lidar` ([`SweepMotion::compensate`]); the
+    /// points as measured when it has no sweep motion.
+    pub fn compensated_points(&self, cam_from_lidar: &Se3) -> Cow<'_, [[f32; 4]]> {
+        match &self.sweep {
+            None => Cow::Borrowed(&self.points),
+            Some(s) => Cow::Owned(s.compensate(&self.points, cam_from_lidar)),
+        }
+    }
+
+    /// The frame with [`CalibFrame::compensated_points`]; the frame itself when it has no
+    /// sweep motion.
+    pub fn compensated(&self, cam_from_lidar: &Se3) -> Cow<'_, CalibFrame> {
+        match &self.sweep {
+            None => Cow::Borrowed(self),
+            // Compensated once: the copy has no motion left to take out.
+            Some(_) => Cow::Owned(CalibFrame {
+                name: self.name.clone(),
+                points: self.compensated_points(cam_from_lidar).into_owned(),
+                camera: self.camera,
+                cam_from_lidar: self.cam_from_lidar,
+                depth: self.depth.clone(),
+                index: self.index,
+                sweep: None,
+                depth_area: self.depth_area.clone(),
+            }),
+        }
+    }
+
+    /// The camera as a network of that config sees it (downscaled intrinsics).
+    pub fn camera_at(&self, cfg: &DataConfig) -> PinholeCamera {
+        downscale_camera(&self.camera, cfg.downscale)
+    }
+
+    /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR to emulate the
+    /// monocular estimator from, calib, and the sweep's motion where the sequence has it).
+    pub fn from_sequence(layout: &SequenceLayout, i: u32) -> Result<Self, FrameError> {
+        let frame = Self::from_sequence_as_measured(layout, i)?;
+        let sweep = SweepMotion::from_sequence(layout, i, frame.points.len())?;
+        let path = layout.depth_area(i);
+        let area = match path.exists() {
+            true => {
+                let (w, h, d) = read_depth_exr(&path)?;
+                let c = frame.camera;
+                crate::depth::camera_depth::check_size(&path, (w, h), (c.width, c.height))?;
+                Some(d)
+            }
+            false => None,
+        };
+        frame.with_sweep(sweep)?.with_depth_area(area)
+    }
+
+    /// Frame `i` of a rendered sequence without its sweep's motion (training's view).
+    /// A sequence without depth maps (a recording) gives [`CameraDepthSource::Absent`], its
+    /// image size from `image_2/`.
+    pub fn from_sequence_as_measured(layout: &SequenceLayout, i: u32) -> Result<Self, FrameError> {
+        let points = read_velodyne_bin(&layout.velodyne(i))?;
+        let depth_path = layout.depth(i);
+        let (w, h, depth) = match depth_path.exists() {
+            true => {
+                let (w, h, d) = read_depth_exr(&depth_path)?;
+                (w, h, CameraDepthSource::Emulate(d))
+            }
+            false => {
+                let image = layout.image(i);
+                let (w, h) = image::image_dimensions(&image)
+                    .map_err(|e| IoError::format(&image, e.to_string()))?;
+                (w, h, CameraDepthSource::Absent)
+            }
+        };
+        let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h)?;
+        let name = format!("{}/{i:06}", layout.root.display());
+        CalibFrame::new(name, i, points, &camera, cam_from_lidar, depth)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn retained_points_keep_their_sweep_times() {
+        let camera = PinholeCamera::new(4, 2, 2.0, 2.0, 1.5, 0.5).unwrap();
+        let points = vec![
+            [1.0, 0.0, 0.0, 0.1],
+            [2.0, 0.0, 0.0, 0.2],
+            [3.0, 0.0, 0.0, 0.3],
+        ];
+        let depth = CameraDepthSource::Given(vec![5.0; 8]);
+        let frame = CalibFrame::new("f".into(), 0, points, &camera, Se3::IDENTITY, depth)
+            .unwrap()
+            .with_sweep(Some(SweepMotion {
+                dt: vec![-0.01, 0.0, 0.01],
+                cam_twist: [0.0; 6],
+            }))
+            .unwrap();
+        let kept = frame.clone().retain_points(&[true, false, true]).unwrap();
+        assert_eq!(
+            kept.points,
+            vec![[1.0, 0.0, 0.0, 0.1], [3.0, 0.0, 0.0, 0.3]]
+        );
+        assert_eq!(kept.sweep.unwrap().dt, vec![-0.01, 0.01]);
+        let e = frame
+            .clone()
+            .retain_points(&[true])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1 flags for 3 points"), "{e}");
+        let e = frame.retain_points(&[false; 3]).unwrap_err().to_string();
+        assert!(e.contains("no point left"), "{e}");
+    }
+}
