@@ -1,4 +1,4 @@
-//! From the network's flow to an extrinsic, and the evaluation protocol with the network.
+//! The network cascade as a flow source of the pipeline ([`CascadeFlow`], `unicalib_calib::pipeline`).
 //!
 //! Each LiDAR pixel p (point X in the T_init camera frame) gives the match (X, pi(X) + mu(p)).
 //! Matches are filtered by the predicted outlier probability and weighted by the inverse of

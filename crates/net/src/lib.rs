@@ -9,31 +9,32 @@
 //! - [`model`]: the whole network; its forward pass returns every iteration's prediction;
 //! - [`loss`]: PWSF, L1, Laplace NLL and the Laplace mixture, over iterations;
 //! - [`metrics`]: EPE / 1px / 3px, shared by trainer and evaluator;
-//! - [`data`]: samples from rendered frames (perturbation, depth generation, crop, flip);
+//! - [`data`]: training frames from rendered datasets, samples stacked into tensors (the
+//!   samples themselves are `unicalib_calib::sample`'s);
 //! - [`optim`], [`checkpoint`], [`train`]: AdamW + one-cycle, atomic strict checkpoints, the
-//!   trainer; [`infer`]: flow from the network into PnP, and the evaluation protocol.
+//!   trainer; [`config`]: one stage's config; [`cascade`]: the cascade as data;
+//!   [`infer`]: the cascade as a flow source of `unicalib_calib::pipeline`.
+//!
+//! It depends on `unicalib-core`, `unicalib-calib` (frames, samples, the pipeline) and
+//! `unicalib-sim` (the datasets it trains on), and links libtorch.
 //!
 //! The flow is defined on the LiDAR depth image under T_init: at a LiDAR pixel p the network
 //! predicts where p's point appears in the camera depth (`p + mu(p)`), as in the paper.
 //!
-//! Training comes in stages, one config each (`configs/cpu.toml`, then `cpu-fine.toml`,
-//! `cpu-finer.toml`, `cpu-finest.toml` and `cpu-polish.toml`, each started from the previous stage's weights with `train --init` and
-//! trained on the smaller residuals the previous stage leaves; `cpu-polish-mix.toml` trains
-//! the fifth again with the mixture's uncertainty head alive, `cpu-polish-wide.toml` once more
-//! on the whole width of the frame; the `-variety` configs fine-tune a stage on two LiDAR
-//! models). Inference runs them as a
-//! cascade ([`infer::calibrate_frame`]: pass i re-projects the LiDAR with the estimate so far
-//! and runs network i), because one network's flow error has a floor of a few pixels that
-//! hides the small parallax translation produces; a network that only ever sees small
-//! residuals learns them better. [`infer::calibrate_frames`] calibrates several frames of one
-//! rig together (one PnP over all their matches per pass). Each stage prepares its input at
-//! its own config's resolution ([`data::FrameData`] is kept at full resolution), all looking
-//! at the first stage's window ([`infer::stage_views`]), so a cascade can end with a stage
-//! that sees the half-resolution stages' 960x320 window at full resolution (`cpu-full`); a
-//! stage trained on a larger window looks at its own (`cpu-polish-wide`, the whole width).
-//! A pass can also look at one frame more than once ([`infer::TestViews`]: the window's mirror
-//! image, flipped back and averaged; two windows at the image's edges, for the whole width),
-//! always at the trained input size, all looks' matches in one PnP ([`infer::view_matches`]).
+//! Training comes in stages, one config each (`configs/*.toml`; the chain is
+//! `tools/train-cascade.sh`): each stage starts from the previous stage's weights
+//! (`train --init`) and trains on the smaller residuals the previous one leaves. Inference
+//! runs them as a cascade ([`infer::CascadeFlow`]: pass i re-projects the LiDAR with the
+//! estimate so far and runs network i), because one network's flow error has a floor of
+//! about a pixel that hides the small parallax translation produces; a network that only ever
+//! sees small residuals learns them better. Each stage prepares its input at its own config's
+//! resolution (the frame is kept at full resolution), all looking at the first stage's window
+//! ([`infer::stage_views`]), so a cascade can end with a stage that sees the half-resolution
+//! stages' 960x320 window at full resolution (`cpu-full`); a stage trained on a larger window
+//! looks at its own (`cpu-polish-wide`, the whole width). A pass can also look at one frame
+//! more than once ([`infer::TestViews`]: the window's mirror image, flipped back and averaged;
+//! two windows at the image's edges), always at the trained input size, all looks' matches in
+//! one PnP ([`infer::view_matches`]).
 pub mod cascade;
 pub mod checkpoint;
 pub mod config;
