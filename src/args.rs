@@ -1,8 +1,6 @@
-//! The command line, parsed once: the commands and the flag groups they share, and how flags
-//! become the libraries' options. Each command's own flags live beside it in `cmd/`.
-use crate::cmd;
+//! The flag groups the commands share and how flags become the libraries' options, parsed
+//! once. Each command's own flags live beside it in `cmd/`; the command list is `main.rs`'s.
 use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use tch::Device;
 use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
@@ -13,56 +11,9 @@ use unicalib_calib::pnp::PnpParams;
 use unicalib_net::cascade::CascadePlan;
 use unicalib_net::infer::{InferOptions, TestViews, DEFAULT_MAX_CORRECTION};
 
-#[derive(Parser)]
-#[command(
-    name = "unicalib",
-    version,
-    about = "Targetless LiDAR-camera calibration with its own ray-cast world"
-)]
-pub struct Cli {
-    /// Worker threads (default: all cores).
-    #[arg(long, global = true)]
-    pub threads: Option<usize>,
-    #[command(subcommand)]
-    pub command: Command,
-}
-
-#[derive(Subcommand)]
-pub enum Command {
-    /// Render camera images, GT depth, instance masks and LiDAR sweeps of a scene to a folder.
-    Render(cmd::render::RenderArgs),
-    /// Draw LiDAR points, coloured by depth, on a rendered or KITTI frame's image.
-    Overlay(cmd::render::OverlayArgs),
-    /// Export a rendered scan as PLY or PCD (x, y, z, intensity, ring, time, instance).
-    Export(cmd::render::ExportArgs),
-    /// Benchmarks (JSON on stdout).
-    #[command(subcommand)]
-    Bench(cmd::bench::BenchCommand),
-    /// Datasets: render many sequences from a recipe; statistics.
-    #[command(subcommand)]
-    Dataset(cmd::dataset::DatasetCommand),
-    /// Scene tools.
-    #[command(subcommand)]
-    Scene(cmd::scene::SceneCommand),
-    /// The quick-start job: render the bundled scene and write an overlay picture.
-    Demo(cmd::render::DemoArgs),
-    /// Calibrate frames of a sequence from a perturbed initial extrinsic; prints the estimate
-    /// and writes before/after overlays.
-    Calibrate(cmd::calibrate::CalibrateArgs),
-    /// Run an evaluation protocol (fixed perturbation list) and print the paper's table.
-    Eval(cmd::eval::EvalArgs),
-    /// The main job: render the bundled scene, apply known perturbations, recover them with
-    /// the bundled network cascade (depth generation, network, PnP) and print PASS/FAIL.
-    Selftest(cmd::selftest::SelftestArgs),
-    /// Train one stage of the UniCalib network on rendered datasets (checkpoints, resumable).
-    Train(cmd::train::TrainArgs),
-    /// Check that the native libraries (libtorch) load and run.
-    Doctor,
-}
-
 /// Where the flow comes from.
 #[derive(Clone, Copy, Debug, PartialEq, clap::ValueEnum)]
-pub enum FlowSource {
+pub enum FlowChoice {
     /// Ground-truth flow (optionally with --noise-px and --outliers): everything but the network.
     Oracle,
     /// The UniCalib network cascade.
@@ -141,7 +92,7 @@ pub struct FlowArgs {
     /// Where the flow comes from (default: model if --weights or --refine-weights is given,
     /// else oracle).
     #[arg(long, value_enum)]
-    pub flow: Option<FlowSource>,
+    pub flow: Option<FlowChoice>,
     /// Gaussian noise added to oracle flow, pixels (1 sigma per component).
     #[arg(long, default_value_t = 0.0)]
     pub noise_px: f64,
@@ -203,13 +154,13 @@ impl CascadeArgs {
 }
 
 impl FlowArgs {
-    pub fn source(&self) -> FlowSource {
+    pub fn source(&self) -> FlowChoice {
         let c = &self.cascade;
         self.flow
             .unwrap_or(if c.weights.is_some() || !c.refine_weights.is_empty() {
-                FlowSource::Model
+                FlowChoice::Model
             } else {
-                FlowSource::Oracle
+                FlowChoice::Oracle
             })
     }
 
@@ -243,8 +194,8 @@ impl FlowArgs {
 
     pub fn pnp(&self) -> Result<PnpParams> {
         let base = match self.source() {
-            FlowSource::Model => unicalib_net::infer::model_pnp_params(),
-            FlowSource::Oracle => PnpParams::default(),
+            FlowChoice::Model => unicalib_net::infer::model_pnp_params(),
+            FlowChoice::Oracle => PnpParams::default(),
         };
         let p = PnpParams {
             threshold_px: self.threshold_px.unwrap_or(base.threshold_px),

@@ -1,7 +1,8 @@
-//! The `unicalib` command line: flags are parsed once ([`args`]) and each command runs from
-//! its own module ([`cmd`]). See `unicalib --help`.
+//! The `unicalib` command line: the commands (below), the flag groups they share parsed once
+//! into the libraries' options ([`args`]), and each command in its own module ([`cmd`]). See
+//! `unicalib --help`.
 use anyhow::{Context, Result};
-use clap::Parser;
+use clap::{Parser, Subcommand};
 
 mod args;
 mod cmd;
@@ -11,6 +12,53 @@ mod progress;
 // then cost no fresh page faults on every call, as they do with glibc's mmap threshold.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+#[derive(Parser)]
+#[command(
+    name = "unicalib",
+    version,
+    about = "Targetless LiDAR-camera calibration with its own ray-cast world"
+)]
+pub struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Render camera images, GT depth, instance masks and LiDAR sweeps of a scene to a folder.
+    Render(cmd::render::RenderArgs),
+    /// Draw LiDAR points, coloured by depth, on a rendered or KITTI frame's image.
+    Overlay(cmd::render::OverlayArgs),
+    /// Export a rendered scan as PLY or PCD (x, y, z, intensity, ring, time, instance).
+    Export(cmd::render::ExportArgs),
+    /// Benchmarks (JSON on stdout).
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCommand),
+    /// Datasets: render many sequences from a recipe; statistics.
+    #[command(subcommand)]
+    Dataset(cmd::dataset::DatasetCommand),
+    /// Scene tools.
+    #[command(subcommand)]
+    Scene(cmd::scene::SceneCommand),
+    /// The quick-start job: render the bundled scene and write an overlay picture.
+    Demo(cmd::render::DemoArgs),
+    /// Calibrate frames of a sequence from a perturbed initial extrinsic; prints the estimate
+    /// and writes before/after overlays.
+    Calibrate(cmd::calibrate::CalibrateArgs),
+    /// Run an evaluation protocol (fixed perturbation list) and print the paper's table.
+    Eval(cmd::eval::EvalArgs),
+    /// The main job: render the bundled scene, apply known perturbations, recover them with
+    /// the bundled network cascade (depth generation, network, PnP) and print PASS/FAIL.
+    Selftest(cmd::selftest::SelftestArgs),
+    /// Train one stage of the UniCalib network on rendered datasets (checkpoints, resumable).
+    Train(cmd::train::TrainArgs),
+    /// Check that the native libraries (libtorch) load and run.
+    Doctor,
+}
 
 fn main() {
     if let Err(e) = run() {
@@ -23,14 +71,14 @@ fn main() {
 }
 
 fn run() -> Result<()> {
-    let cli = args::Cli::parse();
+    let cli = Cli::parse();
     if let Some(n) = cli.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()
             .context("setting up the thread pool")?;
     }
-    use args::Command as C;
+    use Command as C;
     match &cli.command {
         C::Render(a) => cmd::render::run_render(a),
         C::Overlay(a) => cmd::render::run_overlay(a),

@@ -1,9 +1,23 @@
-//! `eval`: a protocol's fixed perturbation list over a dataset, with the oracle flow or the
-//! network cascade, through one evaluation ([`crate::cmd::evaluation`]).
-use crate::args::{FlowArgs, FlowSource};
+//! `eval`: a protocol's fixed perturbation list over every sequence of a dataset, with the
+//! oracle flow or the network cascade, through the one evaluation
+//! (`unicalib_calib::eval::evaluate`): the paper's table per sequence and overall with
+//! failures, flow EPE (the network's), stage times, what each view holds (moving objects, what
+//! the camera cannot see), report.json and plots.
+use crate::args::{FlowArgs, FlowChoice};
+use crate::cmd::networks::{
+    cascade_name, depth_error_label, flow_source, networks_for, views_label, Networks,
+};
+use crate::progress::bar;
 use anyhow::{bail, Context, Result};
-use std::path::PathBuf;
+use indicatif::ProgressBar;
+use std::path::{Path, PathBuf};
+use unicalib_calib::eval::{
+    evaluate, mean_present, summarize_samples, Protocol, SampleResult, Summary,
+};
+use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::perturb::PerturbRange;
+use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
+use unicalib_core::io::sequence::SequenceLayout;
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -68,7 +82,7 @@ impl EvalArgs {
 
     /// The flags that need the network, refused with the oracle.
     fn check_model_only(&self) -> Result<()> {
-        if self.flow.source() == FlowSource::Oracle && self.camera_depth_error.is_some() {
+        if self.flow.source() == FlowChoice::Oracle && self.camera_depth_error.is_some() {
             bail!("--camera-depth-error needs --flow model (it replaces the networks' estimator models)");
         }
         Ok(())
@@ -85,5 +99,455 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     a.check_model_only()?;
     let list_seed = 0x5EED_0000 + a.protocol.len() as u64;
-    crate::cmd::evaluation::run(a, range, list_seed)
+    evaluate_dataset(a, range, list_seed)
+}
+
+/// Overlay pictures for the first this many samples of each sequence.
+const OVERLAYS: usize = 2;
+
+/// What one evaluation runs with, resolved from the flags once.
+struct Setup<'a> {
+    a: &'a EvalArgs,
+    range: PerturbRange,
+    list_seed: u64,
+    pnp: unicalib_calib::pnp::PnpParams,
+    opts: PipelineOptions,
+    /// The cascade (None: the oracle flow).
+    nets: Option<&'a Networks>,
+}
+
+fn evaluate_dataset(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result<()> {
+    let nets = networks_for(&a.flow, a.camera_depth_error.as_deref())?;
+    let stages = nets.as_ref().map_or(vec![], |n| n.stages());
+    let (mut source, opts) = flow_source(&a.flow, nets.as_ref(), &stages)?;
+    let s = Setup {
+        a,
+        range,
+        list_seed,
+        pnp: a.flow.pnp()?,
+        opts,
+        nets: nets.as_ref(),
+    };
+    let pb = bar(0, "eval {bar:30} {pos}/{len} samples {elapsed} (eta {eta})");
+    let (mut all, mut per_seq) = (vec![], vec![]);
+    for seq in unicalib_sim::dataset::sequence_folders(&a.data)? {
+        let (name, r) = evaluate_sequence(&s, &mut *source, &seq, &pb)?;
+        per_seq.push(summarize_samples(&name, &r));
+        all.extend(r);
+    }
+    pb.finish_and_clear();
+    let overall = summarize_samples("all", &all);
+    print_summaries(&s, &per_seq, &overall);
+    write_report(&s, &per_seq, &overall, &all)
+}
+
+/// Calibrates every sample of one sequence; its name and results, each with what its view holds.
+fn evaluate_sequence(
+    s: &Setup,
+    source: &mut dyn FlowSource,
+    seq: &Path,
+    pb: &ProgressBar,
+) -> Result<(String, Vec<SampleResult>)> {
+    let a = s.a;
+    let layout = SequenceLayout::new(seq);
+    let n = layout.frame_count()?.min(a.max_frames.unwrap_or(u32::MAX));
+    let frames: Vec<CalibFrame> = (0..n)
+        .map(|i| CalibFrame::from_sequence(&layout, i))
+        .collect::<Result<_, _>>()?;
+    let metas = point_metas(&layout, &frames)?;
+    let (shares, hidden_not_measured) = view_shares(&layout, &frames, &metas)?;
+    if let Some(why) = hidden_not_measured {
+        pb.println(format!(
+            "{}: the share hidden from the camera is not measured: {why}",
+            seq.display()
+        ));
+    }
+    let frames = match a.drop_moving_points {
+        true => without_moving_points(&layout, frames, &metas)?,
+        false => frames,
+    };
+    let joint = a.joint_frames;
+    let total = (n as usize).div_ceil(joint) * a.per_frame;
+    pb.inc_length(total as u64);
+    let list = unicalib_calib::eval::sequence_perturbations(
+        &layout,
+        &a.protocol,
+        &s.range,
+        s.list_seed,
+        total,
+    )?;
+    std::fs::create_dir_all(&a.out)?;
+    let name = (seq.file_name().unwrap_or_default().to_string_lossy()).to_string();
+    let mut overlay_err = None;
+    let protocol = Protocol {
+        list: &list,
+        per_frame: a.per_frame,
+        joint,
+        pnp: &s.pnp,
+        pipeline: &s.opts,
+    };
+    let mut r = evaluate(source, &frames, &protocol, |i, c| {
+        pb.inc(1);
+        if let (true, Ok(r)) = (i < OVERLAYS, &c.result) {
+            let f = (i / a.per_frame * joint) as u32;
+            let path = a.out.join(format!("overlay_{name}_{i:03}.png"));
+            let gt = &frames[f as usize].cam_from_lidar;
+            if let Err(e) = write_sample_overlay(seq, f, r, gt, &path) {
+                overlay_err = Some(e);
+            }
+        }
+    })?;
+    if let Some(e) = overlay_err {
+        return Err(e.context("writing an overlay"));
+    }
+    for (i, s) in r.iter_mut().enumerate() {
+        // A sample's frames: one, or the `joint` calibrated together.
+        let first = (i / a.per_frame * joint).min(shares.len());
+        let group = &shares[first..(first + joint).min(shares.len())];
+        s.moving_points_in_view = mean_present(group.iter().map(|v| v.moving_points));
+        s.moving_pixels = mean_present(group.iter().map(|v| v.moving_pixels));
+        s.hidden_from_camera = mean_present(group.iter().map(|v| v.hidden_from_camera));
+    }
+    Ok((name, r))
+}
+
+/// The paper's table for each sequence and overall, with failures, EPE, what the views hold,
+/// the edge step's share, and the stage times.
+fn print_summaries(s: &Setup, per_seq: &[Summary], overall: &Summary) {
+    let a = s.a;
+    let flow = match s.nets {
+        Some(n) => format!(
+            "network {}{}{}",
+            cascade_name(&n.loaded),
+            views_label(&n.filter),
+            depth_error_label(a.camera_depth_error.as_deref())
+        ),
+        None => format!(
+            "oracle flow, noise {} px, {}% outliers",
+            a.flow.noise_px,
+            100.0 * a.flow.outliers
+        ),
+    };
+    let label = format!(
+        "{} ({flow}{}{})",
+        a.protocol,
+        match s.opts.edge_refine {
+            Some(_) if s.nets.is_none() => ", edge step",
+            _ => "",
+        },
+        match a.drop_moving_points {
+            true => ", without the points on moving objects",
+            false => "",
+        }
+    );
+    for m in per_seq.iter().chain(std::iter::once(overall)) {
+        print_summary(&format!("{label}, {}", m.label), m);
+    }
+    let t = &overall.mean_times;
+    if a.joint_frames > 1 {
+        print!(
+            "per calibration of {} frames (times add up over its frames): ",
+            a.joint_frames
+        );
+    } else {
+        print!("per frame: ");
+    }
+    println!(
+        "projection {:.2} ms, completion {:.2} ms, camera depth {:.2} ms, network {:.1} ms, PnP {:.2} ms, edge refinement {:.1} ms, motion compensation {:.1} ms, total {:.1} ms ({:.2} frames/s)",
+        t.projection_ms, t.completion_ms, t.camera_depth_ms, t.network_ms, t.pnp_ms, t.edge_ms, t.deskew_ms, t.total_ms, a.joint_frames as f64 * 1e3 / t.total_ms
+    );
+}
+
+fn print_summary(label: &str, s: &Summary) {
+    print!("{}", s.summary.table(label));
+    let flow = s.flow.map_or(String::new(), |f| {
+        format!(
+            "EPE {:.3} px (1px {:.1}%, 3px {:.1}%), ",
+            f.epe,
+            100.0 * f.px1,
+            100.0 * f.px3
+        )
+    });
+    println!(
+        "  {flow}failures {} of {}{}{}",
+        s.failures,
+        s.summary.count + s.failures,
+        match s.stopped_early {
+            0 => String::new(),
+            n => format!(", {n} stopped before the last pass (the earlier estimate counts)"),
+        },
+        match s.edge_kept {
+            0 => String::new(),
+            n => format!(", {n} kept the passes' estimate (too few depth edges)"),
+        }
+    );
+    if let Some(m) = s.moving_points_in_view {
+        println!(
+            "  moving objects: {:.1}% of the LiDAR points in view (ground truth){}",
+            100.0 * m,
+            match s.hidden_from_camera {
+                Some(h) => format!("; hidden from the camera: {:.1}%", 100.0 * h),
+                None => String::new(),
+            }
+        );
+    }
+    if let Some(b) = &s.before_edge {
+        // What the edge step added, from the same run.
+        println!(
+            "  before the edge refinement (the passes alone): {:.3} cm (X/Y/Z {:.3}/{:.3}/{:.3}) / {:.4} deg, {} samples",
+            b.trans_mean_cm,
+            b.trans_axes_cm[0],
+            b.trans_axes_cm[1],
+            b.trans_axes_cm[2],
+            b.rot_mean_deg,
+            b.count
+        );
+    }
+}
+
+/// report.json, the error CDF and the errors against what each view holds.
+fn write_report(
+    s: &Setup,
+    per_seq: &[Summary],
+    overall: &Summary,
+    all: &[SampleResult],
+) -> Result<()> {
+    let a = s.a;
+    let (weights, filter, depth_models) = match s.nets {
+        Some(n) => (
+            n.plan
+                .weights
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+            serde_json::to_value(n.filter)?,
+            // The emulated estimator's error model of each stage (its own, or --camera-depth-error).
+            (n.loaded.iter().map(|l| &l.meta.config.data.mono_depth))
+                .map(serde_json::to_value)
+                .collect::<Result<Vec<_>, _>>()?,
+        ),
+        None => (vec![], serde_json::to_value(s.opts)?, vec![]),
+    };
+    let report = serde_json::json!({
+        "data": a.data.display().to_string(),
+        "flow": match s.nets { Some(_) => "model", None => "oracle" },
+        "weights": weights,
+        "noise": match s.nets { Some(_) => None, None => Some(a.flow.noise()?) },
+        "protocol": a.protocol,
+        "joint_frames": a.joint_frames,
+        "range": s.range,
+        "pnp": s.pnp,
+        "filter": filter,
+        "camera_depth_error": depth_models,
+        "drop_moving_points": a.drop_moving_points,
+        "sequences": per_seq,
+        "overall": overall,
+        "samples": all,
+    });
+    let json = a.out.join("report.json");
+    unicalib_core::io::atomic::write_atomic(
+        &json,
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    let png = a.out.join("error_cdf.png");
+    let errors: Vec<_> = all.iter().filter_map(|s| s.error).collect();
+    unicalib_calib::eval::plot_error_cdf(&errors, &png)?;
+    type Share = fn(&SampleResult) -> Option<f64>;
+    let scatters: [(&str, &str, Share); 2] = [
+        ("error_vs_moving.png", "MOVING OBJECTS", |s| {
+            s.moving_points_in_view
+        }),
+        ("error_vs_hidden.png", "HIDDEN FROM THE CAMERA", |s| {
+            s.hidden_from_camera
+        }),
+    ];
+    let mut wrote = vec![json.display().to_string(), png.display().to_string()];
+    for (file, what, share) in scatters {
+        let path = a.out.join(file);
+        let xlabel = format!("{what}, % OF LIDAR POINTS IN VIEW");
+        if plot_errors_against(all, share, &xlabel, &path)? {
+            wrote.push(path.display().to_string());
+        }
+    }
+    println!(
+        "wrote {} and overlays in {}",
+        wrote.join(", "),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Writes the initial / estimated / ground-truth overlay figure of one sample.
+pub fn write_sample_overlay(
+    seq: &Path,
+    frame: u32,
+    c: &unicalib_calib::pipeline::FrameCalibration,
+    gt: &unicalib_core::Se3,
+    path: &Path,
+) -> Result<()> {
+    let f = unicalib_core::io::frame::read_frame(
+        unicalib_core::io::frame::Layout::Odometry,
+        seq,
+        frame,
+        None,
+    )?;
+    let canvas = unicalib_calib::overlay::overlay_panels(
+        &f.rgb,
+        &f.camera,
+        &f.points,
+        &[
+            ("initial", c.t_init),
+            ("estimated", c.cam_from_lidar),
+            ("ground truth", *gt),
+        ],
+    );
+    canvas.save(path)?;
+    Ok(())
+}
+
+/// What a frame's view holds, from the sequence's ground truth (`None` where the data lacks
+/// it, as a user's KITTI data does).
+#[derive(Clone, Copy, Debug, Default)]
+struct ViewShares {
+    /// Of the LiDAR points in the image, those on moving objects (`velodyne_meta/`'s ids).
+    moving_points: Option<f64>,
+    /// Of the camera's pixels, those showing a moving object (`instance_2/`).
+    moving_pixels: Option<f64>,
+    /// Of the LiDAR points in the image, those the camera cannot see (ray cast in the
+    /// sequence's scene: parallax, or something in between; [`unicalib_sim::dataset::Parallax`]).
+    hidden_from_camera: Option<f64>,
+}
+
+/// Each frame's per-point ground truth (`velodyne_meta/`), where the data has it: read once,
+/// for the shares in view and for `--drop-moving-points`.
+fn point_metas(
+    layout: &SequenceLayout,
+    frames: &[CalibFrame],
+) -> Result<Vec<Option<Vec<unicalib_core::io::point_meta::PointMeta>>>> {
+    let mut out = vec![];
+    for (f, frame) in frames.iter().enumerate() {
+        let path = layout.velodyne_meta(f as u32);
+        if !path.exists() {
+            out.push(None);
+            continue;
+        }
+        let meta = unicalib_core::io::point_meta::read_point_meta(&path)?;
+        if meta.len() != frame.points.len() {
+            bail!(
+                "{} describes {} points, the scan holds {}",
+                path.display(),
+                meta.len(),
+                frame.points.len()
+            );
+        }
+        out.push(Some(meta));
+    }
+    Ok(out)
+}
+
+/// Each frame's [`ViewShares`], and why the hidden share is not measured where it is not
+/// although the data has per-point ground truth (`metas`, from [`point_metas`]).
+fn view_shares(
+    layout: &SequenceLayout,
+    frames: &[CalibFrame],
+    metas: &[Option<Vec<unicalib_core::io::point_meta::PointMeta>>],
+) -> Result<(Vec<ViewShares>, Option<String>)> {
+    use unicalib_core::check::{moving_pixel_fraction, moving_points_in_view};
+    let mut parallax = None;
+    let mut why_not = None;
+    let mut out = vec![];
+    for (f, (frame, meta)) in frames.iter().zip(metas).enumerate() {
+        let f = f as u32;
+        let mut v = ViewShares::default();
+        if let Some(meta) = meta {
+            let ids: Vec<u16> = meta.iter().map(|m| m.instance).collect();
+            let (camera, cam_from_lidar) = (&frame.camera, &frame.cam_from_lidar);
+            v.moving_points = moving_points_in_view(&frame.points, &ids, camera, cam_from_lidar);
+            // The scene is loaded once per sequence, on the first frame that needs it.
+            let probe =
+                parallax.get_or_insert_with(|| unicalib_sim::dataset::Parallax::new(layout));
+            match probe {
+                Ok(p) => match p.frame(f, &frame.points, meta, None) {
+                    Ok(c) => v.hidden_from_camera = c.fractions().0,
+                    Err(e) => why_not = Some(format!("frame {f}: {e:#}")),
+                },
+                Err(why) => why_not = Some(why.clone()),
+            }
+        }
+        let mask_path = layout.instance(f);
+        if mask_path.exists() {
+            let (w, h, mask) = unicalib_core::io::images::read_u16_png(&mask_path)?;
+            let (cw, ch) = (frame.camera.width, frame.camera.height);
+            if (w, h) != (cw, ch) {
+                bail!("{} is {w}x{h}, the image {cw}x{ch}", mask_path.display());
+            }
+            v.moving_pixels = Some(moving_pixel_fraction(&mask));
+        }
+        out.push(v);
+    }
+    Ok((out, why_not))
+}
+
+/// The frames without the points the ground truth puts on moving objects (`--drop-moving-points`;
+/// `metas` from [`point_metas`]).
+fn without_moving_points(
+    layout: &SequenceLayout,
+    frames: Vec<CalibFrame>,
+    metas: &[Option<Vec<unicalib_core::io::point_meta::PointMeta>>],
+) -> Result<Vec<CalibFrame>> {
+    let mut out = vec![];
+    for (f, (frame, meta)) in frames.into_iter().zip(metas).enumerate() {
+        let Some(meta) = meta else {
+            bail!(
+                "--drop-moving-points needs the ground truth's per-point object ids: no {}",
+                layout.velodyne_meta(f as u32).display()
+            );
+        };
+        let keep: Vec<bool> = meta.iter().map(|m| m.instance == 0).collect();
+        out.push(frame.retain_points(&keep)?);
+    }
+    Ok(out)
+}
+
+/// Each sample's translation and rotation error against a share of its view (`share`, a
+/// fraction; log scale; failures are left out). Written only when some sample has that
+/// share; returns whether it was.
+fn plot_errors_against(
+    samples: &[SampleResult],
+    share: impl Fn(&SampleResult) -> Option<f64>,
+    xlabel: &str,
+    path: &Path,
+) -> Result<bool> {
+    use unicalib_calib::plot::{panel, Canvas, Mark};
+    let pts: Vec<(f64, &unicalib_calib::metrics::CalibError)> = (samples.iter())
+        .filter_map(|s| Some((100.0 * share(s)?, s.error.as_ref()?)))
+        .collect();
+    if pts.is_empty() {
+        return Ok(false);
+    }
+    let mut c = Canvas::new(1000, 420);
+    let t: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.trans_mean_cm)).collect();
+    let r: Vec<(f64, f64)> = pts.iter().map(|(m, e)| (*m, e.rot_mean_deg)).collect();
+    let labels = [
+        ("TRANSLATION ERROR", "CM, MEAN OF AXES", t),
+        ("ROTATION ERROR", "DEG, MEAN OF AXES", r),
+    ];
+    for (k, (title, ylabel, series)) in labels.into_iter().enumerate() {
+        let ox = 500 * k as i64;
+        panel(
+            &mut c,
+            ox,
+            0,
+            500,
+            420,
+            title,
+            xlabel,
+            ylabel,
+            &[("", series)],
+            true,
+            Mark::Dot,
+        );
+    }
+    c.save(path)?;
+    Ok(true)
 }

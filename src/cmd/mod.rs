@@ -5,7 +5,6 @@ pub mod calibrate;
 pub mod dataset;
 pub mod doctor;
 pub mod eval;
-pub mod evaluation;
 pub mod networks;
 pub mod render;
 pub mod scene;

@@ -1,6 +1,6 @@
 //! Loading a cascade for a command: the plan's weights, the manifest's checks, the camera
 //! depth error override, and the names tables print.
-use crate::args::{camera_depth_error, CascadeArgs, FlowArgs, FlowSource as Source, RefineArgs};
+use crate::args::{camera_depth_error, CascadeArgs, FlowArgs, FlowChoice, RefineArgs};
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use tch::Device;
@@ -40,12 +40,12 @@ impl Networks {
 /// The networks when the flags ask for the model flow (None: the oracle).
 pub fn networks_for(flow: &FlowArgs, depth_error: Option<&str>) -> Result<Option<Networks>> {
     match flow.source() {
-        Source::Model => Ok(Some(Networks::load(
+        FlowChoice::Model => Ok(Some(Networks::load(
             &flow.cascade,
             &flow.refine,
             depth_error,
         )?)),
-        Source::Oracle => Ok(None),
+        FlowChoice::Oracle => Ok(None),
     }
 }
 

@@ -2,7 +2,7 @@
 //! perturbations, recover them with the cascade (motion compensation, edge step) and print
 //! the true-vs-recovered table with PASS/FAIL against stated thresholds.
 use crate::args::{scene_or_bundled, CascadeArgs, RefineArgs};
-use crate::cmd::evaluation::write_sample_overlay;
+use crate::cmd::eval::write_sample_overlay;
 use crate::cmd::networks::{cascade_name, depth_error_label, load_plan, views_label};
 use crate::cmd::render::{render, Stale};
 use anyhow::{bail, Result};

@@ -1,9 +1,8 @@
 //! A frame as calibration holds it: the LiDAR points, the camera at full resolution, the
 //! reference extrinsic (the ground truth of a rendered frame, the initial guess of a
-//! recording), the camera depth source and the sweep's motion. [`crate::sample`] brings it to
-//! a network's resolution; [`crate::pipeline`] calibrates it.
+//! recording), the camera depth source and the sweep's motion. The sample module brings it to
+//! a network's resolution; the pipeline calibrates it.
 use crate::depth::deskew::SweepMotion;
-use crate::sample::DataConfig;
 use std::borrow::Cow;
 use std::sync::Arc;
 use unicalib_core::error::IoError;
@@ -57,7 +56,7 @@ pub struct CalibFrame {
     pub sweep: Option<SweepMotion>,
     /// The ground truth averaged over each pixel's area, where the data has it
     /// (`depth_area_2/`, [`unicalib_core::measurement::CameraImage::depth_area`]): for the depth-edge
-    /// refinement's estimator ([`crate::sample::edge_depth_at`]). Shared, as the passes copy the frame.
+    /// refinement's estimator (`sample::edge_depth`). Shared, as the passes copy the frame.
     pub depth_area: Option<Arc<[f32]>>,
 }
 
@@ -223,11 +222,6 @@ impl CalibFrame {
                 depth_area: self.depth_area.clone(),
             }),
         }
-    }
-
-    /// The camera as a network of that config sees it (downscaled intrinsics).
-    pub fn camera_at(&self, cfg: &DataConfig) -> PinholeCamera {
-        downscale_camera(&self.camera, cfg.downscale)
     }
 
     /// Reads frame `i` of a rendered sequence (velodyne, GT depth EXR to emulate the

@@ -8,7 +8,7 @@ use crate::depth::camera_depth::MonoDepthErrorModel;
 use crate::depth::completion::{fill_in_fast, DepthImage, FastOptions};
 use crate::depth::normalize_log_depth;
 use crate::flow::{crop_camera, crop_map, flip_flow, flip_map, ground_truth_flow, FlowSample};
-use crate::frame::{downscale_depth, CalibFrame, CameraDepthSource, FrameError};
+use crate::frame::{downscale_camera, downscale_depth, CalibFrame, CameraDepthSource, FrameError};
 use crate::perturb::{PerturbRange, Perturbation};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -33,6 +33,13 @@ pub struct DataConfig {
     /// The emulated monocular depth estimator's error model.
     #[serde(default)]
     pub mono_depth: MonoDepthErrorModel,
+}
+
+impl CalibFrame {
+    /// The camera as a network of that config sees it (downscaled intrinsics).
+    pub fn camera_at(&self, cfg: &DataConfig) -> PinholeCamera {
+        downscale_camera(&self.camera, cfg.downscale)
+    }
 }
 
 /// The crop window and flip of one sample.

@@ -1,7 +1,6 @@
 //! Network and training configuration, one file per training stage (`configs/*.toml`), chosen
 //! by name (`--config cpu`) or by path. Unknown keys are rejected, so a typo is an error, not a
 //! silently ignored setting.
-use super::loss::LossKind;
 use crate::error::NetError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -115,6 +114,16 @@ impl NetConfig {
             }
             .same_architecture(other)
     }
+}
+
+/// The training loss, `train.loss` (what each is: [`crate::loss`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LossKind {
+    Pwsf,
+    L1,
+    Nll,
+    Mixture,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

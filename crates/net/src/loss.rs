@@ -16,19 +16,10 @@
 //!   inference share).
 //!
 //! The total is `sum_i gamma^(N - i) L_i` over the N + 1 predictions.
+pub use super::config::LossKind;
 use super::model::Prediction;
-use serde::{Deserialize, Serialize};
 use std::f64::consts::LN_2;
 use tch::{Kind, Tensor};
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum LossKind {
-    Pwsf,
-    L1,
-    Nll,
-    Mixture,
-}
 
 /// `L(s)` per pixel: [B, 1, H, W].
 fn laplace_nll(abs_err: &Tensor, log_var: &Tensor) -> Tensor {

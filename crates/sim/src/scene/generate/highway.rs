@@ -1,6 +1,5 @@
 //! The `highway` kind: four lanes, median and edge barriers, gantries and sound walls.
 use super::props::*;
-use super::street::StreetParts;
 use super::writer::GltfWriter;
 use glam::{Vec2, Vec3};
 use unicalib_core::hash::Rng;

@@ -1,6 +1,5 @@
 //! The `parking` kind: dense rows of parked cars, pillars, slow traffic in the aisles.
 use super::props::*;
-use super::street::StreetParts;
 use super::writer::GltfWriter;
 use glam::{Quat, Vec2, Vec3};
 use unicalib_core::hash::Rng;

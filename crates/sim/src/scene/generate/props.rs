@@ -269,3 +269,15 @@ pub(crate) fn cyclist_parts() -> (MeshBuilder, MeshBuilder) {
     rider.sphere(Vec3::new(-0.05, 0.0, 1.85), Vec3::splat(0.13), 5, 8);
     (bike, rider)
 }
+
+/// The static meshes of a street kind, one per material.
+pub(super) struct StreetParts {
+    pub(super) ground: MeshBuilder,
+    pub(super) walls: Vec<MeshBuilder>,
+    pub(super) concrete: MeshBuilder,
+    pub(super) fence: MeshBuilder,
+    pub(super) trunks: MeshBuilder,
+    pub(super) crowns: MeshBuilder,
+    pub(super) poles: MeshBuilder,
+    pub(super) paving: MeshBuilder,
+}

@@ -4,23 +4,11 @@
 use super::actors::{ego, occluders, pedestrians, traffic};
 use super::builder::MeshBuilder;
 use super::params::WorldParams;
-use super::props::{materials, PIECE, X0, X1};
+use super::props::{materials, StreetParts, PIECE, X0, X1};
 use super::writer::GltfWriter;
 use super::{highway, parking, suburban};
 use glam::{Quat, Vec3};
 use unicalib_core::hash::Rng;
-
-/// The static meshes of a street kind, one per material.
-pub(super) struct StreetParts {
-    pub(super) ground: MeshBuilder,
-    pub(super) walls: Vec<MeshBuilder>,
-    pub(super) concrete: MeshBuilder,
-    pub(super) fence: MeshBuilder,
-    pub(super) trunks: MeshBuilder,
-    pub(super) crowns: MeshBuilder,
-    pub(super) poles: MeshBuilder,
-    pub(super) paving: MeshBuilder,
-}
 
 /// Builds a `suburban`, `highway` or `parking` world; `None` for any other kind.
 pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfWriter> {

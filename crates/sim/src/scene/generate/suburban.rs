@@ -1,6 +1,5 @@
 //! The `suburban` kind: low houses behind fences, gardens and trees, a two-lane road.
 use super::props::*;
-use super::street::StreetParts;
 use super::writer::GltfWriter;
 use glam::{Vec2, Vec3};
 use unicalib_core::hash::Rng;
