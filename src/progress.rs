@@ -10,3 +10,12 @@ pub fn bar(len: u64, template: &str) -> ProgressBar {
     pb.set_style(style);
     pb
 }
+
+/// A line above the bar, or on stderr where the bar is hidden (not a terminal), so that it is
+/// never lost.
+pub fn note(pb: &ProgressBar, line: String) {
+    match pb.is_hidden() {
+        true => eprintln!("{line}"),
+        false => pb.println(line),
+    }
+}

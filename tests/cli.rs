@@ -305,6 +305,36 @@ fn bad_input_gives_clear_errors() {
         ),
         "perturbation",
     );
+    // A re-run keeps only whole frames: an empty scan, then a truncated image, is rendered
+    // again, named, and whole afterwards.
+    let rerender = || {
+        let out = unicalib(
+            &["render", "--scene", s, "--out", "seq", "--rig", "rig.toml"],
+            d,
+        );
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(out.status.success(), "{err}");
+        err
+    };
+    let err = rerender();
+    assert!(
+        err.contains("frame 0: rendered again") && err.contains("000000.bin"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&bin).unwrap(), bytes);
+    let png = d.join("seq/image_2/000000.png");
+    let whole = std::fs::read(&png).unwrap();
+    std::fs::write(&png, &whole[..100]).unwrap();
+    let err = rerender();
+    assert!(
+        err.contains("frame 0: rendered again") && err.contains("000000.png"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&png).unwrap(), whole);
+    assert!(
+        !rerender().contains("rendered again"),
+        "whole frames are kept"
+    );
     // Out-of-range numbers are refused before any work, naming the flag.
     for (args, needle) in [
         (

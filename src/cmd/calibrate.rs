@@ -125,6 +125,14 @@ impl Run<'_> {
             let sweep = SweepMotion::from_sequence(&self.layout, i, cf.points.len())?;
             cf.with_sweep(sweep)
         });
+        if let Ok(cf) = &cf {
+            if cf.masked_depth > 0 {
+                println!(
+                    "frame {i}: {} camera depth values are not finite or negative: taken as no depth",
+                    cf.masked_depth
+                );
+            }
+        }
         let cf = cf.with_context(|| format!("calibrating frame {i}"));
         Ok((f, cf))
     }

@@ -7,7 +7,7 @@ use crate::args::{FlowArgs, FlowChoice};
 use crate::cmd::networks::{
     cascade_name, depth_error_label, flow_source, networks_for, views_label, Networks,
 };
-use crate::progress::bar;
+use crate::progress::{bar, note};
 use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
@@ -154,13 +154,26 @@ fn evaluate_sequence(
     let frames: Vec<CalibFrame> = (0..n)
         .map(|i| CalibFrame::from_sequence(&layout, i))
         .collect::<Result<_, _>>()?;
+    let masked: usize = frames.iter().map(|f| f.masked_depth).sum();
+    if masked > 0 {
+        note(
+            pb,
+            format!(
+                "{}: {masked} camera depth values are not finite or negative: taken as no depth",
+                seq.display()
+            ),
+        );
+    }
     let metas = point_metas(&layout, &frames)?;
     let (shares, hidden_not_measured) = view_shares(&layout, &frames, &metas)?;
     if let Some(why) = hidden_not_measured {
-        pb.println(format!(
-            "{}: the share hidden from the camera is not measured: {why}",
-            seq.display()
-        ));
+        note(
+            pb,
+            format!(
+                "{}: the share hidden from the camera is not measured: {why}",
+                seq.display()
+            ),
+        );
     }
     let frames = match a.drop_moving_points {
         true => without_moving_points(&layout, frames, &metas)?,

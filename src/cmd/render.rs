@@ -1,6 +1,6 @@
 //! `render`, `demo`, `overlay` and `export`: the simulator's sequences, and looking at them.
 use crate::args::{rig_file, scene_or_bundled};
-use crate::progress::bar;
+use crate::progress::{bar, note};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use unicalib_calib::overlay::{draw_overlay, parse_perturbation, project_points};
@@ -171,8 +171,13 @@ pub fn render(
             unicalib_sim::render::sequence::clear_frames(&layout)?;
         }
     }
-    let info = render_sequence(&job, &layout, |_| bar.inc(1))
-        .with_context(|| format!("writing the sequence to {}", out.display()))?;
+    let info = render_sequence(&job, &layout, |f| {
+        if let Some(why) = &f.repaired {
+            note(&bar, format!("frame {}: rendered again ({why})", f.index));
+        }
+        bar.inc(1)
+    })
+    .with_context(|| format!("writing the sequence to {}", out.display()))?;
     bar.finish();
     let pts: usize = info.frames.iter().map(|f| f.points).sum();
     println!(

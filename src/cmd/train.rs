@@ -160,6 +160,12 @@ pub fn load_with_bar(dirs: &[PathBuf], max: Option<u32>, what: &str) -> Result<V
         })?);
     }
     pb.finish_and_clear();
+    let masked: usize = out.iter().map(|f| f.masked_depth).sum();
+    if masked > 0 {
+        eprintln!(
+            "{what}: {masked} camera depth values are not finite or negative: taken as no depth"
+        );
+    }
     Ok(out)
 }
 

@@ -58,6 +58,34 @@ pub struct CalibFrame {
     /// (`depth_area_2/`, [`unicalib_core::measurement::CameraImage::depth_area`]): for the depth-edge
     /// refinement's estimator (`sample::edge_depth`). Shared, as the passes copy the frame.
     pub depth_area: Option<Arc<[f32]>>,
+    /// Camera depth values that were not finite or negative, taken as no depth (0).
+    pub masked_depth: usize,
+}
+
+/// The fewest pixels with camera depth a usable map has, as a share of the image.
+const MIN_VALID_DEPTH_SHARE: f64 = 0.01;
+
+/// Takes a depth map's non-finite and negative values as no depth (0) and counts them; a map
+/// with almost no valid depth left is refused.
+fn mask_invalid_depth(name: &str, depth: &mut CameraDepthSource) -> Result<usize, FrameError> {
+    let (CameraDepthSource::Emulate(d) | CameraDepthSource::Given(d)) = depth else {
+        return Ok(0);
+    };
+    let mut masked = 0;
+    for v in d.iter_mut() {
+        if !(v.is_finite() && *v >= 0.0) {
+            *v = 0.0;
+            masked += 1;
+        }
+    }
+    let valid = d.iter().filter(|&&v| v > 0.0).count();
+    if !d.is_empty() && (valid as f64) < MIN_VALID_DEPTH_SHARE * d.len() as f64 {
+        return Err(FrameError::Invalid(format!(
+            "{name}: the camera depth is unusable: {valid} of {} values are valid depths ({masked} not finite or negative)",
+            d.len()
+        )));
+    }
+    Ok(masked)
 }
 
 /// Intrinsics of an image downscaled by an integer factor (pixel centres at integers:
@@ -111,6 +139,8 @@ impl CalibFrame {
         depth: CameraDepthSource,
     ) -> Result<Self, FrameError> {
         let (w, h) = (camera.width, camera.height);
+        let mut depth = depth;
+        let masked_depth = mask_invalid_depth(&name, &mut depth)?;
         let d = match &depth {
             CameraDepthSource::Emulate(d) | CameraDepthSource::Given(d) => d.as_slice(),
             CameraDepthSource::Absent => &[][..],
@@ -138,6 +168,7 @@ impl CalibFrame {
             index,
             sweep: None,
             depth_area: None,
+            masked_depth,
         })
     }
 
@@ -220,6 +251,7 @@ impl CalibFrame {
                 index: self.index,
                 sweep: None,
                 depth_area: self.depth_area.clone(),
+                masked_depth: self.masked_depth,
             }),
         }
     }
@@ -269,6 +301,34 @@ impl CalibFrame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A camera depth with a block of NaN is masked and counted; one that is all NaN, or
+    /// holds almost no valid depth, is refused by name.
+    #[test]
+    fn invalid_camera_depth_is_masked_and_an_unusable_one_refused() {
+        let camera = PinholeCamera::new(10, 10, 5.0, 5.0, 4.5, 4.5).unwrap();
+        let points = vec![[1.0, 0.0, 0.0, 0.1]];
+        let make = |d: Vec<f32>| {
+            let depth = CameraDepthSource::Given(d);
+            CalibFrame::new("f".into(), 0, points.clone(), &camera, Se3::IDENTITY, depth)
+        };
+        let mut d = vec![5.0f32; 100];
+        d[..30].fill(f32::NAN);
+        d[30] = -1.0;
+        d[31] = f32::INFINITY;
+        let f = make(d).unwrap();
+        assert_eq!(f.masked_depth, 32);
+        let CameraDepthSource::Given(kept) = &f.depth else {
+            panic!("given depth")
+        };
+        assert!(kept[..32].iter().all(|&v| v == 0.0) && kept[32] == 5.0);
+        let e = make(vec![f32::NAN; 100]).unwrap_err().to_string();
+        assert!(
+            e.contains("unusable") && e.contains("100 not finite"),
+            "{e}"
+        );
+        assert!(make(vec![0.0; 100]).is_err(), "no depth at all");
+    }
 
     #[test]
     fn retained_points_keep_their_sweep_times() {

@@ -6,8 +6,8 @@ use super::flow::{ground_truth_flow, FlowSample};
 use super::frame::{CalibFrame, CameraDepthSource};
 use super::perturb::{PerturbRange, Perturbation};
 use super::pipeline::{
-    calibrate, CalibFailure, FlowSource, FrameCalibration, PassMatches, PassQuery, PipelineOptions,
-    SourceError, StageTimes,
+    calibrate, frame_seed, CalibFailure, FlowSource, FrameCalibration, PassMatches, PassQuery,
+    PipelineOptions, SourceError, StageTimes,
 };
 use super::pnp::{Correspondence, PnpError, PnpParams};
 use glam::DVec2;
@@ -130,7 +130,7 @@ impl FlowSource for OracleFlow {
         );
         times.projection_ms += t.elapsed().as_secs_f64() * 1e3;
         // The first pass of the first frame draws with the calibration's seed.
-        let draw = q.seed.wrapping_add((q.index as u64) << 48) ^ (q.pass as u64) << 32;
+        let draw = frame_seed(q.seed, q.index) ^ (q.pass as u64) << 32;
         let flow = oracle_flow(&sample, &self.noise, draw);
         Ok(PassMatches {
             matches: correspondences(&sample, &flow, None),

@@ -89,6 +89,12 @@ pub struct PassQuery<'a> {
     pub seed: u64,
 }
 
+/// The seed of frame `index`'s own draws in a calibration seeded `seed` (frame 0 keeps the
+/// calibration's seed, so one frame alone gives the same draws as in a group).
+pub fn frame_seed(seed: u64, index: usize) -> u64 {
+    seed.wrapping_add((index as u64) << 48)
+}
+
 /// A flow source's answer: the matches and the camera their pixels are in.
 pub struct PassMatches {
     pub matches: Vec<Correspondence>,

@@ -43,6 +43,16 @@ impl ConsistencyReport {
 /// of a neighbourhood that spans a discontinuity (over 2% depth change) is an `edge` point: it
 /// sits on a silhouette the pixel grid cannot resolve. `point_instance[i]` is point i's object
 /// id (0 = static).
+/// A map whose size is not the camera's.
+#[derive(Debug, thiserror::Error)]
+#[error("the {what} holds {actual} values, the {width}x{height} camera's image {}", *width as usize * *height as usize)]
+pub struct SizeMismatch {
+    pub what: &'static str,
+    pub actual: usize,
+    pub width: u32,
+    pub height: u32,
+}
+
 #[allow(clippy::too_many_arguments)]
 pub fn depth_consistency(
     points: &[[f32; 4]],
@@ -53,7 +63,18 @@ pub fn depth_consistency(
     mask: &[u16],
     tol_m: f64,
     edge_px: i64,
-) -> ConsistencyReport {
+) -> Result<ConsistencyReport, SizeMismatch> {
+    let n = camera.width as usize * camera.height as usize;
+    for (what, actual) in [("depth map", depth.len()), ("instance mask", mask.len())] {
+        if actual != n {
+            return Err(SizeMismatch {
+                what,
+                actual,
+                width: camera.width,
+                height: camera.height,
+            });
+        }
+    }
     let (w, h) = (camera.width as i64, camera.height as i64);
     let mut r = ConsistencyReport::default();
     for (i, p) in points.iter().enumerate() {
@@ -121,7 +142,7 @@ pub fn depth_consistency(
             r.disagree_static += 1;
         }
     }
-    r
+    Ok(r)
 }
 
 /// What moves in a frame's view, from its ground truth: of the LiDAR points that project into

@@ -22,7 +22,7 @@ use unicalib_calib::flow::{flip_flow, flip_map};
 use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::perturb::{PerturbRange, Perturbation};
 use unicalib_calib::pipeline::{
-    self, Calibration, FlowReport, FlowSource, PassMatches, PassQuery, PipelineError,
+    self, frame_seed, Calibration, FlowReport, FlowSource, PassMatches, PassQuery, PipelineError,
     PipelineOptions, SourceError, StageTimes,
 };
 use unicalib_calib::pnp::{Correspondence, PnpParams};
@@ -585,8 +585,7 @@ impl<'a> CascadeFlow<'a> {
             .is_some_and(|(k, model, _)| (*k, model) == (data.downscale, &data.mono_depth));
         if !cached {
             let t = Instant::now();
-            // Frame 0 keeps the single-frame seed: one frame gives calibrate_frame's digits.
-            let d = camera_depth_at(f, data, q.seed.wrapping_add((j as u64) << 48))?;
+            let d = camera_depth_at(f, data, frame_seed(q.seed, j))?;
             times.camera_depth_ms += t.elapsed().as_secs_f64() * 1e3;
             self.depths[j] = Some((data.downscale, data.mono_depth.clone(), d));
         }
@@ -688,8 +687,11 @@ impl FlowSource for CascadeFlow<'_> {
     ) -> Result<Vec<f32>, SourceError> {
         // The last stage's estimator, at the camera's own resolution.
         let last = self.stage_data.last().expect("at least one stage");
-        let seed = seed.wrapping_add((index as u64) << 48);
-        Ok(edge_depth(frame, &last.mono_depth, seed)?)
+        Ok(edge_depth(
+            frame,
+            &last.mono_depth,
+            frame_seed(seed, index),
+        )?)
     }
 }
 

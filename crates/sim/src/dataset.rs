@@ -300,9 +300,27 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
             hist[((r / 10.0) as usize).min(10)] += 1;
         }
         let meta = if layout.velodyne_meta(f).exists() {
-            Some(read_point_meta(&layout.velodyne_meta(f))?)
+            let m = read_point_meta(&layout.velodyne_meta(f))?;
+            if m.len() != pts.len() {
+                bail!(
+                    "{} describes {} points, {} holds {}",
+                    layout.velodyne_meta(f).display(),
+                    m.len(),
+                    layout.velodyne(f).display(),
+                    pts.len()
+                );
+            }
+            Some(m)
         } else {
             None
+        };
+        // Every map of the frame must have the image's size (the camera's).
+        let (cw, ch) = (frame.camera.width, frame.camera.height);
+        let fits = |path: &Path, (w, h): (u32, u32)| -> Result<()> {
+            if (w, h) != (cw, ch) {
+                bail!("{} is {w}x{h}, the frame's image {cw}x{ch}", path.display());
+            }
+            Ok(())
         };
         let ids: Vec<u16> = meta.as_ref().map_or(vec![0; pts.len()], |m| {
             m.iter().map(|x| x.instance).collect()
@@ -313,7 +331,9 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         }
         all_pts += pts.len() as u64;
         let depth = if layout.depth(f).exists() {
-            Some(read_depth_exr(&layout.depth(f))?)
+            let d = read_depth_exr(&layout.depth(f))?;
+            fits(&layout.depth(f), (d.0, d.1))?;
+            Some(d)
         } else {
             None
         };
@@ -333,7 +353,8 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
             }
         }
         if let (Some((_, _, depth)), true) = (&depth, layout.instance(f).exists()) {
-            let (_, _, mask) = read_u16_png(&layout.instance(f))?;
+            let (mw, mh, mask) = read_u16_png(&layout.instance(f))?;
+            fits(&layout.instance(f), (mw, mh))?;
             dyn_px += mask.iter().filter(|&&v| v != 0).count() as u64;
             all_px += mask.len() as u64;
             if let Some(ext) = frame.cam_from_lidar {
@@ -346,7 +367,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
                     &mask,
                     0.01,
                     1,
-                );
+                )?;
                 agree += r.agree;
                 edge += r.edge;
                 vis += r.visible;

@@ -77,6 +77,7 @@ fn check(
         0.01,
         1,
     )
+    .unwrap()
 }
 
 #[test]

@@ -151,6 +151,38 @@ fn shards_cover_the_recipe_and_resume_is_exact() {
         why.contains("frame 1 has no") && why.contains("velodyne_meta"),
         "{why}"
     );
+    // Files of one frame that do not fit each other are errors naming the file, not panics:
+    // a depth map of another size, an instance mask of another size, point metadata for
+    // another number of points.
+    let depth = s01.join("depth_2/000000.exr");
+    let kept = std::fs::read(&depth).unwrap();
+    unicalib_core::io::images::write_depth_exr(&depth, 100, 30, &vec![5.0; 3000]).unwrap();
+    let e = format!("{:#}", sequence_stats(&s01).unwrap_err());
+    assert!(
+        e.contains("depth_2/000000.exr") && e.contains("100x30"),
+        "{e}"
+    );
+    std::fs::write(&depth, kept).unwrap();
+    let mask = s01.join("instance_2/000001.png");
+    let kept = std::fs::read(&mask).unwrap();
+    unicalib_core::io::images::write_u16_png(&mask, 10, 4, &[0; 40]).unwrap();
+    let e = format!("{:#}", sequence_stats(&s01).unwrap_err());
+    assert!(
+        e.contains("instance_2/000001.png") && e.contains("10x4"),
+        "{e}"
+    );
+    std::fs::write(&mask, kept).unwrap();
+    let meta = s01.join("velodyne_meta/000000.bin");
+    let kept = std::fs::read(&meta).unwrap();
+    let records = unicalib_core::io::point_meta::read_point_meta(&meta).unwrap();
+    unicalib_core::io::point_meta::write_point_meta(&meta, &records[1..]).unwrap();
+    let e = format!("{:#}", sequence_stats(&s01).unwrap_err());
+    assert!(
+        e.contains("velodyne_meta/000000.bin") && e.contains("describes"),
+        "{e}"
+    );
+    std::fs::write(&meta, kept).unwrap();
+    assert!(sequence_stats(&s01).is_ok());
     assert_eq!(sequence_folders(&out).unwrap().len(), 2);
     assert!("2/2".parse::<Shard>().is_err() && "1".parse::<Shard>().is_err());
 }

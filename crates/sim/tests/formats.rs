@@ -129,7 +129,23 @@ fn consistency_holds_through_the_files() {
         &mask,
         0.01,
         1,
-    );
+    )
+    .unwrap();
+    // A map of another size is an error naming it, not an index out of bounds.
+    let small = vec![1.0f32; depth.len() / 2];
+    let e = unicalib_core::check::depth_consistency(
+        &f.points,
+        &ids,
+        &f.camera,
+        &f.cam_from_lidar.unwrap(),
+        &small,
+        &mask,
+        0.01,
+        1,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("depth map"), "{e}");
     // Without the parallax visibility filter of crates/sim/tests/consistency.rs, so slightly lower.
     assert!(r.agree_fraction() > 0.97, "{r:?}");
 }

@@ -134,6 +134,54 @@ fn third_party_minimal_file_loads() {
     assert!(s.instances.is_empty());
 }
 
+/// A sparse accessor without a buffer view whose count asks for gigabytes is refused before
+/// anything is allocated (it was 32 GiB for a count of 2^31).
+#[test]
+fn a_sparse_accessor_larger_than_the_file_is_refused() {
+    let mut bin = vec![];
+    for v in [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+        bin.extend(v.to_le_bytes());
+    }
+    bin.extend(0u32.to_le_bytes());
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bin)
+    );
+    let doc = |count: u64| {
+        json!({
+            "asset": {"version": "2.0"},
+            "scenes": [{"nodes": [0]}],
+            "nodes": [{"mesh": 0}],
+            "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+            "accessors": [{
+                "componentType": 5126, "count": count, "type": "VEC3",
+                "min": [0, 0, 0], "max": [1, 1, 0],
+                "sparse": {
+                    "count": 1,
+                    "indices": {"bufferView": 1, "componentType": 5125},
+                    "values": {"bufferView": 0}
+                }
+            }],
+            "bufferViews": [
+                {"buffer": 0, "byteLength": 12},
+                {"buffer": 0, "byteOffset": 36, "byteLength": 4}
+            ],
+            "buffers": [{"byteLength": bin.len(), "uri": uri}]
+        })
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("sparse.gltf");
+    std::fs::write(&p, doc(1 << 31).to_string()).unwrap();
+    let e = load_gltf(&p).err().expect("refused").to_string();
+    assert!(e.contains("more than the file's buffers hold"), "{e}");
+    // The same accessor at a count the file can describe passes the check (its triangle is
+    // degenerate, which is an error of its own if it leaves the scene empty).
+    std::fs::write(&p, doc(3).to_string()).unwrap();
+    if let Err(e) = load_gltf(&p) {
+        assert!(!e.to_string().contains("buffers hold"), "{e}");
+    }
+}
+
 #[test]
 fn malformed_json_is_a_read_error() {
     let dir = tempfile::tempdir().unwrap();

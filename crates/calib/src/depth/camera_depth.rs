@@ -286,8 +286,16 @@ pub fn read_npy_2d(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
         return Err(bad("array is not 2-D"));
     }
     let (h, w) = (dims[0], dims[1]);
+    // The shape comes from the file: checked, so that a product that wraps is not taken for
+    // a small image.
+    let (Ok(w32), Ok(h32)) = (u32::try_from(w), u32::try_from(h)) else {
+        return Err(bad(&format!("shape ({h}, {w}) is too large for an image")));
+    };
+    let want = (w.checked_mul(h))
+        .and_then(|n| n.checked_mul(size))
+        .ok_or_else(|| bad(&format!("shape ({h}, {w}) is too large for an image")))?;
     let data = &bytes[start + hlen..];
-    if data.len() != w * h * size {
+    if data.len() != want {
         return Err(bad(&format!(
             "{} data bytes for shape ({h}, {w})",
             data.len()
@@ -302,7 +310,7 @@ pub fn read_npy_2d(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
             .map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32)
             .collect()
     };
-    Ok((w as u32, h as u32, v))
+    Ok((w32, h32, v))
 }
 
 #[cfg(test)]
@@ -355,11 +363,8 @@ mod tests {
         );
     }
 
-    #[test]
-    fn npy_and_png16_round_trip() {
-        let dir = tempfile::tempdir().unwrap();
-        let (w, h) = (5usize, 3usize);
-        let vals: Vec<f32> = (0..w * h).map(|i| i as f32 * 1.25).collect();
+    /// An `.npy` of `h` x `w` (as its header says) holding `data`.
+    fn npy(h: usize, w: usize, data: &[f32]) -> Vec<u8> {
         let header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({h}, {w}), }}");
         let mut hdr = header.into_bytes();
         while (10 + hdr.len() + 1) % 64 != 0 {
@@ -369,7 +374,30 @@ mod tests {
         let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
         bytes.extend((hdr.len() as u16).to_le_bytes());
         bytes.extend(hdr);
-        bytes.extend(vals.iter().flat_map(|v| v.to_le_bytes()));
+        bytes.extend(data.iter().flat_map(|v| v.to_le_bytes()));
+        bytes
+    }
+
+    /// A shape whose byte count wraps around to a real image's is refused, not read as that
+    /// image (376 x (1241 + 2^59) x 4 bytes is 376 x 1241 x 4 modulo 2^64).
+    #[test]
+    fn an_npy_shape_that_overflows_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("000000.npy");
+        let data = vec![1.0f32; 376 * 1241];
+        std::fs::write(&p, npy(376, 1241 + (1 << 59), &data)).unwrap();
+        let e = read_npy_2d(&p).unwrap_err().to_string();
+        assert!(e.contains("too large"), "{e}");
+        std::fs::write(&p, npy(376, 1241, &data)).unwrap();
+        assert_eq!(read_npy_2d(&p).unwrap().0, 1241);
+    }
+
+    #[test]
+    fn npy_and_png16_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (5usize, 3usize);
+        let vals: Vec<f32> = (0..w * h).map(|i| i as f32 * 1.25).collect();
+        let bytes = npy(h, w, &vals);
         let p = dir.path().join("000000.npy");
         std::fs::write(&p, &bytes).unwrap();
         assert_eq!(

@@ -170,13 +170,92 @@ fn remove_frames_from(layout: &SequenceLayout, first: u32) -> Result<(), IoError
     Ok(())
 }
 
+/// A frame of [`render_sequence`] done: rendered, or kept from an earlier run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameDone {
+    pub index: u32,
+    /// Why a kept frame was rendered again (a file of it that did not parse or fit).
+    pub repaired: Option<String>,
+}
+
+/// Why a frame already in the folder is not kept.
+enum KeptFrame {
+    /// A file of it is not there (never finished).
+    Missing,
+    /// A file of it is there but broken.
+    Broken(String),
+}
+
+/// Point and pixel counts of frame `i` as an earlier run left it, each of its files parsed
+/// and checked against the others and the rig (image, depth, mask and area depth of the
+/// camera's size, one metadata record per point).
+fn kept_frame(
+    layout: &SequenceLayout,
+    i: u32,
+    job: &SequenceJob,
+) -> Result<(usize, usize, usize, usize), KeptFrame> {
+    use unicalib_core::io::images::{read_depth_exr, read_rgb_png, read_u16_png};
+    let mut files = vec![
+        layout.image(i),
+        layout.velodyne(i),
+        layout.velodyne_meta(i),
+        layout.depth(i),
+        layout.instance(i),
+    ];
+    if job.options.area_depth_grid > 0 {
+        files.push(layout.depth_area(i));
+    }
+    if !files.iter().all(|p| p.exists()) {
+        return Err(KeptFrame::Missing);
+    }
+    let broken = |e: IoError| KeptFrame::Broken(e.to_string());
+    let cam = (job.rig.camera.width, job.rig.camera.height);
+    let fits = |path: &std::path::Path, size: (u32, u32)| match size == cam {
+        true => Ok(()),
+        false => Err(KeptFrame::Broken(format!(
+            "{} is {}x{}, the camera {}x{}",
+            path.display(),
+            size.0,
+            size.1,
+            cam.0,
+            cam.1
+        ))),
+    };
+    let (w, h, _) = read_rgb_png(&layout.image(i)).map_err(broken)?;
+    fits(&layout.image(i), (w, h))?;
+    let (w, h, _) = read_depth_exr(&layout.depth(i)).map_err(broken)?;
+    fits(&layout.depth(i), (w, h))?;
+    if job.options.area_depth_grid > 0 {
+        let (w, h, _) = read_depth_exr(&layout.depth_area(i)).map_err(broken)?;
+        fits(&layout.depth_area(i), (w, h))?;
+    }
+    let (w, h, mask) = read_u16_png(&layout.instance(i)).map_err(broken)?;
+    fits(&layout.instance(i), (w, h))?;
+    let points =
+        unicalib_core::io::kitti::read_velodyne_bin(&layout.velodyne(i)).map_err(broken)?;
+    let meta =
+        unicalib_core::io::point_meta::read_point_meta(&layout.velodyne_meta(i)).map_err(broken)?;
+    if meta.len() != points.len() {
+        return Err(KeptFrame::Broken(format!(
+            "{} describes {} points, {} holds {}",
+            layout.velodyne_meta(i).display(),
+            meta.len(),
+            layout.velodyne(i).display(),
+            points.len()
+        )));
+    }
+    let d = meta.iter().filter(|m| m.instance != 0).count();
+    let dyn_px = mask.iter().filter(|&&v| v != 0).count();
+    Ok((meta.len(), d, dyn_px, mask.len()))
+}
+
 /// Renders every frame, writes it, then the sequence files. `on_frame` is called after each
-/// frame (for progress bars). Frames already in the folder are kept if they were rendered with
+/// frame (for progress bars, and to say which kept frames were broken and rendered again). Frames already in the folder are kept if they were rendered with
 /// the same settings (a resume) and refused otherwise; frames past the last are removed.
 pub fn render_sequence(
     job: &SequenceJob,
     layout: &SequenceLayout,
-    mut on_frame: impl FnMut(u32),
+    mut on_frame: impl FnMut(FrameDone),
 ) -> Result<SequenceInfo, IoError> {
     let (scene, rig) = (job.scene, job.rig);
     claim_folder(layout, job)?;
@@ -184,39 +263,32 @@ pub fn render_sequence(
     let mut frames = vec![];
     let mut cam_poses = vec![];
     let mut times = vec![];
+    let mut repaired = None;
     for i in 0..job.frames {
-        // Resume: a frame whose files all exist was finished (each is written atomically).
-        let mut files = vec![
-            layout.image(i),
-            layout.velodyne(i),
-            layout.velodyne_meta(i),
-            layout.depth(i),
-            layout.instance(i),
-        ];
-        if job.options.area_depth_grid > 0 {
-            files.push(layout.depth_area(i));
-        }
-        let (points, dyn_pts, dyn_px, px) = if files.iter().all(|p| p.exists()) {
-            let meta = unicalib_core::io::point_meta::read_point_meta(&layout.velodyne_meta(i))?;
-            let (_, _, mask) = unicalib_core::io::images::read_u16_png(&layout.instance(i))?;
-            let d = meta.iter().filter(|m| m.instance != 0).count();
-            (
-                meta.len(),
-                d,
-                mask.iter().filter(|&&v| v != 0).count(),
-                mask.len(),
-            )
-        } else {
-            let cam = render_rig_camera(scene, rig, i, job.lighting, job.options, job.seed);
-            let scan = scan_rig(scene, rig, i, job.seed);
-            write_frame(layout, i, &cam, &scan)?;
-            let d = scan.points.iter().filter(|p| p.instance != 0).count();
-            (
-                scan.points.len(),
-                d,
-                cam.instance.iter().filter(|&&v| v != 0).count(),
-                cam.instance.len(),
-            )
+        // Resume: a frame whose files all parse and fit each other was finished (each is
+        // written atomically); one that does not is rendered again, and the caller told why.
+        let kept = match kept_frame(layout, i, job) {
+            Ok(k) => Some(k),
+            Err(KeptFrame::Missing) => None,
+            Err(KeptFrame::Broken(why)) => {
+                repaired = Some(why);
+                None
+            }
+        };
+        let (points, dyn_pts, dyn_px, px) = match kept {
+            Some(k) => k,
+            None => {
+                let cam = render_rig_camera(scene, rig, i, job.lighting, job.options, job.seed);
+                let scan = scan_rig(scene, rig, i, job.seed);
+                write_frame(layout, i, &cam, &scan)?;
+                let d = scan.points.iter().filter(|p| p.instance != 0).count();
+                (
+                    scan.points.len(),
+                    d,
+                    cam.instance.iter().filter(|&&v| v != 0).count(),
+                    cam.instance.len(),
+                )
+            }
         };
         let tc = rig.camera_time(i);
         let world_from_cam = rig.world_from_cam(scene, tc);
@@ -235,7 +307,10 @@ pub fn render_sequence(
         });
         cam_poses.push(world_from_cam);
         times.push(tc);
-        on_frame(i);
+        on_frame(FrameDone {
+            index: i,
+            repaired: repaired.take(),
+        });
     }
     // KITTI poses: each camera pose in the first camera's frame.
     let first_from_world: Se3 = cam_poses.first().map(|p| p.inverse()).unwrap_or_default();

@@ -207,29 +207,67 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
 /// Checks that an accessor's bytes lie inside its buffer view and the view inside its buffer,
 /// so reading it cannot go out of bounds.
 fn check_accessor(acc: &gltf::Accessor, buffers: &[gltf::buffer::Data]) -> Result<(), String> {
+    let too_big = || format!("accessor {}: its sizes overflow", acc.index());
     let Some(view) = acc.view() else {
-        if acc.sparse().is_none() {
+        let Some(sparse) = acc.sparse() else {
             return Err(format!("accessor {} has no buffer view", acc.index()));
+        };
+        // Without a view the dense part is all zeros the reader allocates: its size must be
+        // one the file could describe, not a count that asks for gigabytes.
+        let total: usize = buffers.iter().map(|b| b.len()).sum();
+        let dense = (acc.count().checked_mul(acc.size())).ok_or_else(too_big)?;
+        if dense > total {
+            return Err(format!(
+                "accessor {} (sparse, no buffer view) declares {} elements ({dense} bytes), more than the file's buffers hold ({total} bytes)",
+                acc.index(),
+                acc.count()
+            ));
+        }
+        if sparse.count() > acc.count() {
+            return Err(format!(
+                "accessor {}: {} sparse elements of {}",
+                acc.index(),
+                sparse.count(),
+                acc.count()
+            ));
+        }
+        let index_size = match sparse.indices().index_type() {
+            gltf::accessor::sparse::IndexType::U8 => 1,
+            gltf::accessor::sparse::IndexType::U16 => 2,
+            gltf::accessor::sparse::IndexType::U32 => 4,
+        };
+        let parts = [
+            (
+                sparse.indices().view(),
+                sparse.indices().offset(),
+                index_size,
+            ),
+            (sparse.values().view(), sparse.values().offset(), acc.size()),
+        ];
+        for (v, offset, size) in parts {
+            let need = (sparse.count().checked_mul(size))
+                .and_then(|n| n.checked_add(offset))
+                .ok_or_else(too_big)?;
+            check_view(&v, buffers)?;
+            if need > v.length() {
+                return Err(format!(
+                    "accessor {}: its sparse part needs {need} bytes of buffer view {}, which has {}",
+                    acc.index(),
+                    v.index(),
+                    v.length()
+                ));
+            }
         }
         return Ok(());
     };
-    let buf = buffers
-        .get(view.buffer().index())
-        .ok_or_else(|| format!("buffer {} missing", view.buffer().index()))?;
-    if view.offset() + view.length() > buf.len() {
-        return Err(format!(
-            "buffer view {} (bytes {}..{}) lies outside buffer {} ({} bytes)",
-            view.index(),
-            view.offset(),
-            view.offset() + view.length(),
-            view.buffer().index(),
-            buf.len()
-        ));
-    }
+    check_view(&view, buffers)?;
     if acc.count() > 0 {
         let elem = acc.size();
         let stride = view.stride().unwrap_or(elem).max(elem);
-        let need = acc.offset() + stride * (acc.count() - 1) + elem;
+        let need = (stride.checked_mul(acc.count() - 1))
+            .and_then(|n| n.checked_add(acc.offset()))
+            .and_then(|n| n.checked_add(elem))
+            .ok_or_else(too_big)?;
         if need > view.length() {
             return Err(format!(
                 "accessor {} needs {need} bytes, its view has {}",
@@ -237,6 +275,25 @@ fn check_accessor(acc: &gltf::Accessor, buffers: &[gltf::buffer::Data]) -> Resul
                 view.length()
             ));
         }
+    }
+    Ok(())
+}
+
+/// A buffer view must lie inside its buffer.
+fn check_view(view: &gltf::buffer::View, buffers: &[gltf::buffer::Data]) -> Result<(), String> {
+    let buf = buffers
+        .get(view.buffer().index())
+        .ok_or_else(|| format!("buffer {} missing", view.buffer().index()))?;
+    let end = view.offset().checked_add(view.length());
+    if end.is_none_or(|end| end > buf.len()) {
+        return Err(format!(
+            "buffer view {} (bytes {}..{}) lies outside buffer {} ({} bytes)",
+            view.index(),
+            view.offset(),
+            view.offset().saturating_add(view.length()),
+            view.buffer().index(),
+            buf.len()
+        ));
     }
     Ok(())
 }
