@@ -17,7 +17,9 @@ use unicalib_calib::eval::{
 use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::perturb::PerturbRange;
 use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
+use unicalib_core::io::point_meta::PointMeta;
 use unicalib_core::io::sequence::SequenceLayout;
+use unicalib_sim::view::{point_metas, view_shares, ViewedFrame};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -164,8 +166,16 @@ fn evaluate_sequence(
             ),
         );
     }
-    let metas = point_metas(&layout, &frames)?;
-    let (shares, hidden_not_measured) = view_shares(&layout, &frames, &metas)?;
+    let viewed: Vec<ViewedFrame> = (frames.iter())
+        .map(|f| ViewedFrame {
+            points: &f.points,
+            camera: &f.camera,
+            cam_from_lidar: &f.cam_from_lidar,
+        })
+        .collect();
+    let metas = point_metas(&layout, &viewed)?;
+    let (shares, hidden_not_measured) = view_shares(&layout, &viewed, &metas)?;
+    drop(viewed);
     if let Some(why) = hidden_not_measured {
         note(
             pb,
@@ -418,95 +428,12 @@ pub fn write_sample_overlay(
     Ok(())
 }
 
-/// What a frame's view holds, from the sequence's ground truth (`None` where the data lacks
-/// it, as a user's KITTI data does).
-#[derive(Clone, Copy, Debug, Default)]
-struct ViewShares {
-    /// Of the LiDAR points in the image, those on moving objects (`velodyne_meta/`'s ids).
-    moving_points: Option<f64>,
-    /// Of the camera's pixels, those showing a moving object (`instance_2/`).
-    moving_pixels: Option<f64>,
-    /// Of the LiDAR points in the image, those the camera cannot see (ray cast in the
-    /// sequence's scene: parallax, or something in between; [`unicalib_sim::dataset::Parallax`]).
-    hidden_from_camera: Option<f64>,
-}
-
-/// Each frame's per-point ground truth (`velodyne_meta/`), where the data has it: read once,
-/// for the shares in view and for `--drop-moving-points`.
-fn point_metas(
-    layout: &SequenceLayout,
-    frames: &[CalibFrame],
-) -> Result<Vec<Option<Vec<unicalib_core::io::point_meta::PointMeta>>>> {
-    let mut out = vec![];
-    for (f, frame) in frames.iter().enumerate() {
-        let path = layout.velodyne_meta(f as u32);
-        if !path.exists() {
-            out.push(None);
-            continue;
-        }
-        let meta = unicalib_core::io::point_meta::read_point_meta(&path)?;
-        if meta.len() != frame.points.len() {
-            bail!(
-                "{} describes {} points, the scan holds {}",
-                path.display(),
-                meta.len(),
-                frame.points.len()
-            );
-        }
-        out.push(Some(meta));
-    }
-    Ok(out)
-}
-
-/// Each frame's [`ViewShares`], and why the hidden share is not measured where it is not
-/// although the data has per-point ground truth (`metas`, from [`point_metas`]).
-fn view_shares(
-    layout: &SequenceLayout,
-    frames: &[CalibFrame],
-    metas: &[Option<Vec<unicalib_core::io::point_meta::PointMeta>>],
-) -> Result<(Vec<ViewShares>, Option<String>)> {
-    use unicalib_core::check::{moving_pixel_fraction, moving_points_in_view};
-    let mut parallax = None;
-    let mut why_not = None;
-    let mut out = vec![];
-    for (f, (frame, meta)) in frames.iter().zip(metas).enumerate() {
-        let f = f as u32;
-        let mut v = ViewShares::default();
-        if let Some(meta) = meta {
-            let ids: Vec<u16> = meta.iter().map(|m| m.instance).collect();
-            let (camera, cam_from_lidar) = (&frame.camera, &frame.cam_from_lidar);
-            v.moving_points = moving_points_in_view(&frame.points, &ids, camera, cam_from_lidar);
-            // The scene is loaded once per sequence, on the first frame that needs it.
-            let probe =
-                parallax.get_or_insert_with(|| unicalib_sim::dataset::Parallax::new(layout));
-            match probe {
-                Ok(p) => match p.frame(f, &frame.points, meta, None) {
-                    Ok(c) => v.hidden_from_camera = c.fractions().0,
-                    Err(e) => why_not = Some(format!("frame {f}: {e:#}")),
-                },
-                Err(why) => why_not = Some(why.clone()),
-            }
-        }
-        let mask_path = layout.instance(f);
-        if mask_path.exists() {
-            let (w, h, mask) = unicalib_core::io::images::read_u16_png(&mask_path)?;
-            let (cw, ch) = (frame.camera.width, frame.camera.height);
-            if (w, h) != (cw, ch) {
-                bail!("{} is {w}x{h}, the image {cw}x{ch}", mask_path.display());
-            }
-            v.moving_pixels = Some(moving_pixel_fraction(&mask));
-        }
-        out.push(v);
-    }
-    Ok((out, why_not))
-}
-
 /// The frames without the points the ground truth puts on moving objects (`--drop-moving-points`;
 /// `metas` from [`point_metas`]).
 fn without_moving_points(
     layout: &SequenceLayout,
     frames: Vec<CalibFrame>,
-    metas: &[Option<Vec<unicalib_core::io::point_meta::PointMeta>>],
+    metas: &[Option<Vec<PointMeta>>],
 ) -> Result<Vec<CalibFrame>> {
     let mut out = vec![];
     for (f, (frame, meta)) in frames.into_iter().zip(metas).enumerate() {

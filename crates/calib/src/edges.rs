@@ -1,6 +1,6 @@
 //! Depth-edge refinement: a classical last step after the network's passes.
 //!
-//! The network's estimate settles a couple of centimetres from the truth (docs/results.md,
+//! The network's estimate settles a couple of centimetres from the truth (docs/log/2026-12-15.md,
 //! "What did not help"): its flow does not resolve much less than a pixel at its resolution.
 //! Occluding contours are sharper evidence. Where the range jumps between two neighbouring
 //! beams of one ring, the object's boundary lies between them; the camera's depth map has
@@ -24,7 +24,7 @@ use unicalib_core::geometry::Se3;
 use unicalib_core::sensor::PinholeCamera;
 
 /// Everything the refinement is tuned by. [`EdgeRefineParams::DEFAULT`] is what
-/// `--edge-refine` uses (measured: docs/results.md).
+/// `--edge-refine` uses (measured: docs/log/2026-12-15.md).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EdgeRefineParams {
@@ -53,7 +53,7 @@ pub struct EdgeRefineParams {
     /// Standard deviation of one column match's (vertical) residual, pixels. The rings are
     /// 2-3 times farther apart than the columns (0.33-0.5 deg, 4-6 px), so the boundary
     /// between two is that much vaguer; measured on datasets/val, 3 px weighs them best (1.5
-    /// px pulls the height off: docs/results.md, "Motion compensation and boundaries along
+    /// px pulls the height off: docs/log/2026-12-15.md, "Motion compensation and boundaries along
     /// columns").
     pub column_sigma_px: f64,
     /// Log-depth jump across `2 * camera_span_px` pixels of a row that makes a camera edge.
@@ -64,7 +64,7 @@ pub struct EdgeRefineParams {
     /// Pixels per side of a row edge fitted with a line to read that side's level at the
     /// edge. 0 or 1: each side's level is the one pixel just beyond the band (the default:
     /// along rows the sides are mostly flat, and a fit only adds noise to x and z; measured
-    /// in docs/results.md).
+    /// in docs/log/2026-12-15.md).
     pub row_level_fit_px: usize,
     /// The same along columns, where one side often slopes (the road seen above a low
     /// object, below a car): the level read beyond the band is off by the slope, and moved
@@ -92,7 +92,7 @@ pub struct EdgeRefineParams {
     /// datasets/val, RMS 4.1 / 1.05 / 4.6 cm: the height is well seen, the depth and the side
     /// least), and the prior follows it, times 0.73, since the edge matches' errors are
     /// correlated along an edge, so that their information is overcounted (measured in
-    /// docs/results.md, "Per-axis prior").
+    /// docs/log/2026-12-15.md, "Per-axis prior").
     pub prior_trans_m: [f64; 3],
     /// The same about the camera's x, y and z, degrees: the networks' RMS 0.045 / 0.117 /
     /// 0.071 deg, times 0.89.

@@ -29,7 +29,7 @@ use unicalib_calib::pnp::{Correspondence, PnpParams};
 use unicalib_calib::sample::{camera_depth_at, edge_depth, make_sample_with_depth, Sample, View};
 
 /// PnP + RANSAC settings for the network's matches: a 3 px inlier threshold at the network's
-/// resolution (the authors' 8 px, OpenCV's default, measured worse here: docs/results.md) and
+/// resolution (the authors' 8 px, OpenCV's default, measured worse here: docs/log/2026-12-15.md) and
 /// a lower minimum inlier ratio, since a learned flow has far more gross errors than the oracle.
 pub fn model_pnp_params() -> PnpParams {
     PnpParams {
@@ -96,12 +96,12 @@ impl Default for InferOptions {
 
 /// [`InferOptions::max_correction`]'s default: twice the trained range. No estimate of the
 /// bundled cascade on `datasets/val` or in the selftest comes near it; a truck filling the
-/// view gave 78 m (docs/results.md, "Frames that cannot be calibrated").
+/// view gave 78 m (docs/log/2026-12-15.md, "Frames that cannot be calibrated").
 pub const DEFAULT_MAX_CORRECTION: f64 = 2.0;
 
 /// Test-time views: more looks at one frame in one pass, whose matches all go into the pass's
 /// one PnP. Every look is at the size the networks were trained at (a larger window is worse:
-/// docs/results.md); a pass's looks run as one batch ([`predict_batch`]).
+/// docs/log/2026-12-15.md); a pass's looks run as one batch ([`predict_batch`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TestViews {

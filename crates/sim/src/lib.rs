@@ -6,7 +6,8 @@
 //! sensors (`unicalib_core::sensor`) along a trajectory with their timing; [`render`] produces
 //! camera images, depth, instance masks and LiDAR sweeps (`unicalib_core::measurement`), and
 //! whole sequences in KITTI's layout; [`rig_file`] is the rig's TOML file; [`dataset`] renders
-//! many sequences from a recipe and checks them; [`bench`] times the renderer.
+//! many sequences from a recipe and checks them; [`view`] says what a rendered frame's view
+//! holds (moving objects, what the camera cannot see); [`bench`] times the renderer.
 //!
 //! It depends on `unicalib-core` only, never on libtorch. The optional `gpu` feature adds a
 //! wgpu ray caster ([`render::gpu`]). Conventions: `unicalib_core`'s crate doc.
@@ -28,6 +29,7 @@ pub mod render;
 pub mod rig;
 pub mod rig_file;
 pub mod scene;
+pub mod view;
 
 pub use error::SceneError;
 pub use rig::{Rig, Trajectory};

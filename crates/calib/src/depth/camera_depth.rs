@@ -75,7 +75,7 @@ impl MonoDepthErrorModel {
 
     /// A given estimator's map limited to what this model reports: a network trained on
     /// emulated depth never saw depth beyond `max_depth`, and such depth hurts it (measured:
-    /// docs/results.md, "Camera depth quality"), so a real estimator's map is cut the same way.
+    /// docs/log/2026-12-15.md, "Camera depth quality"), so a real estimator's map is cut the same way.
     pub fn cut(&self, depth: &mut [f32]) {
         for d in depth {
             if !self.reports(*d as f64) {

@@ -5,7 +5,7 @@
 //! edges of a KITTI camera's view are taken about 11 ms before or after the exposure and sit
 //! 7 cm off along the motion: a bias that looks like an extrinsic error to whatever compares
 //! the two (on `datasets/val` the depth-edge step's translation error went from 1.59 to 1.44
-//! cm when the sweeps were compensated, 1.38 with the simulator's true poses: docs/results.md,
+//! cm when the sweeps were compensated, 1.38 with the simulator's true poses: docs/log/2026-12-15.md,
 //! "Motion compensation and boundaries along columns").
 //!
 //! [`SweepMotion`] holds each point's time relative to the exposure and the camera's velocity
