@@ -278,10 +278,11 @@ pub fn camera_depth_error(s: &str) -> Result<MonoDepthErrorModel> {
     match s {
         "perfect" => Ok(MonoDepthErrorModel::perfect()),
         "default" => Ok(MonoDepthErrorModel::default()),
+        "realistic" => Ok(MonoDepthErrorModel::realistic()),
         file => {
             let text = std::fs::read_to_string(file).with_context(|| {
                 format!(
-                    "--camera-depth-error {file:?}: not perfect, default or a readable TOML file"
+                    "--camera-depth-error {file:?}: not perfect, default, realistic or a readable TOML file"
                 )
             })?;
             toml::from_str(&text).with_context(|| {
@@ -364,7 +365,7 @@ mod tests {
         assert!(e.contains("scale_sigmaa"), "a typo is named: {e}");
         let e = format!("{:#}", camera_depth_error("no-such-file.toml").unwrap_err());
         assert!(
-            e.contains("not perfect, default or a readable TOML file"),
+            e.contains("not perfect, default, realistic or a readable TOML file"),
             "{e}"
         );
     }

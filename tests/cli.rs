@@ -413,7 +413,7 @@ fn bad_input_gives_clear_errors() {
     assert_fails(&depth_error("oracle", "perfect"), "needs --flow model");
     assert_fails(
         &depth_error("model", "nope.toml"),
-        "not perfect, default or a readable TOML file",
+        "not perfect, default, realistic or a readable TOML file",
     );
     std::fs::write(d.join("mono.toml"), "scale_sigm = 0.1\n").unwrap();
     assert_fails(&depth_error("model", "mono.toml"), "scale_sigm");

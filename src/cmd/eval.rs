@@ -42,7 +42,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 1)]
     pub joint_frames: usize,
     /// With --flow model, the emulated monocular estimator's error for every network:
-    /// `perfect` (ground-truth depth), `default`, or a TOML file of its fields (see
+    /// `perfect` (ground-truth depth), `default`, `realistic` (MonoDepthErrorModel::realistic), or a TOML file of its fields (see
     /// unicalib_calib::depth::camera_depth::MonoDepthErrorModel; missing fields take the
     /// defaults). Default: each network's own training setting.
     #[arg(long)]

@@ -37,7 +37,7 @@ pub struct SelftestArgs {
     #[arg(long, default_value_t = SELFTEST_MAX_ROT_DEG)]
     max_rot_deg: f64,
     /// The emulated monocular estimator's error for every stage: `perfect` (ground-truth
-    /// depth), `default`, or a TOML file of `MonoDepthErrorModel` fields (missing ones take the
+    /// depth), `default`, `realistic`, or a TOML file of `MonoDepthErrorModel` fields (missing ones take the
     /// defaults). Default: each network's own training setting.
     #[arg(long)]
     camera_depth_error: Option<String>,

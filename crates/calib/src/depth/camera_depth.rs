@@ -36,6 +36,19 @@ pub struct MonoDepthErrorModel {
     pub edge_threshold: f64,
     /// Depths beyond this are invalid (estimators saturate), metres.
     pub max_depth: f64,
+    /// The pixel noise grows with depth: its sigma is `noise_rel_sigma * (1 + d / this)`,
+    /// metres (0: the same at every depth).
+    pub noise_growth_m: f64,
+    /// Foreground fattening: at a depth jump the nearer surface spreads this many pixels over
+    /// the farther one, as estimators' object boundaries bulge into the background.
+    pub fatten_px: u32,
+    /// Near structures at most this many pixels wide (poles, limbs, thin branches) are lost
+    /// to what is behind them (a morphological opening of the inverse depth along rows); 0:
+    /// kept.
+    pub thin_lost_px: u32,
+    /// Sky pixels within this many pixels of a surface take that surface's depth: the
+    /// estimator's sky mask is not exact and surfaces bleed into it.
+    pub sky_bleed_px: u32,
 }
 
 impl Default for MonoDepthErrorModel {
@@ -48,6 +61,10 @@ impl Default for MonoDepthErrorModel {
             edge_blur_px: 2,
             edge_threshold: 0.1,
             max_depth: 80.0,
+            noise_growth_m: 0.0,
+            fatten_px: 0,
+            thin_lost_px: 0,
+            sky_bleed_px: 0,
         }
     }
 }
@@ -63,6 +80,27 @@ impl MonoDepthErrorModel {
             edge_blur_px: 0,
             edge_threshold: 0.1,
             max_depth: f64::INFINITY,
+            noise_growth_m: 0.0,
+            fatten_px: 0,
+            thin_lost_px: 0,
+            sky_bleed_px: 0,
+        }
+    }
+
+    /// The errors of a real monocular estimator beyond the default's gentle ones: a larger
+    /// scale and warp error, noise that doubles by 40 m, foreground fattened by 3 px at depth
+    /// jumps, structures up to 3 px wide lost, surfaces bleeding 3 px into the sky (what MoGe,
+    /// Depth Anything V2 and Depth Pro show on street scenes; the default is what the bundled
+    /// networks were trained on).
+    pub fn realistic() -> Self {
+        MonoDepthErrorModel {
+            scale_sigma: 0.06,
+            warp_amplitude: 0.05,
+            noise_growth_m: 40.0,
+            fatten_px: 3,
+            thin_lost_px: 3,
+            sky_bleed_px: 3,
+            ..Self::default()
         }
     }
 
@@ -98,6 +136,9 @@ impl MonoDepthErrorModel {
             })
             .collect();
         let norm = waves.iter().map(|w| w.3.abs()).sum::<f64>().max(1e-9);
+        // What the estimator gets wrong about the scene's shape, before the smearing.
+        let shaped = self.shape_errors(gt, w, h);
+        let gt = &shaped[..];
         // Edge smearing: each pixel near a depth jump is replaced by the mean of its
         // neighbourhood, which mixes foreground and background (flying pixels).
         let mut src = gt.to_vec();
@@ -170,13 +211,112 @@ impl MonoDepthErrorModel {
                     .sum::<f64>()
                     / norm;
                 let mut pr = Rng::for_index(seed ^ 0x006E_015E, frame as u64, (y * w + x) as u64);
-                let noise = self.noise_rel_sigma * pr.normal();
+                let growth = match self.noise_growth_m > 0.0 {
+                    true => 1.0 + d / self.noise_growth_m,
+                    false => 1.0,
+                };
+                let noise = self.noise_rel_sigma * growth * pr.normal();
                 let v = d * scale * (1.0 + self.warp_amplitude * warp) * (1.0 + noise);
                 out[y * w + x] = v.max(0.0) as f32;
             }
         }
         out
     }
+}
+
+impl MonoDepthErrorModel {
+    /// Thin structures lost, then sky bleed, then foreground fattening, on ground truth of
+    /// `w` x `h` (0 = sky); the identity when all three are off.
+    fn shape_errors(&self, gt: &[f32], w: usize, h: usize) -> Vec<f32> {
+        let mut d = gt.to_vec();
+        if self.thin_lost_px > 0 {
+            // Opening of the inverse depth along rows: peaks (near things) narrower than the
+            // window go, wider ones keep their extent; the sky (0) counts as infinitely far.
+            let k = self.thin_lost_px as usize + 1;
+            let inv: Vec<f32> = d
+                .iter()
+                .map(|&v| if v > 0.0 { 1.0 / v } else { 0.0 })
+                .collect();
+            let opened = row_window(&row_window(&inv, w, h, k, f32::min), w, h, k, f32::max);
+            for (v, (&o, &i)) in d.iter_mut().zip(opened.iter().zip(&inv)) {
+                if o < i {
+                    *v = if o > 0.0 { 1.0 / o } else { 0.0 };
+                }
+            }
+        }
+        if self.sky_bleed_px > 0 {
+            // A sky pixel near a surface takes the farthest depth around it.
+            let r = self.sky_bleed_px as isize;
+            let src = d.clone();
+            for y in 0..h {
+                for x in 0..w {
+                    if src[y * w + x] > 0.0 {
+                        continue;
+                    }
+                    let far = window(&src, w, h, x, y, r)
+                        .filter(|&v| v > 0.0)
+                        .fold(0.0, f32::max);
+                    d[y * w + x] = far;
+                }
+            }
+        }
+        if self.fatten_px > 0 {
+            // A pixel within reach of a nearer surface across a jump takes that surface's
+            // depth.
+            let r = self.fatten_px as isize;
+            let src = d.clone();
+            let jump = self.edge_threshold as f32;
+            for y in 0..h {
+                for x in 0..w {
+                    let here = src[y * w + x];
+                    let near = (window(&src, w, h, x, y, r))
+                        .filter(|&v| v > 0.0)
+                        .fold(f32::INFINITY, f32::min);
+                    if near.is_finite() && (here <= 0.0 || here > near * (1.0 + jump)) {
+                        d[y * w + x] = near;
+                    }
+                }
+            }
+        }
+        d
+    }
+}
+
+/// The values within `r` pixels (a square) of pixel (x, y), inside the image.
+fn window(
+    d: &[f32],
+    w: usize,
+    h: usize,
+    x: usize,
+    y: usize,
+    r: isize,
+) -> impl Iterator<Item = f32> + '_ {
+    (-r..=r).flat_map(move |dy| {
+        (-r..=r).filter_map(move |dx| {
+            let (xx, yy) = (x as isize + dx, y as isize + dy);
+            (xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h)
+                .then(|| d[yy as usize * w + xx as usize])
+        })
+    })
+}
+
+/// A sliding `pick` (min or max) over `k` pixels of each row, the window starting at the
+/// pixel for the first pass and ending at it for the second, so that min then max is an
+/// opening.
+fn row_window(d: &[f32], w: usize, h: usize, k: usize, pick: fn(f32, f32) -> f32) -> Vec<f32> {
+    let mut out = vec![0.0; d.len()];
+    let forward = pick(0.0, 1.0) == 0.0;
+    for y in 0..h {
+        let row = &d[y * w..(y + 1) * w];
+        for x in 0..w {
+            let (a, b) = match forward {
+                true => (x, (x + k).min(w)),
+                false => (x.saturating_sub(k - 1), x + 1),
+            };
+            out[y * w + x] = row[a..b].iter().copied().reduce(pick).unwrap_or(row[x]);
+        }
+    }
+    out
 }
 
 /// The emulated estimator over a rendered sequence's ground-truth depth (`depth_2/*.exr`).
@@ -361,6 +501,62 @@ mod tests {
             e[0] > 0.0 && e[1] > 0.0 && e[2] == 0.0 && e[3] == 0.0,
             "{e:?}"
         );
+    }
+
+    /// The shape errors on an analytic scene: a wall at 20 m, a 2 px pole and a 10 px box at
+    /// 5 m in front of it, sky above row 5.
+    #[test]
+    fn thin_things_are_lost_foreground_fattens_and_surfaces_bleed_into_the_sky() {
+        let (w, h) = (40usize, 12usize);
+        let mut gt = vec![20.0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let v = &mut gt[y * w + x];
+                if y < 5 {
+                    *v = 0.0;
+                } else if (5..7).contains(&x) || (20..30).contains(&x) {
+                    *v = 5.0;
+                }
+            }
+        }
+        let at = |d: &[f32], x: usize, y: usize| d[y * w + x];
+        let apply = |m: MonoDepthErrorModel| m.apply(&gt, w as u32, h as u32, 1, 0);
+        let base = MonoDepthErrorModel::perfect();
+        let same = apply(base.clone());
+        assert_eq!(same, gt, "all off: the ground truth");
+        let thin = apply(MonoDepthErrorModel {
+            thin_lost_px: 3,
+            ..base.clone()
+        });
+        assert_eq!(
+            (at(&thin, 5, 8), at(&thin, 6, 8)),
+            (20.0, 20.0),
+            "the pole is lost"
+        );
+        assert_eq!(at(&thin, 20, 8), 5.0, "the box stays");
+        let fat = apply(MonoDepthErrorModel {
+            fatten_px: 3,
+            ..base.clone()
+        });
+        assert_eq!(
+            (at(&fat, 17, 8), at(&fat, 16, 8)),
+            (5.0, 20.0),
+            "3 px wider"
+        );
+        assert_eq!(at(&fat, 32, 8), 5.0);
+        let bleed = apply(MonoDepthErrorModel {
+            sky_bleed_px: 3,
+            ..base
+        });
+        assert_eq!(
+            (at(&bleed, 35, 2), at(&bleed, 35, 1)),
+            (20.0, 0.0),
+            "3 rows into the sky"
+        );
+        // The default model has none of them: the networks were trained on it.
+        let d = MonoDepthErrorModel::default();
+        assert_eq!((d.fatten_px, d.thin_lost_px, d.sky_bleed_px), (0, 0, 0));
+        assert_eq!(d.noise_growth_m, 0.0);
     }
 
     /// An `.npy` of `h` x `w` (as its header says) holding `data`.
