@@ -19,7 +19,7 @@ use unicalib_calib::perturb::PerturbRange;
 use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
 use unicalib_core::io::point_meta::PointMeta;
 use unicalib_core::io::sequence::SequenceLayout;
-use unicalib_sim::view::{point_metas, view_shares, ViewedFrame};
+use unicalib_sim::view::{point_metas, view_shares, ViewShares, ViewedFrame};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -153,42 +153,7 @@ fn evaluate_sequence(
     let a = s.a;
     let layout = SequenceLayout::new(seq);
     let n = layout.frame_count()?.min(a.max_frames.unwrap_or(u32::MAX));
-    let frames: Vec<CalibFrame> = (0..n)
-        .map(|i| CalibFrame::from_sequence(&layout, i))
-        .collect::<Result<_, _>>()?;
-    let masked: usize = frames.iter().map(|f| f.masked_depth).sum();
-    if masked > 0 {
-        note(
-            pb,
-            format!(
-                "{}: {masked} camera depth values are not finite or negative: taken as no depth",
-                seq.display()
-            ),
-        );
-    }
-    let viewed: Vec<ViewedFrame> = (frames.iter())
-        .map(|f| ViewedFrame {
-            points: &f.points,
-            camera: &f.camera,
-            cam_from_lidar: &f.cam_from_lidar,
-        })
-        .collect();
-    let metas = point_metas(&layout, &viewed)?;
-    let (shares, hidden_not_measured) = view_shares(&layout, &viewed, &metas)?;
-    drop(viewed);
-    if let Some(why) = hidden_not_measured {
-        note(
-            pb,
-            format!(
-                "{}: the share hidden from the camera is not measured: {why}",
-                seq.display()
-            ),
-        );
-    }
-    let frames = match a.drop_moving_points {
-        true => without_moving_points(&layout, frames, &metas)?,
-        false => frames,
-    };
+    let (frames, shares) = load_sequence(a, &layout, n, pb)?;
     let joint = a.joint_frames;
     let total = (n as usize).div_ceil(joint) * a.per_frame;
     pb.inc_length(total as u64);
@@ -232,6 +197,44 @@ fn evaluate_sequence(
         s.hidden_from_camera = mean_present(group.iter().map(|v| v.hidden_from_camera));
     }
     Ok((name, r))
+}
+
+/// The sequence's first `n` frames (without the points on moving objects where asked) and what
+/// each one's view holds; what the data lacks or holds broken is said above the bar.
+fn load_sequence(
+    a: &EvalArgs,
+    layout: &SequenceLayout,
+    n: u32,
+    pb: &ProgressBar,
+) -> Result<(Vec<CalibFrame>, Vec<ViewShares>)> {
+    let seq = layout.root.display();
+    let frames: Vec<CalibFrame> = (0..n)
+        .map(|i| CalibFrame::from_sequence(layout, i))
+        .collect::<Result<_, _>>()?;
+    let masked: usize = frames.iter().map(|f| f.masked_depth).sum();
+    if masked > 0 {
+        let what = "camera depth values are not finite or negative: taken as no depth";
+        note(pb, format!("{seq}: {masked} {what}"));
+    }
+    let viewed: Vec<ViewedFrame> = (frames.iter())
+        .map(|f| ViewedFrame {
+            points: &f.points,
+            camera: &f.camera,
+            cam_from_lidar: &f.cam_from_lidar,
+        })
+        .collect();
+    let metas = point_metas(layout, &viewed)?;
+    let (shares, hidden_not_measured) = view_shares(layout, &viewed, &metas)?;
+    drop(viewed);
+    if let Some(why) = hidden_not_measured {
+        let what = "the share hidden from the camera is not measured";
+        note(pb, format!("{seq}: {what}: {why}"));
+    }
+    let frames = match a.drop_moving_points {
+        true => without_moving_points(layout, frames, &metas)?,
+        false => frames,
+    };
+    Ok((frames, shares))
 }
 
 /// The paper's table for each sequence and overall, with failures, EPE, what the views hold,
