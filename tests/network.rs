@@ -126,6 +126,15 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     );
     assert!(refused.is_err());
     assert_eq!(run(&b, None, true).step, 4);
+    // Straight and resumed runs leave the same files, byte for byte (the wall-clock time is
+    // kept apart, in time.json).
+    for f in ["checkpoint.safetensors", "weights.safetensors"] {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{f} differs between straight and resumed runs"
+        );
+    }
+    assert!(a.join(unicalib_net::train::TIME).exists());
     let wa = checkpoint::load_weights(&a.join("weights.safetensors"), Device::Cpu).unwrap();
     let wb = checkpoint::load_weights(&b.join("weights.safetensors"), Device::Cpu).unwrap();
     for (k, t) in wa.vs.variables() {

@@ -76,12 +76,17 @@ pub fn load_nets(weights: &[PathBuf], device: Device) -> Result<Vec<LoadedNet>> 
         format!("loading the network weights {}", names.join(", "))
     })?;
     for (w, l) in weights.iter().zip(&nets) {
+        // The time of weights trained since it moved out of the file is in their run folder.
+        let seconds = (l.meta.train_seconds).or_else(|| {
+            let run = w.parent()?;
+            unicalib_net::train::read_time(run, l.meta.step)
+        });
+        let time = seconds.map_or(String::new(), |s| format!(" ({:.1} min)", s / 60.0));
         eprintln!(
-            "weights {}: config {:?}, trained {} steps ({:.1} min) on {}",
+            "weights {}: config {:?}, trained {} steps{time} on {}",
             w.display(),
             l.meta.config.name,
             l.meta.step,
-            l.meta.train_seconds / 60.0,
             l.meta.data
         );
     }

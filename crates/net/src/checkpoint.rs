@@ -21,13 +21,33 @@ pub struct CheckpointMeta {
     pub config: StageConfig,
     /// Training steps done.
     pub step: u64,
-    /// Seconds of training so far (over all resumed runs).
-    pub train_seconds: f64,
+    /// Seconds of training so far, in files written before the time moved to the run's
+    /// `time.json` (a file holds nothing that differs between two identical runs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_seconds: Option<f64>,
     /// Training data folder, for the record.
     pub data: String,
     /// The weights the run started from (`train --init`), for the record.
     #[serde(default)]
     pub init: Option<String>,
+    /// FNV-1a 64 of every tensor but `__meta__` (name, shape, values as f32, by name), checked
+    /// on load; files written before it have none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub digest: Option<String>,
+}
+
+/// The digest [`CheckpointMeta::digest`] records, over `named` sorted by name.
+fn digest(named: &[(String, Tensor)]) -> Result<String, tch::TchError> {
+    let mut bytes = vec![];
+    for (name, t) in named.iter().filter(|(n, _)| n != META) {
+        bytes.extend(name.as_bytes());
+        for d in t.size() {
+            bytes.extend(d.to_le_bytes());
+        }
+        let v = Vec::<f32>::try_from(t.to_kind(Kind::Float).flatten(0, -1))?;
+        bytes.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+    }
+    Ok(format!("{:016x}", unicalib_core::hash::fnv1a64(&bytes)))
 }
 
 fn err(path: &Path, reason: impl Into<String>) -> NetError {
@@ -44,7 +64,6 @@ pub fn save(
     optim: Option<&AdamW>,
     meta: &CheckpointMeta,
 ) -> Result<(), NetError> {
-    let json = serde_json::to_vec(meta).map_err(|e| err(path, e.to_string()))?;
     let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
     if let Some(o) = optim {
         named.extend(o.state());
@@ -54,16 +73,26 @@ pub fn save(
         .into_iter()
         .map(|(k, t)| (k, t.to_device(Device::Cpu)))
         .collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    let meta = CheckpointMeta {
+        digest: Some(digest(&named).map_err(|e| err(path, e.to_string()))?),
+        ..meta.clone()
+    };
+    let json = serde_json::to_vec(&meta).map_err(|e| err(path, e.to_string()))?;
     named.push((META.into(), Tensor::from_slice(&json)));
     named.sort_by(|a, b| a.0.cmp(&b.0));
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| err(path, e.to_string()))?;
     }
-    // safetensors by extension: keep it on the temporary name.
+    // safetensors by extension: keep it on the temporary name; a failed write leaves none.
     let tmp = path.with_extension("tmp.safetensors");
-    Tensor::write_safetensors(&named, &tmp).map_err(|e| err(path, e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(path, e.to_string()))?;
-    Ok(())
+    let written = Tensor::write_safetensors(&named, &tmp)
+        .map_err(|e| err(path, e.to_string()))
+        .and_then(|_| std::fs::rename(&tmp, path).map_err(|e| err(path, e.to_string())));
+    if written.is_err() {
+        std::fs::remove_file(&tmp).ok();
+    }
+    written
 }
 
 /// All tensors of a file, and its metadata.
@@ -85,6 +114,29 @@ pub fn read(path: &Path) -> Result<(CheckpointMeta, HashMap<String, Tensor>), Ne
         Vec::<u8>::try_from(meta).map_err(|e: tch::TchError| err(path, e.to_string()))?;
     let meta: CheckpointMeta =
         serde_json::from_slice(&bytes).map_err(|e| err(path, format!("__meta__: {e}")))?;
+    if meta.step > meta.config.train.steps {
+        return Err(err(
+            path,
+            format!(
+                "__meta__ says step {}, past its config's schedule of {} steps",
+                meta.step, meta.config.train.steps
+            ),
+        ));
+    }
+    if let Some(want) = &meta.digest {
+        let mut named: Vec<(String, Tensor)> = tensors
+            .iter()
+            .map(|(k, t)| (k.clone(), t.shallow_clone()))
+            .collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let got = digest(&named).map_err(|e| err(path, e.to_string()))?;
+        if &got != want {
+            return Err(err(
+                path,
+                format!("the tensors' digest is {got}, its __meta__ records {want}: the file is corrupted"),
+            ));
+        }
+    }
     Ok((meta, tensors))
 }
 

@@ -194,7 +194,9 @@ pub fn train(
             .load_state(&tensors, meta.step)
             .map_err(|e| anyhow::anyhow!("{}: optimizer state: {e}", ckpt.display()))?;
         step = meta.step;
-        seconds = meta.train_seconds;
+        seconds = read_time(&opts.out, step)
+            .or(meta.train_seconds)
+            .unwrap_or(0.0);
     } else if let Some(init) = &opts.init {
         let (meta, tensors) = checkpoint::read(init)?;
         let from = &meta.config.model;
@@ -222,13 +224,14 @@ pub fn train(
 
     let schedule = OneCycle::new(t.lr, t.steps, t.pct_start);
     let end = opts.stop_after.map_or(t.steps, |n| (step + n).min(t.steps));
-    let meta = |step: u64, seconds: f64| CheckpointMeta {
+    let meta = |step: u64| CheckpointMeta {
         unicalib_version: env!("CARGO_PKG_VERSION").into(),
         config: cfg.clone(),
         step,
-        train_seconds: seconds,
+        train_seconds: None,
         data: opts.data_name.clone(),
         init: opts.init.as_ref().map(|p| p.display().to_string()),
+        digest: None,
     };
 
     // Samples for the coming steps are prepared on another thread.
@@ -310,12 +313,14 @@ pub fn train(
             plot_curves(&opts.out).ok();
         }
         if step % t.checkpoint_every == 0 || last {
-            checkpoint::save(&ckpt, &vs, Some(&optim), &meta(step, seconds))?;
+            checkpoint::save(&ckpt, &vs, Some(&optim), &meta(step))?;
+            write_time(&opts.out, step, seconds)?;
         }
     }
     drop(rx);
     producer.join().ok();
-    checkpoint::save(&opts.out.join(WEIGHTS), &vs, None, &meta(step, seconds))?;
+    checkpoint::save(&opts.out.join(WEIGHTS), &vs, None, &meta(step))?;
+    write_time(&opts.out, step, seconds)?;
     plot_curves(&opts.out).ok();
     Ok(TrainOutcome {
         step,
@@ -323,6 +328,22 @@ pub fn train(
         train_seconds: seconds,
         last_validation,
     })
+}
+
+/// The run's training time, kept out of its checkpoint files: `RUN/time.json`.
+pub const TIME: &str = "time.json";
+
+fn write_time(out: &Path, step: u64, seconds: f64) -> Result<()> {
+    let json = serde_json::json!({ "step": step, "train_seconds": seconds });
+    write_atomic(&out.join(TIME), json.to_string().as_bytes())?;
+    Ok(())
+}
+
+/// The training seconds `RUN/time.json` records at `step` (None: no such record).
+pub fn read_time(out: &Path, step: u64) -> Option<f64> {
+    let text = std::fs::read_to_string(out.join(TIME)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    (v["step"].as_u64() == Some(step)).then(|| v["train_seconds"].as_f64())?
 }
 
 fn read_csv(path: &Path) -> Vec<Vec<f64>> {

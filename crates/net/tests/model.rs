@@ -32,7 +32,8 @@ fn meta(cfg: &StageConfig, step: u64) -> CheckpointMeta {
         unicalib_version: "test".into(),
         config: cfg.clone(),
         step,
-        train_seconds: 0.0,
+        train_seconds: None,
+        digest: None,
         data: "none".into(),
         init: None,
     }
@@ -314,14 +315,14 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
     loss.backward();
     opt.step(1e-3);
     let path = dir.path().join("ck.safetensors");
-    checkpoint::save(&path, &vs, Some(&opt), &meta(&cfg, 7)).unwrap();
+    checkpoint::save(&path, &vs, Some(&opt), &meta(&cfg, 3)).unwrap();
     assert!(
         !dir.path().join("ck.tmp.safetensors").exists(),
         "no temp file left"
     );
 
     let loaded = checkpoint::load_weights(&path, Device::Cpu).unwrap();
-    assert_eq!(loaded.meta.step, 7);
+    assert_eq!(loaded.meta.step, 3);
     assert_eq!(loaded.meta.config, cfg);
     let (a, b) = (vs.variables(), loaded.vs.variables());
     assert_eq!(a.len(), b.len());
@@ -376,7 +377,7 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         let _ = t.view(-1).get(0).fill_(f64::NAN);
     });
     let nan = dir.path().join("nan.safetensors");
-    checkpoint::save(&nan, &vs, None, &meta(&cfg, 7)).unwrap();
+    checkpoint::save(&nan, &vs, None, &meta(&cfg, 3)).unwrap();
     tch::no_grad(|| {
         let _ = t.view(-1).get(0).fill_(kept);
     });
@@ -388,6 +389,39 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
         e.contains(&name) && e.contains("1 of") && e.contains("not finite"),
         "{e}"
     );
+    // A flipped exponent bit in one weight's data (0.24 -> 1e-20 or so) breaks the recorded
+    // digest, and a step past the schedule is refused, each naming the file.
+    let mut bytes = std::fs::read(&path).unwrap();
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + header_len]).unwrap();
+    let offset = header[&name]["data_offsets"][0].as_u64().unwrap() as usize;
+    bytes[8 + header_len + offset + 3] ^= 0x20;
+    let flipped = dir.path().join("flipped.safetensors");
+    std::fs::write(&flipped, &bytes).unwrap();
+    let e = checkpoint::load_weights(&flipped, Device::Cpu)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("digest") && e.contains("flipped.safetensors"),
+        "{e}"
+    );
+    let late = dir.path().join("late.safetensors");
+    checkpoint::save(&late, &vs, None, &meta(&cfg, cfg.train.steps + 1)).unwrap();
+    let e = checkpoint::load_weights(&late, Device::Cpu)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("past its config's schedule"), "{e}");
+    // The same state saved twice is the same file (nothing of the wall clock in it).
+    let (once, twice) = (
+        dir.path().join("1.safetensors"),
+        dir.path().join("2.safetensors"),
+    );
+    for p in [&once, &twice] {
+        checkpoint::save(p, &vs, Some(&opt), &meta(&cfg, 3)).unwrap();
+    }
+    assert!(std::fs::read(&once).unwrap() == std::fs::read(&twice).unwrap());
     // A cascade's networks all look at the first one's window, each at its own resolution: a
     // finer stage can, one whose resolution cuts the window off the 8x8 grid is an error.
     let two = checkpoint::load_cascade(&[path.clone(), path.clone()], Device::Cpu).unwrap();
@@ -395,7 +429,7 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
     // The window (at its own resolution) a second stage of this config looks through.
     let second_window = |second: &StageConfig, name: &str| {
         let second_path = dir.path().join(name);
-        checkpoint::save(&second_path, &vs, None, &meta(second, 7)).unwrap();
+        checkpoint::save(&second_path, &vs, None, &meta(second, 3)).unwrap();
         let two = checkpoint::load_cascade(&[path.clone(), second_path], Device::Cpu).unwrap();
         let views = unicalib_net::infer::stage_views(&[two[0].stage(), two[1].stage()]).unwrap();
         (views[1].crop_width, views[1].crop_height)
@@ -420,7 +454,7 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
     coarser.data.crop_width -= 16;
     coarser.data.crop_height -= 8;
     let other_path = dir.path().join("other.safetensors");
-    checkpoint::save(&other_path, &vs, None, &meta(&coarser, 7)).unwrap();
+    checkpoint::save(&other_path, &vs, None, &meta(&coarser, 3)).unwrap();
     let e = checkpoint::load_cascade(&[path.clone(), other_path], Device::Cpu)
         .err()
         .unwrap()
