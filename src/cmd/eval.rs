@@ -225,7 +225,6 @@ fn load_sequence(
         .collect();
     let metas = point_metas(layout, &viewed)?;
     let (shares, hidden_not_measured) = view_shares(layout, &viewed, &metas)?;
-    drop(viewed);
     if let Some(why) = hidden_not_measured {
         let what = "the share hidden from the camera is not measured";
         note(pb, format!("{seq}: {what}: {why}"));

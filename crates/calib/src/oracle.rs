@@ -138,18 +138,8 @@ impl FlowSource for OracleFlow {
         })
     }
 
-    fn edge_depth(
-        &self,
-        frame: &CalibFrame,
-        index: usize,
-        seed: u64,
-    ) -> Result<Vec<f32>, SourceError> {
-        let seed = seed.wrapping_add((index as u64) << 48);
-        Ok(crate::sample::edge_depth(
-            frame,
-            &self.edge_depth_model,
-            seed,
-        )?)
+    fn edge_depth_model(&self) -> &MonoDepthErrorModel {
+        &self.edge_depth_model
     }
 }
 

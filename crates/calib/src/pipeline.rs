@@ -6,6 +6,7 @@
 //! A [`FlowSource`] says where a pass's matches come from: `crate::oracle::OracleFlow` (the
 //! ground truth, optionally corrupted), the network cascade in `unicalib_net`. [`calibrate`] runs the
 //! rest, the same for both, and [`Calibration`] is its one result type.
+use crate::depth::camera_depth::MonoDepthErrorModel;
 use crate::edges::{lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineParams, FrameEdges};
 use crate::frame::CalibFrame;
 use crate::metrics::{calib_error, CalibError, FlowMetrics};
@@ -50,14 +51,9 @@ pub trait FlowSource {
         query: &PassQuery,
         times: &mut StageTimes,
     ) -> Result<PassMatches, SourceError>;
-    /// The camera depth the edge refinement reads for frame `index` of the calibration, at
-    /// the camera's own resolution.
-    fn edge_depth(
-        &self,
-        frame: &CalibFrame,
-        index: usize,
-        seed: u64,
-    ) -> Result<Vec<f32>, SourceError>;
+    /// The estimator model of the camera depth the edge refinement reads, at the camera's
+    /// own resolution ([`crate::sample::edge_depth`]).
+    fn edge_depth_model(&self) -> &MonoDepthErrorModel;
     /// What the source measured of its own flow in the calibration that just ended (the
     /// network: its first pass's accuracy); None where it measures nothing.
     fn flow_report(&mut self) -> Option<FlowReport> {
@@ -366,7 +362,8 @@ fn refine_on_edges<S: FlowSource + ?Sized>(
     let cam = frames[0].camera;
     let evidence: Result<Vec<_>, SourceError> = (frames.iter().enumerate())
         .map(|(j, f)| {
-            let d = source.edge_depth(f, j, seed)?;
+            let model = source.edge_depth_model();
+            let d = crate::sample::edge_depth(f, model, frame_seed(seed, j))?;
             let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
             // Only the points: the frame's depth map is not copied for this.
             let moved = match deskew {

@@ -1,5 +1,6 @@
 //! The one pipeline with the oracle and a bounded source: frames of one rig together, the
 //! bound and the fewest passes a source asks for, the edge step without camera depth.
+use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
 use unicalib_calib::edges::EdgeRefineParams;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::oracle::{OracleFlow, OracleNoise};
@@ -98,8 +99,8 @@ impl FlowSource for Bounded {
     fn matches(&mut self, q: &PassQuery, t: &mut StageTimes) -> Result<PassMatches, SourceError> {
         self.0.matches(q, t)
     }
-    fn edge_depth(&self, f: &CalibFrame, i: usize, s: u64) -> Result<Vec<f32>, SourceError> {
-        self.0.edge_depth(f, i, s)
+    fn edge_depth_model(&self) -> &MonoDepthErrorModel {
+        self.0.edge_depth_model()
     }
 }
 

@@ -26,7 +26,7 @@ use unicalib_calib::pipeline::{
     PipelineOptions, SourceError, StageTimes,
 };
 use unicalib_calib::pnp::{Correspondence, PnpParams};
-use unicalib_calib::sample::{camera_depth_at, edge_depth, make_sample_with_depth, Sample, View};
+use unicalib_calib::sample::{camera_depth_at, make_sample_with_depth, Sample, View};
 
 /// PnP + RANSAC settings for the network's matches: a 3 px inlier threshold at the network's
 /// resolution (the authors' 8 px, OpenCV's default, measured worse here: docs/log/2026-12-15.md) and
@@ -493,13 +493,11 @@ pub fn calibrate_frames(
     let mut source = CascadeFlow::new(stages, opts, device)?;
     let calibration = pipeline::calibrate(&mut source, frames, p, pnp, &opts.pipeline(), seed)
         .map_err(pipeline_error)?;
+    let flow = source.flow_report().expect("at least one pass").flow;
     let (sample, prediction) = source.first.expect("at least one pass");
     Ok(ModelCalibration {
         calibration,
-        flow: match source.first_flow.as_slice() {
-            [one] => *one,
-            all => super::metrics::combine(all),
-        },
+        flow,
         sample,
         prediction,
     })
@@ -535,7 +533,9 @@ pub struct CascadeFlow<'a> {
     stages: &'a [Stage<'a>],
     opts: &'a InferOptions,
     device: Device,
-    /// Each stage's data config, its window fitted to the frames' camera.
+    /// Each stage's data config over the first stage's window ([`stage_views`]).
+    views: Vec<DataConfig>,
+    /// The same, each later stage's window fitted to the frames' camera.
     stage_data: Vec<DataConfig>,
     /// Each frame's camera depth at the resolution (and estimator model) of the current stage:
     /// it does not depend on the estimate, so the passes at one resolution make it once.
@@ -554,8 +554,10 @@ impl<'a> CascadeFlow<'a> {
         opts: &'a InferOptions,
         device: Device,
     ) -> Result<Self, NetError> {
+        let views = stage_views(stages)?;
         Ok(CascadeFlow {
-            stage_data: stage_views(stages)?,
+            stage_data: views.clone(),
+            views,
             stages,
             opts,
             device,
@@ -638,8 +640,7 @@ impl FlowSource for CascadeFlow<'_> {
     fn begin(&mut self, frames: &[&CalibFrame]) -> Result<(), SourceError> {
         // The frames share one camera: each later stage's window fits it once, for every pass.
         let camera = |d: &DataConfig| frames[0].camera_at(d);
-        let views = stage_views(self.stages)?;
-        self.stage_data = (views.iter().enumerate())
+        self.stage_data = (self.views.iter().enumerate())
             .map(|(i, d)| match i {
                 0 => d.clone(),
                 _ => fit_window(d, &camera(d)),
@@ -679,19 +680,13 @@ impl FlowSource for CascadeFlow<'_> {
         Ok(self.pass_matches(q, times)?)
     }
 
-    fn edge_depth(
-        &self,
-        frame: &CalibFrame,
-        index: usize,
-        seed: u64,
-    ) -> Result<Vec<f32>, SourceError> {
-        // The last stage's estimator, at the camera's own resolution.
-        let last = self.stage_data.last().expect("at least one stage");
-        Ok(edge_depth(
-            frame,
-            &last.mono_depth,
-            frame_seed(seed, index),
-        )?)
+    fn edge_depth_model(&self) -> &MonoDepthErrorModel {
+        // The last stage's estimator.
+        &self
+            .stage_data
+            .last()
+            .expect("at least one stage")
+            .mono_depth
     }
 }
 
