@@ -5,11 +5,15 @@ use std::path::{Path, PathBuf};
 use tch::Device;
 use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
 use unicalib_calib::edges::EdgeRefineParams;
+use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::oracle::OracleNoise;
 use unicalib_calib::pipeline::PipelineOptions;
 use unicalib_calib::pnp::PnpParams;
+use unicalib_core::io::images::read_rgb_png;
+use unicalib_core::io::sequence::SequenceLayout;
 use unicalib_net::cascade::CascadePlan;
 use unicalib_net::infer::{InferOptions, TestViews, DEFAULT_MAX_CORRECTION};
+use unicalib_net::mono_depth::LearnedDepth;
 
 /// Where the flow comes from.
 #[derive(Clone, Copy, Debug, PartialEq, clap::ValueEnum)]
@@ -84,6 +88,73 @@ pub struct RefineArgs {
     /// the camera's exposure under its estimate, see unicalib_calib::depth::deskew).
     #[arg(long)]
     pub no_deskew: bool,
+}
+
+/// Where rendered frames' camera depth comes from, for `eval` and `selftest`.
+#[derive(clap::Args)]
+pub struct CameraDepthArgs {
+    /// `emulated`: the ground truth through each network's emulated estimator (or
+    /// `--camera-depth-error`); `learned`: the learned camera depth predicts it from the
+    /// rendered image (no ground truth enters; `unicalib train-depth`).
+    #[arg(long, value_enum, default_value = "emulated")]
+    pub camera_depth: CameraDepthKind,
+    /// The learned camera depth's weights (default: the bundled
+    /// weights/mono-depth.safetensors).
+    #[arg(long)]
+    pub camera_depth_weights: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraDepthKind {
+    Emulated,
+    Learned,
+}
+
+impl CameraDepthArgs {
+    /// The learned network, when `--camera-depth learned` asks for it.
+    pub fn learned(&self) -> Result<Option<LearnedDepth>> {
+        match (self.camera_depth, &self.camera_depth_weights) {
+            (CameraDepthKind::Emulated, Some(_)) => {
+                bail!("--camera-depth-weights is for --camera-depth learned")
+            }
+            (CameraDepthKind::Emulated, None) => Ok(None),
+            (CameraDepthKind::Learned, w) => Ok(Some(learned_depth(w.as_deref())?)),
+        }
+    }
+}
+
+/// The learned camera depth from `weights`, or the bundled one.
+pub fn learned_depth(weights: Option<&Path>) -> Result<LearnedDepth> {
+    Ok(match weights {
+        Some(w) => LearnedDepth::load(w, Device::Cpu)?,
+        None => LearnedDepth::bundled(Device::Cpu)?,
+    })
+}
+
+/// Frame `i` of a rendered sequence with the learned camera depth in place of the ground
+/// truth (also for the edge step: the area-averaged ground truth goes).
+pub fn with_learned_depth(
+    mut frame: CalibFrame,
+    layout: &SequenceLayout,
+    i: u32,
+    net: &LearnedDepth,
+) -> Result<CalibFrame> {
+    let path = layout.image(i);
+    let (w, h, rgb) = read_rgb_png(&path)?;
+    if (w, h) != (frame.camera.width, frame.camera.height) {
+        bail!(
+            "{}: {w}x{h}, the camera is {}x{}",
+            path.display(),
+            frame.camera.width,
+            frame.camera.height
+        );
+    }
+    let depth = net
+        .predict(&rgb, w, h, &frame.camera)
+        .with_context(|| format!("the learned camera depth of {}", path.display()))?;
+    frame.depth = CameraDepthSource::Given(depth);
+    frame.depth_area = None;
+    Ok(frame)
 }
 
 /// The flow, the networks and the solver, for `calibrate` and `eval`.

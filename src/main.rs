@@ -62,6 +62,8 @@ pub enum Command {
     Selftest(cmd::selftest::SelftestArgs),
     /// Train one stage of the UniCalib network on rendered datasets (checkpoints, resumable).
     Train(cmd::train::TrainArgs),
+    /// Train the learned camera depth (a monocular depth network) on rendered RGB and depth.
+    TrainDepth(cmd::train_depth::TrainDepthArgs),
     /// Check that the native libraries (libtorch) load and run.
     Doctor,
 }
@@ -99,6 +101,7 @@ fn run() -> Result<()> {
         C::Eval(a) => cmd::eval::run(a),
         C::Selftest(a) => cmd::selftest::run(a),
         C::Train(a) => cmd::train::run(a),
+        C::TrainDepth(a) => cmd::train_depth::run(a),
         C::Doctor => cmd::doctor::run(),
     }
 }

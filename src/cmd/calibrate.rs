@@ -42,10 +42,15 @@ pub struct CalibrateArgs {
     init: String,
     #[command(flatten)]
     flow: FlowArgs,
-    /// Camera depth maps (NNNNNN.exr/.png/.npy) for --flow model; default: the sequence's
-    /// ground truth (depth_2/) through the emulated monocular estimator.
+    /// Camera depth for --flow model: a folder of maps (NNNNNN.exr/.png/.npy, metres), or
+    /// `learned` (the learned camera depth predicts each frame's from its image; a folder of
+    /// that name is `./learned`); default: the sequence's ground truth (depth_2/) through the
+    /// emulated monocular estimator.
     #[arg(long)]
     camera_depth: Option<PathBuf>,
+    /// The learned camera depth's weights (default: the bundled weights/mono-depth.safetensors).
+    #[arg(long)]
+    camera_depth_weights: Option<PathBuf>,
     /// Folder for the before/after overlay pictures.
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
@@ -68,7 +73,17 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     let stages = nets.as_ref().map_or(vec![], |n| n.stages());
     let (mut source, opts) = flow_source(&a.flow, nets.as_ref(), &stages)?;
     let model = nets.is_some();
+    let learned = match a.camera_depth.as_deref() == Some(Path::new("learned")) {
+        true => Some(crate::args::learned_depth(
+            a.camera_depth_weights.as_deref(),
+        )?),
+        false if a.camera_depth_weights.is_some() => {
+            bail!("--camera-depth-weights is for --camera-depth learned")
+        }
+        false => None,
+    };
     let run = Run {
+        learned,
         a,
         p,
         pnp,
@@ -106,6 +121,8 @@ struct Run<'a> {
     /// The network calibrates (it needs camera depth; the oracle's edge step can do without).
     model: bool,
     layout: SequenceLayout,
+    /// The learned camera depth (`--camera-depth learned`).
+    learned: Option<unicalib_net::mono_depth::LearnedDepth>,
 }
 
 impl Run<'_> {
@@ -118,7 +135,12 @@ impl Run<'_> {
         let gt = f
             .cam_from_lidar
             .context("the sequence's calib.txt gives no ground truth")?;
-        let depth = camera_depth(&self.layout, &f, i, a.camera_depth.as_deref(), self.model)?;
+        let depth = match &self.learned {
+            Some(net) => {
+                CameraDepthSource::Given(net.predict(&f.rgb, f.width, f.height, &f.camera)?)
+            }
+            None => camera_depth(&self.layout, &f, i, a.camera_depth.as_deref(), self.model)?,
+        };
         let name = format!("{}/{i:06}", a.data.display());
         let cf = CalibFrame::new(name, i, f.points.clone(), &f.camera, gt, depth).and_then(|cf| {
             // unicalib's own sequences carry the sweep's timing, the rig's motion and rings.

@@ -1,57 +1,137 @@
-//! `depth stats`: an emulated camera-depth estimator against the ground truth, in the metrics
-//! real estimators publish, beside the figures its preset is anchored on.
+//! `depth stats`: a camera-depth estimator (an emulated one, or the learned network) against
+//! the ground truth, in the metrics real estimators publish, beside the figures its preset is
+//! anchored on. On real KITTI data the ground truth is the LiDAR projected into the image
+//! (sparse, as KITTI's own depth benchmarks score).
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use unicalib_calib::depth::camera_depth::ESTIMATOR_TARGETS;
 use unicalib_calib::depth::metrics::{depth_metrics, DepthMetrics};
+use unicalib_calib::overlay::{project_points, turbo};
+use unicalib_calib::plot::Canvas;
+use unicalib_core::io::frame::{read_frame, Frame, Layout};
 use unicalib_core::io::images::read_depth_exr;
 use unicalib_core::io::sequence::SequenceLayout;
+use unicalib_net::mono_depth::LearnedDepth;
 
 #[derive(Subcommand)]
 pub enum DepthCommand {
-    /// AbsRel, delta1, RMSE and boundary precision / recall / F1 of an emulated estimator
-    /// (`--preset`, as `--camera-depth-error` takes) on a rendered sequence's ground-truth
-    /// depth, beside the published figures the preset is anchored on.
+    /// AbsRel, delta1, RMSE and boundary precision / recall / F1 of a camera-depth estimator:
+    /// an emulated one (`--preset`, as `--camera-depth-error` takes) or the learned network
+    /// (`--preset learned`), on rendered sequences' ground-truth depth (or, for real KITTI
+    /// data, its LiDAR), beside the published figures the preset is anchored on.
     Stats(StatsArgs),
 }
 
 #[derive(Args)]
 pub struct StatsArgs {
-    /// A preset or a TOML file of `MonoDepthErrorModel` fields.
+    /// A preset, a TOML file of `MonoDepthErrorModel` fields, or `learned` (the depth
+    /// network, `--weights`).
     #[arg(long, default_value = "realistic")]
     pub preset: String,
-    /// A rendered sequence (with `depth_2/`).
+    /// The learned network's weights (default: the bundled weights/mono-depth.safetensors).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// A rendered sequence or dataset (with `depth_2/`), or real data in `--layout`.
     #[arg(long)]
     pub data: PathBuf,
-    /// At most this many frames.
+    /// The data's layout; other than `odometry` (unicalib's renders) the ground truth is the
+    /// LiDAR projected with the data's calibration (only `--preset learned` runs there).
+    #[arg(long, value_enum, default_value = "odometry")]
+    pub layout: Layout,
+    /// At most this many frames per sequence.
     #[arg(long, default_value_t = 10)]
     pub frames: u32,
-    /// Draws of the estimator's errors per frame (seeds 0, 1, ...).
+    /// Draws of an emulated estimator's errors per frame (seeds 0, 1, ...).
     #[arg(long, default_value_t = 4)]
     pub seeds: u64,
     /// Ground truth beyond this is not scored, metres (KITTI's evaluations: 80).
     #[arg(long, default_value_t = 80.0)]
     pub max_depth: f32,
+    /// Write a picture of the first frame: image, ground truth, estimate (turbo, 0-80 m).
+    #[arg(long)]
+    pub picture: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }
 
+/// What estimates a frame's depth.
+enum Estimator {
+    Emulated(unicalib_calib::depth::camera_depth::MonoDepthErrorModel),
+    Learned(Box<LearnedDepth>),
+}
+
 pub fn run(c: &DepthCommand) -> Result<()> {
     let DepthCommand::Stats(a) = c;
-    let model = crate::args::camera_depth_error(&a.preset)?;
-    let layout = SequenceLayout::new(&a.data);
-    let n = layout.frame_count()?.min(a.frames);
-    if n == 0 || a.seeds == 0 {
-        bail!("nothing to measure: {n} frames, {} seeds", a.seeds);
+    let est = match a.preset.as_str() {
+        "learned" => Estimator::Learned(Box::new(match &a.weights {
+            Some(w) => LearnedDepth::load(w, tch::Device::Cpu)?,
+            None => LearnedDepth::bundled(tch::Device::Cpu)?,
+        })),
+        _ if a.weights.is_some() => bail!("--weights is for --preset learned"),
+        p => Estimator::Emulated(crate::args::camera_depth_error(p)?),
+    };
+    let real = a.layout != Layout::Odometry;
+    if real && !matches!(est, Estimator::Learned(_)) {
+        bail!("an emulated estimator needs rendered ground truth (--layout odometry)");
+    }
+    let sequences = match real {
+        true => vec![a.data.clone()],
+        false => unicalib_sim::dataset::sequence_folders(&a.data)?,
+    };
+    let draws = match est {
+        Estimator::Learned(_) => 1,
+        Estimator::Emulated(_) => a.seeds,
+    };
+    if a.frames == 0 || draws == 0 {
+        bail!("nothing to measure: {} frames, {draws} draws", a.frames);
     }
     let mut all = vec![];
-    for f in 0..n {
-        let path = layout.depth(f);
-        let (w, h, gt) = read_depth_exr(&path).with_context(|| format!("frame {f}"))?;
-        for seed in 0..a.seeds {
-            let est = model.apply(&gt, w, h, seed, f);
-            all.push(depth_metrics(&est, &gt, w, h, a.max_depth));
+    let mut frames = 0;
+    for s in &sequences {
+        let n = match real {
+            true => count_real_frames(a.layout, s, a.frames),
+            false => SequenceLayout::new(s).frame_count()?.min(a.frames),
+        };
+        for f in 0..n {
+            let frame = read_frame(a.layout, s, f, None)
+                .with_context(|| format!("frame {f} of {}", s.display()))?;
+            let gt = match real {
+                true => lidar_depth(&frame)?,
+                false => {
+                    let (w, h, gt) = read_depth_exr(&SequenceLayout::new(s).depth(f))?;
+                    if (w, h) != (frame.width, frame.height) {
+                        bail!(
+                            "{}: depth map {w}x{h}, image {}x{}",
+                            s.display(),
+                            frame.width,
+                            frame.height
+                        );
+                    }
+                    gt
+                }
+            };
+            for seed in 0..draws {
+                let d = match &est {
+                    Estimator::Emulated(m) => m.apply(&gt, frame.width, frame.height, seed, f),
+                    Estimator::Learned(net) => {
+                        net.predict(&frame.rgb, frame.width, frame.height, &frame.camera)?
+                    }
+                };
+                if frames == 0 && seed == 0 {
+                    if let Some(p) = &a.picture {
+                        picture(&frame, &gt, &d, a.max_depth).save(p)?;
+                    }
+                }
+                all.push(depth_metrics(
+                    &d,
+                    &gt,
+                    frame.width,
+                    frame.height,
+                    a.max_depth,
+                ));
+            }
+            frames += 1;
         }
     }
     let m = DepthMetrics::combine(&all);
@@ -62,29 +142,38 @@ pub fn run(c: &DepthCommand) -> Result<()> {
         );
         println!(
             "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({"preset": a.preset, "maps": all.len(), "metrics": m, "target": t})
-            )?
+            serde_json::to_string_pretty(&serde_json::json!({
+                "preset": a.preset, "frames": frames, "maps": all.len(), "metrics": m,
+                "target": t, "ground_truth": if real { "lidar" } else { "rendered" }
+            }))?
         );
         return Ok(());
     }
     println!(
-        "{} on {} ({n} frames x {} draws, ground truth up to {} m):",
+        "{} on {} ({frames} frames x {draws} draws, ground truth {} up to {} m):",
         a.preset,
         a.data.display(),
-        a.seeds,
+        if real {
+            "the projected LiDAR"
+        } else {
+            "rendered"
+        },
         a.max_depth
     );
     println!("| AbsRel | delta1 | RMSE m | valid | boundary precision | recall | F1 |\n|---|---|---|---|---|---|---|");
+    let boundary = |v: f64| match real {
+        true => "n/a".to_string(),
+        false => format!("{v:.3}"),
+    };
     println!(
-        "| {:.4} | {:.4} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+        "| {:.4} | {:.4} | {:.3} | {:.3} | {} | {} | {} |",
         m.abs_rel,
         m.delta1,
         m.rmse_m,
         m.valid_share,
-        m.boundary_precision,
-        m.boundary_recall,
-        m.boundary_f1
+        boundary(m.boundary_precision),
+        boundary(m.boundary_recall),
+        boundary(m.boundary_f1)
     );
     if let Some(t) = target {
         println!(
@@ -93,4 +182,51 @@ pub fn run(c: &DepthCommand) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Frames of a real dataset: indices 0.. while the frame's image exists, at most `max`.
+fn count_real_frames(layout: Layout, root: &Path, max: u32) -> u32 {
+    (0..max)
+        .take_while(|&i| read_frame(layout, root, i, None).is_ok())
+        .count() as u32
+}
+
+/// Sparse ground truth from the LiDAR: each point's camera depth at its pixel (the nearest
+/// where two fall on one pixel).
+fn lidar_depth(f: &Frame) -> Result<Vec<f32>> {
+    let ext = f
+        .cam_from_lidar
+        .context("the data has no calibration to project its LiDAR with")?;
+    let mut d = vec![0f32; (f.width * f.height) as usize];
+    for p in project_points(&f.points, &f.camera, &ext) {
+        let Some((x, y)) = f.camera.pixel_of(glam::DVec2::new(p.u, p.v)) else {
+            continue;
+        };
+        let i = (y * f.width + x) as usize;
+        if d[i] == 0.0 || (p.depth as f32) < d[i] {
+            d[i] = p.depth as f32;
+        }
+    }
+    Ok(d)
+}
+
+/// The frame's image, its ground truth and an estimate, top to bottom (turbo, near red).
+fn picture(f: &Frame, gt: &[f32], est: &[f32], max_depth: f32) -> Canvas {
+    let (w, h) = (f.width, f.height);
+    let mut c = Canvas::new(w, 3 * h);
+    let n = (w * h) as usize;
+    c.rgb[..n].copy_from_slice(&f.rgb);
+    for (k, map) in [gt, est].iter().enumerate() {
+        for (i, &v) in map.iter().enumerate() {
+            let colour = match v > 0.0 {
+                true => turbo(1.0 - (v / max_depth) as f64),
+                false => [0, 0, 0],
+            };
+            c.rgb[(k + 1) * n + i] = colour;
+        }
+    }
+    for (k, label) in ["IMAGE", "GROUND TRUTH", "ESTIMATE"].iter().enumerate() {
+        c.text(4, (k as u32 * h) as i64 + 3, label, 2, [255, 255, 255]);
+    }
+    c
 }

@@ -3,6 +3,7 @@
 //! (`unicalib_calib::eval::evaluate`): the paper's table per sequence and overall with
 //! failures, flow EPE (the network's), stage times, what each view holds (moving objects, what
 //! the camera cannot see), report.json and plots.
+use crate::args::with_learned_depth;
 use crate::args::{FlowArgs, FlowChoice};
 use crate::cmd::networks::{
     cascade_name, depth_error_label, flow_source, networks_for, views_label, Networks,
@@ -19,6 +20,7 @@ use unicalib_calib::perturb::PerturbRange;
 use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
 use unicalib_core::io::point_meta::PointMeta;
 use unicalib_core::io::sequence::SequenceLayout;
+use unicalib_net::mono_depth::LearnedDepth;
 use unicalib_sim::view::{point_metas, view_shares, ViewShares, ViewedFrame};
 
 #[derive(clap::Args)]
@@ -47,6 +49,8 @@ pub struct EvalArgs {
     /// defaults). Default: each network's own training setting.
     #[arg(long)]
     pub camera_depth_error: Option<String>,
+    #[command(flatten)]
+    pub depth: crate::args::CameraDepthArgs,
     /// A diagnostic: leave out the LiDAR points that the ground truth
     /// (velodyne_meta/) puts on moving objects, as a perfect segmenter of moving objects
     /// would. Against a run without it, this tells how much of the error moving objects cause
@@ -87,6 +91,14 @@ impl EvalArgs {
         if self.flow.source() == FlowChoice::Oracle && self.camera_depth_error.is_some() {
             bail!("--camera-depth-error needs --flow model (it replaces the networks' estimator models)");
         }
+        if self.depth.camera_depth == crate::args::CameraDepthKind::Learned {
+            if self.flow.source() == FlowChoice::Oracle {
+                bail!("--camera-depth learned needs --flow model (the oracle's flow uses no camera depth)");
+            }
+            if self.camera_depth_error.is_some() {
+                bail!("--camera-depth-error emulates an estimator; --camera-depth learned is one: choose one");
+            }
+        }
         Ok(())
     }
 }
@@ -117,6 +129,8 @@ struct Setup<'a> {
     opts: PipelineOptions,
     /// The cascade (None: the oracle flow).
     nets: Option<&'a Networks>,
+    /// The learned camera depth, with `--camera-depth learned`.
+    learned: Option<LearnedDepth>,
 }
 
 fn evaluate_dataset(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result<()> {
@@ -130,6 +144,7 @@ fn evaluate_dataset(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result
         pnp: a.flow.pnp()?,
         opts,
         nets: nets.as_ref(),
+        learned: a.depth.learned()?,
     };
     let pb = bar(0, "eval {bar:30} {pos}/{len} samples {elapsed} (eta {eta})");
     let (mut all, mut per_seq) = (vec![], vec![]);
@@ -154,7 +169,7 @@ fn evaluate_sequence(
     let a = s.a;
     let layout = SequenceLayout::new(seq);
     let n = layout.frame_count()?.min(a.max_frames.unwrap_or(u32::MAX));
-    let (frames, shares) = load_sequence(a, &layout, n, pb)?;
+    let (frames, shares) = load_sequence(s, &layout, n, pb)?;
     let joint = a.joint_frames;
     let total = (n as usize).div_ceil(joint) * a.per_frame;
     pb.inc_length(total as u64);
@@ -203,15 +218,22 @@ fn evaluate_sequence(
 /// The sequence's first `n` frames (without the points on moving objects where asked) and what
 /// each one's view holds; what the data lacks or holds broken is said above the bar.
 fn load_sequence(
-    a: &EvalArgs,
+    s: &Setup,
     layout: &SequenceLayout,
     n: u32,
     pb: &ProgressBar,
 ) -> Result<(Vec<CalibFrame>, Vec<ViewShares>)> {
+    let a = s.a;
     let seq = layout.root.display();
     let frames: Vec<CalibFrame> = (0..n)
-        .map(|i| CalibFrame::from_sequence(layout, i))
-        .collect::<Result<_, _>>()?;
+        .map(|i| {
+            let f = CalibFrame::from_sequence(layout, i)?;
+            match &s.learned {
+                Some(net) => with_learned_depth(f, layout, i, net),
+                None => Ok(f),
+            }
+        })
+        .collect::<Result<_>>()?;
     let masked: usize = frames.iter().map(|f| f.masked_depth).sum();
     if masked > 0 {
         let what = "camera depth values are not finite or negative: taken as no depth";
@@ -246,7 +268,7 @@ fn print_summaries(s: &Setup, per_seq: &[Summary], overall: &Summary) {
             "network {}{}{}",
             cascade_name(&n.loaded),
             views_label(&n.filter),
-            depth_error_label(a.camera_depth_error.as_deref())
+            depth_error_label(a.camera_depth_error.as_deref(), s.learned.is_some())
         ),
         None => format!(
             "oracle flow, noise {} px, {}% outliers",
@@ -365,6 +387,7 @@ fn write_report(
         "pnp": s.pnp,
         "filter": filter,
         "camera_depth_error": depth_models,
+        "camera_depth": s.learned.as_ref().map_or("emulated".to_string(), |l| format!("learned ({})", l.path.display())),
         "drop_moving_points": a.drop_moving_points,
         "sequences": per_seq,
         "overall": overall,

@@ -12,3 +12,4 @@ pub mod render;
 pub mod scene;
 pub mod selftest;
 pub mod train;
+pub mod train_depth;

@@ -126,9 +126,14 @@ pub fn views_label(o: &InferOptions) -> String {
     }
 }
 
-/// What a table's label adds for `--camera-depth-error` (nothing without it).
-pub fn depth_error_label(spec: Option<&str>) -> String {
-    spec.map_or(String::new(), |m| format!(", camera depth error {m}"))
+/// What a table's label adds for `--camera-depth-error` or `--camera-depth learned`
+/// (nothing without them).
+pub fn depth_error_label(spec: Option<&str>, learned: bool) -> String {
+    match (spec, learned) {
+        (_, true) => ", learned camera depth".into(),
+        (Some(m), false) => format!(", camera depth error {m}"),
+        (None, false) => String::new(),
+    }
 }
 
 #[cfg(test)]

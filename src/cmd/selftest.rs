@@ -7,7 +7,7 @@ use crate::cmd::networks::{cascade_name, depth_error_label, load_plan, views_lab
 use crate::cmd::render::{render, Stale};
 use anyhow::{bail, Result};
 use std::path::{Path, PathBuf};
-use unicalib_calib::frame::CalibFrame;
+use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::{calib_error, summarize, CalibError};
 use unicalib_calib::perturb::{PerturbRange, Perturbation};
 use unicalib_calib::pipeline::{EdgeOutcome, StageTimes};
@@ -29,17 +29,30 @@ pub struct SelftestArgs {
     /// Known perturbations per frame, from a fixed list (Exp2 range: +-10 deg, +-0.25 m).
     #[arg(long, default_value_t = 3)]
     per_frame: usize,
-    /// PASS needs the mean translation error (mean of axes, over samples) under this, cm.
-    #[arg(long, default_value_t = SELFTEST_MAX_TRANS_CM)]
-    max_trans_cm: f64,
-    /// PASS needs the mean rotation error under this, degrees.
-    #[arg(long, default_value_t = SELFTEST_MAX_ROT_DEG)]
-    max_rot_deg: f64,
-    /// The emulated monocular estimator's error for every stage: `perfect` (ground-truth
-    /// depth), `default`, `realistic`, or a TOML file of `MonoDepthErrorModel` fields (missing ones take the
-    /// defaults). Default: each network's own training setting.
-    #[arg(long)]
-    camera_depth_error: Option<String>,
+    /// PASS needs each axis's mean translation error (x, y, z in the camera frame, over the
+    /// samples) under these, cm; one number stands for all three axes.
+    #[arg(long, value_parser = axes, default_value = SELFTEST_MAX_TRANS_CM)]
+    max_trans_cm: [f64; 3],
+    /// PASS needs each axis's mean rotation error (roll, pitch, yaw about the camera's x, y, z)
+    /// under these, degrees; one number stands for all three.
+    #[arg(long, value_parser = axes, default_value = SELFTEST_MAX_ROT_DEG)]
+    max_rot_deg: [f64; 3],
+    /// The emulated monocular estimator's error for every stage: `own` (each network's
+    /// training setting), `realistic`, `perfect` (ground-truth depth), `default`, another
+    /// preset (`da1-kitti`, ...), or a TOML file of `MonoDepthErrorModel` fields (missing ones
+    /// take the defaults).
+    #[arg(long, default_value = "own")]
+    camera_depth_error: String,
+    /// A fault to inject, to show that the selftest fails when it should: the camera depth
+    /// shifted right by this many pixels (an estimator registered to another pixel grid).
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
+    fault_depth_shift_px: i32,
+    /// A fault to inject: calibration takes the camera's fx as this fraction too long (0.02:
+    /// 2%); the images are rendered with the true one.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    fault_fx_error: f64,
+    #[command(flatten)]
+    depth: crate::args::CameraDepthArgs,
     /// Rig file (default: KITTI's rig with the real HDL-64E and the car's body;
     /// `rigs/kitti-ideal.toml` is the sensor the bundled networks were trained on). Its frame
     /// rate defaults to 2 frames per second here.
@@ -51,11 +64,55 @@ pub struct SelftestArgs {
     refine: RefineArgs,
 }
 
-/// The selftest's stated thresholds: rotation recovered to 6% of Exp2's initial mean error
-/// (5 deg) and translation to 80% of it (12.5 cm), far above what the default cascade
-/// reaches (docs/results.md), so that only a real regression fails.
-pub const SELFTEST_MAX_TRANS_CM: f64 = 10.0;
-pub const SELFTEST_MAX_ROT_DEG: f64 = 0.3;
+/// The selftest's stated thresholds per axis: about twice the mean error per axis the
+/// default cascade reaches on the default rig with the realistic camera depth (the
+/// measurement is in docs/results.md, "The selftest"), so that a real regression or an
+/// injected fault fails it.
+pub const SELFTEST_MAX_TRANS_CM: &str = "10,10,10";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.3,0.3,0.3";
+
+/// Per-axis thresholds: three comma-separated numbers, or one for all three axes.
+fn axes(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    let v = match v.as_slice() {
+        [a] => [*a; 3],
+        [a, b, c] => [*a, *b, *c],
+        _ => return Err(format!("{s:?}: one number or three (x,y,z)")),
+    };
+    match v.iter().all(|x| x.is_finite() && *x > 0.0) {
+        true => Ok(v),
+        false => Err(format!("{s:?}: thresholds must be positive")),
+    }
+}
+
+/// The selftest's injected faults on a frame as calibration holds it.
+fn with_faults(mut frame: CalibFrame, a: &SelftestArgs) -> CalibFrame {
+    frame.camera.fx *= 1.0 + a.fault_fx_error;
+    let dx = a.fault_depth_shift_px;
+    if dx != 0 {
+        let w = frame.camera.width as usize;
+        let shift = |d: &[f32]| -> Vec<f32> {
+            let mut out = vec![0.0; d.len()];
+            for (row_in, row_out) in d.chunks(w).zip(out.chunks_mut(w)) {
+                for (x, v) in row_out.iter_mut().enumerate() {
+                    let src = x as i64 - dx as i64;
+                    if (0..w as i64).contains(&src) {
+                        *v = row_in[src as usize];
+                    }
+                }
+            }
+            out
+        };
+        if let CameraDepthSource::Emulate(d) | CameraDepthSource::Given(d) = &mut frame.depth {
+            *d = shift(d);
+        }
+        frame.depth_area = frame.depth_area.as_deref().map(|d| shift(d).into());
+    }
+    frame
+}
 
 /// The fixed list of known perturbations of the selftest.
 pub fn selftest_perturbations(n: usize) -> Vec<Perturbation> {
@@ -65,6 +122,9 @@ pub fn selftest_perturbations(n: usize) -> Vec<Perturbation> {
 pub fn run(a: &SelftestArgs) -> Result<()> {
     if a.per_frame == 0 {
         bail!("--per-frame must be at least 1");
+    }
+    if !(a.fault_fx_error.abs() < 0.5) {
+        bail!("--fault-fx-error {}: within (-0.5, 0.5)", a.fault_fx_error);
     }
     let seq = a.out.join("sequence");
     let mut rig = crate::args::rig_file(a.rig.as_deref())?;
@@ -83,7 +143,10 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     let c = &a.cascade;
     let (plan, device) = (c.plan()?, c.device()?);
     let opts = c.infer_options(&plan, &a.refine)?;
-    let loaded = load_plan(&plan, device, a.camera_depth_error.as_deref())?;
+    let learned = a.depth.learned()?;
+    let depth_error = (a.camera_depth_error != "own" && learned.is_none())
+        .then_some(a.camera_depth_error.as_str());
+    let loaded = load_plan(&plan, device, depth_error)?;
     let stages: Vec<_> = loaded.iter().map(|l| l.stage()).collect();
     let layout = SequenceLayout::new(seq);
     let n = layout.frame_count()?;
@@ -104,6 +167,11 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     std::fs::create_dir_all(&a.out)?;
     for i in 0..n {
         let frame = CalibFrame::from_sequence(&layout, i)?;
+        let frame = match &learned {
+            Some(net) => crate::args::with_learned_depth(frame, &layout, i, net)?,
+            None => frame,
+        };
+        let frame = with_faults(frame, a);
         for k in 0..a.per_frame {
             let idx = i as usize * a.per_frame + k;
             let p = list[idx];
@@ -131,12 +199,28 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
         }
     }
     let label = format!(
-        "selftest (network {}, unseen scene, Exp2 range{}{})",
+        "selftest (network {}, unseen scene, Exp2 range{}{}{})",
         cascade_name(&loaded),
         views_label(&opts),
-        depth_error_label(a.camera_depth_error.as_deref())
+        depth_error_label(depth_error, learned.is_some()),
+        fault_label(a)
     );
     Ok(verdict(a, &label, &errors, failures, &times))
+}
+
+/// What the table's label adds for injected faults.
+fn fault_label(a: &SelftestArgs) -> String {
+    let mut s = String::new();
+    if a.fault_depth_shift_px != 0 {
+        s += &format!(
+            ", FAULT: camera depth shifted {} px",
+            a.fault_depth_shift_px
+        );
+    }
+    if a.fault_fx_error != 0.0 {
+        s += &format!(", FAULT: fx {:+.1}%", 100.0 * a.fault_fx_error);
+    }
+    s
 }
 
 /// A correction as the table prints it: roll, pitch, yaw in degrees, x, y, z in cm.
@@ -186,20 +270,39 @@ fn verdict(
         mean(|t| t.pnp_ms),
         mean(|t| t.total_ms)
     );
+    let under = |v: [f64; 3], max: [f64; 3]| v.iter().zip(max).all(|(v, m)| *v < m);
     let pass = failures == 0
         && s.count > 0
-        && s.trans_mean_cm < a.max_trans_cm
-        && s.rot_mean_deg < a.max_rot_deg;
+        && under(s.trans_axes_cm, a.max_trans_cm)
+        && under(s.rot_axes_deg, a.max_rot_deg);
+    let f = |v: [f64; 3], p: usize| format!("{:.p$} / {:.p$} / {:.p$}", v[0], v[1], v[2]);
     println!(
-        "{}: mean error {:.3} cm / {:.4} deg over {} samples, {} failures (thresholds {} cm / {} deg); overlays (initial / estimated / ground truth) in {}",
+        "{}: mean error per axis x/y/z {} cm (thresholds {}), roll/pitch/yaw {} deg (thresholds {}); {} samples, {} failures; overlays (initial / estimated / ground truth) in {}",
         if pass { "PASS" } else { "FAIL" },
-        s.trans_mean_cm,
-        s.rot_mean_deg,
+        f(s.trans_axes_cm, 3),
+        f(a.max_trans_cm, 2),
+        f(s.rot_axes_deg, 4),
+        f(a.max_rot_deg, 3),
         s.count,
         failures,
-        a.max_trans_cm,
-        a.max_rot_deg,
         a.out.display()
     );
+    let report = serde_json::json!({
+        "label": label,
+        "pass": pass,
+        "samples": s.count,
+        "failures": failures,
+        "trans_axes_cm": s.trans_axes_cm,
+        "rot_axes_deg": s.rot_axes_deg,
+        "trans_mean_cm": s.trans_mean_cm,
+        "rot_mean_deg": s.rot_mean_deg,
+        "max_trans_cm": a.max_trans_cm,
+        "max_rot_deg": a.max_rot_deg,
+    });
+    let path = a.out.join("report.json");
+    let text = serde_json::to_string_pretty(&report).unwrap_or_default();
+    if let Err(e) = unicalib_core::io::atomic::write_atomic(&path, text.as_bytes()) {
+        eprintln!("warning: {}: {e}", path.display());
+    }
     pass
 }

@@ -57,12 +57,43 @@ fn err(path: &Path, reason: impl Into<String>) -> NetError {
     }
 }
 
+/// What a weights file's `__meta__` holds: the stage networks' [`CheckpointMeta`], the
+/// depth network's own. It carries the tensors' digest and may refuse what it describes.
+pub trait Meta: Serialize + serde::de::DeserializeOwned + Clone {
+    fn digest(&self) -> Option<&str>;
+    fn with_digest(self, digest: String) -> Self;
+    /// A reason to refuse a file whose metadata contradicts itself.
+    fn contradiction(&self) -> Option<String> {
+        None
+    }
+}
+
+impl Meta for CheckpointMeta {
+    fn digest(&self) -> Option<&str> {
+        self.digest.as_deref()
+    }
+    fn with_digest(self, digest: String) -> Self {
+        CheckpointMeta {
+            digest: Some(digest),
+            ..self
+        }
+    }
+    fn contradiction(&self) -> Option<String> {
+        (self.step > self.config.train.steps).then(|| {
+            format!(
+                "__meta__ says step {}, past its config's schedule of {} steps",
+                self.step, self.config.train.steps
+            )
+        })
+    }
+}
+
 /// Writes model (and optionally optimizer) state atomically.
-pub fn save(
+pub fn save<M: Meta>(
     path: &Path,
     vs: &nn::VarStore,
     optim: Option<&AdamW>,
-    meta: &CheckpointMeta,
+    meta: &M,
 ) -> Result<(), NetError> {
     let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
     if let Some(o) = optim {
@@ -74,10 +105,9 @@ pub fn save(
         .map(|(k, t)| (k, t.to_device(Device::Cpu)))
         .collect();
     named.sort_by(|a, b| a.0.cmp(&b.0));
-    let meta = CheckpointMeta {
-        digest: Some(digest(&named).map_err(|e| err(path, e.to_string()))?),
-        ..meta.clone()
-    };
+    let meta = meta
+        .clone()
+        .with_digest(digest(&named).map_err(|e| err(path, e.to_string()))?);
     let json = serde_json::to_vec(&meta).map_err(|e| err(path, e.to_string()))?;
     named.push((META.into(), Tensor::from_slice(&json)));
     named.sort_by(|a, b| a.0.cmp(&b.0));
@@ -96,7 +126,7 @@ pub fn save(
 }
 
 /// All tensors of a file, and its metadata.
-pub fn read(path: &Path) -> Result<(CheckpointMeta, HashMap<String, Tensor>), NetError> {
+pub fn read<M: Meta>(path: &Path) -> Result<(M, HashMap<String, Tensor>), NetError> {
     if !path.exists() {
         return Err(err(path, "no such file"));
     }
@@ -112,25 +142,19 @@ pub fn read(path: &Path) -> Result<(CheckpointMeta, HashMap<String, Tensor>), Ne
     }
     let bytes: Vec<u8> =
         Vec::<u8>::try_from(meta).map_err(|e: tch::TchError| err(path, e.to_string()))?;
-    let meta: CheckpointMeta =
+    let meta: M =
         serde_json::from_slice(&bytes).map_err(|e| err(path, format!("__meta__: {e}")))?;
-    if meta.step > meta.config.train.steps {
-        return Err(err(
-            path,
-            format!(
-                "__meta__ says step {}, past its config's schedule of {} steps",
-                meta.step, meta.config.train.steps
-            ),
-        ));
+    if let Some(why) = meta.contradiction() {
+        return Err(err(path, why));
     }
-    if let Some(want) = &meta.digest {
+    if let Some(want) = meta.digest() {
         let mut named: Vec<(String, Tensor)> = tensors
             .iter()
             .map(|(k, t)| (k.clone(), t.shallow_clone()))
             .collect();
         named.sort_by(|a, b| a.0.cmp(&b.0));
         let got = digest(&named).map_err(|e| err(path, e.to_string()))?;
-        if &got != want {
+        if got != want {
             return Err(err(
                 path,
                 format!("the tensors' digest is {got}, its __meta__ records {want}: the file is corrupted"),
@@ -280,7 +304,7 @@ pub struct LoadedNet {
 
 /// Builds the network from the file's own config and loads its weights strictly.
 pub fn load_weights(path: &Path, device: Device) -> Result<LoadedNet, NetError> {
-    let (meta, tensors) = read(path)?;
+    let (meta, tensors) = read::<CheckpointMeta>(path)?;
     let mut vs = nn::VarStore::new(device);
     let net = UniCalibNet::new(&vs.root(), &meta.config.model);
     load_model(path, &mut vs, &tensors)?;

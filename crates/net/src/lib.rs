@@ -7,6 +7,8 @@
 //! - [`corr`]: the all-pairs correlation pyramid and its lookups;
 //! - [`update`]: motion encoder, ConvNeXt refinement, flow / distribution and mask heads;
 //! - [`model`]: the whole network; its forward pass returns every iteration's prediction;
+//! - [`mono_depth`]: the learned camera depth, a monocular depth network of its own (model,
+//!   data, loss, trainer, inference), for calibration from pixels alone;
 //! - [`loss`]: PWSF, L1, Laplace NLL and the Laplace mixture, over iterations;
 //! - [`metrics`]: EPE / 1px / 3px, shared by trainer and evaluator;
 //! - [`data`]: training frames from rendered datasets, samples stacked into tensors (the
@@ -46,6 +48,7 @@ pub mod infer;
 pub mod loss;
 pub mod metrics;
 pub mod model;
+pub mod mono_depth;
 pub mod optim;
 pub mod reliability;
 pub mod train;

@@ -23,6 +23,7 @@ use unicalib_calib::eval::{summarize_samples, Summary};
 use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::perturb::Perturbation;
 use unicalib_calib::sample::{make_sample, Sample, View};
+use unicalib_core::error::IoError;
 use unicalib_core::hash::Rng;
 use unicalib_core::io::atomic::write_atomic;
 
@@ -81,7 +82,7 @@ pub fn step_samples(frames: &[CalibFrame], cfg: &StageConfig, step: u64) -> Resu
 }
 
 /// Keeps the rows of a CSV log up to `step` (after a resume), or starts it.
-fn reset_csv(path: &Path, header: &str, step: u64) -> Result<()> {
+pub(crate) fn reset_csv(path: &Path, header: &str, step: u64) -> Result<(), IoError> {
     let mut text = format!("{header}\n");
     if let Ok(old) = std::fs::read_to_string(path) {
         for line in old.lines().skip(1) {
@@ -96,17 +97,17 @@ fn reset_csv(path: &Path, header: &str, step: u64) -> Result<()> {
             }
         }
     }
-    write_atomic(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))
+    write_atomic(path, text.as_bytes())
 }
 
-fn append(path: &Path, line: &str) -> Result<()> {
+/// Appends a row to a CSV log [`reset_csv`] started.
+pub(crate) fn append(path: &Path, line: &str) -> Result<(), IoError> {
     use std::io::Write;
-    let mut f = std::fs::OpenOptions::new()
+    std::fs::OpenOptions::new()
         .append(true)
         .open(path)
-        .with_context(|| format!("appending to {}", path.display()))?;
-    writeln!(f, "{line}")?;
-    Ok(())
+        .and_then(|mut f| writeln!(f, "{line}"))
+        .map_err(|e| IoError::io(path, e))
 }
 
 /// The fixed validation perturbations (one per validation frame).
@@ -181,7 +182,7 @@ pub fn train(
                 opts.out.display()
             );
         }
-        let (meta, tensors) = checkpoint::read(&ckpt)?;
+        let (meta, tensors) = checkpoint::read::<CheckpointMeta>(&ckpt)?;
         if meta.config != cfg {
             bail!(
                 "{} was trained with config {:?}, which differs from the config given now",
@@ -198,7 +199,7 @@ pub fn train(
             .or(meta.train_seconds)
             .unwrap_or(0.0);
     } else if let Some(init) = &opts.init {
-        let (meta, tensors) = checkpoint::read(init)?;
+        let (meta, tensors) = checkpoint::read::<CheckpointMeta>(init)?;
         let from = &meta.config.model;
         if from.same_architecture(&cfg.model) {
             checkpoint::load_model(init, &mut vs, &tensors)?;
@@ -346,7 +347,7 @@ pub fn read_time(out: &Path, step: u64) -> Option<f64> {
     (v["step"].as_u64() == Some(step)).then(|| v["train_seconds"].as_f64())?
 }
 
-fn read_csv(path: &Path) -> Vec<Vec<f64>> {
+pub(crate) fn read_csv(path: &Path) -> Vec<Vec<f64>> {
     std::fs::read_to_string(path)
         .unwrap_or_default()
         .lines()

@@ -22,6 +22,11 @@ use unicalib_core::io::sequence::SequenceLayout;
 #[serde(deny_unknown_fields)]
 pub struct Recipe {
     pub name: String,
+    /// Which of the three disjoint sets the recipe renders (the bundled recipes each say:
+    /// `crates/sim/tests/recipes.rs` checks that no train or validation recipe shares a
+    /// world or a rig seed with a test recipe).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split: Option<Split>,
     /// Frames per sequence unless a sequence says otherwise.
     pub frames: u32,
     /// Also write KITTI depth-completion style 16-bit depth PNGs (depth x 256).
@@ -35,6 +40,17 @@ pub struct Recipe {
     pub rig_sampling: Option<RigSampling>,
     #[serde(rename = "sequence")]
     pub sequences: Vec<SequenceSpec>,
+}
+
+/// The set a recipe belongs to: networks learn on *train*, every choice (stages, passes,
+/// thresholds, settings, early stopping) is made on *validation*, and *test* gives only the
+/// reported figures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    Train,
+    Validation,
+    Test,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

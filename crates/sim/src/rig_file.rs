@@ -25,6 +25,7 @@
 //! start_time = 0.0
 //! [render]
 //! samples_per_pixel = 1
+//! exposure_time_s = 0.0   # motion blur over this exposure (needs samples_per_pixel >= 2)
 //! [render.imaging]    # the image sensor; default: KITTI-like (the sky saturates)
 //! exposure = 1.6
 //! vignetting = 0.25
@@ -295,6 +296,18 @@ impl RigFile {
             .imaging
             .validate()
             .map_err(SensorError::Camera)?;
+        let e = self.render.exposure_time_s;
+        if !(e.is_finite() && (0.0..=1.0).contains(&e)) {
+            return Err(SensorError::Camera(format!(
+                "render.exposure_time_s {e}: within [0, 1] s"
+            )));
+        }
+        if e > 0.0 && self.render.samples_per_pixel < 2 {
+            return Err(SensorError::Camera(format!(
+                "render.exposure_time_s {e} blurs over colour samples: samples_per_pixel must be at least 2 (it is {})",
+                self.render.samples_per_pixel
+            )));
+        }
         let (camera, cam_from_lidar) = self.camera_and_extrinsic()?;
         let t = &self.trajectory;
         let lidar_position = self.extrinsic.lidar_position.unwrap_or_default();

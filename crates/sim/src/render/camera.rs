@@ -70,6 +70,16 @@ pub struct CameraRenderOptions {
     /// The image sensor (exposure, saturation, vignetting, noise); `[render.imaging]` in a
     /// rig file.
     pub imaging: Imaging,
+    /// How long the shutter stays open around the camera time, seconds (0: an instant). With
+    /// it, the colour samples spread over the exposure along the rig's own motion (motion
+    /// blur from the ego motion; the scene's state is the camera time's), so it needs
+    /// `samples_per_pixel` of at least 2; depth and mask stay the camera time's.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub exposure_time_s: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for CameraRenderOptions {
@@ -79,6 +89,7 @@ impl Default for CameraRenderOptions {
             max_depth: 1000.0,
             area_depth_grid: AreaDepthParams::DEFAULT.grid,
             imaging: Imaging::default(),
+            exposure_time_s: 0.0,
         }
     }
 }
@@ -93,11 +104,50 @@ pub fn render_camera(
     options: &CameraRenderOptions,
     seed: u64,
 ) -> CameraImage {
+    let still = [*world_from_cam; 2];
+    render_camera_moving(scene, camera, &still, state, lighting, options, seed)
+}
+
+/// The pose of colour sample `s` of `spp` during an exposure from pose `exposure[0]` to
+/// `exposure[1]`: sample 0 (whose ray also gives depth and mask) at the middle, the others
+/// evenly over the whole exposure.
+fn sample_pose(exposure: &[Se3; 2], s: u32, spp: u32) -> glam::Affine3A {
+    let f = match (s, spp) {
+        (0, _) | (_, 1) => 0.5,
+        _ => (s as f64 - 0.5) / (spp - 1) as f64,
+    };
+    exposure_pose(exposure, f).to_affine_f32()
+}
+
+/// The pose at fraction `f` of an exposure (exactly the pose itself for a camera at rest).
+fn exposure_pose(exposure: &[Se3; 2], f: f64) -> Se3 {
+    let (a, b) = (&exposure[0], &exposure[1]);
+    if a == b {
+        return *a;
+    }
+    Se3 {
+        rotation: a.rotation.slerp(b.rotation, f),
+        translation: a.translation.lerp(b.translation, f),
+    }
+}
+
+/// [`render_camera`] with the camera moving from `exposure[0]` to `exposure[1]` while the
+/// shutter is open: each colour sample sees the scene from its own time's pose (motion
+/// blur); depth, mask and area depth come from the middle pose.
+pub fn render_camera_moving(
+    scene: &Scene,
+    camera: &PinholeCamera,
+    exposure: &[Se3; 2],
+    state: &SceneState,
+    lighting: &Lighting,
+    options: &CameraRenderOptions,
+    seed: u64,
+) -> CameraImage {
     let (w, h) = (camera.width as usize, camera.height as usize);
-    let pose = world_from_cam.to_affine_f32();
-    let origin = pose.translation;
-    let sun = lighting.sun_direction();
     let spp = options.samples_per_pixel.max(1);
+    let poses: Vec<glam::Affine3A> = (0..spp).map(|s| sample_pose(exposure, s, spp)).collect();
+    let world_from_cam = &exposure_pose(exposure, 0.5);
+    let sun = lighting.sun_direction();
     let imaging = options.imaging;
     let (half_w, half_h) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
     let inv_corner2 = 1.0 / (half_w * half_w + half_h * half_h).max(1e-6);
@@ -122,8 +172,9 @@ pub fn render_camera(
                         (r.uniform() - 0.5, r.uniform() - 0.5)
                     };
                     let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
+                    let pose = &poses[s as usize];
                     let dir = pose.transform_vector3a(d_cam);
-                    let ray = Ray::new(origin, dir, 0.0, options.max_depth);
+                    let ray = Ray::new(pose.translation, dir, 0.0, options.max_depth);
                     match scene.closest_hit_hinted(&ray, state, &mut primary_hint) {
                         Some(hit) => {
                             if s == 0 {

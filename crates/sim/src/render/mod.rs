@@ -6,7 +6,7 @@ pub mod imaging;
 pub mod lidar;
 pub mod sequence;
 
-pub use camera::{render_camera, CameraRenderOptions, Lighting};
+pub use camera::{render_camera, render_camera_moving, CameraRenderOptions, Lighting};
 pub use imaging::Imaging;
 pub use lidar::{scan_lidar, scan_rig};
 pub use unicalib_core::measurement::{CameraImage, LidarPoint, LidarScan};
@@ -25,10 +25,15 @@ pub fn render_rig_camera(
 ) -> CameraImage {
     let t = rig.camera_time(frame);
     let state = scene.state_at(t);
-    render_camera(
+    let half = options.exposure_time_s / 2.0;
+    let exposure = [
+        rig.world_from_cam(scene, t - half),
+        rig.world_from_cam(scene, t + half),
+    ];
+    render_camera_moving(
         scene,
         &rig.camera,
-        &rig.world_from_cam(scene, t),
+        &exposure,
         &state,
         lighting,
         options,
