@@ -10,6 +10,11 @@ use unicalib_core::error::IoError;
 /// The configs shipped with unicalib, by name: the default cascade's stage chain
 /// (`tools/train-cascade.sh`), `cpu-full`, the paper's setup and a tiny network for tests.
 pub const BUNDLED: &[(&str, &str)] = &[
+    ("world-1", include_str!("../../../configs/world-1.toml")),
+    ("world-2", include_str!("../../../configs/world-2.toml")),
+    ("world-3", include_str!("../../../configs/world-3.toml")),
+    ("world-4", include_str!("../../../configs/world-4.toml")),
+    ("world-5", include_str!("../../../configs/world-5.toml")),
     ("cpu", include_str!("../../../configs/cpu.toml")),
     (
         "cpu-variety",

@@ -3,6 +3,22 @@ use super::atomic::write_atomic_with;
 use crate::error::IoError;
 use std::path::Path;
 
+/// The most pixels an image file may claim (a 16384 x 8192 frame): a header that says more is
+/// refused before any pixel memory is allocated.
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 27;
+
+/// Refuses a header's image size beyond [`MAX_IMAGE_PIXELS`] or with no pixels.
+fn check_claimed_size(path: &Path, (w, h): (u32, u32)) -> Result<(), IoError> {
+    let n = w as u64 * h as u64;
+    if n == 0 || n > MAX_IMAGE_PIXELS {
+        return Err(IoError::format(
+            path,
+            format!("the header claims a {w}x{h} image: empty, or beyond the {MAX_IMAGE_PIXELS} pixels accepted"),
+        ));
+    }
+    Ok(())
+}
+
 pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[[u8; 3]]) -> Result<(), IoError> {
     let flat: Vec<u8> = rgb.iter().flatten().copied().collect();
     let img = image::RgbImage::from_raw(width, height, flat)
@@ -14,6 +30,7 @@ pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[[u8; 3]]) -> R
 }
 
 pub fn read_rgb_png(path: &Path) -> Result<(u32, u32, Vec<[u8; 3]>), IoError> {
+    check_claimed_size(path, png_size(path)?)?;
     let img = image::open(path)
         .map_err(|source| IoError::Image {
             path: path.into(),
@@ -35,6 +52,7 @@ pub fn write_u16_png(path: &Path, width: u32, height: u32, data: &[u16]) -> Resu
 }
 
 pub fn read_u16_png(path: &Path) -> Result<(u32, u32, Vec<u16>), IoError> {
+    check_claimed_size(path, png_size(path)?)?;
     let img = image::open(path)
         .map_err(|source| IoError::Image {
             path: path.into(),
@@ -90,6 +108,7 @@ pub fn png_size(path: &Path) -> Result<(u32, u32), IoError> {
 /// Reads a depth EXR written by [`write_depth_exr`] (or any EXR with a "Z" or single channel).
 pub fn read_depth_exr(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
     use exr::prelude::*;
+    check_claimed_size(path, exr_size(path)?)?;
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -113,6 +132,12 @@ pub fn read_depth_exr(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
             reason: "no Z channel".into(),
         })?;
     let data: Vec<f32> = ch.sample_data.values_as_f32().collect();
+    if data.len() != size.0 * size.1 {
+        return Err(IoError::Exr {
+            path: path.into(),
+            reason: format!("{} samples for a {}x{} image", data.len(), size.0, size.1),
+        });
+    }
     Ok((size.0 as u32, size.1 as u32, data))
 }
 

@@ -16,9 +16,21 @@ pub fn write_velodyne_bin(path: &Path, points: &[[f32; 4]]) -> Result<(), IoErro
     write_atomic(path, &bytes)
 }
 
+/// The largest scan file read (64M points of 16 bytes; a real sweep is about 2 MB).
+pub const MAX_SCAN_BYTES: u64 = 1 << 30;
+
 /// Reads a KITTI velodyne scan. Errors name the file: a size that is not a multiple of 16
 /// bytes (truncated), or a non-finite coordinate (with the point's index).
 pub fn read_velodyne_bin(path: &Path) -> Result<Vec<[f32; 4]>, IoError> {
+    let len = std::fs::metadata(path)
+        .map_err(|e| IoError::io(path, e))?
+        .len();
+    if len > MAX_SCAN_BYTES {
+        return Err(IoError::format(
+            path,
+            format!("{len} bytes: beyond the {MAX_SCAN_BYTES} a scan may hold (64M points)"),
+        ));
+    }
     let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
     if bytes.len() % 16 != 0 {
         return Err(IoError::format(

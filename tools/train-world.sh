@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The varied-world cascade's stage chain (issue 31): renders the varied world's training and
+# validation data (recipes/train-world.toml, recipes/val-world.toml), then fine-tunes each of
+# the default cascade's five stages on it with the realistic camera depth
+# (configs/world-1.toml ... world-5.toml; each from its own bundled stage's weights).
+#
+# Resumable: datasets skip their finished frames, a finished stage (RUNS/<stage>/
+# weights.safetensors) is skipped, an unfinished one continues from its checkpoint.
+#
+#   tools/train-world.sh [RUNS]        # default RUNS: runs/world
+#
+# The cascade it makes runs with the flags printed at the end (unicalib eval / selftest).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+runs="${1:-runs/world}"
+bin=${UNICALIB:-target/release/unicalib}
+if [ -z "${UNICALIB:-}" ]; then cargo build --release --quiet; fi
+
+for recipe in train-world val-world; do
+  "$bin" dataset make --recipe "recipes/$recipe.toml" --out "datasets/$recipe"
+done
+
+# stage, the bundled weights it starts from
+stages=(
+  "world-1 unicalib-cpu-variety"
+  "world-2 unicalib-cpu-fine-variety"
+  "world-3 unicalib-cpu-finer-variety"
+  "world-4 unicalib-cpu-finest-variety"
+  "world-5 unicalib-cpu-polish-wide-phased"
+)
+for line in "${stages[@]}"; do
+  read -r stage init <<< "$line"
+  out="$runs/$stage"
+  if [ -f "$out/weights.safetensors" ]; then
+    echo "train-world: $stage done ($out/weights.safetensors)"
+    continue
+  fi
+  args=(--config "$stage" --out "$out" --data datasets/train-world --val datasets/val-world
+        --init "weights/$init.safetensors")
+  if [ -f "$out/checkpoint.safetensors" ]; then args+=(--resume); fi
+  echo "train-world: $bin train ${args[*]}"
+  "$bin" train "${args[@]}"
+done
+
+echo "train-world: the cascade, coarse first:"
+echo "  --weights $runs/world-1/weights.safetensors \\"
+for stage in world-2 world-3 world-4; do
+  echo "  --refine-weights $runs/$stage/weights.safetensors \\"
+done
+echo "  --refine-weights $runs/world-5/weights.safetensors --passes 7"
