@@ -194,25 +194,83 @@ fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     assert!(e.contains("architecture differs"), "{e}");
 }
 
-#[test]
-fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
+/// `unicalib selftest --out DIR ARGS`: whether it passed, and its report.json.
+fn selftest(dir: &Path, args: &[&str]) -> (bool, serde_json::Value) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let dir = tempfile::tempdir().unwrap();
-    // The default: the bundled cascade (five networks, seven passes, the last network seeing the whole width) and the stated thresholds.
     let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
         .current_dir(root)
         .arg("selftest")
         .arg("--out")
-        .arg(dir.path())
+        .arg(dir)
+        .args(args)
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    println!("{text}{}", String::from_utf8_lossy(&out.stderr));
-    assert!(
-        out.status.success() && text.contains("PASS"),
-        "selftest failed"
+    println!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
     );
+    let report =
+        std::fs::read_to_string(dir.join("report.json")).expect("selftest wrote no report.json");
+    (out.status.success(), serde_json::from_str(&report).unwrap())
+}
+
+fn axes(r: &serde_json::Value, key: &str) -> [f64; 3] {
+    let v: Vec<f64> = r[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    [v[0], v[1], v[2]]
+}
+
+/// The default selftest's errors per axis, as measured (docs/results.md, "The selftest"):
+/// translation x, y, z 0.362 / 3.264 / 0.482 cm, rotation 0.2031 / 0.0178 / 0.0504 deg on
+/// this project's 2-core machine. A regression beyond the stated thresholds (about twice
+/// these) fails.
+#[test]
+fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let (pass, r) = selftest(dir.path(), &[]);
+    let (t, rot) = (axes(&r, "trans_axes_cm"), axes(&r, "rot_axes_deg"));
+    let (max_t, max_r) = (axes(&r, "max_trans_cm"), axes(&r, "max_rot_deg"));
+    assert_eq!(r["failures"], 0);
+    assert_eq!(r["samples"], 12);
+    for k in 0..3 {
+        assert!(
+            t[k] < max_t[k] && rot[k] < max_r[k],
+            "axis {k}: {t:?} cm, {rot:?} deg"
+        );
+    }
+    assert!(pass && r["pass"] == true);
     assert!(dir.path().join("overlay_000.png").exists());
+}
+
+/// Each fault the selftest exists to catch turns it from PASS into FAIL, by an axis's mean
+/// error beyond its threshold or by failed samples (measured, docs/results.md): the first
+/// network alone; the camera depth two pixels off; the camera's fx 2% off; the LiDAR's
+/// timestamps ignored on the moving rig.
+#[test]
+fn the_selftest_fails_when_it_should() {
+    for fault in [
+        &["--no-refine"][..],
+        &["--fault-depth-shift-px", "2"],
+        &["--fault-fx-error", "0.02"],
+        &["--no-deskew"],
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let (pass, r) = selftest(dir.path(), fault);
+        let (t, rot) = (axes(&r, "trans_axes_cm"), axes(&r, "rot_axes_deg"));
+        let (max_t, max_r) = (axes(&r, "max_trans_cm"), axes(&r, "max_rot_deg"));
+        let beyond = (0..3).any(|k| t[k] >= max_t[k] || rot[k] >= max_r[k]);
+        assert!(
+            beyond || r["failures"].as_u64().unwrap() > 0,
+            "{fault:?}: {t:?} cm, {rot:?} deg, {} failures, within the thresholds",
+            r["failures"]
+        );
+        assert!(!pass && r["pass"] == false, "{fault:?} passed");
+    }
 }
 
 /// Runs `unicalib SUB --flow model` with the bundled first stage alone on `seq`, writing to
@@ -738,5 +796,128 @@ fn on_a_cuda_device_the_network_matches_the_cpu_trains_and_calibrates() {
         out.status.success() && text.contains("PASS"),
         "{text}{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Writes a 2-D little-endian float32 `.npy`.
+fn write_npy(path: &Path, w: u32, h: u32, v: &[f32]) {
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({h}, {w}), }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend((header.len() as u16).to_le_bytes());
+    bytes.extend(header.as_bytes());
+    bytes.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// Calibration from pixels: a learned camera depth trained by `train-depth` (a tiny one)
+/// scores on `depth stats` and feeds `calibrate --camera-depth learned`; an estimator's
+/// disparity maps up to scale and shift are made metric by the LiDAR.
+#[test]
+fn calibration_runs_on_a_learned_camera_depth_and_on_an_estimators_disparity() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .current_dir(root)
+            .args(args)
+            .output()
+            .unwrap();
+        let text =
+            String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{args:?}: {text}");
+        text
+    };
+    let (seq_s, run_depth) = (seq.to_str().unwrap(), dir.path().join("depth-run"));
+    let run_s = run_depth.to_str().unwrap();
+    // Its validation: the same scene's first frames rendered again (a test; the recipes keep
+    // real validation data apart).
+    let val_dir = tempfile::tempdir().unwrap();
+    let val = rendered_sequence(val_dir.path());
+    let val_s = val.to_str().unwrap();
+    run(&[
+        "train-depth",
+        "--config",
+        "tiny",
+        "--data",
+        seq_s,
+        "--val",
+        val_s,
+        "--out",
+        run_s,
+    ]);
+    let weights = run_depth.join("weights.safetensors");
+    let weights_s = weights.to_str().unwrap();
+    let text = run(&[
+        "depth",
+        "stats",
+        "--preset",
+        "learned",
+        "--weights",
+        weights_s,
+        "--data",
+        seq_s,
+        "--json",
+    ]);
+    let j: serde_json::Value = serde_json::from_str(&text[text.find('{').unwrap()..]).unwrap();
+    let abs_rel = j["metrics"]["abs_rel"].as_f64().unwrap();
+    assert!(
+        abs_rel.is_finite() && abs_rel > 0.0 && j["frames"] == 2,
+        "{j}"
+    );
+    let out = dir.path().join("out");
+    let (ok, text) = with_cpu_weights(
+        "calibrate",
+        &seq,
+        &out,
+        &[
+            "--camera-depth",
+            "learned",
+            "--camera-depth-weights",
+            weights_s,
+            "--max-correction",
+            "1000",
+        ],
+    );
+    // A 30-step network's depth is poor: the estimate is whatever it is, but it is made.
+    assert!(ok && text.contains("error against"), "{text}");
+    // Disparity maps 3 / d + 0.25 (an affine-invariant estimator's output).
+    let maps = dir.path().join("disparity");
+    std::fs::create_dir_all(&maps).unwrap();
+    let (w, h, gt) =
+        unicalib_core::io::images::read_depth_exr(&seq.join("depth_2/000000.exr")).unwrap();
+    let disparity: Vec<f32> = gt
+        .iter()
+        .map(|&d| if d > 0.0 { 3.0 / d + 0.25 } else { 0.0 })
+        .collect();
+    write_npy(&maps.join("000000.npy"), w, h, &disparity);
+    let (ok, text) = with_cpu_weights(
+        "calibrate",
+        &seq,
+        &out,
+        &[
+            "--camera-depth",
+            maps.to_str().unwrap(),
+            "--camera-depth-kind",
+            "disparity",
+        ],
+    );
+    assert!(
+        ok && text.contains("Disparity camera depth made metric from"),
+        "{text}"
+    );
+    let (ok, text) = with_cpu_weights(
+        "calibrate",
+        &seq,
+        &out,
+        &["--camera-depth-kind", "disparity"],
+    );
+    assert!(
+        !ok && text.contains("--camera-depth-kind is for --camera-depth DIR"),
+        "{text}"
     );
 }

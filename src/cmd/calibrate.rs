@@ -4,6 +4,7 @@ use crate::args::FlowArgs;
 use crate::cmd::networks::{flow_source, networks_for};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
+use unicalib_calib::depth::alignment::{align, DepthKind};
 use unicalib_calib::depth::camera_depth::{CameraDepth, DepthFiles};
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::CalibError;
@@ -16,6 +17,7 @@ use unicalib_calib::pnp::PnpParams;
 use unicalib_core::io::frame::{read_frame, Frame, Layout};
 use unicalib_core::io::images::write_rgb_png;
 use unicalib_core::io::sequence::SequenceLayout;
+use unicalib_core::Se3;
 
 #[derive(clap::Args)]
 pub struct CalibrateArgs {
@@ -51,6 +53,11 @@ pub struct CalibrateArgs {
     /// The learned camera depth's weights (default: the bundled weights/mono-depth.safetensors).
     #[arg(long)]
     camera_depth_weights: Option<PathBuf>,
+    /// What `--camera-depth DIR`'s maps hold: `metric` (metres), `relative` (depth up to a
+    /// scale) or `disparity` (inverse depth up to scale and shift); the LiDAR projected under
+    /// the initial extrinsic fixes the unknowns (unicalib_calib::depth::alignment).
+    #[arg(long, value_enum, default_value = "metric")]
+    camera_depth_kind: DepthKindArg,
     /// Folder for the before/after overlay pictures.
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
@@ -82,6 +89,10 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         }
         false => None,
     };
+    let maps = a.camera_depth.is_some() && learned.is_none();
+    if a.camera_depth_kind != DepthKindArg::Metric && !maps {
+        bail!("--camera-depth-kind is for --camera-depth DIR (an estimator's maps)");
+    }
     let run = Run {
         learned,
         a,
@@ -110,6 +121,53 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum DepthKindArg {
+    Metric,
+    Relative,
+    Disparity,
+}
+
+impl DepthKindArg {
+    fn kind(self) -> DepthKind {
+        match self {
+            DepthKindArg::Metric => DepthKind::Metric,
+            DepthKindArg::Relative => DepthKind::Relative,
+            DepthKindArg::Disparity => DepthKind::Disparity,
+        }
+    }
+}
+
+/// Makes a given map metric from the LiDAR projected under the initial extrinsic, saying how.
+fn metric_depth(
+    mut depth: CameraDepthSource,
+    f: &Frame,
+    t_init: &Se3,
+    kind: DepthKind,
+    i: u32,
+) -> Result<CameraDepthSource> {
+    let CameraDepthSource::Given(map) = &mut depth else {
+        return Ok(depth);
+    };
+    if kind == DepthKind::Metric {
+        return Ok(depth);
+    }
+    let samples: Vec<(usize, f32)> = project_points(&f.points, &f.camera, t_init)
+        .iter()
+        .filter_map(|p| {
+            let (x, y) = f.camera.pixel_of(glam::DVec2::new(p.u, p.v))?;
+            Some(((y * f.width + x) as usize, p.depth as f32))
+        })
+        .collect();
+    let a = align(map, kind, &samples)
+        .with_context(|| format!("frame {i}: the camera depth's {kind:?} map"))?;
+    println!(
+        "frame {i}: {kind:?} camera depth made metric from {} LiDAR points (scale {:.4}, shift {:.4})",
+        a.samples, a.scale, a.shift
+    );
+    Ok(depth)
 }
 
 /// One `calibrate` command's settings, resolved from its flags.
@@ -141,6 +199,13 @@ impl Run<'_> {
             }
             None => camera_depth(&self.layout, &f, i, a.camera_depth.as_deref(), self.model)?,
         };
+        let depth = metric_depth(
+            depth,
+            &f,
+            &self.p.initial_extrinsic(&gt),
+            a.camera_depth_kind.kind(),
+            i,
+        )?;
         let name = format!("{}/{i:06}", a.data.display());
         let cf = CalibFrame::new(name, i, f.points.clone(), &f.camera, gt, depth).and_then(|cf| {
             // unicalib's own sequences carry the sweep's timing, the rig's motion and rings.
@@ -224,8 +289,8 @@ fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path) -> Result
         t.x, t.y, t.z, q.x, q.y, q.z, q.w
     );
     println!(
-        "  error: translation {:.4} cm (x {:.4}, y {:.4}, z {:.4}), rotation {:.5} deg (roll {:.5}, pitch {:.5}, yaw {:.5})",
-        e.trans_mean_cm, e.trans_cm[0], e.trans_cm[1], e.trans_cm[2], e.rot_mean_deg, e.rot_deg[0], e.rot_deg[1], e.rot_deg[2]
+        "  error against calib.txt's Tr: translation {:.4} cm as the mean of |x|, |y|, |z| {:.4}, {:.4}, {:.4} (norm {:.4}); rotation {:.5} deg as the mean of |roll|, |pitch|, |yaw| {:.5}, {:.5}, {:.5} about the camera's x (right), y (down), z (optical axis) (geodesic {:.5})",
+        e.trans_mean_cm, e.trans_cm[0], e.trans_cm[1], e.trans_cm[2], e.trans_norm_cm, e.rot_mean_deg, e.rot_deg[0], e.rot_deg[1], e.rot_deg[2], e.geodesic_deg
     );
     for (name, ext) in [("before", r.t_init), ("after", r.cam_from_lidar)] {
         let proj = project_points(&f.points, &f.camera, &ext);

@@ -48,6 +48,10 @@ pub struct StatsArgs {
     /// Ground truth beyond this is not scored, metres (KITTI's evaluations: 80).
     #[arg(long, default_value_t = 80.0)]
     pub max_depth: f32,
+    /// Scale each estimate by the median ratio of ground truth to estimate first (as
+    /// published figures of relative estimators are): what is left is the map's shape error.
+    #[arg(long)]
+    pub median_align: bool,
     /// Write a picture of the first frame: image, ground truth, estimate (turbo, 0-80 m).
     #[arg(long)]
     pub picture: Option<PathBuf>,
@@ -123,6 +127,10 @@ pub fn run(c: &DepthCommand) -> Result<()> {
                         picture(&frame, &gt, &d, a.max_depth).save(p)?;
                     }
                 }
+                let d = match a.median_align {
+                    true => median_aligned(d, &gt, a.max_depth),
+                    false => d,
+                };
                 all.push(depth_metrics(
                     &d,
                     &gt,
@@ -143,15 +151,20 @@ pub fn run(c: &DepthCommand) -> Result<()> {
         println!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
-                "preset": a.preset, "frames": frames, "maps": all.len(), "metrics": m,
+                "preset": a.preset, "median_align": a.median_align, "frames": frames, "maps": all.len(), "metrics": m,
                 "target": t, "ground_truth": if real { "lidar" } else { "rendered" }
             }))?
         );
         return Ok(());
     }
     println!(
-        "{} on {} ({frames} frames x {draws} draws, ground truth {} up to {} m):",
+        "{}{} on {} ({frames} frames x {draws} draws, ground truth {} up to {} m):",
         a.preset,
+        if a.median_align {
+            " (median-aligned)"
+        } else {
+            ""
+        },
         a.data.display(),
         if real {
             "the projected LiDAR"
@@ -182,6 +195,24 @@ pub fn run(c: &DepthCommand) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// `est` scaled by the median of truth / estimate over the pixels both have (truth up to
+/// `max_depth`).
+fn median_aligned(mut est: Vec<f32>, gt: &[f32], max_depth: f32) -> Vec<f32> {
+    let mut r: Vec<f32> = est
+        .iter()
+        .zip(gt)
+        .filter(|(e, g)| **e > 0.0 && **g > 0.0 && **g <= max_depth)
+        .map(|(e, g)| g / e)
+        .collect();
+    if r.is_empty() {
+        return est;
+    }
+    let k = r.len() / 2;
+    let s = *r.select_nth_unstable_by(k, f32::total_cmp).1;
+    est.iter_mut().for_each(|e| *e *= s);
+    est
 }
 
 /// Frames of a real dataset: indices 0.. while the frame's image exists, at most `max`.

@@ -65,11 +65,11 @@ pub struct SelftestArgs {
 }
 
 /// The selftest's stated thresholds per axis: about twice the mean error per axis the
-/// default cascade reaches on the default rig with the realistic camera depth (the
-/// measurement is in docs/results.md, "The selftest"), so that a real regression or an
-/// injected fault fails it.
-pub const SELFTEST_MAX_TRANS_CM: &str = "10,10,10";
-pub const SELFTEST_MAX_ROT_DEG: &str = "0.3,0.3,0.3";
+/// default cascade reaches on the default rig (measured x, y, z 0.362 / 3.264 / 0.482 cm and
+/// roll, pitch, yaw 0.2031 / 0.0178 / 0.0504 deg; docs/results.md, "The selftest"), so that a
+/// real regression or an injected fault fails it (tests/network.rs).
+pub const SELFTEST_MAX_TRANS_CM: &str = "0.65,6.0,0.9";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.4,0.035,0.1";
 
 /// Per-axis thresholds: three comma-separated numbers, or one for all three axes.
 fn axes(s: &str) -> Result<[f64; 3], String> {

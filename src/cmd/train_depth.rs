@@ -32,6 +32,10 @@ pub struct TrainDepthArgs {
     /// Stop after this many steps (the schedule still spans the config's steps).
     #[arg(long)]
     pub stop_after: Option<u64>,
+    /// Start from these weights (a checkpoint or weights of the same network, e.g. to train
+    /// on with a new schedule); the network's size must match the config's.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
     /// Use at most this many frames of each training sequence.
     #[arg(long)]
     pub max_frames_per_sequence: Option<u32>,
@@ -78,6 +82,7 @@ pub fn run(a: &TrainDepthArgs) -> Result<()> {
             device,
             stop_after: a.stop_after,
             data_name,
+            init: a.init.clone(),
         },
         |s| {
             if pb.is_hidden() && (s.step % 25 == 0 || s.step == 1) {

@@ -113,6 +113,7 @@ fn options(
         device: Device::Cpu,
         stop_after,
         data_name: "made-up".into(),
+        init: None,
     }
 }
 

@@ -1,5 +1,6 @@
 //! Depth generation (paper section 3.2): LiDAR projection, depth completion, camera depth, and
 //! the normalisation the network sees.
+pub mod alignment;
 pub mod camera_depth;
 pub mod completion;
 pub mod deskew;

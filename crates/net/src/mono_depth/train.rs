@@ -34,6 +34,9 @@ pub struct DepthMeta {
     /// The validation's best step so far and its AbsRel (what `weights.safetensors` holds).
     pub best: Option<(u64, f64)>,
     pub data: String,
+    /// The weights the run started from (`train-depth --init`), for the record.
+    #[serde(default)]
+    pub init: Option<String>,
     pub digest: Option<String>,
 }
 
@@ -68,6 +71,9 @@ pub struct DepthTrainOptions {
     /// Stop after this many steps in this invocation (the schedule spans all steps).
     pub stop_after: Option<u64>,
     pub data_name: String,
+    /// Start a new run from these weights (another run's checkpoint or weights, of the same
+    /// network); ignored when resuming (the checkpoint has the weights).
+    pub init: Option<PathBuf>,
 }
 
 /// One training step's figures.
@@ -156,6 +162,26 @@ pub fn train(
                 reason,
             })?;
         (step, best) = (meta.step, meta.best);
+    } else if let Some(init) = &opts.init {
+        let (meta, tensors) = checkpoint::read::<DepthMeta>(init)?;
+        let (a, b) = (&meta.config, &cfg);
+        if (a.input_width, a.input_height, a.channels)
+            != (b.input_width, b.input_height, b.channels)
+        {
+            return Err(NetError::Config {
+                origin: init.display().to_string(),
+                reason: format!(
+                    "a {}x{} network of channels {:?}; this config's is {}x{} of {:?}",
+                    a.input_width,
+                    a.input_height,
+                    a.channels,
+                    b.input_width,
+                    b.input_height,
+                    b.channels
+                ),
+            });
+        }
+        checkpoint::load_model(init, &mut vs, &tensors)?;
     }
     let train_csv = opts.out.join("train.csv");
     let val_csv = opts.out.join("val.csv");
@@ -167,6 +193,7 @@ pub fn train(
         step,
         best,
         data: opts.data_name.clone(),
+        init: opts.init.as_ref().map(|p| p.display().to_string()),
         digest: None,
     };
     let schedule = OneCycle::new(cfg.max_lr, cfg.steps, 0.1);
