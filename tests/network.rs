@@ -921,3 +921,43 @@ fn calibration_runs_on_a_learned_camera_depth_and_on_an_estimators_disparity() {
         "{text}"
     );
 }
+
+/// The bundled learned camera depth on the bundled scene (no training world), at half KITTI
+/// size: AbsRel 0.0888, delta1 0.931 measured (docs/simulator.md); a regression past these
+/// bounds fails (random weights give an AbsRel of about 0.5).
+#[test]
+fn the_bundled_learned_camera_depth_holds_its_measured_accuracy() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = dir.path().join("half.toml");
+    std::fs::write(
+        &rig,
+        "[camera]\nwidth = 620\nheight = 188\nkitti_p = [359.428, 0, 303.347, 0, 0, 359.428, 92.361, 0, 0, 0, 1, 0]\n",
+    )
+    .unwrap();
+    let seq = rendered_sequence_with(
+        dir.path(),
+        &[std::ffi::OsStr::new("--rig"), rig.as_os_str()],
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+        .args([
+            "depth", "stats", "--preset", "learned", "--frames", "1", "--json", "--data",
+        ])
+        .arg(&seq)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let (abs_rel, delta1) = (
+        j["metrics"]["abs_rel"].as_f64().unwrap(),
+        j["metrics"]["delta1"].as_f64().unwrap(),
+    );
+    assert!(
+        abs_rel < 0.11 && delta1 > 0.9,
+        "AbsRel {abs_rel}, delta1 {delta1}"
+    );
+}

@@ -123,7 +123,7 @@ pub fn run(a: &SelftestArgs) -> Result<()> {
     if a.per_frame == 0 {
         bail!("--per-frame must be at least 1");
     }
-    if !(a.fault_fx_error.abs() < 0.5) {
+    if a.fault_fx_error.is_nan() || a.fault_fx_error.abs() >= 0.5 {
         bail!("--fault-fx-error {}: within (-0.5, 0.5)", a.fault_fx_error);
     }
     let seq = a.out.join("sequence");

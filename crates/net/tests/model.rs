@@ -329,7 +329,7 @@ fn checkpoints_round_trip_exactly_and_load_strictly() {
     for (k, t) in &a {
         assert!(t.equal(&b[k]), "{k} differs after the round trip");
     }
-    let (_, tensors) = checkpoint::read(&path).unwrap();
+    let (_, tensors) = checkpoint::read::<checkpoint::CheckpointMeta>(&path).unwrap();
     let mut opt2 = AdamW::new(&loaded.vs, 1e-5);
     opt2.load_state(&tensors, 7).unwrap();
     for ((ka, ta), (kb, tb)) in opt.state().iter().zip(opt2.state().iter()) {
@@ -501,7 +501,7 @@ fn a_grown_network_starts_as_the_network_it_grew_from_and_its_new_blocks_train()
     });
     let path = dir.path().join("small.safetensors");
     checkpoint::save(&path, &vs, None, &meta(&small, 0)).unwrap();
-    let (_, tensors) = checkpoint::read(&path).unwrap();
+    let (_, tensors) = checkpoint::read::<checkpoint::CheckpointMeta>(&path).unwrap();
 
     tch::manual_seed(22);
     let mut vs2 = nn::VarStore::new(Device::Cpu);
