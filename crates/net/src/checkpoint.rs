@@ -133,6 +133,8 @@ const MAX_HEADER_BYTES: u64 = 16 << 20;
 /// file and [`MAX_HEADER_BYTES`], every tensor of a known dtype whose shape's bytes equal its
 /// data range, and every range inside the file.
 pub fn check_layout(path: &Path) -> Result<(), NetError> {
+    let err =
+        |path: &Path, why: String| err(path, format!("not a readable safetensors file: {why}"));
     use std::io::Read;
     let mut f = std::fs::File::open(path).map_err(|e| err(path, e.to_string()))?;
     let len = f.metadata().map_err(|e| err(path, e.to_string()))?.len();
