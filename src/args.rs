@@ -3,16 +3,17 @@
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use tch::Device;
+use unicalib_calib::depth::camera_depth::CameraDepth;
 use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
 use unicalib_calib::edges::EdgeRefineParams;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::oracle::OracleNoise;
 use unicalib_calib::pipeline::PipelineOptions;
 use unicalib_calib::pnp::PnpParams;
-use unicalib_core::io::images::read_rgb_png;
 use unicalib_core::io::sequence::SequenceLayout;
 use unicalib_net::cascade::CascadePlan;
 use unicalib_net::infer::{InferOptions, TestViews, DEFAULT_MAX_CORRECTION};
+use unicalib_net::mono_depth::infer::LearnedDepthFiles;
 use unicalib_net::mono_depth::LearnedDepth;
 
 /// Where the flow comes from.
@@ -139,20 +140,13 @@ pub fn with_learned_depth(
     i: u32,
     net: &LearnedDepth,
 ) -> Result<CalibFrame> {
-    let path = layout.image(i);
-    let (w, h, rgb) = read_rgb_png(&path)?;
-    if (w, h) != (frame.camera.width, frame.camera.height) {
-        bail!(
-            "{}: {w}x{h}, the camera is {}x{}",
-            path.display(),
-            frame.camera.width,
-            frame.camera.height
-        );
-    }
-    let depth = net
-        .predict(&rgb, w, h, &frame.camera)
-        .with_context(|| format!("the learned camera depth of {}", path.display()))?;
-    frame.depth = CameraDepthSource::Given(depth);
+    let camera = frame.camera;
+    let files = LearnedDepthFiles {
+        model: net,
+        layout,
+        camera,
+    };
+    frame.depth = CameraDepthSource::Given(files.depth(i, camera.width, camera.height)?);
     frame.depth_area = None;
     Ok(frame)
 }

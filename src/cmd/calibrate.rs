@@ -6,6 +6,7 @@ use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use unicalib_calib::depth::alignment::{align, DepthKind};
 use unicalib_calib::depth::camera_depth::{CameraDepth, DepthFiles};
+use unicalib_calib::depth::projection::project_to_sparse_depth;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::CalibError;
 use unicalib_calib::overlay::{draw_overlay, parse_perturbation, project_points};
@@ -57,7 +58,7 @@ pub struct CalibrateArgs {
     /// scale) or `disparity` (inverse depth up to scale and shift); the LiDAR projected under
     /// the initial extrinsic fixes the unknowns (unicalib_calib::depth::alignment).
     #[arg(long, value_enum, default_value = "metric")]
-    camera_depth_kind: DepthKindArg,
+    camera_depth_kind: DepthKind,
     /// Folder for the before/after overlay pictures.
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
@@ -90,7 +91,7 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         false => None,
     };
     let maps = a.camera_depth.is_some() && learned.is_none();
-    if a.camera_depth_kind != DepthKindArg::Metric && !maps {
+    if a.camera_depth_kind != DepthKind::Metric && !maps {
         bail!("--camera-depth-kind is for --camera-depth DIR (an estimator's maps)");
     }
     let run = Run {
@@ -123,23 +124,6 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     Ok(())
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum DepthKindArg {
-    Metric,
-    Relative,
-    Disparity,
-}
-
-impl DepthKindArg {
-    fn kind(self) -> DepthKind {
-        match self {
-            DepthKindArg::Metric => DepthKind::Metric,
-            DepthKindArg::Relative => DepthKind::Relative,
-            DepthKindArg::Disparity => DepthKind::Disparity,
-        }
-    }
-}
-
 /// Makes a given map metric from the LiDAR projected under the initial extrinsic, saying how.
 fn metric_depth(
     mut depth: CameraDepthSource,
@@ -154,12 +138,11 @@ fn metric_depth(
     if kind == DepthKind::Metric {
         return Ok(depth);
     }
-    let samples: Vec<(usize, f32)> = project_points(&f.points, &f.camera, t_init)
-        .iter()
-        .filter_map(|p| {
-            let (x, y) = f.camera.pixel_of(glam::DVec2::new(p.u, p.v))?;
-            Some(((y * f.width + x) as usize, p.depth as f32))
-        })
+    // The nearest point per pixel: one hidden behind it is not a sample of the map.
+    let sparse = project_to_sparse_depth(&f.points, &f.camera, t_init, 0.1);
+    let samples: Vec<(usize, f32)> = (sparse.depth.iter().enumerate())
+        .filter(|(_, &d)| d > 0.0)
+        .map(|(k, &d)| (k, d))
         .collect();
     let a = align(map, kind, &samples)
         .with_context(|| format!("frame {i}: the camera depth's {kind:?} map"))?;
@@ -203,7 +186,7 @@ impl Run<'_> {
             depth,
             &f,
             &self.p.initial_extrinsic(&gt),
-            a.camera_depth_kind.kind(),
+            a.camera_depth_kind,
             i,
         )?;
         let name = format!("{}/{i:06}", a.data.display());

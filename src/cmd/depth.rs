@@ -4,10 +4,11 @@
 //! (sparse, as KITTI's own depth benchmarks score).
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use unicalib_calib::depth::camera_depth::ESTIMATOR_TARGETS;
 use unicalib_calib::depth::metrics::{depth_metrics, DepthMetrics};
-use unicalib_calib::overlay::{project_points, turbo};
+use unicalib_calib::depth::projection::project_to_sparse_depth;
+use unicalib_calib::overlay::turbo;
 use unicalib_calib::plot::Canvas;
 use unicalib_core::io::frame::{read_frame, Frame, Layout};
 use unicalib_core::io::images::read_depth_exr;
@@ -59,6 +60,9 @@ pub struct StatsArgs {
     pub json: bool,
 }
 
+/// Points nearer the image plane than this are not ground truth (as the overlay's projection).
+const MIN_POINT_DEPTH_M: f64 = 0.1;
+
 /// What estimates a frame's depth.
 enum Estimator {
     Emulated(unicalib_calib::depth::camera_depth::MonoDepthErrorModel),
@@ -93,13 +97,17 @@ pub fn run(c: &DepthCommand) -> Result<()> {
     let mut all = vec![];
     let mut frames = 0;
     for s in &sequences {
+        // A real dataset's frames are those from 0 on that read; a rendered one says its count.
         let n = match real {
-            true => count_real_frames(a.layout, s, a.frames),
+            true => a.frames,
             false => SequenceLayout::new(s).frame_count()?.min(a.frames),
         };
         for f in 0..n {
-            let frame = read_frame(a.layout, s, f, None)
-                .with_context(|| format!("frame {f} of {}", s.display()))?;
+            let frame = match read_frame(a.layout, s, f, None) {
+                Ok(frame) => frame,
+                Err(_) if real => break,
+                Err(e) => return Err(e).with_context(|| format!("frame {f} of {}", s.display())),
+            };
             let gt = match real {
                 true => lidar_depth(&frame)?,
                 false => {
@@ -215,30 +223,13 @@ fn median_aligned(mut est: Vec<f32>, gt: &[f32], max_depth: f32) -> Vec<f32> {
     est
 }
 
-/// Frames of a real dataset: indices 0.. while the frame's image exists, at most `max`.
-fn count_real_frames(layout: Layout, root: &Path, max: u32) -> u32 {
-    (0..max)
-        .take_while(|&i| read_frame(layout, root, i, None).is_ok())
-        .count() as u32
-}
-
 /// Sparse ground truth from the LiDAR: each point's camera depth at its pixel (the nearest
 /// where two fall on one pixel).
 fn lidar_depth(f: &Frame) -> Result<Vec<f32>> {
     let ext = f
         .cam_from_lidar
         .context("the data has no calibration to project its LiDAR with")?;
-    let mut d = vec![0f32; (f.width * f.height) as usize];
-    for p in project_points(&f.points, &f.camera, &ext) {
-        let Some((x, y)) = f.camera.pixel_of(glam::DVec2::new(p.u, p.v)) else {
-            continue;
-        };
-        let i = (y * f.width + x) as usize;
-        if d[i] == 0.0 || (p.depth as f32) < d[i] {
-            d[i] = p.depth as f32;
-        }
-    }
-    Ok(d)
+    Ok(project_to_sparse_depth(&f.points, &f.camera, &ext, MIN_POINT_DEPTH_M).depth)
 }
 
 /// The frame's image, its ground truth and an estimate, top to bottom (turbo, near red).

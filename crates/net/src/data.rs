@@ -2,7 +2,7 @@
 //! tensors ([`collate`]). Frames and samples themselves are `unicalib_calib`'s
 //! ([`unicalib_calib::frame`], [`unicalib_calib::sample`]).
 use super::model::NetInput;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use tch::Tensor;
 use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::sample::Sample;
@@ -16,16 +16,7 @@ pub fn load_frames(
     max_per_sequence: Option<u32>,
     mut progress: impl FnMut(usize, usize),
 ) -> anyhow::Result<Vec<CalibFrame>> {
-    let seqs = unicalib_sim::dataset::sequence_folders(dir)?;
-    let mut jobs = vec![];
-    for s in &seqs {
-        let layout = SequenceLayout::new(s);
-        let n = layout.frame_count()?;
-        let take = max_per_sequence.unwrap_or(n).min(n).max(1);
-        for j in 0..take {
-            jobs.push((s.clone(), (j as u64 * n as u64 / take as u64) as u32));
-        }
-    }
+    let jobs = frame_jobs(dir, max_per_sequence)?;
     let mut out = Vec::with_capacity(jobs.len());
     for (k, (s, i)) in jobs.iter().enumerate() {
         // Training samples use the sweeps as measured (the bundled networks were trained so):
@@ -37,6 +28,23 @@ pub fn load_frames(
         progress(k + 1, jobs.len());
     }
     Ok(out)
+}
+
+/// The (sequence folder, frame) pairs a loader reads from `dir` (a dataset or one sequence):
+/// at most `max_per_sequence` frames of each sequence, evenly spaced.
+pub fn frame_jobs(
+    dir: &Path,
+    max_per_sequence: Option<u32>,
+) -> Result<Vec<(PathBuf, u32)>, crate::NetError> {
+    let seqs = unicalib_sim::dataset::sequence_folders(dir)
+        .map_err(|e| crate::NetError::Data(format!("{}: {e:#}", dir.display())))?;
+    let mut jobs = vec![];
+    for s in &seqs {
+        let n = SequenceLayout::new(s).frame_count()?;
+        let take = max_per_sequence.unwrap_or(n).clamp(1, n);
+        jobs.extend((0..take).map(|j| (s.clone(), (j as u64 * n as u64 / take as u64) as u32)));
+    }
+    Ok(jobs)
 }
 
 /// A batch as tensors.

@@ -347,6 +347,21 @@ pub fn read_time(out: &Path, step: u64) -> Option<f64> {
     (v["step"].as_u64() == Some(step)).then(|| v["train_seconds"].as_f64())?
 }
 
+/// Column `col` of a CSV log's rows against its step (column 0), averaged over about 50
+/// windows: a curve that shows the trend through the per-step noise.
+pub(crate) fn smoothed(rows: &[Vec<f64>], col: usize) -> Vec<(f64, f64)> {
+    let w = (rows.len() / 50).max(1);
+    rows.chunks(w)
+        .map(|c| {
+            let n = c.len() as f64;
+            (
+                c.iter().map(|r| r[0]).sum::<f64>() / n,
+                c.iter().map(|r| r[col]).sum::<f64>() / n,
+            )
+        })
+        .collect()
+}
+
 pub(crate) fn read_csv(path: &Path) -> Vec<Vec<f64>> {
     std::fs::read_to_string(path)
         .unwrap_or_default()
@@ -365,18 +380,7 @@ pub fn plot_curves(run: &Path) -> Result<()> {
     use unicalib_calib::plot::{line_panel, Canvas};
     let tr = read_csv(&run.join("train.csv"));
     let va = read_csv(&run.join("val.csv"));
-    let smooth = |col: usize| -> Vec<(f64, f64)> {
-        let w = (tr.len() / 50).max(1);
-        tr.chunks(w)
-            .map(|c| {
-                let n = c.len() as f64;
-                (
-                    c.iter().map(|r| r[0]).sum::<f64>() / n,
-                    c.iter().map(|r| r[col]).sum::<f64>() / n,
-                )
-            })
-            .collect()
-    };
+    let smooth = |col: usize| smoothed(&tr, col);
     let col = |rows: &[Vec<f64>], c: usize| -> Vec<(f64, f64)> {
         rows.iter().map(|r| (r[0], r[c])).collect()
     };

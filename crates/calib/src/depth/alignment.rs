@@ -9,8 +9,8 @@
 //! an edge under an initial extrinsic that is a few pixels off).
 use serde::{Deserialize, Serialize};
 
-/// What a depth map holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// What a depth map holds (`--camera-depth-kind`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum DepthKind {
     /// Metres.

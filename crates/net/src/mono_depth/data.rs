@@ -84,15 +84,7 @@ pub fn load(
     cfg: &MonoDepthConfig,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<DepthFrame>, NetError> {
-    let seqs = unicalib_sim::dataset::sequence_folders(dir)
-        .map_err(|e| NetError::Data(format!("{}: {e:#}", dir.display())))?;
-    let mut jobs = vec![];
-    for s in &seqs {
-        let layout = SequenceLayout::new(s);
-        let n = layout.frame_count()?;
-        let take = max_per_sequence.unwrap_or(n).clamp(1, n);
-        jobs.extend((0..take).map(|j| (s.clone(), (j as u64 * n as u64 / take as u64) as u32)));
-    }
+    let jobs = crate::data::frame_jobs(dir, max_per_sequence)?;
     let mut out = Vec::with_capacity(jobs.len());
     for (k, (s, i)) in jobs.iter().enumerate() {
         out.push(load_frame(&SequenceLayout::new(s), *i, cfg)?);

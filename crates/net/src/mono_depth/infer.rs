@@ -10,6 +10,7 @@ use tch::{nn, Device, Tensor};
 use unicalib_calib::depth::camera_depth::CameraDepth;
 use unicalib_core::error::IoError;
 use unicalib_core::io::images::read_rgb_png;
+use unicalib_core::io::sequence::SequenceLayout;
 use unicalib_core::sensor::PinholeCamera;
 
 /// The bundled depth network's weights (`unicalib train-depth`; docs/simulator.md).
@@ -88,13 +89,13 @@ impl LearnedDepth {
 /// The network over a sequence's images (`image_2/NNNNNN.png`), as a [`CameraDepth`].
 pub struct LearnedDepthFiles<'a> {
     pub model: &'a LearnedDepth,
-    pub image_dir: PathBuf,
+    pub layout: &'a SequenceLayout,
     pub camera: PinholeCamera,
 }
 
 impl CameraDepth for LearnedDepthFiles<'_> {
     fn depth(&self, index: u32, width: u32, height: u32) -> Result<Vec<f32>, IoError> {
-        let path = self.image_dir.join(format!("{index:06}.png"));
+        let path = self.layout.image(index);
         let (w, h, rgb) = read_rgb_png(&path)?;
         unicalib_calib::depth::camera_depth::check_size(&path, (w, h), (width, height))?;
         self.model

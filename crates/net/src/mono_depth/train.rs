@@ -10,7 +10,7 @@ use super::model::{metric_depth, MonoDepthNet};
 use crate::checkpoint::{self, Meta};
 use crate::model::parameter_count;
 use crate::optim::{AdamW, OneCycle};
-use crate::train::{append, read_csv, reset_csv};
+use crate::train::{append, read_csv, reset_csv, smoothed};
 use crate::NetError;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -276,17 +276,7 @@ pub fn plot_curves(run: &Path) -> Result<(), unicalib_core::error::IoError> {
     use unicalib_calib::plot::{line_panel, Canvas};
     let tr = read_csv(&run.join("train.csv"));
     let va = read_csv(&run.join("val.csv"));
-    let w = (tr.len() / 50).max(1);
-    let loss: Vec<(f64, f64)> = tr
-        .chunks(w)
-        .map(|c| {
-            let n = c.len() as f64;
-            (
-                c.iter().map(|r| r[0]).sum::<f64>() / n,
-                c.iter().map(|r| r[1]).sum::<f64>() / n,
-            )
-        })
-        .collect();
+    let loss = smoothed(&tr, 1);
     let col = |c: usize| -> Vec<(f64, f64)> { va.iter().map(|r| (r[0], r[c])).collect() };
     let mut c = Canvas::new(1200, 420);
     line_panel(
