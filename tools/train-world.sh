@@ -4,6 +4,10 @@
 # the default cascade's five stages on it with the realistic camera depth
 # (configs/world-1.toml ... world-5.toml; each from its own bundled stage's weights).
 #
+# A second round trains stages 1, 4 and 5 longer (configs/world-long-*.toml, 400 steps each,
+# from the first round's weights); validation (datasets/val-world) chose which of the two
+# rounds' weights the printed cascade uses (docs/results.md, "The varied world").
+#
 # Resumable: datasets skip their finished frames, a finished stage (RUNS/<stage>/
 # weights.safetensors) is skipped, an unfinished one continues from its checkpoint.
 #
@@ -28,18 +32,24 @@ stages=(
   "world-4 unicalib-cpu-finest-variety"
   "world-5 unicalib-cpu-polish-wide-phased"
 )
-for line in "${stages[@]}"; do
-  read -r stage init <<< "$line"
-  out="$runs/$stage"
+train_stage() { # config, output folder, initial weights
+  local config=$1 out=$2 init=$3
   if [ -f "$out/weights.safetensors" ]; then
-    echo "train-world: $stage done ($out/weights.safetensors)"
-    continue
+    echo "train-world: $(basename "$out") done ($out/weights.safetensors)"
+    return
   fi
-  args=(--config "$stage" --out "$out" --data datasets/train-world --val datasets/val-world
-        --init "weights/$init.safetensors")
+  local args=(--config "$config" --out "$out" --data datasets/train-world --val datasets/val-world
+              --init "$init")
   if [ -f "$out/checkpoint.safetensors" ]; then args+=(--resume); fi
   echo "train-world: $bin train ${args[*]}"
   "$bin" train "${args[@]}"
+}
+for line in "${stages[@]}"; do
+  read -r stage init <<< "$line"
+  train_stage "$stage" "$runs/$stage" "weights/$init.safetensors"
+done
+for n in 1 4 5; do
+  train_stage "configs/world-long-$n.toml" "$runs/world-long-$n" "$runs/world-$n/weights.safetensors"
 done
 
 echo "train-world: the cascade, coarse first:"

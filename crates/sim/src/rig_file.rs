@@ -9,7 +9,8 @@
 //! height = 188
 //! kitti_p = [359.428, 0, 303.5964, 0,  0, 359.428, 92.60785, 0,  0, 0, 1, 0]
 //! [lidar]
-//! preset = "hdl64e"   # hdl64e | hdl64e-ideal | hdl32e | vlp16 | vlp32c | os1-64; any field may follow
+//! preset = "hdl64e"   # hdl64e | hdl64e-ideal | hdl32e | vlp16 | vlp32c | os1-64 | os1-128 | pandar64;
+//!                       # any field may follow
 //! columns = 1024
 //! range_noise_sigma = 0.0
 //! [extrinsic]

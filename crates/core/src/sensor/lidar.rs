@@ -248,12 +248,49 @@ impl SpinningLidarParams {
         }
     }
 
+    /// Ouster OS1-128 in 1024x10 mode: one unit's beam intrinsics ([`beam_tables::OS1_128`]:
+    /// +20.95 to -21.82 deg, four azimuth columns at +-1.4 and +-4.2 deg), 1024 columns at
+    /// 10 Hz, 0.3-120 m, 3 cm noise, an intensity in 1/255 steps. Its beams' 15.8 mm radial
+    /// origin offset is left out, as the OS1-64's.
+    pub fn os1_128() -> Self {
+        let t = &beam_tables::OS1_128;
+        SpinningLidarParams {
+            name: "OS1-128".into(),
+            elevations_deg: t.iter().map(|l| l[0]).collect(),
+            azimuth_offsets_deg: t.iter().map(|l| -l[1]).collect(),
+            ..Self::os1_64()
+        }
+    }
+
+    /// Hesai Pandar64 at 10 Hz: Hesai's default angle correction ([`beam_tables::PANDAR64`]:
+    /// +14.9 to -24.9 deg, crowded around the horizon; azimuth offsets -5.2 to +5.2 deg),
+    /// 1800 columns (0.2 deg), 0.3-200 m, 2 cm noise (the data sheet's accuracy beyond
+    /// 0.5 m), an 8-bit intensity.
+    pub fn pandar64() -> Self {
+        let t = &beam_tables::PANDAR64;
+        SpinningLidarParams {
+            name: "Pandar64".into(),
+            elevations_deg: t.iter().map(|l| l[0]).collect(),
+            azimuth_offsets_deg: t.iter().map(|l| -l[1]).collect(),
+            columns: 1800,
+            min_range: 0.3,
+            max_range: 200.0,
+            range_noise_sigma: 0.02,
+            vertical_offsets_m: vec![],
+            horizontal_offsets_m: vec![],
+            intensity_quantum: 1.0 / 255.0,
+            ..Self::hdl64e()
+        }
+    }
+
     pub fn preset(name: &str) -> Result<Self, SensorError> {
         match name.to_ascii_lowercase().replace(['-', '_'], "").as_str() {
             "hdl64e" | "hdl64" => Ok(Self::hdl64e()),
             "hdl64eideal" | "hdl64ideal" => Ok(Self::hdl64e_ideal()),
             "vlp32c" | "vlp32" => Ok(Self::vlp32c()),
             "os164" | "os1" => Ok(Self::os1_64()),
+            "os1128" => Ok(Self::os1_128()),
+            "pandar64" => Ok(Self::pandar64()),
             "hdl32e" | "hdl32" => Ok(Self::hdl32e()),
             "vlp16" => Ok(Self::vlp16()),
             _ => Err(SensorError::UnknownPreset(name.into())),
@@ -261,13 +298,15 @@ impl SpinningLidarParams {
     }
 
     /// The names [`Self::preset`] knows.
-    pub const PRESETS: [&'static str; 6] = [
+    pub const PRESETS: [&'static str; 8] = [
         "hdl64e",
         "hdl64e-ideal",
         "hdl32e",
         "vlp16",
         "vlp32c",
         "os1-64",
+        "os1-128",
+        "pandar64",
     ];
 
     /// A noiseless, dropout-free, jitter-free copy (for analytic tests and ground truth).
@@ -637,6 +676,17 @@ mod tests {
             (o.elevations_deg[0], o.elevations_deg[63]),
             (16.367, -17.188)
         );
+        let o = SpinningLidarParams::os1_128();
+        assert_eq!((o.elevations_deg.len(), o.columns), (128, 1024));
+        assert!(o.elevations_deg.windows(2).all(|w| w[1] < w[0]));
+        assert_eq!((o.elevations_deg[0], o.elevations_deg[127]), (20.95, -21.82));
+        // Ouster's clockwise +4.21 deg first column is anticlockwise -4.21 here.
+        assert_eq!(o.azimuth_offsets_deg[0], -4.21);
+        let p = SpinningLidarParams::preset("Pandar64").unwrap();
+        assert_eq!((p.elevations_deg.len(), p.columns), (64, 1800));
+        assert!(p.elevations_deg.windows(2).all(|w| w[1] < w[0]));
+        assert_eq!((p.elevations_deg[0], p.elevations_deg[63]), (14.882, -24.897));
+        assert_eq!(p.azimuth_offsets_deg[8], -5.208);
         assert_eq!(SpinningLidarParams::vlp16().elevations_deg.len(), 16);
         assert_eq!(
             SpinningLidarParams::preset("HDL-32E")
