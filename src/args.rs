@@ -26,7 +26,7 @@ pub enum FlowChoice {
 }
 
 /// Which networks run and how their predictions become an extrinsic (`--flow model`).
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub struct CascadeArgs {
     /// The first network's weights (default: the bundled cascade, weights/cascade.toml).
     #[arg(long)]
@@ -73,7 +73,7 @@ pub struct CascadeArgs {
 }
 
 /// What runs around the network's passes.
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub struct RefineArgs {
     /// Keep the network's estimate: no depth-edge refinement after the passes (by default the
     /// estimate is refined by matching LiDAR range boundaries to the camera depth's edges at
@@ -152,7 +152,7 @@ pub fn with_learned_depth(
 }
 
 /// The flow, the networks and the solver, for `calibrate` and `eval`.
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub struct FlowArgs {
     /// Where the flow comes from (default: model if --weights or --refine-weights is given,
     /// else oracle).

@@ -130,6 +130,7 @@ fn render_then_overlay() {
     let out = unicalib(
         &[
             "calibrate",
+            "--gt",
             "--data",
             "seq",
             "--flow",
@@ -466,6 +467,7 @@ fn calibrate_and_eval_with_oracle_flow() {
     let out = unicalib(
         &[
             "calibrate",
+            "--gt",
             "--data",
             "seq",
             "--frame",
@@ -579,14 +581,17 @@ fn calibrate_and_eval_with_oracle_flow() {
         "custom",
     );
     assert_fails(
-        &unicalib(&["calibrate", "--data", "seq", "--outliers", "2"], d),
+        &unicalib(
+            &["calibrate", "--gt", "--data", "seq", "--outliers", "2"],
+            d,
+        ),
         "outliers",
     );
     // A frame of --all that cannot be calibrated (here an empty scan) is reported and the
     // others go on; as the only frame it is the command's failure.
     std::fs::write(d.join("seq/velodyne/000001.bin"), b"").unwrap();
     let all = |extra: &[&str]| {
-        let mut args = vec!["calibrate", "--data", "seq", "--out", "cal-all"];
+        let mut args = vec!["calibrate", "--gt", "--data", "seq", "--out", "cal-all"];
         args.extend_from_slice(extra);
         unicalib(&args, d)
     };
@@ -711,6 +716,7 @@ fn an_unwritable_output_folder_fails_before_the_work() {
     for cmd in [
         &[
             "calibrate",
+            "--gt",
             "--data",
             "seq",
             "--flow",
@@ -782,6 +788,7 @@ fn every_command_refuses_a_frame_whose_files_disagree() {
         &["overlay", "--data", "seq", "--frame", "0", "--out", "o.png"],
         &[
             "calibrate",
+            "--gt",
             "--data",
             "seq",
             "--flow",

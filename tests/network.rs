@@ -298,7 +298,7 @@ fn calibrate_all_reports_a_frame_it_cannot_calibrate_and_goes_on() {
     let seq = rendered_sequence(dir.path());
     let out_dir = dir.path().join("out");
     let calibrate = |extra: &[&str]| {
-        let args = [&["--init", "3,-2,4,0.08,-0.05,0.06"][..], extra].concat();
+        let args = [&["--gt", "--init", "3,-2,4,0.08,-0.05,0.06"][..], extra].concat();
         with_cpu_weights("calibrate", &seq, &out_dir, &args)
     };
     let (ok, text) = calibrate(&["--all"]);
@@ -875,6 +875,7 @@ fn calibration_runs_on_a_learned_camera_depth_and_on_an_estimators_disparity() {
         &seq,
         &out,
         &[
+            "--gt",
             "--camera-depth",
             "learned",
             "--camera-depth-weights",
@@ -960,4 +961,76 @@ fn the_bundled_learned_camera_depth_holds_its_measured_accuracy() {
         abs_rel < 0.11 && delta1 > 0.9,
         "AbsRel {abs_rel}, delta1 {delta1}"
     );
+}
+
+/// An uncalibrated rig in every KITTI layout (a rendered frame written in each): no ground
+/// truth goes in, the network calibrates from the data's own calibration, and out come
+/// calibration.json and the layout's own calibration file, which read back (in the input's
+/// place) as the estimate and which the overlay draws with. The oracle flow and a
+/// perturbation of the ground truth are refused without --gt.
+#[test]
+fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
+    use unicalib_core::io::calib_out::calibration_file;
+    use unicalib_core::io::frame::{read_frame, small_rotation, write_frame, Layout};
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let frame = read_frame(Layout::Odometry, &seq, 0, None).unwrap();
+    for (layout, name) in [
+        (Layout::Odometry, "odometry"),
+        (Layout::Raw, "raw"),
+        (Layout::Object, "object"),
+        (Layout::Kitti360, "kitti360"),
+    ] {
+        let root = dir.path().join(format!("{name}/date/drive"));
+        let r_rect = small_rotation(0.004, -0.006, 0.003);
+        write_frame(layout, &root, 0, Some("s"), &frame, &r_rect).unwrap();
+        let out = dir.path().join(format!("{name}-out"));
+        let args = [
+            "--layout",
+            name,
+            "--sequence",
+            "s",
+            "--camera-depth",
+            "learned",
+            "--passes",
+            "1",
+        ];
+        let (ok, text) = with_cpu_weights("calibrate", &root, &out, &args);
+        assert!(ok, "{name}: {text}");
+        assert!(!text.contains("error against"), "{name}: {text}");
+        let json = out.join("calibration.json");
+        let estimate = unicalib_calib::extrinsic::parse_extrinsic(json.to_str().unwrap()).unwrap();
+        let place = match layout {
+            Layout::Raw => root.parent().unwrap().join(calibration_file(layout, 0)),
+            _ => root.join(calibration_file(layout, 0)),
+        };
+        std::fs::copy(out.join(calibration_file(layout, 0)), &place).unwrap();
+        let back = read_frame(layout, &root, 0, Some("s")).unwrap();
+        let d = back.cam_from_lidar.unwrap().inverse() * estimate;
+        assert!(
+            d.angle() < 1e-9 && d.translation.length() < 1e-9,
+            "{name}: {d:?}"
+        );
+        let png = dir.path().join(format!("{name}.png"));
+        let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .args(["overlay", "--layout", name, "--sequence", "s", "--data"])
+            .arg(&root)
+            .arg("--extrinsic")
+            .arg(&json)
+            .arg("--out")
+            .arg(&png)
+            .output()
+            .unwrap();
+        assert!(o.status.success() && png.exists(), "{name}: {o:?}");
+    }
+    for refused in [&["--flow", "oracle"][..], &["--init", "1,0,0,0,0,0"]] {
+        let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .args(["calibrate", "--data"])
+            .arg(&seq)
+            .args(refused)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("needs --gt"), "{err}");
+    }
 }

@@ -1,5 +1,7 @@
-//! `calibrate`: one frame or all of a sequence, from a perturbed initial extrinsic, with the
-//! oracle flow or the network cascade; prints each estimate and writes before/after overlays.
+//! `calibrate`: one frame or all of a sequence in any KITTI layout, from the data's
+//! calibration, a given initial extrinsic or (with `--gt`) a perturbation of the ground truth,
+//! with the oracle flow (needs `--gt`) or the network cascade; prints each estimate, writes
+//! `calibration.json`, the calibration file in the input's layout and before/after overlays.
 use crate::args::FlowArgs;
 use crate::cmd::networks::{flow_source, networks_for};
 use anyhow::{bail, Context, Result};
@@ -7,6 +9,7 @@ use std::path::{Path, PathBuf};
 use unicalib_calib::depth::alignment::{align, DepthKind};
 use unicalib_calib::depth::camera_depth::{CameraDepth, DepthFiles};
 use unicalib_calib::depth::projection::project_to_sparse_depth;
+use unicalib_calib::extrinsic::{combine, parse_extrinsic, CalibrationRecord, FrameEstimate};
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::CalibError;
 use unicalib_calib::overlay::{draw_overlay, parse_perturbation, project_points};
@@ -15,6 +18,7 @@ use unicalib_calib::pipeline::{
     calibrate, Calibration, EdgeOutcome, FlowReport, FlowSource, FrameCalibration, PipelineOptions,
 };
 use unicalib_calib::pnp::PnpParams;
+use unicalib_core::io::calib_out::write_calibration;
 use unicalib_core::io::frame::{read_frame, Frame, Layout};
 use unicalib_core::io::images::write_rgb_png;
 use unicalib_core::io::sequence::SequenceLayout;
@@ -22,9 +26,22 @@ use unicalib_core::Se3;
 
 #[derive(clap::Args)]
 pub struct CalibrateArgs {
-    /// Sequence folder (image_2/, velodyne/, calib.txt with the ground truth).
+    /// The data: a sequence folder (odometry: image_2/, velodyne/, calib.txt), a raw drive
+    /// folder, an object split folder or the KITTI-360 root (see --layout).
     #[arg(long)]
     data: PathBuf,
+    /// The data's layout (default: told from its files, unicalib_core::io::frame::Layout::detect).
+    #[arg(long, value_enum)]
+    layout: Option<Layout>,
+    /// KITTI-360's sequence folder name (e.g. 2013_05_28_drive_0000_sync).
+    #[arg(long)]
+    sequence: Option<String>,
+    /// The data's calibration is the ground truth (rendered data, or a recording whose
+    /// calibration you trust): errors are printed against it, --init perturbs it and the
+    /// oracle flow is built from it. Without it nothing is compared with anything and the
+    /// flow is the network's.
+    #[arg(long)]
+    gt: bool,
     /// Frame to calibrate.
     #[arg(long, default_value_t = 0)]
     frame: u32,
@@ -35,14 +52,20 @@ pub struct CalibrateArgs {
     /// every frame's matches per pass) instead of one per frame.
     #[arg(long)]
     joint: bool,
-    /// Initial extrinsic as a perturbation of the ground truth, "roll,pitch,yaw,x,y,z" in
-    /// degrees and metres: T_init = dT^-1 T_gt.
-    #[arg(
-        long,
-        allow_hyphen_values = true,
-        default_value = "3,-2,4,0.08,-0.05,0.06"
-    )]
-    init: String,
+    /// With --gt: the initial extrinsic as a perturbation of the ground truth,
+    /// "roll,pitch,yaw,x,y,z" in degrees and metres, the angles about the camera's x (right),
+    /// y (down) and z (optical axis): T_init = dT^-1 T_gt [default with --gt and no
+    /// --init-extrinsic: 3,-2,4,0.08,-0.05,0.06].
+    #[arg(long, allow_hyphen_values = true)]
+    init: Option<String>,
+    /// The initial extrinsic itself (default: the data's calibration): a calibration.json that
+    /// calibrate wrote, 12 numbers (cam_from_lidar, 3x4 row-major), 7 numbers
+    /// (x,y,z,qx,qy,qz,qw of cam_from_lidar) or mount:x,y,z,roll,pitch,yaw (the camera's
+    /// position on the vehicle in the LiDAR frame, x forward, y left, z up, metres, and its turn
+    /// from looking forward, degrees: roll about x, pitch about y, positive down, yaw about z,
+    /// positive left; unicalib_calib::extrinsic).
+    #[arg(long, allow_hyphen_values = true)]
+    init_extrinsic: Option<String>,
     #[command(flatten)]
     flow: FlowArgs,
     /// Camera depth for --flow model: a folder of maps (NNNNNN.exr/.png/.npy, metres), or
@@ -59,28 +82,82 @@ pub struct CalibrateArgs {
     /// the initial extrinsic fixes the unknowns (unicalib_calib::depth::alignment).
     #[arg(long, value_enum, default_value = "metric")]
     camera_depth_kind: DepthKind,
-    /// Folder for the before/after overlay pictures.
+    /// Folder for calibration.json, the calibration file in the data's layout and the
+    /// before/after overlay pictures.
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
 }
 
+/// Where the initial extrinsic comes from.
+enum Initial {
+    /// A perturbation of the ground truth (`--gt`, `--init`).
+    Perturbed(Perturbation),
+    /// `--init-extrinsic`.
+    Given(Se3),
+    /// The data's own calibration file.
+    DataCalibration,
+}
+
 pub fn run(a: &CalibrateArgs) -> Result<()> {
-    let delta = parse_perturbation(&a.init).map_err(anyhow::Error::msg)?;
+    let layout = match a.layout {
+        Some(l) => l,
+        None => Layout::detect(&a.data).with_context(|| {
+            format!(
+                "cannot tell the layout of {} from its files: pass --layout",
+                a.data.display()
+            )
+        })?,
+    };
+    if layout == Layout::Kitti360 && a.sequence.is_none() {
+        bail!("--layout kitti360 needs --sequence (e.g. 2013_05_28_drive_0000_sync)");
+    }
+    let initial = match (&a.init, &a.init_extrinsic, a.gt) {
+        (Some(_), Some(_), _) => bail!("give either --init (a perturbation of the ground truth) or --init-extrinsic"),
+        (Some(_), None, false) => bail!(
+            "--init perturbs the ground truth, which needs --gt; an uncalibrated rig's guess goes in --init-extrinsic"
+        ),
+        (_, Some(e), _) => Initial::Given(parse_extrinsic(e)?),
+        (init, None, true) => {
+            let text = init.as_deref().unwrap_or(DEFAULT_PERTURBATION);
+            let delta = parse_perturbation(text).map_err(anyhow::Error::msg)?;
+            Initial::Perturbed(Perturbation::from_se3(&delta))
+        }
+        (None, None, false) => Initial::DataCalibration,
+    };
     crate::args::writable_out_dir(&a.out)?;
-    let p = Perturbation::from_se3(&delta);
-    let layout = SequenceLayout::new(&a.data);
+    let sequence = SequenceLayout::new(&a.data);
     let frames: Vec<u32> = match a.all {
-        true => (0..layout.frame_count()?).collect(),
+        true if layout == Layout::Odometry => (0..sequence.frame_count()?).collect(),
+        true => {
+            let n = layout.frame_count(&a.data, a.sequence.as_deref(), 1 << 20);
+            if n == 0 {
+                bail!(
+                    "{} has no frames in the {layout:?} layout",
+                    a.data.display()
+                );
+            }
+            (0..n).collect()
+        }
         false => vec![a.frame],
     };
     if a.joint && !a.all {
         bail!("--joint needs --all");
     }
-    let pnp = a.flow.pnp()?;
-    let nets = networks_for(&a.flow, None)?;
+    // Without ground truth only the network can calibrate: it is the default there.
+    let mut flow = a.flow.clone();
+    if !a.gt && flow.flow.is_none() {
+        flow.flow = Some(crate::args::FlowChoice::Model);
+    }
+    let pnp = flow.pnp()?;
+    let nets = networks_for(&flow, None)?;
     let stages = nets.as_ref().map_or(vec![], |n| n.stages());
-    let (mut source, opts) = flow_source(&a.flow, nets.as_ref(), &stages)?;
+    let (mut source, opts) = flow_source(&flow, nets.as_ref(), &stages)?;
     let model = nets.is_some();
+    if !model && !a.gt {
+        bail!(
+            "the oracle flow is built from the ground truth: it needs --gt (an uncalibrated rig calibrates with the network, --flow model)"
+        );
+    }
     let learned = match a.camera_depth.as_deref() == Some(Path::new("learned")) {
         true => Some(crate::args::learned_depth(
             a.camera_depth_weights.as_deref(),
@@ -97,32 +174,40 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     let run = Run {
         learned,
         a,
-        p,
+        layout,
+        initial,
         pnp,
         opts,
         model,
-        layout,
+        sequence,
     };
-    let errors = match a.joint {
+    let results = match a.joint {
         true => run.joint(&frames, &mut *source)?,
         false => run.each(&frames, &mut *source)?,
     };
+    if results.is_empty() {
+        bail!("none of the {} frames could be calibrated", frames.len());
+    }
+    run.write_outputs(&results)?;
     if frames.len() > 1 {
-        if errors.is_empty() {
-            bail!("none of the {} frames could be calibrated", frames.len());
+        if a.gt {
+            let errors: Vec<CalibError> = results.iter().map(|r| r.1.error).collect();
+            print!(
+                "{}",
+                unicalib_calib::metrics::summarize(&errors).table("calibrate")
+            );
         }
-        print!(
-            "{}",
-            unicalib_calib::metrics::summarize(&errors).table("calibrate")
-        );
         println!(
             "failures {} of {}",
-            frames.len() - errors.len(),
+            frames.len() - results.len(),
             frames.len()
         );
     }
     Ok(())
 }
+
+/// The perturbation `--gt` alone starts from.
+const DEFAULT_PERTURBATION: &str = "3,-2,4,0.08,-0.05,0.06";
 
 /// Makes a given map metric from the LiDAR projected under the initial extrinsic, saying how.
 fn metric_depth(
@@ -156,44 +241,75 @@ fn metric_depth(
 /// One `calibrate` command's settings, resolved from its flags.
 struct Run<'a> {
     a: &'a CalibrateArgs,
-    p: Perturbation,
+    layout: Layout,
+    initial: Initial,
     pnp: PnpParams,
     opts: PipelineOptions,
     /// The network calibrates (it needs camera depth; the oracle's edge step can do without).
     model: bool,
-    layout: SequenceLayout,
+    /// The data as a unicalib sequence (its side files: depth, sweep timing), odometry only.
+    sequence: SequenceLayout,
     /// The learned camera depth (`--camera-depth learned`).
     learned: Option<unicalib_net::mono_depth::LearnedDepth>,
 }
 
+/// A calibrated frame: its index, the estimate, the frame as read.
+type Calibrated = (u32, FrameCalibration, Frame);
+
 impl Run<'_> {
-    /// Frame `i` as read, and as the pipeline holds it (`Err`: this frame cannot be prepared,
-    /// such as an empty scan; a sequence without ground truth fails the command).
-    fn read(&self, i: u32) -> Result<(Frame, Result<CalibFrame>)> {
+    /// Frame `i` as read, the perturbation that takes the pipeline's reference extrinsic to
+    /// the initial guess, and the frame as the pipeline holds it (`Err`: this frame cannot be
+    /// prepared, such as an empty scan). Without ground truth the reference is the initial
+    /// guess itself, so the pipeline's "error" measures nothing and is not printed.
+    fn read(&self, i: u32) -> Result<(Frame, Perturbation, Result<CalibFrame>)> {
         let a = self.a;
-        let f = read_frame(Layout::Odometry, &a.data, i, None)
+        let f = read_frame(self.layout, &a.data, i, a.sequence.as_deref())
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
-        let gt = f
-            .cam_from_lidar
-            .context("the sequence's calib.txt gives no ground truth")?;
+        let (reference, p) = match (&self.initial, a.gt) {
+            (_, true) => {
+                let gt = f
+                    .cam_from_lidar
+                    .context("the data's calibration gives no ground truth")?;
+                let p = match &self.initial {
+                    Initial::Perturbed(p) => p.clone(),
+                    // T_init = dT^-1 T_gt, so dT = T_gt T_init^-1.
+                    Initial::Given(t) => Perturbation::from_se3(&(gt * t.inverse())),
+                    Initial::DataCalibration => unreachable!("--gt always has an initial guess"),
+                };
+                (gt, p)
+            }
+            (Initial::Given(t), false) => (*t, Perturbation::from_se3(&Se3::IDENTITY)),
+            (Initial::DataCalibration, false) => (
+                f.cam_from_lidar.with_context(|| {
+                    format!("frame {i} has no calibration to start from: pass --init-extrinsic")
+                })?,
+                Perturbation::from_se3(&Se3::IDENTITY),
+            ),
+            (Initial::Perturbed(_), false) => unreachable!("--init needs --gt"),
+        };
+        let t_init = p.initial_extrinsic(&reference);
+        let odometry = self.layout == Layout::Odometry;
         let depth = match &self.learned {
             Some(net) => {
                 CameraDepthSource::Given(net.predict(&f.rgb, f.width, f.height, &f.camera)?)
             }
-            None => camera_depth(&self.layout, &f, i, a.camera_depth.as_deref(), self.model)?,
+            None => camera_depth(
+                odometry.then_some(&self.sequence),
+                &f,
+                i,
+                a.camera_depth.as_deref(),
+                self.model,
+            )?,
         };
-        let depth = metric_depth(
-            depth,
-            &f,
-            &self.p.initial_extrinsic(&gt),
-            a.camera_depth_kind,
-            i,
-        )?;
+        let depth = metric_depth(depth, &f, &t_init, a.camera_depth_kind, i)?;
         let name = format!("{}/{i:06}", a.data.display());
-        let cf = CalibFrame::new(name, i, f.points.clone(), &f.camera, gt, depth).and_then(|cf| {
-            // unicalib's own sequences carry the sweep's timing, the rig's motion and rings.
-            cf.with_sequence_meta(&self.layout, i)
-        });
+        let cf = CalibFrame::new(name, i, f.points.clone(), &f.camera, reference, depth).and_then(
+            |cf| match odometry {
+                // unicalib's own sequences carry the sweep's timing, the rig's motion and rings.
+                true => cf.with_sequence_meta(&self.sequence, i),
+                false => Ok(cf),
+            },
+        );
         if let Ok(cf) = &cf {
             if cf.masked_depth > 0 {
                 println!(
@@ -203,56 +319,129 @@ impl Run<'_> {
             }
         }
         let cf = cf.with_context(|| format!("calibrating frame {i}"));
-        Ok((f, cf))
+        Ok((f, p, cf))
     }
 
     /// Each frame on its own: one frame of several that cannot be calibrated (a view filled
     /// by a truck, an empty scan) is reported and skipped; a single frame's failure is the
     /// command's.
-    fn each(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<CalibError>> {
-        let mut errors = vec![];
+    fn each(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<Calibrated>> {
+        let mut done = vec![];
         for &i in frames {
-            let (f, cf) = self.read(i)?;
+            let (f, p, cf) = self.read(i)?;
             let outcome = cf.and_then(|cf| {
-                let c = calibrate(source, &[&cf], &self.p, &self.pnp, &self.opts, i as u64)?;
-                report(&format!("frame {i}"), &c, source.flow_report());
+                let c = calibrate(source, &[&cf], &p, &self.pnp, &self.opts, i as u64)?;
+                report(&format!("frame {i}"), &c, source.flow_report(), self.a.gt);
                 c.result.with_context(|| format!("calibrating frame {i}"))
             });
             match outcome {
                 Ok(r) => {
-                    print_estimate(i, &r, &f, &self.a.out)?;
-                    errors.push(r.error);
+                    print_estimate(i, &r, &f, &self.a.out, self.a.gt)?;
+                    done.push((i, r, f));
                 }
                 Err(e) if frames.len() > 1 => println!("frame {i}: FAILED: {e:#}"),
                 Err(e) => return Err(e),
             }
         }
-        Ok(errors)
+        Ok(done)
     }
 
     /// One estimate for the rig from every frame's matches: it applies to each frame.
-    fn joint(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<CalibError>> {
-        let (mut read, mut held) = (vec![], vec![]);
+    fn joint(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<Calibrated>> {
+        let (mut read, mut held, mut p) = (vec![], vec![], None);
         for &i in frames {
-            let (f, cf) = self.read(i)?;
+            let (f, pi, cf) = self.read(i)?;
+            // One initial guess for the rig: every frame's must be the first's.
+            if let Some(p0) = &p {
+                let d = pi.initial_extrinsic(&Se3::IDENTITY).inverse()
+                    * Perturbation::initial_extrinsic(p0, &Se3::IDENTITY);
+                if d.angle() > 1e-9 || d.translation.length() > 1e-9 {
+                    bail!("--joint: frame {i}'s calibration differs from frame {}'s; calibrate them apart", frames[0]);
+                }
+            }
+            p.get_or_insert(pi);
             read.push((i, f));
             held.push(cf?);
         }
+        let p = p.context("no frames")?;
         let all: Vec<&CalibFrame> = held.iter().collect();
         let seed = frames.first().copied().unwrap_or(0) as u64;
-        let c = calibrate(source, &all, &self.p, &self.pnp, &self.opts, seed)?;
+        let c = calibrate(source, &all, &p, &self.pnp, &self.opts, seed)?;
         let what = format!("{} frames together", held.len());
-        report(&what, &c, source.flow_report());
+        report(&what, &c, source.flow_report(), self.a.gt);
         let r = c.result.with_context(|| format!("calibrating {what}"))?;
         for (i, f) in &read {
-            print_estimate(*i, &r, f, &self.a.out)?;
+            print_estimate(*i, &r, f, &self.a.out, self.a.gt)?;
         }
-        Ok(vec![r.error; read.len()])
+        Ok(read.into_iter().map(|(i, f)| (i, r.clone(), f)).collect())
+    }
+
+    /// `calibration.json` (the estimate; with several frames calibrated one by one, their
+    /// median and spread) and the calibration file in the data's own layout.
+    fn write_outputs(&self, results: &[Calibrated]) -> Result<()> {
+        let a = self.a;
+        let estimates: Vec<Se3> = results.iter().map(|r| r.1.cam_from_lidar).collect();
+        let (estimate, spread) = match a.joint || results.len() == 1 {
+            true => (estimates[0], None),
+            false => {
+                let (e, s) = combine(&estimates).context("no estimates")?;
+                (e, Some(s))
+            }
+        };
+        let frames: Vec<u32> = results.iter().map(|r| r.0).collect();
+        let mut record = CalibrationRecord::new(&estimate, &results[0].1.t_init, frames);
+        if !a.joint && results.len() > 1 {
+            record.per_frame = (results.iter())
+                .map(|(i, r, _)| FrameEstimate {
+                    frame: *i,
+                    cam_from_lidar: r.cam_from_lidar.to_row_major_3x4(),
+                })
+                .collect();
+        }
+        record.uncertainty = spread.clone();
+        // The object layout has a calibration file per frame (its frames may come from other
+        // drives): each gets its own estimate. The others have one for the whole sequence.
+        let written = match self.layout {
+            Layout::Object => {
+                let mut last = None;
+                for (i, r, _) in results {
+                    last = Some(write_calibration(
+                        self.layout,
+                        &a.data,
+                        *i,
+                        &r.cam_from_lidar,
+                        &a.out,
+                    )?);
+                }
+                last
+            }
+            _ => Some(write_calibration(
+                self.layout,
+                &a.data,
+                results[0].0,
+                &estimate,
+                &a.out,
+            )?),
+        };
+        record.layout_file = written.map(|p| p.display().to_string());
+        let json = a.out.join("calibration.json");
+        record.write(&json)?;
+        if let Some(s) = &spread {
+            println!(
+                "rig estimate: the per-axis median of {} frames; their spread (1 sigma) {:.3}, {:.3}, {:.3} cm and {:.4}, {:.4}, {:.4} deg along and about the camera's x, y, z",
+                results.len(), s.trans_cm[0], s.trans_cm[1], s.trans_cm[2], s.rot_deg[0], s.rot_deg[1], s.rot_deg[2]
+            );
+        }
+        println!("calibration: {}", json.display());
+        if let Some(p) = &record.layout_file {
+            println!("calibration in the {:?} layout: {p}", self.layout);
+        }
+        Ok(())
     }
 }
 
 /// Prints one frame's estimate and its error, and writes its before/after overlays.
-fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path) -> Result<()> {
+fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path, gt: bool) -> Result<()> {
     let e = &r.error;
     let q = r.cam_from_lidar.rotation;
     let t = r.cam_from_lidar.translation;
@@ -271,10 +460,12 @@ fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path) -> Result
         "  xyz [m] = ({:.5}, {:.5}, {:.5}), quaternion xyzw = ({:.6}, {:.6}, {:.6}, {:.6})",
         t.x, t.y, t.z, q.x, q.y, q.z, q.w
     );
-    println!(
-        "  error against calib.txt's Tr: translation {:.4} cm as the mean of |x|, |y|, |z| {:.4}, {:.4}, {:.4} (norm {:.4}); rotation {:.5} deg as the mean of |roll|, |pitch|, |yaw| {:.5}, {:.5}, {:.5} about the camera's x (right), y (down), z (optical axis) (geodesic {:.5})",
+    if gt {
+        println!(
+        "  error against the data's calibration: translation {:.4} cm as the mean of |x|, |y|, |z| {:.4}, {:.4}, {:.4} (norm {:.4}); rotation {:.5} deg as the mean of |roll|, |pitch|, |yaw| {:.5}, {:.5}, {:.5} about the camera's x (right), y (down), z (optical axis) (geodesic {:.5})",
         e.trans_mean_cm, e.trans_cm[0], e.trans_cm[1], e.trans_cm[2], e.trans_norm_cm, e.rot_mean_deg, e.rot_deg[0], e.rot_deg[1], e.rot_deg[2], e.geodesic_deg
     );
+    }
     for (name, ext) in [("before", r.t_init), ("after", r.cam_from_lidar)] {
         let proj = project_points(&f.points, &f.camera, &ext);
         let mut rgb = f.rgb.clone();
@@ -289,7 +480,7 @@ fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path) -> Result
 /// Frame `i`'s camera depth: `--camera-depth` maps, or the sequence's ground truth through
 /// the emulated estimator; without either, the network fails and the oracle goes without.
 fn camera_depth(
-    layout: &SequenceLayout,
+    sequence: Option<&SequenceLayout>,
     f: &Frame,
     i: u32,
     given: Option<&Path>,
@@ -306,7 +497,13 @@ fn camera_depth(
         };
         return Ok(CameraDepthSource::Given(files.depth(i, f.width, f.height)?));
     }
-    let path = layout.depth(i);
+    let path = match sequence {
+        Some(s) => s.depth(i),
+        None if !needed => return Ok(CameraDepthSource::Absent),
+        None => bail!(
+            "the network needs camera depth: pass --camera-depth learned (the bundled estimator) or --camera-depth DIR with a monocular estimator's maps"
+        ),
+    };
     if !path.exists() && !needed {
         return Ok(CameraDepthSource::Absent);
     }
@@ -330,7 +527,7 @@ fn camera_depth(
 
 /// What the pipeline did for one calibration: flow error (where the source measures it),
 /// stage times, early stop, edge step.
-fn report(what: &str, c: &Calibration, flow: Option<FlowReport>) {
+fn report(what: &str, c: &Calibration, flow: Option<FlowReport>, gt: bool) {
     let t = c.times;
     let epe = flow.map_or(String::new(), |f| format!("EPE {:.3} px; ", f.flow.epe));
     println!(
@@ -347,7 +544,7 @@ fn report(what: &str, c: &Calibration, flow: Option<FlowReport>) {
                 t.edge_ms
             );
             // Against the sequence's ground truth, as the final error is.
-            if let Some(e) = &c.passes_error {
+            if let Some(e) = c.passes_error.as_ref().filter(|_| gt) {
                 println!(
                     "{what}: before the edge refinement the error was {:.3} cm / {:.4} deg",
                     e.trans_mean_cm, e.rot_mean_deg

@@ -40,6 +40,10 @@ pub struct OverlayArgs {
     /// camera frame (cam_from_lidar' = delta * cam_from_lidar).
     #[arg(long, allow_hyphen_values = true)]
     perturb: Option<String>,
+    /// Draw with this extrinsic instead of the data's calibration (a calibration.json from
+    /// calibrate, or any form --init-extrinsic takes).
+    #[arg(long, allow_hyphen_values = true)]
+    extrinsic: Option<String>,
     #[arg(long)]
     out: PathBuf,
     /// Depth mapped to the end of the colour scale, metres.
@@ -88,7 +92,10 @@ pub fn run_overlay(a: &OverlayArgs) -> Result<()> {
         a.layout,
         a.sequence.as_deref(),
         a.frame,
-        a.perturb.as_deref(),
+        Draw {
+            perturb: a.perturb.as_deref(),
+            extrinsic: a.extrinsic.as_deref(),
+        },
         &a.out,
         a.max_depth,
     )
@@ -102,10 +109,14 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
     let (scene, out) = (scene_or_bundled(a.scene.clone())?, &a.out);
     render(&scene, a.frames, out, &RigFile::default(), Stale::Replace)?;
     let png = out.join("overlay_000000.png");
-    overlay(out, Layout::Odometry, None, 0, None, &png, 60.0)?;
+    overlay(out, Layout::Odometry, None, 0, Draw::default(), &png, 60.0)?;
     let bad = out.join("overlay_000000_perturbed.png");
     let perturbed = Some("2,-2,3,0.1,-0.1,0.1");
-    overlay(out, Layout::Odometry, None, 0, perturbed, &bad, 60.0)?;
+    let draw = Draw {
+        perturb: perturbed,
+        extrinsic: None,
+    };
+    overlay(out, Layout::Odometry, None, 0, draw, &bad, 60.0)?;
     println!("overlay with the ground-truth extrinsic: {}", png.display());
     println!(
         "overlay with a perturbed extrinsic (2 deg, 10 cm): {}",
@@ -193,12 +204,20 @@ pub fn render(
     Ok(())
 }
 
+/// The extrinsic an overlay draws with: `extrinsic` (default: the data's calibration),
+/// perturbed by `perturb`.
+#[derive(Default)]
+struct Draw<'a> {
+    perturb: Option<&'a str>,
+    extrinsic: Option<&'a str>,
+}
+
 fn overlay(
     data: &Path,
     layout: Layout,
     sequence: Option<&str>,
     frame: u32,
-    perturb: Option<&str>,
+    Draw { perturb, extrinsic }: Draw,
     out: &Path,
     max_depth: f64,
 ) -> Result<()> {
@@ -214,9 +233,12 @@ fn overlay(
     if f.points.is_empty() {
         bail!("frame {frame} has an empty point cloud: nothing to overlay");
     }
-    let base = f
-        .cam_from_lidar
-        .context("the frame has no extrinsic to draw with")?;
+    let base = match extrinsic {
+        Some(e) => unicalib_calib::extrinsic::parse_extrinsic(e)?,
+        None => f
+            .cam_from_lidar
+            .context("the frame has no extrinsic to draw with: pass --extrinsic")?,
+    };
     let ext = match delta {
         Some(d) => d * base,
         None => base,

@@ -14,6 +14,7 @@ pub mod bench;
 pub mod depth;
 pub mod edges;
 pub mod eval;
+pub mod extrinsic;
 pub mod flow;
 pub mod frame;
 pub mod metrics;

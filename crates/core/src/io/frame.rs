@@ -47,6 +47,54 @@ pub enum Layout {
     Kitti360,
 }
 
+impl Layout {
+    /// The layout of the dataset at `root` (as [`read_frame`] takes it), where its files say
+    /// so unambiguously: `calib.txt` (odometry), `calib/` (object), the date folder's
+    /// `calib_velo_to_cam.txt` (raw), `calibration/perspective.txt` (KITTI-360).
+    pub fn detect(root: &Path) -> Option<Layout> {
+        let found: Vec<Layout> = [
+            (Layout::Odometry, root.join("calib.txt").is_file()),
+            (Layout::Object, root.join("calib").is_dir()),
+            (
+                Layout::Raw,
+                root.join("image_02").is_dir()
+                    && (root.parent()).is_some_and(|d| d.join("calib_velo_to_cam.txt").is_file()),
+            ),
+            (
+                Layout::Kitti360,
+                root.join("calibration/perspective.txt").is_file(),
+            ),
+        ]
+        .into_iter()
+        .filter_map(|(l, here)| here.then_some(l))
+        .collect();
+        match found[..] {
+            [one] => Some(one),
+            _ => None,
+        }
+    }
+
+    /// Frame `index`'s image, where [`read_frame`] looks for it.
+    pub fn image_path(self, root: &Path, index: u32, sequence: Option<&str>) -> PathBuf {
+        match self {
+            Layout::Odometry | Layout::Object => root.join(format!("image_2/{index:06}.png")),
+            Layout::Raw => root.join(format!("image_02/data/{index:010}.png")),
+            Layout::Kitti360 => root.join(format!(
+                "data_2d_raw/{}/image_00/data_rect/{index:010}.png",
+                sequence.unwrap_or("")
+            )),
+        }
+    }
+
+    /// How many frames the dataset has: its images numbered from 0 without a gap (at most
+    /// `limit`, so a huge folder is not walked to the end).
+    pub fn frame_count(self, root: &Path, sequence: Option<&str>, limit: u32) -> u32 {
+        (0..limit)
+            .find(|&i| !self.image_path(root, i, sequence).is_file())
+            .unwrap_or(limit)
+    }
+}
+
 /// A principal point outside the image means the image and the calibration do not belong
 /// together (a KITTI calib file carries no image size).
 pub fn check_principal_point(camera: &PinholeCamera, calib_path: &Path) -> Result<(), IoError> {

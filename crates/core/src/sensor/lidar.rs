@@ -679,13 +679,19 @@ mod tests {
         let o = SpinningLidarParams::os1_128();
         assert_eq!((o.elevations_deg.len(), o.columns), (128, 1024));
         assert!(o.elevations_deg.windows(2).all(|w| w[1] < w[0]));
-        assert_eq!((o.elevations_deg[0], o.elevations_deg[127]), (20.95, -21.82));
+        assert_eq!(
+            (o.elevations_deg[0], o.elevations_deg[127]),
+            (20.95, -21.82)
+        );
         // Ouster's clockwise +4.21 deg first column is anticlockwise -4.21 here.
         assert_eq!(o.azimuth_offsets_deg[0], -4.21);
         let p = SpinningLidarParams::preset("Pandar64").unwrap();
         assert_eq!((p.elevations_deg.len(), p.columns), (64, 1800));
         assert!(p.elevations_deg.windows(2).all(|w| w[1] < w[0]));
-        assert_eq!((p.elevations_deg[0], p.elevations_deg[63]), (14.882, -24.897));
+        assert_eq!(
+            (p.elevations_deg[0], p.elevations_deg[63]),
+            (14.882, -24.897)
+        );
         assert_eq!(p.azimuth_offsets_deg[8], -5.208);
         assert_eq!(SpinningLidarParams::vlp16().elevations_deg.len(), 16);
         assert_eq!(
