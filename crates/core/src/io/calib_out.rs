@@ -9,7 +9,7 @@
 //! - object `calib/NNNNNN.txt`: `Tr_velo_to_cam = R0_rect^-1 * B^-1 * cam_from_lidar`;
 //! - KITTI-360 `calibration/calib_cam_to_velo.txt`: `(R_rect_00^-1 * B^-1 * cam_from_lidar)^-1`.
 use super::atomic::write_atomic;
-use super::frame::Layout;
+use super::frame::{rotation_from_rows, Layout, OBJECT_CALIB_KEYS};
 use super::kitti::CalibFile;
 use crate::error::IoError;
 use crate::geometry::Se3;
@@ -26,12 +26,7 @@ fn baseline(p: &[f64; 12], path: &Path) -> Result<Se3, IoError> {
 }
 
 fn rectification(c: &CalibFile, key: &str, path: &Path) -> Result<Se3, IoError> {
-    let m = c.get(key, 9, path)?;
-    let full = [
-        m[0], m[1], m[2], 0.0, m[3], m[4], m[5], 0.0, m[6], m[7], m[8], 0.0,
-    ];
-    Se3::from_row_major_3x4(&full)
-        .ok_or_else(|| IoError::format(path, format!("{key} is not a rotation")))
+    rotation_from_rows(c.get(key, 9, path)?, path)
 }
 
 /// The file (relative to a layout's root) that holds frame `index`'s extrinsic, as
@@ -90,18 +85,7 @@ pub fn write_calibration(
             let r0 = rectification(&c, "R0_rect", &path)?;
             let tr = (b * r0).inverse() * *cam_from_lidar;
             c.set("Tr_velo_to_cam", &tr.to_row_major_3x4());
-            c.write(
-                &dest,
-                &[
-                    "P0",
-                    "P1",
-                    "P2",
-                    "P3",
-                    "R0_rect",
-                    "Tr_velo_to_cam",
-                    "Tr_imu_to_velo",
-                ],
-            )?;
+            c.write(&dest, &OBJECT_CALIB_KEYS)?;
         }
         Layout::Kitti360 => {
             let persp = root.join("calibration/perspective.txt");

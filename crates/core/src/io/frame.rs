@@ -108,7 +108,18 @@ pub fn check_principal_point(camera: &PinholeCamera, calib_path: &Path) -> Resul
     Ok(())
 }
 
-fn rotation_from_rows(m: &[f64], path: &Path) -> Result<Se3, IoError> {
+/// The keys of a KITTI object `calib/NNNNNN.txt`, in the order KITTI writes them.
+pub const OBJECT_CALIB_KEYS: [&str; 7] = [
+    "P0",
+    "P1",
+    "P2",
+    "P3",
+    "R0_rect",
+    "Tr_velo_to_cam",
+    "Tr_imu_to_velo",
+];
+
+pub(crate) fn rotation_from_rows(m: &[f64], path: &Path) -> Result<Se3, IoError> {
     let full = [
         m[0], m[1], m[2], 0.0, m[3], m[4], m[5], 0.0, m[6], m[7], m[8], 0.0,
     ];
@@ -456,15 +467,7 @@ pub fn write_frame(
             c.set("Tr_imu_to_velo", &Se3::IDENTITY.to_row_major_3x4());
             c.write(
                 &root.join(format!("calib/{index:06}.txt")),
-                &[
-                    "P0",
-                    "P1",
-                    "P2",
-                    "P3",
-                    "R0_rect",
-                    "Tr_velo_to_cam",
-                    "Tr_imu_to_velo",
-                ],
+                &OBJECT_CALIB_KEYS,
             )?;
             (
                 root.join(format!("image_2/{index:06}.png")),
