@@ -52,9 +52,10 @@ for n in 1 4 5; do
   train_stage "configs/world-long-$n.toml" "$runs/world-long-$n" "$runs/world-$n/weights.safetensors"
 done
 
+# The cascade validation chose (docs/results.md): the second round's stages 1, 4, 5.
 echo "train-world: the cascade, coarse first:"
-echo "  --weights $runs/world-1/weights.safetensors \\"
-for stage in world-2 world-3 world-4; do
-  echo "  --refine-weights $runs/$stage/weights.safetensors \\"
-done
-echo "  --refine-weights $runs/world-5/weights.safetensors --passes 7"
+echo "  --weights $runs/world-long-1/weights.safetensors \\"
+echo "  --refine-weights $runs/world-2/weights.safetensors \\"
+echo "  --refine-weights $runs/world-3/weights.safetensors \\"
+echo "  --refine-weights $runs/world-long-4/weights.safetensors \\"
+echo "  --refine-weights $runs/world-long-5/weights.safetensors --passes 7"
