@@ -1022,6 +1022,17 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
             .output()
             .unwrap();
         assert!(o.status.success() && png.exists(), "{name}: {o:?}");
+        // dataset stats reads the layout too; what such data cannot tell prints as n/a.
+        let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .args(["dataset", "stats", "--layout", name, "--sequence", "s"])
+            .arg(&root)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{name}: {o:?}");
+        if layout != Layout::Odometry {
+            assert!(text.contains("| n/a | n/a |"), "{name}: {text}");
+        }
     }
     for refused in [&["--flow", "oracle"][..], &["--init", "1,0,0,0,0,0"]] {
         let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))

@@ -49,7 +49,7 @@ for line in "${stages[@]}"; do
   train_stage "$stage" "$runs/$stage" "weights/$init.safetensors"
 done
 for n in 1 4 5; do
-  train_stage "configs/world-long-$n.toml" "$runs/world-long-$n" "$runs/world-$n/weights.safetensors"
+  train_stage "world-long-$n" "$runs/world-long-$n" "$runs/world-$n/weights.safetensors"
 done
 
 # The cascade validation chose (docs/results.md): the second round's stages 1, 4, 5.

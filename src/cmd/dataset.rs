@@ -1,10 +1,11 @@
 //! `dataset make` and `dataset stats`.
 use crate::progress::bar;
-use anyhow::Result;
+use anyhow::{bail, Result};
 use clap::Subcommand;
 use std::path::PathBuf;
+use unicalib_core::io::frame::Layout;
 use unicalib_sim::dataset::{
-    make_dataset, sequence_folders, sequence_stats, Recipe, SequenceStats, Shard,
+    make_dataset, sequence_folders, sequence_stats, sequence_stats_in, Recipe, SequenceStats, Shard,
 };
 
 #[derive(Subcommand)]
@@ -23,6 +24,13 @@ pub enum DatasetCommand {
     /// consistency of a dataset or sequence folder.
     Stats {
         dir: PathBuf,
+        /// The data's layout (default: a rendered dataset or sequence, else told from the
+        /// files); figures the layout's data cannot give print as n/a.
+        #[arg(long, value_enum)]
+        layout: Option<Layout>,
+        /// KITTI-360's sequence folder name.
+        #[arg(long)]
+        sequence: Option<String>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -32,10 +40,29 @@ pub enum DatasetCommand {
 pub fn run(c: &DatasetCommand) -> Result<()> {
     match c {
         DatasetCommand::Make { recipe, out, shard } => make(recipe, out, *shard),
-        DatasetCommand::Stats { dir, json } => {
+        DatasetCommand::Stats {
+            dir,
+            layout,
+            sequence,
+            json,
+        } => {
+            let layout = match (*layout, Layout::detect(dir)) {
+                (Some(l), _) | (None, Some(l)) => l,
+                // A unicalib dataset (sequences/NN) is odometry sequences.
+                (None, None) if sequence_folders(dir).is_ok() => Layout::Odometry,
+                (None, None) => bail!(
+                    "{} is no dataset or sequence, and its layout cannot be told from its files: pass --layout",
+                    dir.display()
+                ),
+            };
             let mut all = vec![];
-            for f in sequence_folders(dir)? {
-                all.push(sequence_stats(&f)?);
+            match layout {
+                Layout::Odometry => {
+                    for f in sequence_folders(dir)? {
+                        all.push(sequence_stats(&f)?);
+                    }
+                }
+                other => all.push(sequence_stats_in(other, dir, sequence.as_deref())?),
             }
             match json {
                 true => println!("{}", serde_json::to_string_pretty(&all)?),
@@ -90,20 +117,20 @@ fn print_stats(all: &[SequenceStats]) {
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for s in all {
         println!(
-            "| {} | {} | {:.0} ({}-{}) | {} | {:.2}% | {:.2}% | {} | {} | {:.2}% | {:.2}% | {:.2}% |",
+            "| {} | {} | {:.0} ({}-{}) | {} | {} | {} | {} | {} | {} | {} | {} |",
             s.folder,
             s.frames,
             s.points_per_sweep_mean,
             s.points_per_sweep_min,
             s.points_per_sweep_max,
-            s.rings,
-            100.0 * s.dynamic_point_fraction,
-            100.0 * s.dynamic_pixel_fraction,
+            s.rings.map_or("n/a".into(), |r| r.to_string()),
+            percent(s.dynamic_point_fraction),
+            percent(s.dynamic_pixel_fraction),
             percent(s.hidden_from_camera_fraction),
             percent(s.hidden_from_lidar_fraction),
-            100.0 * s.consistency_agree,
-            100.0 * s.consistency_edge,
-            100.0 * s.consistency_disagree
+            percent(s.consistency_agree),
+            percent(s.consistency_edge),
+            percent(s.consistency_disagree)
         );
     }
     for s in all {

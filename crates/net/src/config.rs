@@ -15,6 +15,18 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ("world-3", include_str!("../../../configs/world-3.toml")),
     ("world-4", include_str!("../../../configs/world-4.toml")),
     ("world-5", include_str!("../../../configs/world-5.toml")),
+    (
+        "world-long-1",
+        include_str!("../../../configs/world-long-1.toml"),
+    ),
+    (
+        "world-long-4",
+        include_str!("../../../configs/world-long-4.toml"),
+    ),
+    (
+        "world-long-5",
+        include_str!("../../../configs/world-long-5.toml"),
+    ),
     ("cpu", include_str!("../../../configs/cpu.toml")),
     (
         "cpu-variety",

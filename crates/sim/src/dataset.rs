@@ -15,6 +15,7 @@ use crate::scene::generate::WorldParams;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use unicalib_core::io::frame::Layout;
 use unicalib_core::io::sequence::SequenceLayout;
 
 /// A recipe: which worlds and rigs make up a dataset.
@@ -271,11 +272,15 @@ pub struct SequenceStats {
     pub points_per_sweep_mean: f64,
     pub points_per_sweep_min: usize,
     pub points_per_sweep_max: usize,
-    pub rings: usize,
+    /// Rings that returned, where the data says each point's ring (`velodyne_meta/`); `None`
+    /// (printed n/a) for data without it, as a user's KITTI scans.
+    pub rings: Option<usize>,
     /// Counts of returns by range: 0-10, 10-20, ..., 90-100, >100 m.
     pub range_histogram: [u64; 11],
-    pub dynamic_point_fraction: f64,
-    pub dynamic_pixel_fraction: f64,
+    /// Points on moving objects, where the data has per-point instance ids; `None` otherwise.
+    pub dynamic_point_fraction: Option<f64>,
+    /// Pixels on moving objects, where the data has instance masks (`instance_2/`).
+    pub dynamic_pixel_fraction: Option<f64>,
     /// Of the points that land on a camera pixel with depth: agree with the GT depth under
     /// them, lie on a silhouette, or disagree (moving objects, parallax occlusion).
     /// Fraction of the LiDAR points inside the camera's field of view that the camera cannot
@@ -290,9 +295,10 @@ pub struct SequenceStats {
     /// Why the two hidden fractions are not measured, when they are not (no `sequence.json`,
     /// as in a user's KITTI data; a scene that no longer loads; no per-point metadata).
     pub hidden_not_measured: Option<String>,
-    pub consistency_agree: f64,
-    pub consistency_edge: f64,
-    pub consistency_disagree: f64,
+    /// `None` where the data has no ground-truth camera depth to compare with.
+    pub consistency_agree: Option<f64>,
+    pub consistency_edge: Option<f64>,
+    pub consistency_disagree: Option<f64>,
     /// The sequence's rig, from `sequence.json` (absent for a user's KITTI data).
     pub rig: Option<RigSummary>,
 }
@@ -355,33 +361,53 @@ pub fn sequence_folders(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
+/// The statistics of a rendered (or KITTI odometry) sequence folder.
 pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
+    sequence_stats_in(Layout::Odometry, folder, None)
+}
+
+/// The statistics of the data at `root` in `layout` (the arguments of `read_frame`). Only
+/// unicalib's own sequences (odometry layout with side files) have rings, moving objects,
+/// ground-truth depth and a scene: for other data those figures are `None`.
+pub fn sequence_stats_in(
+    data_layout: Layout,
+    folder: &Path,
+    sequence: Option<&str>,
+) -> Result<SequenceStats> {
     use unicalib_core::io::{
-        images::read_depth_exr, images::read_u16_png, kitti::read_velodyne_bin,
-        point_meta::read_point_meta,
+        images::read_depth_exr, images::read_u16_png, point_meta::read_point_meta,
     };
     let layout = SequenceLayout::new(folder);
-    let n = layout.frame_count()?;
+    let odometry = data_layout == Layout::Odometry;
+    let n = match odometry {
+        true => layout.frame_count()?,
+        false => data_layout.frame_count(folder, sequence, 1 << 20),
+    };
+    if n == 0 {
+        bail!(
+            "{} has no frames in the {data_layout:?} layout",
+            folder.display()
+        );
+    }
     let (mut counts, mut hist, mut rings) = (vec![], [0u64; 11], std::collections::BTreeSet::new());
     let (mut dyn_pts, mut all_pts, mut dyn_px, mut all_px) = (0u64, 0u64, 0u64, 0u64);
     let (mut agree, mut edge, mut vis, mut dis) = (0usize, 0usize, 0usize, 0usize);
     // The ray-cast parallax figures, or why they cannot be measured.
-    let mut parallax = Parallax::new(&layout);
+    let mut parallax = match odometry {
+        true => Parallax::new(&layout),
+        false => Err(format!("{data_layout:?} data has no scene to ray cast in")),
+    };
     let mut hidden_counts = ParallaxCounts::default();
+    let (mut with_meta, mut with_mask) = (0u32, 0u32);
     for f in 0..n {
-        let frame = unicalib_core::io::frame::read_frame(
-            unicalib_core::io::frame::Layout::Odometry,
-            folder,
-            f,
-            None,
-        )?;
-        let pts = read_velodyne_bin(&layout.velodyne(f))?;
+        let frame = unicalib_core::io::frame::read_frame(data_layout, folder, f, sequence)?;
+        let pts = &frame.points;
         counts.push(pts.len());
-        for p in &pts {
+        for p in pts {
             let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
             hist[((r / 10.0) as usize).min(10)] += 1;
         }
-        let meta = if layout.velodyne_meta(f).exists() {
+        let meta = if odometry && layout.velodyne_meta(f).exists() {
             let m = read_point_meta(&layout.velodyne_meta(f))?;
             if m.len() != pts.len() {
                 bail!(
@@ -400,11 +426,12 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
             m.iter().map(|x| x.instance).collect()
         });
         if let Some(m) = &meta {
+            with_meta += 1;
             rings.extend(m.iter().map(|x| x.ring));
             dyn_pts += m.iter().filter(|x| x.instance != 0).count() as u64;
         }
         all_pts += pts.len() as u64;
-        let depth = if layout.depth(f).exists() {
+        let depth = if odometry && layout.depth(f).exists() {
             // `read_frame` has checked the maps' sizes against the image.
             Some(read_depth_exr(&layout.depth(f))?)
         } else {
@@ -413,7 +440,7 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         if let Ok(px) = &parallax {
             let counted = match &meta {
                 Some(m) => px
-                    .frame(f, &pts, m, depth.as_ref().map(|(w, h, d)| (*w, *h, &d[..])))
+                    .frame(f, pts, m, depth.as_ref().map(|(w, h, d)| (*w, *h, &d[..])))
                     .map_err(|e| format!("frame {f}: {e:#}")),
                 None => Err(format!(
                     "frame {f} has no {}",
@@ -427,11 +454,12 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         }
         if let (Some((_, _, depth)), true) = (&depth, layout.instance(f).exists()) {
             let (_, _, mask) = read_u16_png(&layout.instance(f))?;
+            with_mask += 1;
             dyn_px += mask.iter().filter(|&&v| v != 0).count() as u64;
             all_px += mask.len() as u64;
             if let Some(ext) = frame.cam_from_lidar {
                 let r = unicalib_core::check::depth_consistency(
-                    &pts,
+                    pts,
                     &ids,
                     &frame.camera,
                     &ext,
@@ -447,7 +475,9 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
             }
         }
     }
-    let v = vis.max(1) as f64;
+    // A figure the data cannot give is None, not 0: every frame must have what it needs.
+    let v = vis as f64;
+    let share = |a: usize| (vis > 0).then(|| a as f64 / v);
     let ((hidden, hidden_px), hidden_not_measured) = match &parallax {
         Ok(_) => (hidden_counts.fractions(), None),
         Err(why) => ((None, None), Some(why.clone())),
@@ -458,16 +488,16 @@ pub fn sequence_stats(folder: &Path) -> Result<SequenceStats> {
         points_per_sweep_mean: counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64,
         points_per_sweep_min: counts.iter().copied().min().unwrap_or(0),
         points_per_sweep_max: counts.iter().copied().max().unwrap_or(0),
-        rings: rings.len(),
+        rings: (with_meta == n).then_some(rings.len()),
         range_histogram: hist,
-        dynamic_point_fraction: dyn_pts as f64 / all_pts.max(1) as f64,
-        dynamic_pixel_fraction: dyn_px as f64 / all_px.max(1) as f64,
+        dynamic_point_fraction: (with_meta == n).then(|| dyn_pts as f64 / all_pts.max(1) as f64),
+        dynamic_pixel_fraction: (with_mask == n).then(|| dyn_px as f64 / all_px.max(1) as f64),
         hidden_from_camera_fraction: hidden,
         hidden_from_lidar_fraction: hidden_px,
         hidden_not_measured,
-        consistency_agree: agree as f64 / v,
-        consistency_edge: edge as f64 / v,
-        consistency_disagree: dis as f64 / v,
+        consistency_agree: share(agree),
+        consistency_edge: share(edge),
+        consistency_disagree: share(dis),
         rig: unicalib_core::io::sequence::SequenceInfo::read(&layout)
             .ok()
             .and_then(|info| RigSummary::of(&info)),
