@@ -116,7 +116,10 @@ fn render_then_overlay() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let pts = unicalib_core::io::export::read_points(&dir.path().join("scan.pcd")).unwrap();
+    let (pts, fields) =
+        unicalib_core::io::export::read_points(&dir.path().join("scan.pcd")).unwrap();
+    // A render has rings, times and ids: they are exported.
+    assert_eq!(fields, unicalib_core::io::export::Fields::WithMeta);
     assert_eq!(
         pts.len() * 16,
         std::fs::metadata(seq.join("velodyne/000001.bin"))

@@ -1033,6 +1033,32 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
         if layout != Layout::Odometry {
             assert!(text.contains("| n/a | n/a |"), "{name}: {text}");
         }
+        // export too; the scans have no rings, times or ids, so the file has no such fields.
+        let ply = dir.path().join(format!("{name}.ply"));
+        let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .args([
+                "export",
+                "--layout",
+                name,
+                "--sequence",
+                "s",
+                "--format",
+                "ply",
+            ])
+            .arg("--data")
+            .arg(&root)
+            .arg("--out")
+            .arg(&ply)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{name}: {o:?}");
+        let (points, fields) = unicalib_core::io::export::read_points(&ply).unwrap();
+        assert_eq!(points.len(), frame.points.len(), "{name}");
+        assert_eq!(
+            fields,
+            unicalib_core::io::export::Fields::Measured,
+            "{name}"
+        );
     }
     for refused in [&["--flow", "oracle"][..], &["--init", "1,0,0,0,0,0"]] {
         let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))

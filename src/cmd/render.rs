@@ -53,9 +53,16 @@ pub struct OverlayArgs {
 
 #[derive(clap::Args)]
 pub struct ExportArgs {
-    /// Sequence folder written by `unicalib render`.
+    /// The data: a sequence folder (`unicalib render`'s or KITTI odometry), a raw drive, an
+    /// object split or the KITTI-360 root.
     #[arg(long)]
     data: PathBuf,
+    /// The data's layout (default: told from its files, else odometry).
+    #[arg(long, value_enum)]
+    layout: Option<Layout>,
+    /// KITTI-360's sequence folder name.
+    #[arg(long)]
+    sequence: Option<String>,
     #[arg(long, default_value_t = 0)]
     frame: u32,
     #[arg(long, value_enum)]
@@ -102,7 +109,15 @@ pub fn run_overlay(a: &OverlayArgs) -> Result<()> {
 }
 
 pub fn run_export(a: &ExportArgs) -> Result<()> {
-    export(&a.data, a.frame, a.format, &a.out)
+    let layout = (a.layout.or_else(|| Layout::detect(&a.data))).unwrap_or(Layout::Odometry);
+    export(
+        &a.data,
+        layout,
+        a.sequence.as_deref(),
+        a.frame,
+        a.format,
+        &a.out,
+    )
 }
 
 pub fn run_demo(a: &DemoArgs) -> Result<()> {
@@ -256,11 +271,21 @@ fn overlay(
     Ok(())
 }
 
-fn export(data: &Path, frame: u32, format: ExportFormat, out: &Path) -> Result<()> {
-    let layout = SequenceLayout::new(data);
-    let pts = unicalib_core::io::kitti::read_velodyne_bin(&layout.velodyne(frame))?;
-    let meta_path = layout.velodyne_meta(frame);
-    let meta = if meta_path.exists() {
+/// A frame's scan as PLY or PCD: ring, time and instance id only where the data has them
+/// (unicalib's `velodyne_meta/`), else x, y, z, intensity alone.
+fn export(
+    data: &Path,
+    layout: Layout,
+    sequence: Option<&str>,
+    frame: u32,
+    format: ExportFormat,
+    out: &Path,
+) -> Result<()> {
+    let pts = read_frame(layout, data, frame, sequence)
+        .with_context(|| format!("reading frame {frame} of {}", data.display()))?
+        .points;
+    let meta_path = SequenceLayout::new(data).velodyne_meta(frame);
+    let meta = if layout == Layout::Odometry && meta_path.exists() {
         let m = unicalib_core::io::point_meta::read_point_meta(&meta_path)?;
         if m.len() != pts.len() {
             bail!(
@@ -290,10 +315,19 @@ fn export(data: &Path, frame: u32, format: ExportFormat, out: &Path) -> Result<(
             }
         })
         .collect();
+    use unicalib_core::io::export::{write_pcd, write_ply, Fields};
+    let fields = match meta {
+        Some(_) => Fields::WithMeta,
+        None => Fields::Measured,
+    };
     match format {
-        ExportFormat::Ply => unicalib_core::io::export::write_ply(out, &points)?,
-        ExportFormat::Pcd => unicalib_core::io::export::write_pcd(out, &points)?,
+        ExportFormat::Ply => write_ply(out, &points, fields)?,
+        ExportFormat::Pcd => write_pcd(out, &points, fields)?,
     }
-    println!("wrote {} ({} points)", out.display(), points.len());
+    let what = match fields {
+        Fields::WithMeta => "x, y, z, intensity, ring, time, instance",
+        Fields::Measured => "x, y, z, intensity; the data has no ring, time or instance",
+    };
+    println!("wrote {} ({} points: {what})", out.display(), points.len());
     Ok(())
 }

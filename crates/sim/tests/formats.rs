@@ -157,24 +157,37 @@ fn ply_and_pcd_round_trip() {
     let rig = cfg.build_rig(&scene).unwrap();
     let scan = unicalib_sim::render::scan_rig(&scene, &rig, 2, 0);
     let dir = tempfile::tempdir().unwrap();
-    for name in ["a.ply", "a.pcd"] {
-        let p = dir.path().join(name);
-        if name.ends_with("ply") {
-            unicalib_core::io::export::write_ply(&p, &scan.points).unwrap();
-        } else {
-            unicalib_core::io::export::write_pcd(&p, &scan.points).unwrap();
+    use unicalib_core::io::export::{read_points, write_pcd, write_ply, Fields};
+    for fields in [Fields::WithMeta, Fields::Measured] {
+        for name in ["a.ply", "a.pcd"] {
+            let p = dir.path().join(name);
+            if name.ends_with("ply") {
+                write_ply(&p, &scan.points, fields).unwrap();
+            } else {
+                write_pcd(&p, &scan.points, fields).unwrap();
+            }
+            let (back, got) = read_points(&p).unwrap();
+            assert_eq!(got, fields, "{name}");
+            let expected: Vec<_> = (scan.points.iter())
+                .map(|q| match fields {
+                    Fields::WithMeta => *q,
+                    // Without the fields the file says nothing of them.
+                    Fields::Measured => unicalib_core::measurement::LidarPoint {
+                        ring: 0,
+                        time: 0.0,
+                        instance: 0,
+                        ..*q
+                    },
+                })
+                .collect();
+            assert_eq!(back, expected, "{name} {fields:?}");
+            let bytes = std::fs::read(&p).unwrap();
+            std::fs::write(&p, &bytes[..bytes.len() - 7]).unwrap();
+            assert!(read_points(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("truncated"));
         }
-        assert_eq!(
-            unicalib_core::io::export::read_points(&p).unwrap(),
-            scan.points,
-            "{name}"
-        );
-        let bytes = std::fs::read(&p).unwrap();
-        std::fs::write(&p, &bytes[..bytes.len() - 7]).unwrap();
-        assert!(unicalib_core::io::export::read_points(&p)
-            .unwrap_err()
-            .to_string()
-            .contains("truncated"));
     }
 }
 
