@@ -271,7 +271,7 @@ impl Run<'_> {
                     .cam_from_lidar
                     .context("the data's calibration gives no ground truth")?;
                 let p = match &self.initial {
-                    Initial::Perturbed(p) => p.clone(),
+                    Initial::Perturbed(p) => *p,
                     // T_init = dT^-1 T_gt, so dT = T_gt T_init^-1.
                     Initial::Given(t) => Perturbation::from_se3(&(gt * t.inverse())),
                     Initial::DataCalibration => unreachable!("--gt always has an initial guess"),

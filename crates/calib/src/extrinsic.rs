@@ -78,7 +78,7 @@ pub fn parse_extrinsic(text: &str) -> Result<Se3, ExtrinsicError> {
     }
     let path = Path::new(text);
     if path.is_file() {
-        return Ok(CalibrationRecord::read(path)?.cam_from_lidar()?);
+        return CalibrationRecord::read(path)?.cam_from_lidar();
     }
     let v = numbers(text, text)?;
     match v.len() {
