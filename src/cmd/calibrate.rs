@@ -351,14 +351,8 @@ impl Run<'_> {
         let (mut read, mut held, mut p) = (vec![], vec![], None);
         for &i in frames {
             let (f, pi, cf) = self.read(i)?;
-            // One initial guess for the rig: every frame's must be the first's.
-            if let Some(p0) = &p {
-                let d = pi.initial_extrinsic(&Se3::IDENTITY).inverse()
-                    * Perturbation::initial_extrinsic(p0, &Se3::IDENTITY);
-                if d.angle() > 1e-9 || d.translation.length() > 1e-9 {
-                    bail!("--joint: frame {i}'s calibration differs from frame {}'s; calibrate them apart", frames[0]);
-                }
-            }
+            // Frames of one rig share the reference and so the perturbation; the pipeline
+            // refuses frames that do not (PipelineError::NotOneRig).
             p.get_or_insert(pi);
             read.push((i, f));
             held.push(cf?);

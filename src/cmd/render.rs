@@ -281,9 +281,10 @@ fn export(
     format: ExportFormat,
     out: &Path,
 ) -> Result<()> {
-    let pts = read_frame(layout, data, frame, sequence)
-        .with_context(|| format!("reading frame {frame} of {}", data.display()))?
-        .points;
+    // The scan alone: the image and calibration are not needed to export it.
+    let pts =
+        unicalib_core::io::kitti::read_velodyne_bin(&layout.velodyne_path(data, frame, sequence))
+            .with_context(|| format!("reading frame {frame} of {}", data.display()))?;
     let meta_path = SequenceLayout::new(data).velodyne_meta(frame);
     let meta = if layout == Layout::Odometry && meta_path.exists() {
         let m = unicalib_core::io::point_meta::read_point_meta(&meta_path)?;

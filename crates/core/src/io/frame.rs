@@ -86,6 +86,18 @@ impl Layout {
         }
     }
 
+    /// Frame `index`'s scan, where [`read_frame`] looks for it.
+    pub fn velodyne_path(self, root: &Path, index: u32, sequence: Option<&str>) -> PathBuf {
+        match self {
+            Layout::Odometry | Layout::Object => root.join(format!("velodyne/{index:06}.bin")),
+            Layout::Raw => root.join(format!("velodyne_points/data/{index:010}.bin")),
+            Layout::Kitti360 => root.join(format!(
+                "data_3d_raw/{}/velodyne_points/data/{index:010}.bin",
+                sequence.unwrap_or("")
+            )),
+        }
+    }
+
     /// How many frames the dataset has: its images numbered from 0 without a gap (at most
     /// `limit`, so a huge folder is not walked to the end).
     pub fn frame_count(self, root: &Path, sequence: Option<&str>, limit: u32) -> u32 {
@@ -274,8 +286,8 @@ pub fn read_frame(
                 None
             };
             let frame = load(
-                root.join(format!("image_2/{index:06}.png")),
-                root.join(format!("velodyne/{index:06}.bin")),
+                layout.image_path(root, index, sequence),
+                layout.velodyne_path(root, index, sequence),
                 &p2,
                 tr,
                 t,
@@ -316,8 +328,8 @@ pub fn read_frame(
                 None
             };
             load(
-                root.join(format!("image_02/data/{index:010}.png")),
-                root.join(format!("velodyne_points/data/{index:010}.bin")),
+                layout.image_path(root, index, sequence),
+                layout.velodyne_path(root, index, sequence),
                 &p2,
                 r_rect * velo,
                 ts,
@@ -335,8 +347,8 @@ pub fn read_frame(
                 "Tr_velo_to_cam",
             )?;
             load(
-                root.join(format!("image_2/{index:06}.png")),
-                root.join(format!("velodyne/{index:06}.bin")),
+                layout.image_path(root, index, sequence),
+                layout.velodyne_path(root, index, sequence),
                 &p2,
                 r0 * tr,
                 None,
@@ -371,12 +383,8 @@ pub fn read_frame(
             let m: [f64; 12] = std::array::from_fn(|i| v[i]);
             let velo_from_cam0 = rigid(&m, &c2v_path, "cam_to_velo")?;
             load(
-                root.join(format!(
-                    "data_2d_raw/{seq}/image_00/data_rect/{index:010}.png"
-                )),
-                root.join(format!(
-                    "data_3d_raw/{seq}/velodyne_points/data/{index:010}.bin"
-                )),
+                layout.image_path(root, index, Some(seq)),
+                layout.velodyne_path(root, index, Some(seq)),
                 &p0,
                 r_rect * velo_from_cam0.inverse(),
                 None,
