@@ -2,7 +2,7 @@
 # Both install CPU libtorch into .deps/ first (once; tools/setup-libtorch.sh).
 CARGO ?= cargo
 
-.PHONY: setup setup-gpu selftest demo stress test bench train-cascade setup-cuda build-cuda test-cuda
+.PHONY: setup setup-gpu selftest demo stress test bench train-cascade setup-cuda build-cuda test-cuda fuzz
 
 # The CUDA build (for `--device cuda` on a machine with an NVIDIA driver): the same wheel's
 # libtorch_cuda.so and its CUDA 13 libraries (about 3 GB more in .deps/), built into its own
@@ -44,6 +44,12 @@ test: setup-gpu
 # The default cascade's whole stage chain (tools/train-cascade.sh; resumes): about 7 hours.
 train-cascade: setup
 	bash tools/train-cascade.sh runs/cascade
+
+# The fuzzing campaign (tools/fuzz.sh; docs/hardening.md): each cargo-fuzz target for
+# FUZZ_SECONDS (600) on nightly; figures in out/fuzz/summary.jsonl.
+FUZZ_SECONDS ?= 600
+fuzz:
+	FUZZ_SECONDS=$(FUZZ_SECONDS) bash tools/fuzz.sh
 
 bench: setup
 	$(CARGO) run --release --quiet -- bench render

@@ -116,3 +116,27 @@ fn a_scan_file_beyond_any_sweep_is_refused_without_reading_it() {
         .to_string()
         .contains("multiple of 16"));
 }
+
+/// Found by the kitti_bin fuzz target: a side file whose point count times 8 bytes wraps
+/// (an overflow panic with debug assertions, before the checked arithmetic).
+#[test]
+fn a_point_side_file_whose_count_overflows_is_refused() {
+    use unicalib_core::io::point_meta::{point_meta_count, read_point_meta};
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("000000.bin");
+    let crash = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/regressions/kitti_bin/meta_count_overflow");
+    // The fuzz input behind its selector byte, and the extreme counts by hand.
+    let fuzzed = std::fs::read(crash).unwrap()[1..].to_vec();
+    for count in [u64::MAX, (1 << 61) - 1, 1 << 61] {
+        let mut bytes = b"UCLMETA1".to_vec();
+        bytes.extend(count.to_le_bytes());
+        bytes.extend([0u8; 24]);
+        for b in [bytes, fuzzed.clone()] {
+            std::fs::write(&p, &b).unwrap();
+            let e = read_point_meta(&p).unwrap_err().to_string();
+            assert!(e.contains("points") || e.contains("bad header"), "{e}");
+            assert!(point_meta_count(&p).is_err());
+        }
+    }
+}

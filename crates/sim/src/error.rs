@@ -30,6 +30,8 @@ pub enum SceneError {
     },
     #[error("node {node}: {reason}")]
     Node { node: usize, reason: String },
+    #[error("skinned mesh {mesh}: {reason}")]
+    Skin { mesh: usize, reason: String },
     #[error("scene {path} has no triangle geometry")]
     Empty { path: PathBuf },
     #[error("scene has no node named {name:?}")]

@@ -329,3 +329,66 @@ fn bundled_scenes_match_the_generator() {
         }
     }
 }
+
+/// Found by the gltf fuzz target: a vertex at 7e22 m passed to the BVH builder, whose box
+/// arithmetic overflowed (an assertion in obvhs). A file's vertex beyond 1e7 m is an error;
+/// triangles that transforms carry beyond it are left out.
+#[test]
+fn vertices_beyond_ten_thousand_km_are_refused_or_left_out() {
+    let crash =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/regressions/gltf/vertex_at_7e22");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("crash.glb");
+    std::fs::copy(crash, &p).unwrap();
+    let e = load_gltf(&p).err().expect("refused");
+    assert!(
+        matches!(&e, SceneError::Accessor { reason, .. } if reason.contains("lies beyond 10000000 m")),
+        "{e:?}"
+    );
+    // A node scaling a unit triangle by 1e30: nothing usable is left.
+    let bin: Vec<u8> = [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bin)
+    );
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "scale": [1e30, 1e30, 1e30]}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0,0,0], "max": [1,1,0]}],
+        "bufferViews": [{"buffer": 0, "byteLength": bin.len()}],
+        "buffers": [{"byteLength": bin.len(), "uri": uri}]
+    });
+    let p = dir.path().join("huge.gltf");
+    std::fs::write(&p, doc.to_string()).unwrap();
+    assert!(matches!(load_gltf(&p), Err(SceneError::Empty { .. })));
+}
+
+/// Found by the gltf fuzz target: an animation channel aimed at a node past the file's nodes
+/// (or at an unknown property) passes gltf-json's validation and panicked in the gltf crate.
+#[test]
+fn an_animation_channel_aimed_past_the_nodes_is_an_error() {
+    let crash = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/regressions/gltf/channel_target_past_nodes");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("crash.glb");
+    std::fs::copy(crash, &p).unwrap();
+    let e = load_gltf(&p).err().expect("refused");
+    assert!(matches!(&e, SceneError::Animation { .. }), "{e:?}");
+    let p = copy_bundled(dir.path());
+    for (field, value, says) in [
+        ("node", json!(100000), "targets node 100000"),
+        ("path", json!("colour"), "unknown property"),
+    ] {
+        edit_json(&p, |v| {
+            v["animations"][0]["channels"][0]["target"][field] = value.clone()
+        });
+        let e = load_gltf(&p).err().expect("refused").to_string();
+        assert!(e.contains(says), "{e}");
+        let _ = copy_bundled(dir.path());
+    }
+}

@@ -6,4 +6,5 @@ pub mod frame;
 pub mod images;
 pub mod kitti;
 pub mod point_meta;
+pub mod safetensors;
 pub mod sequence;

@@ -58,8 +58,8 @@ pub fn read_point_meta(path: &Path) -> Result<Vec<PointMeta>, IoError> {
             "not a unicalib point side file (bad header)",
         ));
     }
-    let n = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
-    if bytes.len() != 16 + n.saturating_mul(8) {
+    let n = u64::from_le_bytes(bytes[8..16].try_into().unwrap());
+    if n.checked_mul(8).and_then(|b| b.checked_add(16)) != Some(bytes.len() as u64) {
         return Err(IoError::format(
             path,
             format!(

@@ -3,19 +3,24 @@
 //! What is read: the default scene's node hierarchy with TRS or matrix transforms; triangle
 //! primitives (TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN; indexed or not); base colour factor and
 //! texture (UV set 0); `extras.lidar_reflectivity` on materials; translation, rotation and
-//! scale animation channels. What is skipped with a warning: points and lines, morph-target
-//! weights, unreadable textures (the material falls back to its factor). What is an error:
+//! scale animation channels; skins (every JOINTS_n / WEIGHTS_n set, inverse bind matrices),
+//! rendered by linear-blend skinning ([`super::skin`]). What is skipped with a warning: points
+//! and lines, unreadable textures (the material falls back to its factor). What is an error:
 //! unparsable JSON, missing or truncated buffers, accessors that point outside their buffers,
-//! indices past the vertex count, bad animation keys, a scene without triangles.
+//! indices past the vertex count, bad animation keys, a skin whose joints lie outside the scene
+//! or whose weights do not sum to one, morph targets with a nonzero or animated weight (not
+//! rendered: refused rather than drawn in a shape the file does not mean; at weight 0 they
+//! are left out with a warning), a scene without triangles.
 //!
 //! glTF is Y-up; unicalib's world is Z-up (see the crate docs): every root node is placed below
 //! a fixed rotation of +90 degrees about x, so a glTF point (x, y, z) lands at (x, -z, y).
 use super::animation::{Channel, Interpolation, Keys, Trs};
 use super::material::{Material, Texture};
-use super::mesh::TriAttr;
+use super::mesh::{TriAttr, MAX_COORDINATE};
+use super::skin::{SkinnedMeshData, INFLUENCES_PER_SET};
 use super::{MeshData, Node, Scene, SceneBuilder};
 use crate::error::SceneError;
-use glam::{Affine3A, Quat, Vec2, Vec3, Vec3A};
+use glam::{Affine3A, Mat4, Quat, Vec2, Vec3, Vec3A};
 use gltf::mesh::Mode;
 use obvhs::triangle::Triangle;
 use std::path::Path;
@@ -54,6 +59,7 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
         },
     )?;
     let doc = &gltf.document;
+    check_unvalidated(doc)?;
     let mut b = SceneBuilder::new();
     b.root = world_from_gltf();
     // What the scene is made of, byte for byte: the file, its buffers and its images.
@@ -115,6 +121,8 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
     let mut our_index = vec![None; doc.nodes().count()];
     let mut stack: Vec<(gltf::Node, Option<usize>)> = scene.nodes().map(|n| (n, None)).collect();
     let mut visited = 0usize;
+    // Skinned meshes wait for the whole hierarchy: their joints may come later.
+    let mut skinned: Vec<(gltf::Node, gltf::Skin)> = vec![];
     while let Some((node, parent)) = stack.pop() {
         visited += 1;
         if our_index[node.index()].is_some() || visited > 4 * our_index.len() + 16 {
@@ -142,14 +150,29 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
         });
         let me = b.nodes.len() - 1;
         our_index[node.index()] = Some(me);
-        if let Some(mesh) = node.mesh() {
-            let data = read_mesh(&mesh, &buffers, default_material, &mut b.warnings)?;
-            if !data.tris.is_empty() {
-                b.add_mesh(me, data);
+        match (node.mesh(), node.skin()) {
+            (Some(_), Some(skin)) => skinned.push((node.clone(), skin)),
+            (Some(mesh), None) => {
+                let w = node.weights().or(mesh.weights()).unwrap_or(&[]);
+                let v = read_mesh(&mesh, &buffers, default_material, false, w, &mut b.warnings)?;
+                if !v.corners.is_empty() {
+                    b.add_mesh(me, v.rigid());
+                }
             }
+            _ => {}
         }
         for child in node.children() {
             stack.push((child, Some(me)));
+        }
+    }
+
+    for (node, skin) in skinned {
+        let mesh = node.mesh().expect("collected with a mesh");
+        let w = node.weights().or(mesh.weights()).unwrap_or(&[]);
+        let v = read_mesh(&mesh, &buffers, default_material, true, w, &mut b.warnings)?;
+        if !v.corners.is_empty() {
+            let data = read_skin(&node, &skin, v, &buffers, &our_index)?;
+            b.add_skinned_mesh(data);
         }
     }
 
@@ -186,11 +209,9 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
                     Keys::Rotation(it.into_f32().map(Quat::from_array).collect())
                 }
                 Some(ReadOutputs::MorphTargetWeights(_)) => {
-                    b.warnings.push(format!(
-                        "animation {} channel {ci}: morph-target weights are not supported, skipped",
-                        anim.index()
+                    return Err(err(
+                        "animates morph-target weights, which unicalib does not render".into(),
                     ));
-                    continue;
                 }
                 None => return Err(err("no key values".into())),
             };
@@ -202,6 +223,32 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
     let bytes: Vec<u8> = digest.iter().flat_map(|d| d.to_le_bytes()).collect();
     scene.source_digest = fnv1a64(&bytes);
     Ok(scene)
+}
+
+/// Checks what gltf-json's validation leaves out and the gltf crate then unwraps: an animation
+/// channel's target node and property.
+fn check_unvalidated(doc: &gltf::Document) -> Result<(), SceneError> {
+    let json = doc.as_json();
+    for (animation, a) in json.animations.iter().enumerate() {
+        for (channel, c) in a.channels.iter().enumerate() {
+            let err = |reason: String| SceneError::Animation {
+                animation,
+                channel,
+                reason,
+            };
+            let node = c.target.node.value();
+            if node >= json.nodes.len() {
+                return Err(err(format!(
+                    "targets node {node}; the file has {}",
+                    json.nodes.len()
+                )));
+            }
+            if matches!(c.target.path, gltf::json::validation::Checked::Invalid) {
+                return Err(err("targets an unknown property".into()));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Checks that an accessor's bytes lie inside its buffer view and the view inside its buffer,
@@ -298,14 +345,58 @@ fn check_view(view: &gltf::buffer::View, buffers: &[gltf::buffer::Data]) -> Resu
     Ok(())
 }
 
+/// A mesh's primitives merged: vertices, triangles by vertex index, and for a skinned mesh the
+/// joint influences of every vertex.
+#[derive(Default)]
+struct MeshVertices {
+    positions: Vec<Vec3A>,
+    corners: Vec<[u32; 3]>,
+    attrs: Vec<TriAttr>,
+    /// (joint slot, weight) sets of four per vertex, `sets` of them.
+    influences: Vec<[(u16, f32); INFLUENCES_PER_SET]>,
+    sets: usize,
+}
+
+impl MeshVertices {
+    /// The triangles themselves, for a mesh its node places rigidly.
+    fn rigid(self) -> MeshData {
+        let p = &self.positions;
+        let tris = (self.corners.iter())
+            .map(|c| Triangle {
+                v0: p[c[0] as usize],
+                v1: p[c[1] as usize],
+                v2: p[c[2] as usize],
+            })
+            .collect();
+        MeshData {
+            tris,
+            attrs: self.attrs,
+        }
+    }
+}
+
 fn read_mesh(
     mesh: &gltf::Mesh,
     buffers: &[gltf::buffer::Data],
     default_material: u32,
+    skinned: bool,
+    morph_weights: &[f32],
     warnings: &mut Vec<String>,
-) -> Result<MeshData, SceneError> {
-    let mut out = MeshData::default();
+) -> Result<MeshVertices, SceneError> {
+    let mut out = MeshVertices::default();
     let mesh_name = mesh.name().map(str::to_string);
+    let acc_err = |acc: &gltf::Accessor, reason: String| SceneError::Accessor {
+        accessor: acc.index(),
+        mesh: mesh_name.clone(),
+        reason,
+    };
+    // Sets of joint influences: the most any triangle primitive of the mesh has.
+    let sets_of = |prim: &gltf::Primitive| {
+        (0..)
+            .take_while(|&s| prim.get(&gltf::Semantic::Joints(s)).is_some())
+            .count()
+    };
+    out.sets = mesh.primitives().map(|p| sets_of(&p)).max().unwrap_or(0);
     for (pi, prim) in mesh.primitives().enumerate() {
         let mode = prim.mode();
         if !matches!(
@@ -324,11 +415,18 @@ fn read_mesh(
             ));
             continue;
         };
-        let acc_err = |acc: &gltf::Accessor, reason: String| SceneError::Accessor {
-            accessor: acc.index(),
-            mesh: mesh_name.clone(),
-            reason,
-        };
+        if prim.morph_targets().next().is_some() {
+            if let Some(w) = morph_weights.iter().find(|w| **w != 0.0) {
+                return Err(acc_err(
+                    &pos_acc,
+                    format!("primitive {pi} has morph targets weighted {w}: unicalib does not render morph targets"),
+                ));
+            }
+            warnings.push(format!(
+                "mesh {:?} primitive {pi}: morph targets at weight 0 left out",
+                mesh_name.as_deref().unwrap_or("unnamed")
+            ));
+        }
         check_accessor(&pos_acc, buffers).map_err(|r| acc_err(&pos_acc, r))?;
         if let Some(idx) = prim.indices() {
             check_accessor(&idx, buffers).map_err(|r| acc_err(&idx, r))?;
@@ -343,6 +441,14 @@ fn read_mesh(
             .ok_or_else(|| acc_err(&pos_acc, "positions unreadable".into()))?
             .map(Vec3A::from)
             .collect();
+        if let Some((i, v)) = (positions.iter().enumerate())
+            .find(|(_, v)| !v.is_finite() || v.abs().max_element() > MAX_COORDINATE)
+        {
+            return Err(acc_err(
+                &pos_acc,
+                format!("vertex {i} at {v} is not finite or lies beyond {MAX_COORDINATE} m"),
+            ));
+        }
         let uvs: Option<Vec<Vec2>> = reader
             .read_tex_coords(0)
             .map(|t| t.into_f32().map(Vec2::from).collect());
@@ -353,6 +459,51 @@ fn read_mesh(
                     format!("{} UVs for {} vertices", u.len(), positions.len()),
                 ));
             }
+        }
+        if skinned {
+            if sets_of(&prim) == 0 {
+                return Err(acc_err(
+                    &pos_acc,
+                    format!("primitive {pi} of a skinned mesh has no JOINTS_0 / WEIGHTS_0"),
+                ));
+            }
+            let mut rows = vec![[(0u16, 0f32); INFLUENCES_PER_SET]; positions.len() * out.sets];
+            for set in 0..sets_of(&prim) {
+                let (Some(ja), Some(wa)) = (
+                    prim.get(&gltf::Semantic::Joints(set as u32)),
+                    prim.get(&gltf::Semantic::Weights(set as u32)),
+                ) else {
+                    return Err(acc_err(
+                        &pos_acc,
+                        format!("primitive {pi}: JOINTS_{set} without WEIGHTS_{set}"),
+                    ));
+                };
+                check_accessor(&ja, buffers).map_err(|r| acc_err(&ja, r))?;
+                check_accessor(&wa, buffers).map_err(|r| acc_err(&wa, r))?;
+                let joints: Vec<[u16; 4]> = (reader.read_joints(set as u32))
+                    .ok_or_else(|| acc_err(&ja, "joints unreadable".into()))?
+                    .into_u16()
+                    .collect();
+                let weights: Vec<[f32; 4]> = (reader.read_weights(set as u32))
+                    .ok_or_else(|| acc_err(&wa, "weights unreadable".into()))?
+                    .into_f32()
+                    .collect();
+                if joints.len() != positions.len() || weights.len() != positions.len() {
+                    return Err(acc_err(
+                        &ja,
+                        format!(
+                            "{} joint and {} weight entries in set {set} for {} vertices",
+                            joints.len(),
+                            weights.len(),
+                            positions.len()
+                        ),
+                    ));
+                }
+                for (v, (j, w)) in joints.iter().zip(&weights).enumerate() {
+                    rows[v * out.sets + set] = std::array::from_fn(|k| (j[k], w[k]));
+                }
+            }
+            out.influences.extend(rows);
         }
         let indices: Vec<u32> = match reader.read_indices() {
             Some(i) => i.into_u32().collect(),
@@ -386,19 +537,112 @@ fn read_mesh(
             .material()
             .index()
             .map_or(default_material, |i| i as u32);
+        let base = u32::try_from(out.positions.len())
+            .ok()
+            .filter(|b| b.checked_add(positions.len() as u32).is_some())
+            .ok_or_else(|| acc_err(&pos_acc, "more than 2^32 vertices in one mesh".into()))?;
         for c in corners {
-            out.tris.push(Triangle {
-                v0: positions[c[0] as usize],
-                v1: positions[c[1] as usize],
-                v2: positions[c[2] as usize],
-            });
             let uv = uvs.as_ref().map_or([Vec2::ZERO; 3], |u| {
                 [u[c[0] as usize], u[c[1] as usize], u[c[2] as usize]]
             });
+            out.corners.push(c.map(|i| base + i));
             out.attrs.push(TriAttr { uv, material });
         }
+        out.positions.extend(positions);
     }
     Ok(out)
+}
+
+/// A skinned mesh's joints (as scene nodes) and inverse bind matrices, joined to its vertices.
+fn read_skin(
+    node: &gltf::Node,
+    skin: &gltf::Skin,
+    v: MeshVertices,
+    buffers: &[gltf::buffer::Data],
+    our_index: &[Option<usize>],
+) -> Result<SkinnedMeshData, SceneError> {
+    let bad = |reason: String| SceneError::Skin {
+        mesh: node.index(),
+        reason: format!(
+            "node {} ({}), skin {}: {reason}",
+            node.index(),
+            node.name().unwrap_or("unnamed"),
+            skin.index()
+        ),
+    };
+    let joints: Vec<usize> = skin
+        .joints()
+        .map(|j| {
+            our_index.get(j.index()).copied().flatten().ok_or_else(|| {
+                bad(format!(
+                    "joint node {} is not in the rendered scene",
+                    j.index()
+                ))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    if joints.is_empty() || joints.len() > u16::MAX as usize {
+        return Err(bad(format!("{} joints", joints.len())));
+    }
+    let inverse_bind: Vec<Affine3A> = match skin.inverse_bind_matrices() {
+        None => vec![Affine3A::IDENTITY; joints.len()],
+        Some(acc) => {
+            check_accessor(&acc, buffers).map_err(&bad)?;
+            if acc.count() != joints.len() {
+                return Err(bad(format!(
+                    "{} inverse bind matrices for {} joints",
+                    acc.count(),
+                    joints.len()
+                )));
+            }
+            let reader = skin.reader(|buf| buffers.get(buf.index()).map(|d| &d[..]));
+            let mats = (reader.read_inverse_bind_matrices())
+                .ok_or_else(|| bad("inverse bind matrices unreadable".into()))?;
+            mats.enumerate()
+                .map(|(i, m)| {
+                    let m = Mat4::from_cols_array_2d(&m);
+                    let last = m.row(3);
+                    if !m.is_finite() || (last - glam::Vec4::W).abs().max_element() > 1e-5 {
+                        return Err(bad(format!(
+                            "inverse bind matrix {i} is not a finite affine transform"
+                        )));
+                    }
+                    Ok(Affine3A::from_mat4(m))
+                })
+                .collect::<Result<_, _>>()?
+        }
+    };
+    // Slots whose weight is zero need not name a joint; a weighted slot must.
+    let k = v.sets * INFLUENCES_PER_SET;
+    let mut influences: Vec<(u16, f32)> = v.influences.into_iter().flatten().collect();
+    for (vi, row) in influences.chunks_exact_mut(k).enumerate() {
+        if let Some(&(j, w)) = row
+            .iter()
+            .find(|(j, w)| *w != 0.0 && *j as usize >= joints.len())
+        {
+            return Err(bad(format!(
+                "vertex {vi} weighs joint {j} ({w}) of {}",
+                joints.len()
+            )));
+        }
+        // Exporters round weights; within 1% of one they are renormalised, as viewers do.
+        let sum: f32 = row.iter().map(|(_, w)| *w).sum();
+        if row.iter().any(|(_, w)| !w.is_finite() || *w < 0.0) || (sum - 1.0).abs() > 0.01 {
+            return Err(bad(format!("vertex {vi}: weights sum to {sum}, not 1")));
+        }
+        row.iter_mut().for_each(|(_, w)| *w /= sum);
+    }
+    let data = SkinnedMeshData {
+        positions: v.positions,
+        influences,
+        influences_per_vertex: k,
+        corners: v.corners,
+        attrs: v.attrs,
+        joints,
+        inverse_bind,
+    };
+    data.validate().map_err(bad)?;
+    Ok(data)
 }
 
 /// Decodes one image; the digest of its bytes goes into `digest` (also when it does not decode).

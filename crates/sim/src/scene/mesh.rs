@@ -19,10 +19,19 @@ pub struct TriAttr {
     pub material: u32,
 }
 
-/// Whether a triangle can be hit: finite vertices and a nonzero area.
+/// The largest coordinate a usable triangle may have, metres (10,000 km). Beyond it the BVH
+/// builder's box arithmetic overflows f32; a file's own vertices are held to it on loading,
+/// this bound also catches what transforms and skinning make of them.
+pub const MAX_COORDINATE: f32 = 1e7;
+
+/// Whether a triangle can be hit: vertices within [`MAX_COORDINATE`] and a nonzero area.
 pub fn is_usable(t: &Triangle) -> bool {
-    let finite = t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite();
-    finite && (t.v1 - t.v0).cross(t.v2 - t.v0).length_squared() > 0.0
+    // (max_element skips NaN: finiteness first.)
+    let inside = |v: Vec3A| v.is_finite() && v.abs().max_element() <= MAX_COORDINATE;
+    inside(t.v0)
+        && inside(t.v1)
+        && inside(t.v2)
+        && (t.v1 - t.v0).cross(t.v2 - t.v0).length_squared() > 0.0
 }
 
 /// A mesh ready for ray queries.

@@ -6,6 +6,10 @@
 //! share one id); static geometry has instance id 0. Rays query a [`SceneState`], the dynamic
 //! transforms sampled at one time: the camera takes one state per exposure, the LiDAR one per
 //! firing column, so a moving car is where it was when each ray left the sensor.
+//!
+//! A skinned mesh ([`skin`]) is posed by its joints: static when no joint moves, otherwise
+//! posed in world space at the state's time (on a fine time grid) with the instance id of its
+//! moving joints' top-most animated ancestor.
 pub mod analytic;
 pub mod animation;
 pub mod bvh8;
@@ -13,6 +17,7 @@ pub mod generate;
 pub mod gltf_loader;
 pub mod material;
 pub mod mesh;
+pub mod skin;
 
 use crate::error::SceneError;
 use animation::{Channel, Trs};
@@ -20,6 +25,7 @@ use glam::{Affine3A, Vec2, Vec3A};
 use material::{Material, Texture};
 use mesh::{TriAttr, TriangleMesh};
 use obvhs::{ray::Ray, triangle::Triangle, BvhBuildParams};
+use skin::{PoseCache, PosedSkins, SkinnedMesh, SkinnedMeshData};
 
 pub use gltf_loader::load_gltf;
 
@@ -68,12 +74,34 @@ pub struct Hit {
 }
 
 /// Dynamic transforms sampled at one time.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct SceneState {
     pub time: f64,
     local_from_world: Vec<Affine3A>,
     /// World-space bounds of each dynamic mesh, tested before a ray is transformed.
     world_bounds: Vec<(Vec3A, Vec3A)>,
+    /// Moving skinned meshes posed at this time, in world space.
+    skins: PosedSkins,
+}
+
+impl std::fmt::Debug for SceneState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SceneState")
+            .field("time", &self.time)
+            .field("local_from_world", &self.local_from_world)
+            .field("skins", &self.skins.len())
+            .finish()
+    }
+}
+
+/// Which part of the scene a hit lies on.
+#[derive(Clone, Copy, Debug)]
+enum Part {
+    Static,
+    /// A rigid dynamic mesh, by index.
+    Rigid(usize),
+    /// A moving skinned mesh, by index.
+    Skinned(usize),
 }
 
 /// What the previous ray of a coherent sequence hit in the static geometry (the pixel to the
@@ -113,6 +141,8 @@ pub struct Scene {
     pub source_digest: u64,
     static_mesh: Option<TriangleMesh>,
     dynamic_meshes: Vec<DynamicMesh>,
+    skinned_meshes: Vec<SkinnedMesh>,
+    pose_cache: PoseCache,
     channels: Vec<Channel>,
     node_channels: Vec<Vec<usize>>,
     /// Dynamic nodes, parents before children.
@@ -128,6 +158,8 @@ pub struct Scene {
 pub struct SceneBuilder {
     pub nodes: Vec<Node>,
     pub meshes: Vec<(usize, MeshData)>,
+    /// Skinned meshes (their node's own transform plays no part: joints place them).
+    pub skinned: Vec<SkinnedMeshData>,
     pub materials: Vec<Material>,
     pub textures: Vec<Texture>,
     pub channels: Vec<Channel>,
@@ -147,6 +179,7 @@ impl SceneBuilder {
         SceneBuilder {
             nodes: vec![],
             meshes: vec![],
+            skinned: vec![],
             materials: vec![],
             textures: vec![],
             channels: vec![],
@@ -173,6 +206,10 @@ impl SceneBuilder {
 
     pub fn add_mesh(&mut self, node: usize, mesh: MeshData) {
         self.meshes.push((node, mesh));
+    }
+
+    pub fn add_skinned_mesh(&mut self, mesh: SkinnedMeshData) {
+        self.skinned.push(mesh);
     }
 
     /// Validates the graph, splits static from dynamic geometry and builds the BVHs.
@@ -243,10 +280,44 @@ impl SceneBuilder {
         // Instances: one per animated subtree root that carries geometry, ids from 1.
         let mut instances: Vec<Instance> = vec![];
         let mut instance_of_root = std::collections::HashMap::new();
+        let mut instance_id = |root: usize| -> u16 {
+            *instance_of_root.entry(root).or_insert_with(|| {
+                let id = (instances.len() + 1) as u16;
+                instances.push(Instance {
+                    id,
+                    node: root,
+                    name: self.nodes[root]
+                        .name
+                        .clone()
+                        .unwrap_or_else(|| format!("node{root}")),
+                });
+                id
+            })
+        };
         let mut static_tris = vec![];
         let mut static_attrs = vec![];
         let mut dynamic_meshes = vec![];
+        let mut skinned_meshes = vec![];
         let mut total = 0usize;
+        for (si, data) in self.skinned.into_iter().enumerate() {
+            let bad = |reason: String| SceneError::Skin { mesh: si, reason };
+            if let Some(&j) = data.joints.iter().find(|&&j| j >= n) {
+                return Err(bad(format!("joint node {j} does not exist")));
+            }
+            data.validate().map_err(bad)?;
+            total += data.corners.len();
+            match data.joints.iter().find(|&&j| dynamic[j]) {
+                None => {
+                    let rest: Vec<Affine3A> = data.joints.iter().map(|&j| rest_world[j]).collect();
+                    static_tris.extend(data.posed_triangles(&rest));
+                    static_attrs.extend(data.attrs);
+                }
+                Some(&moving) => skinned_meshes.push(SkinnedMesh {
+                    instance_id: instance_id(instance_root[moving]),
+                    data,
+                }),
+            }
+        }
         for (node, data) in self.meshes {
             if node >= n {
                 return Err(SceneError::Node {
@@ -265,19 +336,7 @@ impl SceneBuilder {
                 static_attrs.extend(data.attrs);
                 continue;
             }
-            let root = instance_root[node];
-            let id = *instance_of_root.entry(root).or_insert_with(|| {
-                let id = (instances.len() + 1) as u16;
-                instances.push(Instance {
-                    id,
-                    node: root,
-                    name: self.nodes[root]
-                        .name
-                        .clone()
-                        .unwrap_or_else(|| format!("node{root}")),
-                });
-                id
-            });
+            let id = instance_id(instance_root[node]);
             if let Some(mesh) = TriangleMesh::build(data.tris, data.attrs, self.bvh_params) {
                 dynamic_meshes.push(DynamicMesh {
                     mesh,
@@ -292,7 +351,7 @@ impl SceneBuilder {
             });
         }
         let static_mesh = TriangleMesh::build(static_tris, static_attrs, self.bvh_params);
-        if static_mesh.is_none() && dynamic_meshes.is_empty() {
+        if static_mesh.is_none() && dynamic_meshes.is_empty() && skinned_meshes.is_empty() {
             return Err(SceneError::Empty {
                 path: source.to_path_buf(),
             });
@@ -313,6 +372,8 @@ impl SceneBuilder {
             source_digest: 0,
             static_mesh,
             dynamic_meshes,
+            skinned_meshes,
+            pose_cache: PoseCache::default(),
             channels: self.channels,
             node_channels,
             dynamic_order,
@@ -329,16 +390,24 @@ impl Scene {
         self.channels.clear();
         self.node_channels.iter_mut().for_each(Vec::clear);
         self.duration = 0.0;
+        self.pose_cache.clear();
         self
     }
 
     pub fn static_triangle_count(&self) -> usize {
         self.static_mesh.as_ref().map_or(0, |m| m.triangle_count())
     }
+    /// Triangles of rigid moving meshes, plus those of moving skinned meshes.
     pub fn dynamic_triangle_count(&self) -> usize {
-        self.dynamic_meshes
-            .iter()
+        let rigid: usize = (self.dynamic_meshes.iter())
             .map(|m| m.mesh.triangle_count())
+            .sum();
+        rigid + self.skinned_triangle_count()
+    }
+    /// Triangles of skinned meshes with a moving joint.
+    pub fn skinned_triangle_count(&self) -> usize {
+        (self.skinned_meshes.iter())
+            .map(|m| m.data.corners.len())
             .sum()
     }
     pub fn find_node(&self, name: &str) -> Option<usize> {
@@ -378,6 +447,29 @@ impl Scene {
         }
     }
 
+    /// The moving skinned meshes posed at `t`'s grid tick (built once per tick).
+    fn posed_skins(&self, t: f64) -> PosedSkins {
+        if self.skinned_meshes.is_empty() {
+            return PosedSkins::default();
+        }
+        let (tick, tick_time) = skin::pose_tick(t);
+        self.pose_cache.get_or_build(tick, || {
+            let world = self.dynamic_world(tick_time as f32);
+            let node_world = |j: usize| match self.dynamic_slot[j] {
+                Some(s) => world[s],
+                None => self.rest_world[j],
+            };
+            let posed = (self.skinned_meshes.iter())
+                .map(|m| {
+                    let joints: Vec<Affine3A> =
+                        m.data.joints.iter().map(|&j| node_world(j)).collect();
+                    skin::posed_mesh(&m.data, &joints)
+                })
+                .collect();
+            std::sync::Arc::new(posed)
+        })
+    }
+
     /// Samples every dynamic object's transform at time t (seconds).
     pub fn state_at(&self, t: f64) -> SceneState {
         let world = self.dynamic_world(t as f32);
@@ -411,6 +503,7 @@ impl Scene {
             time: t,
             local_from_world: world_from_local.iter().map(|m| m.inverse()).collect(),
             world_bounds,
+            skins: self.posed_skins(t),
         }
     }
 
@@ -431,6 +524,7 @@ impl Scene {
                 v2: world.transform_point3a(t.v2),
             }));
         }
+        out.extend(state.skins.iter().flatten().flat_map(mesh_tris));
         out
     }
 
@@ -446,14 +540,19 @@ impl Scene {
         state: &SceneState,
         hint: &mut RayHint,
     ) -> Option<Hit> {
-        let (tmax, which, prim) = self.closest_primitive(ray, state, hint)?;
+        let (tmax, part, prim) = self.closest_primitive(ray, state, hint)?;
         let position = ray.origin + ray.direction * tmax;
-        let (mesh, instance_id, to_world) = match which {
-            None => (self.static_mesh.as_ref().unwrap(), 0, None),
-            Some(i) => (
+        let (mesh, instance_id, to_world) = match part {
+            Part::Static => (self.static_mesh.as_ref().unwrap(), 0, None),
+            Part::Rigid(i) => (
                 &self.dynamic_meshes[i].mesh,
                 self.dynamic_meshes[i].instance_id,
                 Some(i),
+            ),
+            Part::Skinned(i) => (
+                state.skins[i].as_ref().unwrap(),
+                self.skinned_meshes[i].instance_id,
+                None,
             ),
         };
         let tri = mesh.triangle(prim);
@@ -496,23 +595,22 @@ impl Scene {
         self.closest_primitive(ray, state, hint).map(|(t, _, _)| t)
     }
 
-    /// Distance, dynamic mesh (None for static) and primitive of the closest hit.
+    /// Distance, part and primitive of the closest hit.
     #[inline]
     fn closest_primitive(
         &self,
         ray: &Ray,
         state: &SceneState,
         hint: &mut RayHint,
-    ) -> Option<(f32, Option<usize>, u32)> {
+    ) -> Option<(f32, Part, u32)> {
         let mut tmax = ray.tmax;
-        // (dynamic mesh index or None for static, primitive)
-        let mut best: Option<(Option<usize>, u32)> = None;
+        let mut best: Option<(Part, u32)> = None;
         if let Some(m) = &self.static_mesh {
             let h = m.closest_hit_hinted(ray, hint.static_prim);
             hint.static_prim = h.map(|h| h.prim);
             if let Some(h) = h {
                 tmax = h.t;
-                best = Some((None, h.prim));
+                best = Some((Part::Static, h.prim));
             }
         }
         for (i, d) in self.dynamic_meshes.iter().enumerate() {
@@ -530,11 +628,25 @@ impl Scene {
             if let Some(h) = d.mesh.closest_hit(&local) {
                 if h.t < tmax {
                     tmax = h.t;
-                    best = Some((Some(i), h.prim));
+                    best = Some((Part::Rigid(i), h.prim));
                 }
             }
         }
-        best.map(|(which, prim)| (tmax, which, prim))
+        for (i, m) in state.skins.iter().enumerate() {
+            let Some(m) = m else { continue };
+            let (lo, hi) = m.bounds();
+            if !ray_hits_box(ray, lo, hi, tmax) {
+                continue;
+            }
+            let bounded = Ray::new(ray.origin, ray.direction, ray.tmin, tmax);
+            if let Some(h) = m.closest_hit(&bounded) {
+                if h.t < tmax {
+                    tmax = h.t;
+                    best = Some((Part::Skinned(i), h.prim));
+                }
+            }
+        }
+        best.map(|(part, prim)| (tmax, part, prim))
     }
 
     /// Whether anything lies on the ray within [tmin, tmax] (shadow and visibility rays).
@@ -564,6 +676,9 @@ impl Scene {
                 ray.tmax,
             );
             d.mesh.occluded(&local)
+        }) || state.skins.iter().flatten().any(|m| {
+            let (lo, hi) = m.bounds();
+            ray_hits_box(ray, lo, hi, ray.tmax) && m.occluded(ray)
         })
     }
 
