@@ -57,6 +57,10 @@ pub enum Command {
     Calibrate(cmd::calibrate::CalibrateArgs),
     /// Run an evaluation protocol (fixed perturbation list) and print the paper's table.
     Eval(cmd::eval::EvalArgs),
+    /// Confidence without ground truth: fit the model on a validation report, check it on
+    /// test reports (reliability diagram, failures flagged).
+    #[command(subcommand)]
+    Confidence(cmd::confidence::ConfidenceCommand),
     /// The main job: render the bundled scene, apply known perturbations, recover them with
     /// the bundled network cascade (depth generation, network, PnP) and print PASS/FAIL.
     Selftest(cmd::selftest::SelftestArgs),
@@ -99,6 +103,7 @@ fn run() -> Result<()> {
         C::Depth(c) => cmd::depth::run(c),
         C::Calibrate(a) => cmd::calibrate::run(a),
         C::Eval(a) => cmd::eval::run(a),
+        C::Confidence(c) => cmd::confidence::run(c),
         C::Selftest(a) => cmd::selftest::run(a),
         C::Train(a) => cmd::train::run(a),
         C::TrainDepth(a) => cmd::train_depth::run(a),

@@ -840,3 +840,57 @@ fn every_command_refuses_a_frame_whose_files_disagree() {
         assert_fails(&out, "100x30");
     }
 }
+
+/// `confidence fit` on a validation report (the world cascade on val-world, committed as
+/// tests/data/confidence_report.json), then `confidence check` with what it fitted: on the
+/// data it was fitted on, about 68% of the errors lie within the stated 1-sigma (the scales
+/// are set so that half lie within 0.674 sigma) and the verdict flags at least 90% of the bad
+/// calibrations. A report without evidence is a clear error.
+#[test]
+fn a_confidence_model_fitted_on_a_report_states_calibrated_sigmas() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/confidence_report.json");
+    let model = dir.path().join("model.json");
+    let m = unicalib_json(
+        &[
+            "confidence",
+            "fit",
+            "--report",
+            report.to_str().unwrap(),
+            "--out",
+            model.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(m["scale"]["rot_deg"][0].as_f64().unwrap() > 1.0, "{m}");
+    let r = unicalib_json(
+        &[
+            "confidence",
+            "check",
+            "--report",
+            report.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+            "--out",
+            "rel",
+        ],
+        dir.path(),
+    );
+    for v in r["within_one_sigma"].as_array().unwrap() {
+        let v = v.as_f64().unwrap();
+        assert!((0.55..0.8).contains(&v), "{r}");
+    }
+    assert!(r["bad_flagged_rate"].as_f64().unwrap() >= 0.9, "{r}");
+    assert!(dir.path().join("rel/reliability.png").exists());
+    let plain = dir.path().join("plain.json");
+    std::fs::write(&plain, r#"{"samples": []}"#).unwrap();
+    let out = unicalib(
+        &["confidence", "fit", "--report", plain.to_str().unwrap()],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("needs at least 8"),
+        "{err}"
+    );
+}

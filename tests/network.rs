@@ -985,7 +985,7 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
         let r_rect = small_rotation(0.004, -0.006, 0.003);
         write_frame(layout, &root, 0, Some("s"), &frame, &r_rect).unwrap();
         let out = dir.path().join(format!("{name}-out"));
-        let args = [
+        let mut args = vec![
             "--layout",
             name,
             "--sequence",
@@ -995,10 +995,28 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
             "--passes",
             "1",
         ];
+        // Two starts once: their disagreement enters the verdict.
+        if layout == Layout::Odometry {
+            args.extend(["--starts", "2"]);
+        }
         let (ok, text) = with_cpu_weights("calibrate", &root, &out, &args);
         assert!(ok, "{name}: {text}");
+        assert_eq!(
+            text.contains("a second start"),
+            layout == Layout::Odometry,
+            "{name}: {text}"
+        );
         assert!(!text.contains("error against"), "{name}: {text}");
+        // Without ground truth the estimate comes with the bundled model's confidence.
+        assert!(text.contains("confidence: 1-sigma"), "{name}: {text}");
         let json = out.join("calibration.json");
+        let record: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let c = &record["confidence"];
+        assert!(
+            c["sigma"]["rot_deg"][2].as_f64().unwrap() > 0.0 && c["trustworthy"].is_boolean(),
+            "{name}: {record}"
+        );
         let estimate = unicalib_calib::extrinsic::parse_extrinsic(json.to_str().unwrap()).unwrap();
         let place = match layout {
             Layout::Raw => root.parent().unwrap().join(calibration_file(layout, 0)),

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The fuzzing campaign (make fuzz): every cargo-fuzz target for FUZZ_SECONDS each (600), from
 # its committed seeds (fuzz/seeds/<target>) and the corpus grown so far (fuzz/corpus/<target>,
-# git-ignored), with debug assertions on so that an integer overflow is a crash too. First it
+# git-ignored), unicalib's crates with overflow checks and debug assertions (fuzz/Cargo.toml)
+# so that an integer overflow is a crash too. First it
 # replays fuzz/regressions/<target>/, every input that once crashed a target. A crash stops
 # its target and leaves the input in fuzz/artifacts/<target>/. Figures go to
 # out/fuzz/summary.jsonl (one line per target run) and each target's log to out/fuzz/<t>.log.
@@ -18,12 +19,12 @@ if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
     echo "  rustup toolchain install nightly && cargo install cargo-fuzz" >&2
     exit 1
 fi
-cargo +nightly fuzz build -O -a || exit 1
+cargo +nightly fuzz build -O || exit 1
 failed=0
 # Every input that once crashed a target (fuzz/regressions/<target>/) must run clean first.
 for t in $targets; do
     [ -d "regressions/$t" ] || continue
-    if ! cargo +nightly fuzz run -O -a "$t" regressions/$t/* > "$out/$t.regressions.log" 2>&1; then
+    if ! cargo +nightly fuzz run -O "$t" regressions/$t/* > "$out/$t.regressions.log" 2>&1; then
         echo "a regression input crashes $t again: out/fuzz/$t.regressions.log" >&2
         failed=1
     fi
@@ -34,7 +35,7 @@ for t in $targets; do
     [ "$t" = gltf ] && max_len=65536
     echo "fuzzing $t for $secs s (log: out/fuzz/$t.log)"
     start=$(date +%s)
-    cargo +nightly fuzz run -O -a "$t" "corpus/$t" "seeds/$t" -- \
+    cargo +nightly fuzz run -O "$t" "corpus/$t" "seeds/$t" -- \
         -max_total_time="$secs" -max_len="$max_len" -timeout=10 -rss_limit_mb=2048 \
         -print_final_stats=1 > "$out/$t.log" 2>&1
     rc=$?

@@ -3,9 +3,11 @@
 //! with the oracle flow (needs `--gt`) or the network cascade; prints each estimate, writes
 //! `calibration.json`, the calibration file in the input's layout and before/after overlays.
 use crate::args::FlowArgs;
+use crate::cmd;
 use crate::cmd::networks::{flow_source, networks_for};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
+use unicalib_calib::confidence::{AxisValues, ConfidenceModel, StatedConfidence};
 use unicalib_calib::depth::alignment::{align, DepthKind};
 use unicalib_calib::depth::camera_depth::{CameraDepth, DepthFiles};
 use unicalib_calib::depth::projection::project_to_sparse_depth;
@@ -86,6 +88,16 @@ pub struct CalibrateArgs {
     /// before/after overlay pictures.
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
+    /// The confidence model that states each estimate's 1-sigma and verdict (default: the
+    /// bundled configs/confidence.json, fitted for the bundled cascade; `unicalib confidence
+    /// fit` makes one for another).
+    #[arg(long)]
+    confidence_model: Option<PathBuf>,
+    /// Calibrate each frame from 1 or 2 starts: with 2, a second calibration from the first
+    /// start moved by 4, -3, 5 deg and 12, -10, 10 cm, whose distance from the first estimate
+    /// enters the verdict (a calibration that ends where it began disagrees). Twice the time.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+    starts: u8,
 }
 
 /// Where the initial extrinsic comes from.
@@ -171,7 +183,24 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     if a.camera_depth_kind != DepthKind::Metric && !maps {
         bail!("--camera-depth-kind is for --camera-depth DIR (an estimator's maps)");
     }
+    // The statement of confidence is the network's (the oracle's flow has none to make).
+    let confidence = match (model, &a.confidence_model) {
+        (false, Some(_)) => bail!("--confidence-model is for the network's flow"),
+        (false, None) => None,
+        (true, Some(p)) => Some((
+            cmd::confidence::load_model(Some(p))?,
+            p.display().to_string(),
+        )),
+        (true, None) => match cmd::confidence::load_model(None) {
+            Ok(m) => Some((m, cmd::confidence::BUNDLED_MODEL.to_string())),
+            Err(e) => {
+                println!("no confidence statement: {e:#}");
+                None
+            }
+        },
+    };
     let run = Run {
+        confidence,
         learned,
         a,
         layout,
@@ -205,6 +234,10 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// How far `--starts 2` moves the second start from the first (roll, pitch, yaw deg; x, y,
+/// z m): about half the exp2 protocol's range, as far as two of its draws lie apart.
+const SECOND_START: &str = "4,-3,5,0.12,-0.1,0.1";
 
 /// The perturbation `--gt` alone starts from.
 const DEFAULT_PERTURBATION: &str = "3,-2,4,0.08,-0.05,0.06";
@@ -251,10 +284,14 @@ struct Run<'a> {
     sequence: SequenceLayout,
     /// The learned camera depth (`--camera-depth learned`).
     learned: Option<unicalib_net::mono_depth::LearnedDepth>,
+    /// The confidence model and where it came from.
+    confidence: Option<(ConfidenceModel, String)>,
 }
 
 /// A calibrated frame: its index, the estimate, the frame as read.
-type Calibrated = (u32, FrameCalibration, Frame);
+/// With `--starts 2`, how far the second start's estimate is from the first's (rotation deg,
+/// translation cm; infinite where the second found none).
+type Calibrated = (u32, FrameCalibration, Frame, Option<[f64; 2]>);
 
 impl Run<'_> {
     /// Frame `i` as read, the perturbation that takes the pipeline's reference extrinsic to
@@ -332,12 +369,15 @@ impl Run<'_> {
             let outcome = cf.and_then(|cf| {
                 let c = calibrate(source, &[&cf], &p, &self.pnp, &self.opts, i as u64)?;
                 report(&format!("frame {i}"), &c, source.flow_report(), self.a.gt);
-                c.result.with_context(|| format!("calibrating frame {i}"))
+                let r = c.result.with_context(|| format!("calibrating frame {i}"))?;
+                let d = self.second_start(source, &[&cf], &r, i as u64)?;
+                Ok((r, d))
             });
             match outcome {
-                Ok(r) => {
-                    print_estimate(i, &r, &f, &self.a.out, self.a.gt)?;
-                    done.push((i, r, f));
+                Ok((r, d)) => {
+                    let stated = self.stated(&r, d);
+                    print_estimate(i, &r, &f, &self.a.out, self.a.gt, stated.as_ref())?;
+                    done.push((i, r, f, d));
                 }
                 Err(e) if frames.len() > 1 => println!("frame {i}: FAILED: {e:#}"),
                 Err(e) => return Err(e),
@@ -364,10 +404,55 @@ impl Run<'_> {
         let what = format!("{} frames together", held.len());
         report(&what, &c, source.flow_report(), self.a.gt);
         let r = c.result.with_context(|| format!("calibrating {what}"))?;
+        let d = self.second_start(source, &all, &r, seed)?;
+        let stated = self.stated(&r, d);
         for (i, f) in &read {
-            print_estimate(*i, &r, f, &self.a.out, self.a.gt)?;
+            print_estimate(*i, &r, f, &self.a.out, self.a.gt, stated.as_ref())?;
         }
-        Ok(read.into_iter().map(|(i, f)| (i, r.clone(), f)).collect())
+        Ok(read
+            .into_iter()
+            .map(|(i, f)| (i, r.clone(), f, d))
+            .collect())
+    }
+
+    /// What the confidence model says of one estimate.
+    fn stated(&self, r: &FrameCalibration, d: Option<[f64; 2]>) -> Option<StatedConfidence> {
+        let (m, path) = self.confidence.as_ref()?;
+        Some(StatedConfidence::of(m, r.evidence.as_ref(), d, path))
+    }
+
+    /// With `--starts 2`, calibrates again from the first start moved by
+    /// [`SECOND_START`] and says how far apart the two estimates end (the first is kept):
+    /// calibrations that land where they started from are suspect.
+    fn second_start(
+        &self,
+        source: &mut dyn FlowSource,
+        frames: &[&CalibFrame],
+        first: &FrameCalibration,
+        seed: u64,
+    ) -> Result<Option<[f64; 2]>> {
+        if self.a.starts < 2 {
+            return Ok(None);
+        }
+        let offset = parse_perturbation(SECOND_START).map_err(anyhow::Error::msg)?;
+        let reference = frames[0].cam_from_lidar;
+        // t_init = dT^-1 T_ref: the second start's dT moves the first's initial guess.
+        let start = offset * first.t_init;
+        let p2 = Perturbation::from_se3(&(reference * start.inverse()));
+        let c = calibrate(source, frames, &p2, &self.pnp, &self.opts, seed ^ 0x5EC0_0D)?;
+        let d = match &c.result {
+            Ok(r) => {
+                let apart =
+                    AxisValues::of_transform(&(r.cam_from_lidar * first.cam_from_lidar.inverse()));
+                [apart.rot_norm(), apart.trans_norm()]
+            }
+            Err(_) => [f64::INFINITY; 2],
+        };
+        println!(
+            "  a second start {SECOND_START} (deg, m) away ends {:.3} deg and {:.2} cm from the first",
+            d[0], d[1]
+        );
+        Ok(Some(d))
     }
 
     /// `calibration.json` (the estimate; with several frames calibrated one by one, their
@@ -386,19 +471,34 @@ impl Run<'_> {
         let mut record = CalibrationRecord::new(&estimate, &results[0].1.t_init, frames);
         if !a.joint && results.len() > 1 {
             record.per_frame = (results.iter())
-                .map(|(i, r, _)| FrameEstimate {
+                .map(|(i, r, _, _)| FrameEstimate {
                     frame: *i,
                     cam_from_lidar: r.cam_from_lidar.to_row_major_3x4(),
                 })
                 .collect();
         }
         record.uncertainty = spread.clone();
+        let stated: Vec<StatedConfidence> = results
+            .iter()
+            .filter_map(|r| self.stated(&r.1, r.3))
+            .collect();
+        record.confidence = match a.joint || results.len() == 1 {
+            true => stated.into_iter().next(),
+            false => StatedConfidence::combine(&stated),
+        };
+        if let (Some(c), true) = (&record.confidence, results.len() > 1 && !a.joint) {
+            println!(
+                "rig estimate's confidence: 1-sigma (median of the frames') {}; {}",
+                sigma_text(&c.sigma),
+                verdict_text(c)
+            );
+        }
         // The object layout has a calibration file per frame (its frames may come from other
         // drives): each gets its own estimate. The others have one for the whole sequence.
         let written = match self.layout {
             Layout::Object => {
                 let mut last = None;
-                for (i, r, _) in results {
+                for (i, r, _, _) in results {
                     last = Some(write_calibration(
                         self.layout,
                         &a.data,
@@ -434,8 +534,30 @@ impl Run<'_> {
     }
 }
 
-/// Prints one frame's estimate and its error, and writes its before/after overlays.
-fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path, gt: bool) -> Result<()> {
+fn sigma_text(s: &AxisValues) -> String {
+    format!(
+        "{:.3}, {:.3}, {:.3} deg about and {:.2}, {:.2}, {:.2} cm along the camera's x, y, z",
+        s.rot_deg[0], s.rot_deg[1], s.rot_deg[2], s.trans_cm[0], s.trans_cm[1], s.trans_cm[2]
+    )
+}
+
+fn verdict_text(c: &StatedConfidence) -> String {
+    match c.trustworthy {
+        true => "verdict: trustworthy".into(),
+        false => format!("verdict: NOT trustworthy ({})", c.reasons.join("; ")),
+    }
+}
+
+/// Prints one frame's estimate, its stated confidence and (with ground truth) its error, and
+/// writes its before/after overlays.
+fn print_estimate(
+    i: u32,
+    r: &FrameCalibration,
+    f: &Frame,
+    out: &Path,
+    gt: bool,
+    stated: Option<&StatedConfidence>,
+) -> Result<()> {
     let e = &r.error;
     let q = r.cam_from_lidar.rotation;
     let t = r.cam_from_lidar.translation;
@@ -454,6 +576,13 @@ fn print_estimate(i: u32, r: &FrameCalibration, f: &Frame, out: &Path, gt: bool)
         "  xyz [m] = ({:.5}, {:.5}, {:.5}), quaternion xyzw = ({:.6}, {:.6}, {:.6}, {:.6})",
         t.x, t.y, t.z, q.x, q.y, q.z, q.w
     );
+    if let Some(c) = stated {
+        println!(
+            "  confidence: 1-sigma {}; {}",
+            sigma_text(&c.sigma),
+            verdict_text(c)
+        );
+    }
     if gt {
         println!(
         "  error against the data's calibration: translation {:.4} cm as the mean of |x|, |y|, |z| {:.4}, {:.4}, {:.4} (norm {:.4}); rotation {:.5} deg as the mean of |roll|, |pitch|, |yaw| {:.5}, {:.5}, {:.5} about the camera's x (right), y (down), z (optical axis) (geodesic {:.5})",

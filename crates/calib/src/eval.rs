@@ -9,6 +9,7 @@ use super::pipeline::{
     calibrate, Calibration, EdgeOutcome, FlowSource, PipelineError, PipelineOptions, StageTimes,
 };
 use super::pnp::PnpParams;
+use crate::confidence::{camera_frame_error, AxisValues, Evidence};
 use crate::plot::{cdf, line_panel, Canvas};
 use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
@@ -43,6 +44,12 @@ pub struct SampleResult {
     pub perturbation: Perturbation,
     pub error: Option<CalibError>,
     pub failure: Option<String>,
+    /// What the calibration says of its own accuracy (`crate::confidence`), and its signed
+    /// error in the camera frame (`T_est * T_ref^-1`) to hold that against.
+    #[serde(default)]
+    pub evidence: Option<Evidence>,
+    #[serde(default)]
+    pub camera_error: Option<AxisValues>,
     /// The passes that gave an estimate ([`Calibration::passes`]).
     #[serde(default)]
     pub passes: usize,
@@ -187,6 +194,9 @@ pub fn evaluate<S: FlowSource + ?Sized>(
                 perturbation: p,
                 error: c.result.as_ref().ok().map(|r| r.error),
                 failure: c.result.as_ref().err().map(|e| e.to_string()),
+                evidence: c.result.as_ref().ok().and_then(|r| r.evidence),
+                camera_error: (c.result.as_ref().ok())
+                    .map(|r| camera_frame_error(&r.cam_from_lidar, &group[0].cam_from_lidar)),
                 passes: c.passes,
                 stop: c.stop.clone(),
                 edge: c.edge.clone(),

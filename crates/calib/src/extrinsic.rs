@@ -191,6 +191,9 @@ pub struct CalibrationRecord {
     pub uncertainty: Option<AxisStd>,
     /// The calibration file in the input's layout, where one was written.
     pub layout_file: Option<String>,
+    /// The stated 1-sigma and verdict (`crate::confidence`), where a model was at hand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<crate::confidence::StatedConfidence>,
 }
 
 impl CalibrationRecord {
@@ -205,6 +208,7 @@ impl CalibrationRecord {
             per_frame: vec![],
             uncertainty: None,
             layout_file: None,
+            confidence: None,
         }
     }
 

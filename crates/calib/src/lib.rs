@@ -11,6 +11,7 @@
 //! never links libtorch (the network is `unicalib-net`). Conventions: `unicalib_core`'s crate
 //! doc.
 pub mod bench;
+pub mod confidence;
 pub mod depth;
 pub mod edges;
 pub mod eval;

@@ -6,6 +6,7 @@
 //! A [`FlowSource`] says where a pass's matches come from: `crate::oracle::OracleFlow` (the
 //! ground truth, optionally corrupted), the network cascade in `unicalib_net`. [`calibrate`] runs the
 //! rest, the same for both, and [`Calibration`] is its one result type.
+use crate::confidence::Evidence;
 use crate::depth::camera_depth::MonoDepthErrorModel;
 use crate::edges::{lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineParams, FrameEdges};
 use crate::frame::CalibFrame;
@@ -171,6 +172,9 @@ pub struct FrameCalibration {
     pub error: CalibError,
     pub correspondences: usize,
     pub inliers: usize,
+    /// What the final pass says of its own accuracy (`crate::confidence`); from the passes,
+    /// before any depth-edge refinement.
+    pub evidence: Option<Evidence>,
 }
 
 /// The outcome of one calibration.
@@ -280,6 +284,7 @@ pub fn calibrate<S: FlowSource + ?Sized>(
                     error: calib_error(&p.to_se3(), &correction),
                     correspondences: corr.len(),
                     inliers: r.inliers.len(),
+                    evidence: Evidence::from_pass(&r, corr.len()),
                 });
                 // est = residual'^-1 T_ref.
                 residual = Perturbation::from_se3(&(frame.cam_from_lidar * est.inverse()));

@@ -98,6 +98,9 @@ pub struct PnpResult {
     pub pose: Se3,
     pub inliers: Vec<usize>,
     pub ransac_iterations: usize,
+    /// Covariance of the pose's left twist (rho, phi) on the inliers, as if the matches'
+    /// errors were independent ([`refine::pose_covariance`]).
+    pub covariance: Option<[[f64; 6]; 6]>,
 }
 
 struct P3pEstimator<'a> {
@@ -243,10 +246,13 @@ pub fn solve_pnp_ransac(
             break; // the inlier set is settled: another round would refit the same data
         }
     }
+    let covariance = refine::pose_covariance(&pose, corr, &inliers, camera, rparams.huber_px)
+        .map(|c| std::array::from_fn(|i| std::array::from_fn(|j| c[(i, j)])));
     Ok(PnpResult {
         pose,
         inliers,
         ransac_iterations: best.iterations,
+        covariance,
     })
 }
 

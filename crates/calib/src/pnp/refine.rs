@@ -129,3 +129,26 @@ pub fn refine_pose(
     }
     pose
 }
+
+/// The covariance of a refined pose's left twist (rho, phi: metres, radians) from the
+/// Gauss-Newton normal equations on `idx`: `s2 * H^-1` with `s2` the residuals' variance per
+/// coordinate (2 per match, 6 unknowns). It treats the matches' errors as independent, which
+/// flow errors are not: callers scale it (see `crate::confidence`). None with fewer than 4
+/// matches or a singular system.
+pub fn pose_covariance(
+    pose: &Se3,
+    corr: &[Correspondence],
+    idx: &[usize],
+    cam: &PinholeCamera,
+    huber_px: f64,
+) -> Option<Matrix6<f64>> {
+    if idx.len() < 4 {
+        return None;
+    }
+    let (cost, h, _) = linearize(pose, corr, idx, cam, huber_px);
+    // Weighted least squares: the unit-weight variance sum(w r^2) / dof, cost = sum(w r^2) / 2
+    // inside the Huber threshold.
+    let dof = (2 * idx.len()).saturating_sub(6).max(1) as f64;
+    let cov = h.try_inverse()? * (2.0 * cost / dof);
+    cov.iter().all(|v| v.is_finite()).then_some(cov)
+}
