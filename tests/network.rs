@@ -980,6 +980,7 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
         (Layout::Raw, "raw"),
         (Layout::Object, "object"),
         (Layout::Kitti360, "kitti360"),
+        (Layout::Folder, "folder"),
     ] {
         let root = dir.path().join(format!("{name}/date/drive"));
         let r_rect = small_rotation(0.004, -0.006, 0.003);

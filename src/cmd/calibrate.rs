@@ -439,7 +439,14 @@ impl Run<'_> {
         // t_init = dT^-1 T_ref: the second start's dT moves the first's initial guess.
         let start = offset * first.t_init;
         let p2 = Perturbation::from_se3(&(reference * start.inverse()));
-        let c = calibrate(source, frames, &p2, &self.pnp, &self.opts, seed ^ 0x5EC0_0D)?;
+        let c = calibrate(
+            source,
+            frames,
+            &p2,
+            &self.pnp,
+            &self.opts,
+            seed ^ 0x005E_C00D,
+        )?;
         let d = match &c.result {
             Ok(r) => {
                 let apart =

@@ -206,6 +206,7 @@ fn velodyne_exists(layout: Layout, root: &Path, index: u32) -> bool {
             .join(format!("{index:010}.bin"))
             .exists(),
         Layout::Kitti360 => true,
+        Layout::Folder => layout.velodyne_path(root, index, None).exists(),
     }
 }
 

@@ -51,7 +51,7 @@ fn arm_gltf() -> Value {
     let mut bin: Vec<u8> = vec![];
     let mut views = vec![];
     let mut push = |bytes: Vec<u8>| {
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len()}));

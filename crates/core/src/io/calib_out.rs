@@ -7,7 +7,8 @@
 //! - odometry `calib.txt`: `Tr = B^-1 * cam_from_lidar` (B: P2's baseline);
 //! - raw `calib_velo_to_cam.txt`: `[R | T] = R_rect_00^-1 * B^-1 * cam_from_lidar` (B: P_rect_02's);
 //! - object `calib/NNNNNN.txt`: `Tr_velo_to_cam = R0_rect^-1 * B^-1 * cam_from_lidar`;
-//! - KITTI-360 `calibration/calib_cam_to_velo.txt`: `(R_rect_00^-1 * B^-1 * cam_from_lidar)^-1`.
+//! - KITTI-360 `calibration/calib_cam_to_velo.txt`: `(R_rect_00^-1 * B^-1 * cam_from_lidar)^-1`;
+//! - a rig folder's `rig.json`: `cam_from_lidar` itself (its camera and lens kept).
 use super::atomic::write_atomic;
 use super::frame::{rotation_from_rows, Layout, OBJECT_CALIB_KEYS};
 use super::kitti::CalibFile;
@@ -37,6 +38,7 @@ pub fn calibration_file(layout: Layout, index: u32) -> PathBuf {
         Layout::Raw => "calib_velo_to_cam.txt".into(),
         Layout::Object => format!("calib/{index:06}.txt").into(),
         Layout::Kitti360 => "calibration/calib_cam_to_velo.txt".into(),
+        Layout::Folder => super::frame::RIG_FILE.into(),
     }
 }
 
@@ -98,6 +100,12 @@ pub fn write_calibration(
                 .collect();
             write_atomic(&dest, (text.join(" ") + "\n").as_bytes())?;
         }
+        Layout::Folder => {
+            let mut rig = super::frame::RigFolder::read(root)?;
+            rig.cam_from_lidar = Some(cam_from_lidar.to_row_major_3x4().to_vec());
+            let text = serde_json::to_string_pretty(&rig).expect("a rig serialises");
+            write_atomic(&dest, text.as_bytes())?;
+        }
     }
     Ok(dest)
 }
@@ -107,6 +115,74 @@ mod tests {
     use super::*;
     use crate::io::frame::{read_frame, small_rotation, write_frame, Frame};
     use glam::DVec3;
+
+    /// A rig folder: the written rig.json keeps the camera and lens and reads back as the
+    /// estimate; a lens model undistorts the image on reading.
+    #[test]
+    fn a_rig_folder_round_trips_its_calibration() {
+        let camera = PinholeCamera::new(64, 48, 50.0, 51.0, 31.5, 23.5).unwrap();
+        let truth = Se3::from_euler_xyz(-1.5, 0.01, -1.6, DVec3::new(0.1, -0.08, -0.27));
+        let estimate = Se3::from_euler_xyz(-1.52, 0.02, -1.58, DVec3::new(0.05, -0.1, -0.2));
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("rig");
+        let rgb: Vec<[u8; 3]> = (0..64 * 48).map(|i| [(i % 251) as u8, 40, 90]).collect();
+        let frame = Frame {
+            width: 64,
+            height: 48,
+            rgb: rgb.clone(),
+            points: vec![[5.0, 0.0, 0.0, 0.5], [6.0, 1.0, 0.5, 0.2]],
+            camera,
+            cam_from_lidar: Some(truth),
+            timestamp: None,
+            image_path: PathBuf::new(),
+            velodyne_path: PathBuf::new(),
+        };
+        write_frame(Layout::Folder, &root, 0, None, &frame, &Se3::IDENTITY).unwrap();
+        assert_eq!(Layout::detect(&root), Some(Layout::Folder));
+        assert_eq!(Layout::Folder.frame_count(&root, None, 100), 1);
+        let back = read_frame(Layout::Folder, &root, 0, None).unwrap();
+        assert_eq!(
+            (back.camera, back.points.len(), &back.rgb),
+            (camera, 2, &rgb)
+        );
+        let d = back.cam_from_lidar.unwrap().inverse() * truth;
+        assert!(d.angle() < 1e-12 && d.translation.length() < 1e-12);
+        // A lens: kept through the calibration's rewrite, and it changes the image read.
+        let rig_path = root.join(super::super::frame::RIG_FILE);
+        let mut rig: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&rig_path).unwrap()).unwrap();
+        rig["camera"]["distortion"] = serde_json::json!([-0.2, 0.05, 0.0, 0.0]);
+        std::fs::write(&rig_path, rig.to_string()).unwrap();
+        let out = dir.path().join("out");
+        let written = write_calibration(Layout::Folder, &root, 0, &estimate, &out).unwrap();
+        std::fs::copy(&written, &rig_path).unwrap();
+        let back = read_frame(Layout::Folder, &root, 0, None).unwrap();
+        let d = back.cam_from_lidar.unwrap().inverse() * estimate;
+        assert!(d.angle() < 1e-12 && d.translation.length() < 1e-12);
+        assert_ne!(back.rgb, rgb, "the lens undistorts the image");
+        let kept: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&rig_path).unwrap()).unwrap();
+        assert_eq!(kept["camera"]["distortion"][0], -0.2);
+        // Bad rig files name what is wrong.
+        std::fs::write(
+            &rig_path,
+            r#"{"camera": {"fx": 50, "fy": 50, "cx": 31.5, "cy": 23.5}, "cam_from_lidar": [1, 2]}"#,
+        )
+        .unwrap();
+        let e = read_frame(Layout::Folder, &root, 0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cam_from_lidar has 2 values"), "{e}");
+        std::fs::write(
+            &rig_path,
+            r#"{"camera": {"fx": 50, "fy": 50, "cx": 31.5, "cy": 23.5, "k1": 0.1}}"#,
+        )
+        .unwrap();
+        let e = read_frame(Layout::Folder, &root, 0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a rig file") && e.contains("k1"), "{e}");
+    }
 
     /// Written in each layout and read back in place of the input's file, the new extrinsic
     /// is what the reader gives, with a rectification and a baseline column in the files.
@@ -146,6 +222,7 @@ mod tests {
                 ),
                 Layout::Object => (root.join("calib/000003.txt"), "P2"),
                 Layout::Kitti360 => (root.join("calibration/perspective.txt"), "P_rect_00"),
+                Layout::Folder => unreachable!("not in this list"),
             };
             let mut c = CalibFile::read(&file).unwrap();
             let mut p = c.get_3x4(key, &file).unwrap();

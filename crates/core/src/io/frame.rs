@@ -1,5 +1,6 @@
 //! One `Frame` type out of every supported layout: unicalib's own sequences (KITTI odometry
-//! layout), KITTI odometry, KITTI raw, KITTI object and KITTI-360 perspective cameras.
+//! layout), KITTI odometry, KITTI raw, KITTI object, KITTI-360 perspective cameras, and a
+//! plain rig folder ([`RigFolder`]: images, scans and a `rig.json`) for any other rig.
 //!
 //! Every reader folds the rectification into `cam_from_lidar`, so projecting with K and
 //! `cam_from_lidar` is exactly KITTI's `P_rect * R_rect * Tr_velo_to_cam`:
@@ -45,12 +46,15 @@ pub enum Layout {
     Object,
     /// `ROOT/{calibration, data_2d_raw/SEQ/image_00/data_rect, data_3d_raw/SEQ/velodyne_points/data}`.
     Kitti360,
+    /// `ROOT/{rig.json, images/NNNNNN.{png,jpg}, scans/NNNNNN.{bin,pcd,ply}}` ([`RigFolder`]).
+    Folder,
 }
 
 impl Layout {
     /// The layout of the dataset at `root` (as [`read_frame`] takes it), where its files say
     /// so unambiguously: `calib.txt` (odometry), `calib/` (object), the date folder's
-    /// `calib_velo_to_cam.txt` (raw), `calibration/perspective.txt` (KITTI-360).
+    /// `calib_velo_to_cam.txt` (raw), `calibration/perspective.txt` (KITTI-360), `rig.json`
+    /// (a rig folder).
     pub fn detect(root: &Path) -> Option<Layout> {
         let found: Vec<Layout> = [
             (Layout::Odometry, root.join("calib.txt").is_file()),
@@ -64,6 +68,7 @@ impl Layout {
                 Layout::Kitti360,
                 root.join("calibration/perspective.txt").is_file(),
             ),
+            (Layout::Folder, root.join(RIG_FILE).is_file()),
         ]
         .into_iter()
         .filter_map(|(l, here)| here.then_some(l))
@@ -83,6 +88,7 @@ impl Layout {
                 "data_2d_raw/{}/image_00/data_rect/{index:010}.png",
                 sequence.unwrap_or("")
             )),
+            Layout::Folder => first_existing(root, "images", index, &["png", "jpg", "jpeg"]),
         }
     }
 
@@ -95,6 +101,7 @@ impl Layout {
                 "data_3d_raw/{}/velodyne_points/data/{index:010}.bin",
                 sequence.unwrap_or("")
             )),
+            Layout::Folder => first_existing(root, "scans", index, &["bin", "pcd", "ply"]),
         }
     }
 
@@ -105,6 +112,123 @@ impl Layout {
             .find(|&i| !self.image_path(root, i, sequence).is_file())
             .unwrap_or(limit)
     }
+}
+
+/// A rig folder's calibration file.
+pub const RIG_FILE: &str = "rig.json";
+
+/// `ROOT/DIR/NNNNNN.EXT` for the first of `exts` that exists (the first if none does, so
+/// that the error names a file).
+fn first_existing(root: &Path, dir: &str, index: u32, exts: &[&str]) -> PathBuf {
+    let at = |e: &str| root.join(format!("{dir}/{index:06}.{e}"));
+    (exts.iter().map(|e| at(e)))
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| at(exts[0]))
+}
+
+/// A rig folder's `rig.json`: the camera's intrinsics (the image gives its size), its lens
+/// distortion, and the extrinsic where one is known (the initial guess of `calibrate`).
+///
+/// ```json
+/// {
+///   "camera": { "fx": 721.5, "fy": 721.5, "cx": 609.6, "cy": 172.9,
+///               "distortion": [-0.37, 0.20, 0.0002, -0.0004, -0.07] },
+///   "cam_from_lidar": [0.0, -1.0, 0.0, 0.0,  0.0, 0.0, -1.0, -0.08,  1.0, 0.0, 0.0, -0.27]
+/// }
+/// ```
+/// `distortion` is OpenCV's k1, k2, p1, p2[, k3] (left out: none); images are undistorted to
+/// the pinhole of the same K on reading. `cam_from_lidar` is 3x4 row-major, LiDAR to camera
+/// (x right, y down, z forward), metres.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigFolder {
+    pub camera: RigCamera,
+    #[serde(default)]
+    pub cam_from_lidar: Option<Vec<f64>>,
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigCamera {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    #[serde(default)]
+    pub distortion: Vec<f64>,
+}
+
+impl RigFolder {
+    pub fn read(root: &Path) -> Result<Self, IoError> {
+        let path = root.join(RIG_FILE);
+        let len = std::fs::metadata(&path)
+            .map_err(|e| IoError::io(&path, e))?
+            .len();
+        // A rig file is a few hundred bytes.
+        if len > 1 << 20 {
+            return Err(IoError::format(
+                &path,
+                format!("{len} bytes is not a rig.json"),
+            ));
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| IoError::format(&path, format!("not a rig file: {e}")))
+    }
+
+    /// The extrinsic it holds, if any.
+    pub fn extrinsic(&self, path: &Path) -> Result<Option<Se3>, IoError> {
+        let Some(v) = &self.cam_from_lidar else {
+            return Ok(None);
+        };
+        let m: [f64; 12] = v.as_slice().try_into().map_err(|_| {
+            IoError::format(
+                path,
+                format!(
+                    "cam_from_lidar has {} values, 12 expected (3x4 row-major)",
+                    v.len()
+                ),
+            )
+        })?;
+        rigid(&m, path, "cam_from_lidar").map(Some)
+    }
+}
+
+/// Reads a rig folder's frame: the image (undistorted where the rig has a lens model), the
+/// scan (KITTI `.bin`, or unicalib's PCD or PLY).
+fn read_folder_frame(root: &Path, index: u32) -> Result<Frame, IoError> {
+    let rig_path = root.join(RIG_FILE);
+    let rig = RigFolder::read(root)?;
+    let image = Layout::Folder.image_path(root, index, None);
+    let scan = Layout::Folder.velodyne_path(root, index, None);
+    let (width, height, rgb) = read_rgb_png(&image)?;
+    let c = &rig.camera;
+    let camera = PinholeCamera::new(width, height, c.fx, c.fy, c.cx, c.cy)
+        .map_err(|e| IoError::format(&rig_path, e.to_string()))?;
+    check_principal_point(&camera, &rig_path)?;
+    let lens = crate::sensor::distortion::BrownConrady::from_opencv(&c.distortion)
+        .map_err(|e| IoError::format(&rig_path, e.to_string()))?;
+    let rgb = match lens.is_identity() {
+        true => rgb,
+        false => lens.undistort_image(&camera, &rgb),
+    };
+    let points = match scan.extension().and_then(|e| e.to_str()) {
+        Some("bin") => read_velodyne_bin(&scan)?,
+        _ => (crate::io::export::read_points(&scan)?.0.iter())
+            .map(|p| [p.x, p.y, p.z, p.intensity])
+            .collect(),
+    };
+    Ok(Frame {
+        width,
+        height,
+        rgb,
+        points,
+        camera,
+        cam_from_lidar: rig.extrinsic(&rig_path)?,
+        timestamp: None,
+        image_path: image,
+        velodyne_path: scan,
+    })
 }
 
 /// A principal point outside the image means the image and the calibration do not belong
@@ -391,6 +515,7 @@ pub fn read_frame(
                 &persp,
             )
         }
+        Layout::Folder => read_folder_frame(root, index),
     }
 }
 
@@ -482,6 +607,7 @@ pub fn write_frame(
                 root.join(format!("velodyne/{index:06}.bin")),
             )
         }
+        Layout::Folder => write_folder_frame(root, index, frame)?,
         Layout::Kitti360 => {
             let seq =
                 sequence.ok_or_else(|| IoError::format(root, "KITTI-360 needs a sequence name"))?;
@@ -509,4 +635,30 @@ pub fn write_frame(
     };
     write_rgb_png(&image, frame.width, frame.height, &frame.rgb)?;
     write_velodyne_bin(&velodyne, &frame.points)
+}
+
+/// Writes a frame as a rig folder (`write_frame`'s counterpart for [`Layout::Folder`]: the
+/// rectification is folded into the extrinsic, there is none to keep apart).
+fn write_folder_frame(
+    root: &Path,
+    index: u32,
+    frame: &Frame,
+) -> Result<(PathBuf, PathBuf), IoError> {
+    let c = &frame.camera;
+    let rig = RigFolder {
+        camera: RigCamera {
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+            distortion: vec![],
+        },
+        cam_from_lidar: frame.cam_from_lidar.map(|e| e.to_row_major_3x4().to_vec()),
+    };
+    let text = serde_json::to_string_pretty(&rig).expect("a rig serialises");
+    super::atomic::write_atomic(&root.join(RIG_FILE), text.as_bytes())?;
+    Ok((
+        root.join(format!("images/{index:06}.png")),
+        root.join(format!("scans/{index:06}.bin")),
+    ))
 }

@@ -3,6 +3,7 @@
 //! simulator's (`unicalib_sim::rig`).
 pub mod beam_tables;
 pub mod camera;
+pub mod distortion;
 pub mod kitti_00;
 pub mod lidar;
 
