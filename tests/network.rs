@@ -1041,6 +1041,34 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
             .output()
             .unwrap();
         assert!(o.status.success() && png.exists(), "{name}: {o:?}");
+        // eval reads the layout too, scoring against the data's own calibration; its
+        // perturbation list goes to --out, not into the user's data.
+        let ev = dir.path().join(format!("{name}-eval"));
+        let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .args([
+                "eval",
+                "--flow",
+                "oracle",
+                "--per-frame",
+                "2",
+                "--layout",
+                name,
+                "--sequence",
+                "s",
+                "--data",
+            ])
+            .arg(&root)
+            .arg("--out")
+            .arg(&ev)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{name}: {o:?}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(ev.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["samples"].as_array().unwrap().len(), 2, "{name}");
+        assert!(ev.join("perturbations_exp2.json").exists());
+        assert!(!root.join("perturbations_exp2.json").exists());
         // dataset stats reads the layout too; what such data cannot tell prints as n/a.
         let o = Command::new(env!("CARGO_BIN_EXE_unicalib"))
             .args(["dataset", "stats", "--layout", name, "--sequence", "s"])

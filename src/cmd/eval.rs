@@ -15,9 +15,11 @@ use std::path::{Path, PathBuf};
 use unicalib_calib::eval::{
     evaluate, mean_present, summarize_samples, Protocol, SampleResult, Summary,
 };
-use unicalib_calib::frame::CalibFrame;
+use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
+use unicalib_calib::perturb::load_or_create_list;
 use unicalib_calib::perturb::PerturbRange;
 use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
+use unicalib_core::io::frame::{read_frame, Layout};
 use unicalib_core::io::point_meta::PointMeta;
 use unicalib_core::io::sequence::SequenceLayout;
 use unicalib_net::mono_depth::LearnedDepth;
@@ -25,8 +27,19 @@ use unicalib_sim::view::{point_metas, view_shares, ViewShares, ViewedFrame};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
+    /// A unicalib dataset (its sequences) or, with --layout, one folder of data in a KITTI
+    /// layout or a rig folder, whose own calibration is the ground truth.
     #[arg(long)]
     pub data: PathBuf,
+    /// Evaluate data in this layout (unicalib_core::io::frame::Layout) rather than a unicalib
+    /// dataset: frames through the one frame reader, the data's calibration as the truth,
+    /// camera depth from --camera-depth learned (such data has no depth to emulate an
+    /// estimator from), the perturbation list in --out.
+    #[arg(long, value_enum)]
+    pub layout: Option<Layout>,
+    /// KITTI-360's sequence (with --layout kitti360).
+    #[arg(long)]
+    pub sequence: Option<String>,
     /// exp1 (5 deg, 0.10 m), exp2 (10 deg, 0.25 m), or custom (--rot-deg, --trans-m).
     #[arg(long, default_value = "exp2")]
     pub protocol: String,
@@ -148,7 +161,15 @@ fn evaluate_dataset(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result
     };
     let pb = bar(0, "eval {bar:30} {pos}/{len} samples {elapsed} (eta {eta})");
     let (mut all, mut per_seq) = (vec![], vec![]);
-    for seq in unicalib_sim::dataset::sequence_folders(&a.data)? {
+    if let Some(layout) = a.layout {
+        let (name, r) = evaluate_layout(&s, &mut *source, layout, &pb)?;
+        per_seq.push(summarize_samples(&name, &r));
+        all.extend(r);
+    }
+    for seq in match a.layout {
+        Some(_) => vec![],
+        None => unicalib_sim::dataset::sequence_folders(&a.data)?,
+    } {
         let (name, r) = evaluate_sequence(&s, &mut *source, &seq, &pb)?;
         per_seq.push(summarize_samples(&name, &r));
         all.extend(r);
@@ -212,6 +233,69 @@ fn evaluate_sequence(
         s.moving_pixels = mean_present(group.iter().map(|v| v.moving_pixels));
         s.hidden_from_camera = mean_present(group.iter().map(|v| v.hidden_from_camera));
     }
+    Ok((name, r))
+}
+
+/// Calibrates every sample of data in a KITTI layout or a rig folder against its own
+/// calibration: what `evaluate_sequence` does for a unicalib sequence, without what only
+/// unicalib's ground truth can tell (the views' moving shares, the emulated camera depth).
+fn evaluate_layout(
+    s: &Setup,
+    source: &mut dyn FlowSource,
+    layout: Layout,
+    pb: &ProgressBar,
+) -> Result<(String, Vec<SampleResult>)> {
+    let a = s.a;
+    if a.drop_moving_points {
+        bail!("--drop-moving-points needs unicalib's point labels, which --layout data has not");
+    }
+    if s.nets.is_some() && s.learned.is_none() {
+        bail!(
+            "eval --layout with the network needs --camera-depth learned: such data has no ground-truth depth to emulate an estimator from"
+        );
+    }
+    let seq = a.sequence.as_deref();
+    let n = layout.frame_count(&a.data, seq, a.max_frames.unwrap_or(1 << 20));
+    if n == 0 {
+        bail!(
+            "{} has no frames in the {layout:?} layout",
+            a.data.display()
+        );
+    }
+    let mut frames = vec![];
+    for i in 0..n {
+        let f = read_frame(layout, &a.data, i, seq)
+            .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
+        let truth = f.cam_from_lidar.with_context(|| {
+            format!(
+                "{} frame {i} has no calibration to evaluate against",
+                a.data.display()
+            )
+        })?;
+        let depth = match &s.learned {
+            Some(net) => {
+                CameraDepthSource::Given(net.predict(&f.rgb, f.width, f.height, &f.camera)?)
+            }
+            None => CameraDepthSource::Absent,
+        };
+        let name = format!("{}/{i:06}", a.data.display());
+        frames.push(CalibFrame::new(name, i, f.points, &f.camera, truth, depth)?);
+    }
+    let total = (n as usize).div_ceil(a.joint_frames) * a.per_frame;
+    // The list lives with the results: the user's data folder is not written to.
+    std::fs::create_dir_all(&a.out)?;
+    let path = a.out.join(format!("perturbations_{}.json", a.protocol));
+    let list = load_or_create_list(&path, &s.range, s.list_seed, total)?;
+    let protocol = Protocol {
+        list: &list,
+        per_frame: a.per_frame,
+        joint: a.joint_frames,
+        pnp: &s.pnp,
+        pipeline: &s.opts,
+    };
+    pb.inc_length(total as u64);
+    let r = evaluate(source, &frames, &protocol, |_, _| pb.inc(1))?;
+    let name = (a.data.file_name().unwrap_or_default().to_string_lossy()).to_string();
     Ok((name, r))
 }
 
@@ -418,11 +502,15 @@ fn write_report(
             wrote.push(path.display().to_string());
         }
     }
-    println!(
-        "wrote {} and overlays in {}",
-        wrote.join(", "),
-        a.out.display()
-    );
+    match a.layout {
+        // Overlays are drawn from unicalib's sequences only.
+        Some(_) => println!("wrote {}", wrote.join(", ")),
+        None => println!(
+            "wrote {} and overlays in {}",
+            wrote.join(", "),
+            a.out.display()
+        ),
+    }
     Ok(())
 }
 
