@@ -19,6 +19,16 @@ fn copy_bundled(dir: &Path) -> PathBuf {
     dir.join("urban.gltf")
 }
 
+/// Little-endian f32 values as a buffer's bytes and its base64 data URI.
+fn f32_buffer(values: &[f32]) -> (Vec<u8>, String) {
+    let bin: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bin)
+    );
+    (bin, uri)
+}
+
 fn edit_json(path: &Path, f: impl FnOnce(&mut Value)) {
     let mut v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     f(&mut v);
@@ -99,18 +109,11 @@ fn glb_loads_like_gltf() {
 /// data URI, no materials, no scene-level extras.
 #[test]
 fn third_party_minimal_file_loads() {
-    let mut bin = vec![];
     let verts: [f32; 21] = [
         0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, // triangle
         0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, // strip of 2
     ];
-    for v in verts {
-        bin.extend(v.to_le_bytes());
-    }
-    let uri = format!(
-        "data:application/octet-stream;base64,{}",
-        base64::engine::general_purpose::STANDARD.encode(&bin)
-    );
+    let (bin, uri) = f32_buffer(&verts);
     let doc = json!({
         "asset": {"version": "2.0"},
         "scenes": [{"nodes": [0]}],
@@ -346,14 +349,7 @@ fn vertices_beyond_ten_thousand_km_are_refused_or_left_out() {
         "{e:?}"
     );
     // A node scaling a unit triangle by 1e30: nothing usable is left.
-    let bin: Vec<u8> = [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
-        .iter()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
-    let uri = format!(
-        "data:application/octet-stream;base64,{}",
-        base64::engine::general_purpose::STANDARD.encode(&bin)
-    );
+    let (bin, uri) = f32_buffer(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
     let doc = json!({
         "asset": {"version": "2.0"},
         "scenes": [{"nodes": [0]}],
