@@ -299,6 +299,18 @@ fn skin_errors_name_the_problem() {
     attrs.as_object_mut().unwrap().remove("JOINTS_0");
     attrs.as_object_mut().unwrap().remove("WEIGHTS_0");
     assert!(load_err(&doc).contains("has no JOINTS_0 / WEIGHTS_0"));
+    // Found by the gltf fuzz target: WEIGHTS_0 of a component type glTF does not allow (the
+    // gltf crate's reader hit `unreachable!`); the fuzzer's input, and the same by hand.
+    let crash = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/regressions/gltf/weights_component_type");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("crash.glb");
+    std::fs::copy(crash, &p).unwrap();
+    assert!(load_gltf(&p).is_err());
+    let mut doc = arm_gltf();
+    doc["accessors"][2]["componentType"] = json!(5125);
+    let e = load_err(&doc);
+    assert!(e.contains("where Vec4 of [F32, U8, U16] belong"), "{e}");
     // Morph targets that would change the shape are refused, not drawn in the base shape.
     let mut doc = arm_gltf();
     doc["meshes"][0]["primitives"][0]["targets"] = json!([{"POSITION": 0}]);

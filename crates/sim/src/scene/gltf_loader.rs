@@ -187,8 +187,19 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
                 continue; // targets a node outside the rendered scene
             };
             let sampler = ch.sampler();
-            check_accessor(&sampler.input(), &buffers).map_err(&err)?;
-            check_accessor(&sampler.output(), &buffers).map_err(&err)?;
+            check_accessor_of(&sampler.input(), &buffers, kinds::KEY_TIMES).map_err(&err)?;
+            let output = match ch.target().property() {
+                gltf::animation::Property::Translation | gltf::animation::Property::Scale => {
+                    kinds::VEC3_KEYS
+                }
+                gltf::animation::Property::Rotation => kinds::ROTATION_KEYS,
+                gltf::animation::Property::MorphTargetWeights => {
+                    return Err(err(
+                        "animates morph-target weights, which unicalib does not render".into(),
+                    ));
+                }
+            };
+            check_accessor_of(&sampler.output(), &buffers, output).map_err(&err)?;
             let interpolation = match sampler.interpolation() {
                 gltf::animation::Interpolation::Linear => Interpolation::Linear,
                 gltf::animation::Interpolation::Step => Interpolation::Step,
@@ -208,10 +219,9 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
                 Some(ReadOutputs::Rotations(it)) => {
                     Keys::Rotation(it.into_f32().map(Quat::from_array).collect())
                 }
+                // Refused above; kept as an error, not a panic, whatever the reader does.
                 Some(ReadOutputs::MorphTargetWeights(_)) => {
-                    return Err(err(
-                        "animates morph-target weights, which unicalib does not render".into(),
-                    ));
+                    return Err(err("animates morph-target weights".into()))
                 }
                 None => return Err(err("no key values".into())),
             };
@@ -249,6 +259,42 @@ fn check_unvalidated(doc: &gltf::Document) -> Result<(), SceneError> {
         }
     }
     Ok(())
+}
+
+/// The component types and shapes the glTF specification allows for what an accessor holds:
+/// the gltf crate's readers assume them (an unexpected type is `unreachable!` there), and
+/// gltf-json's validation does not check them.
+mod kinds {
+    use gltf::accessor::{DataType as T, Dimensions as D};
+    pub type Kind = (&'static [T], D);
+    pub const POSITION: Kind = (&[T::F32], D::Vec3);
+    pub const TEXCOORD: Kind = (&[T::F32, T::U8, T::U16], D::Vec2);
+    pub const INDICES: Kind = (&[T::U8, T::U16, T::U32], D::Scalar);
+    pub const JOINTS: Kind = (&[T::U8, T::U16], D::Vec4);
+    pub const WEIGHTS: Kind = (&[T::F32, T::U8, T::U16], D::Vec4);
+    pub const INVERSE_BIND: Kind = (&[T::F32], D::Mat4);
+    pub const KEY_TIMES: Kind = (&[T::F32], D::Scalar);
+    pub const VEC3_KEYS: Kind = (&[T::F32], D::Vec3);
+    pub const ROTATION_KEYS: Kind = (&[T::F32, T::I8, T::U8, T::I16, T::U16], D::Vec4);
+}
+
+/// [`check_accessor`], and that the accessor holds what `kind` says.
+fn check_accessor_of(
+    acc: &gltf::Accessor,
+    buffers: &[gltf::buffer::Data],
+    (types, dims): kinds::Kind,
+) -> Result<(), String> {
+    if !types.contains(&acc.data_type()) || acc.dimensions() != dims {
+        return Err(format!(
+            "accessor {} holds {:?} {:?}, where {:?} of {:?} belong",
+            acc.index(),
+            acc.dimensions(),
+            acc.data_type(),
+            dims,
+            types
+        ));
+    }
+    check_accessor(acc, buffers)
 }
 
 /// Checks that an accessor's bytes lie inside its buffer view and the view inside its buffer,
@@ -427,13 +473,13 @@ fn read_mesh(
                 mesh_name.as_deref().unwrap_or("unnamed")
             ));
         }
-        check_accessor(&pos_acc, buffers).map_err(|r| acc_err(&pos_acc, r))?;
+        check_accessor_of(&pos_acc, buffers, kinds::POSITION).map_err(|r| acc_err(&pos_acc, r))?;
         if let Some(idx) = prim.indices() {
-            check_accessor(&idx, buffers).map_err(|r| acc_err(&idx, r))?;
+            check_accessor_of(&idx, buffers, kinds::INDICES).map_err(|r| acc_err(&idx, r))?;
         }
         let uv_acc = prim.get(&gltf::Semantic::TexCoords(0));
         if let Some(a) = &uv_acc {
-            check_accessor(a, buffers).map_err(|r| acc_err(a, r))?;
+            check_accessor_of(a, buffers, kinds::TEXCOORD).map_err(|r| acc_err(a, r))?;
         }
         let reader = prim.reader(|buf| buffers.get(buf.index()).map(|d| &d[..]));
         let positions: Vec<Vec3A> = reader
@@ -478,8 +524,8 @@ fn read_mesh(
                         format!("primitive {pi}: JOINTS_{set} without WEIGHTS_{set}"),
                     ));
                 };
-                check_accessor(&ja, buffers).map_err(|r| acc_err(&ja, r))?;
-                check_accessor(&wa, buffers).map_err(|r| acc_err(&wa, r))?;
+                check_accessor_of(&ja, buffers, kinds::JOINTS).map_err(|r| acc_err(&ja, r))?;
+                check_accessor_of(&wa, buffers, kinds::WEIGHTS).map_err(|r| acc_err(&wa, r))?;
                 let joints: Vec<[u16; 4]> = (reader.read_joints(set as u32))
                     .ok_or_else(|| acc_err(&ja, "joints unreadable".into()))?
                     .into_u16()
@@ -587,7 +633,7 @@ fn read_skin(
     let inverse_bind: Vec<Affine3A> = match skin.inverse_bind_matrices() {
         None => vec![Affine3A::IDENTITY; joints.len()],
         Some(acc) => {
-            check_accessor(&acc, buffers).map_err(&bad)?;
+            check_accessor_of(&acc, buffers, kinds::INVERSE_BIND).map_err(&bad)?;
             if acc.count() != joints.len() {
                 return Err(bad(format!(
                     "{} inverse bind matrices for {} joints",
