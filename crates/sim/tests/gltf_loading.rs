@@ -388,3 +388,21 @@ fn an_animation_channel_aimed_past_the_nodes_is_an_error() {
         let _ = copy_bundled(dir.path());
     }
 }
+
+/// Found by the gltf fuzz target: a primitive whose POSITION names an accessor past the file's
+/// accessors panicked inside gltf-json's own validation, which indexes it unchecked.
+#[test]
+fn a_primitive_naming_a_missing_accessor_is_an_error() {
+    let crash = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/regressions/gltf/position_accessor_past_accessors");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("crash.gltf");
+    std::fs::copy(crash, &p).unwrap();
+    assert!(load_gltf(&p).is_err());
+    let p = copy_bundled(dir.path());
+    edit_json(&p, |v| {
+        v["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(99999)
+    });
+    let e = load_gltf(&p).err().expect("refused").to_string();
+    assert!(e.contains("names accessor 99999"), "{e}");
+}

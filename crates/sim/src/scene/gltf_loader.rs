@@ -39,7 +39,14 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
     };
     // Read once: the bytes are parsed and go into the scene's digest.
     let file = std::fs::read(path).map_err(|e| read_err(gltf::Error::Io(e)))?;
-    let gltf = gltf::Gltf::from_slice(&file).map_err(read_err)?;
+    // gltf-json's validation indexes a primitive's POSITION accessor before checking that it
+    // exists: indices are checked first, then the document is validated.
+    let unchecked = gltf::Gltf::from_slice_without_validation(&file).map_err(read_err)?;
+    check_before_validation(&unchecked.document, path)?;
+    let gltf = gltf::Gltf {
+        document: gltf::Document::from_json(unchecked.document.into_json()).map_err(read_err)?,
+        blob: unchecked.blob,
+    };
     let base = path.parent().unwrap_or(Path::new("."));
     let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone()).map_err(
         |e| match e {
@@ -233,6 +240,34 @@ pub fn load_gltf(path: &Path) -> Result<Scene, SceneError> {
     let bytes: Vec<u8> = digest.iter().flat_map(|d| d.to_le_bytes()).collect();
     scene.source_digest = fnv1a64(&bytes);
     Ok(scene)
+}
+
+/// What gltf-json's validation itself assumes: a primitive's attribute, index and
+/// morph-target accessors exist.
+fn check_before_validation(doc: &gltf::Document, path: &Path) -> Result<(), SceneError> {
+    let json = doc.as_json();
+    let n = json.accessors.len();
+    for (mi, m) in json.meshes.iter().enumerate() {
+        for (pi, p) in m.primitives.iter().enumerate() {
+            let targets = (p.targets.iter().flatten())
+                .flat_map(|t| [&t.positions, &t.normals, &t.tangents])
+                .flatten();
+            let indices = (p.attributes.values())
+                .chain(p.indices.iter())
+                .chain(targets)
+                .map(|i| i.value());
+            if let Some(bad) = indices.into_iter().find(|&i| i >= n) {
+                return Err(SceneError::Buffer {
+                    path: path.to_path_buf(),
+                    index: bad,
+                    reason: format!(
+                        "mesh {mi} primitive {pi} names accessor {bad}; the file has {n}"
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Checks what gltf-json's validation leaves out and the gltf crate then unwraps: an animation
