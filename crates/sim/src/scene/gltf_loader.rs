@@ -257,11 +257,12 @@ fn check_before_validation(doc: &gltf::Document, path: &Path) -> Result<(), Scen
                 .chain(targets)
                 .map(|i| i.value());
             if let Some(bad) = indices.into_iter().find(|&i| i >= n) {
-                return Err(SceneError::Buffer {
-                    path: path.to_path_buf(),
-                    index: bad,
+                return Err(SceneError::Accessor {
+                    accessor: bad,
+                    mesh: m.name.clone(),
                     reason: format!(
-                        "mesh {mi} primitive {pi} names accessor {bad}; the file has {n}"
+                        "{}: mesh {mi} primitive {pi} names accessor {bad}; the file has {n}",
+                        path.display()
                     ),
                 });
             }
