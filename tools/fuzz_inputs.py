@@ -9,6 +9,8 @@ Every bad input must end in a clear error (exit status 1 with a message), never 
          network without the points on moving objects)
   gltf   the bundled parking scene with 1-3 random JSON fields replaced or deleted, rendered
   bin    the same scene with random bytes of its .bin buffer flipped, NaN written or cut short
+  folder a rig folder (rig.json, images/, scans/) with its files broken, read by every command
+         that takes --layout folder; broken eval reports for `confidence fit` and `check`
 
     python3 tools/fuzz_inputs.py [--binary target/release/unicalib] [--seed 1] [--n 100] [SWEEP ...]
 
@@ -173,6 +175,91 @@ def sweep_bin(binary, work, rng, n):
     return failures
 
 
+def sweep_folder(binary, work, rng, n):
+    """A rig folder (rig.json, images/, scans/) made from a rendered frame, with rig.json,
+    the image or the scan broken, read by the commands that take --layout folder; and eval
+    reports broken for `confidence fit` / `check`."""
+    seq = os.path.join(work, "seq-folder")
+    bad, rc, msg = run(binary, ["render", "--scene", os.path.join(ROOT, "scenes/urban.gltf"),
+                                "--frames", "1", "--out", seq, "--rig", "rig.toml"], work)
+    if rc != 0:
+        sys.exit(f"rendering the base sequence failed: {msg}")
+    base = os.path.join(work, "folder")
+    os.makedirs(os.path.join(base, "images"))
+    os.makedirs(os.path.join(base, "scans"))
+    shutil.copy(os.path.join(seq, "image_2/000000.png"), os.path.join(base, "images/000000.png"))
+    shutil.copy(os.path.join(seq, "velodyne/000000.bin"), os.path.join(base, "scans/000000.bin"))
+    rig = {"camera": {"fx": 90.0, "fy": 90.0, "cx": 79.5, "cy": 23.5,
+                      "distortion": [-0.2, 0.05, 0.001, -0.001, 0.0]},
+           "cam_from_lidar": [0, -1, 0, 0, 0, 0, -1, -0.08, 1, 0, 0, -0.27]}
+    json.dump(rig, open(os.path.join(base, "rig.json"), "w"))
+
+    def rig_with(f):
+        def change(data):
+            r = json.loads(data)
+            f(r)
+            return json.dumps(r).encode()
+        return change
+    mutations = {
+        "rig.json garbage": ("rig.json", lambda d: b"{\"camera\": [1, "),
+        "rig.json empty": ("rig.json", lambda d: b""),
+        "rig.json removed": ("rig.json", None),
+        "focal length 0": ("rig.json", rig_with(lambda r: r["camera"].update(fx=0.0))),
+        "focal length 1e300": ("rig.json", rig_with(lambda r: r["camera"].update(fy=1e300))),
+        "principal point outside": ("rig.json", rig_with(lambda r: r["camera"].update(cx=-5e3))),
+        "distortion of 3": ("rig.json", rig_with(lambda r: r["camera"].update(distortion=[0.1, 0.2, 0.3]))),
+        "distortion huge": ("rig.json", rig_with(lambda r: r["camera"].update(distortion=[1e30, -1e30, 0, 0, 1e30]))),
+        "extrinsic of 5": ("rig.json", rig_with(lambda r: r.update(cam_from_lidar=[1, 2, 3, 4, 5]))),
+        "extrinsic scaled": ("rig.json", rig_with(lambda r: r.update(cam_from_lidar=[2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 2, 0]))),
+        "extrinsic removed": ("rig.json", rig_with(lambda r: r.pop("cam_from_lidar"))),
+        "unknown field": ("rig.json", rig_with(lambda r: r.update(lens="fisheye"))),
+        "image garbage": ("images/000000.png", lambda d: b"\x89PNG" + d[40:]),
+        "scan truncated": ("scans/000000.bin", lambda d: d[:-5]),
+        "scan removed": ("scans/000000.bin", None),
+    }
+    commands = [
+        ["overlay", "--layout", "folder", "--data", "D", "--out", "D/o.png"],
+        ["export", "--layout", "folder", "--data", "D", "--format", "pcd", "--out", "D/x.pcd"],
+        ["dataset", "stats", "--layout", "folder", "D"],
+        ["calibrate", "--layout", "folder", "--data", "D", "--camera-depth", "learned", "--passes", "1"],
+        ["calibrate", "--layout", "folder", "--data", "D", "--gt", "--flow", "oracle", "--out", "D/c"],
+        ["eval", "--layout", "folder", "--data", "D", "--flow", "oracle", "--per-frame", "1", "--out", "D/e"],
+    ]
+    failures = 0
+    for name, (rel, f) in list(mutations.items())[:n]:
+        d = os.path.join(work, "case-folder")
+        shutil.rmtree(d, ignore_errors=True)
+        shutil.copytree(base, d)
+        path = os.path.join(d, rel)
+        if f is None:
+            os.remove(path)
+        else:
+            data = open(path, "rb").read()
+            open(path, "wb").write(f(data))
+        case_failures = 0
+        for c in commands:
+            args = [a.replace("D", d) if a.startswith("D") else a for a in c]
+            bad, rc, msg = run(binary, args, work)
+            case_failures += report(bad, f"{name}: {' '.join(c[:2])}", rc, msg)
+        if case_failures:
+            shutil.copytree(d, os.path.join(work, f"failed-{name.replace(' ', '-')}"))
+        failures += case_failures
+    reports = {
+        "report garbage": b"{\"samples\": [1, 2",
+        "report without samples": b"{}",
+        "samples of the wrong shape": b"{\"samples\": [{\"frame\": 3}]}",
+        "report empty": b"",
+    }
+    for name, data in list(reports.items())[:n]:
+        path = os.path.join(work, "report.json")
+        open(path, "wb").write(data)
+        for c in (["confidence", "fit", "--report", path, "--out", os.path.join(work, "m.json")],
+                  ["confidence", "check", "--report", path]):
+            bad, rc, msg = run(binary, c, work)
+            failures += report(bad, f"{name}: confidence {c[1]}", rc, msg)
+    return failures
+
+
 def report(bad, what, rc, msg):
     if bad or os.environ.get("VERBOSE"):
         print(f"{'PANIC/HANG' if bad else 'ok'}  {what}: status {rc}  {msg}", flush=True)
@@ -184,13 +271,13 @@ def main():
     ap.add_argument("--binary", default=os.path.join(ROOT, "target/release/unicalib"))
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--n", type=int, default=100, help="inputs per sweep")
-    ap.add_argument("sweeps", nargs="*", default=["files", "gltf", "bin"])
+    ap.add_argument("sweeps", nargs="*", default=["files", "gltf", "bin", "folder"])
     a = ap.parse_args()
     binary = os.path.abspath(a.binary)
     work = tempfile.mkdtemp(prefix="unicalib-fuzz-")
     open(os.path.join(work, "rig.toml"), "w").write(TINY_RIG)
     rng = random.Random(a.seed)
-    sweeps = {"files": sweep_files, "gltf": sweep_gltf, "bin": sweep_bin}
+    sweeps = {"files": sweep_files, "gltf": sweep_gltf, "bin": sweep_bin, "folder": sweep_folder}
     failures = 0
     for s in a.sweeps:
         f = sweeps[s](binary, work, rng, a.n)
