@@ -47,6 +47,32 @@ def nan_every(data, stride, offset=0):
     return bytes(b)
 
 
+def run_mutations(binary, work, base, case, mutations, commands, n, words):
+    """Each of the first n mutations (file -> change, None to remove it) applied to a copy of
+    `base`, then every command run on the copy ("D" in an argument stands for it); a copy that
+    made a command panic or hang is kept. `words` of a command name it in the report."""
+    failures = 0
+    for name, (rel, f) in list(mutations.items())[:n]:
+        d = os.path.join(work, case)
+        shutil.rmtree(d, ignore_errors=True)
+        shutil.copytree(base, d)
+        path = os.path.join(d, rel)
+        if f is None:
+            os.remove(path)
+        else:
+            data = open(path, "rb").read()
+            open(path, "wb").write(f(data))
+        case_failures = 0
+        for c in commands:
+            args = [a.replace("D", d) if a.startswith("D") else a for a in c]
+            bad, rc, msg = run(binary, args, work)
+            case_failures += report(bad, f"{name}: {' '.join(c[:words])}", rc, msg)
+        if case_failures:
+            shutil.copytree(d, os.path.join(work, f"failed-{name.replace(' ', '-')}"))
+        failures += case_failures
+    return failures
+
+
 def sweep_files(binary, work, rng, n):
     seq = os.path.join(work, "seq")
     bad, rc, msg = run(binary, ["render", "--scene", os.path.join(ROOT, "scenes/urban.gltf"),
@@ -84,26 +110,7 @@ def sweep_files(binary, work, rng, n):
         ["eval", "--data", "D", "--flow", "model", "--passes", "1", "--max-frames", "1",
          "--per-frame", "1", "--drop-moving-points"],
     ]
-    failures = 0
-    for name, (rel, f) in list(mutations.items())[:n]:
-        d = os.path.join(work, "case")
-        shutil.rmtree(d, ignore_errors=True)
-        shutil.copytree(seq, d)
-        path = os.path.join(d, rel)
-        if f is None:
-            os.remove(path)
-        else:
-            data = open(path, "rb").read()
-            open(path, "wb").write(f(data))
-        case_failures = 0
-        for c in commands:
-            args = [a.replace("D", d) if a.startswith("D") else a for a in c]
-            bad, rc, msg = run(binary, args, work)
-            case_failures += report(bad, f"{name}: {c[0]}", rc, msg)
-        if case_failures:
-            shutil.copytree(d, os.path.join(work, f"failed-{name.replace(' ', '-')}"))
-        failures += case_failures
-    return failures
+    return run_mutations(binary, work, seq, "case", mutations, commands, n, words=1)
 
 
 def sweep_gltf(binary, work, rng, n):
@@ -225,25 +232,7 @@ def sweep_folder(binary, work, rng, n):
         ["calibrate", "--layout", "folder", "--data", "D", "--gt", "--flow", "oracle", "--out", "D/c"],
         ["eval", "--layout", "folder", "--data", "D", "--flow", "oracle", "--per-frame", "1", "--out", "D/e"],
     ]
-    failures = 0
-    for name, (rel, f) in list(mutations.items())[:n]:
-        d = os.path.join(work, "case-folder")
-        shutil.rmtree(d, ignore_errors=True)
-        shutil.copytree(base, d)
-        path = os.path.join(d, rel)
-        if f is None:
-            os.remove(path)
-        else:
-            data = open(path, "rb").read()
-            open(path, "wb").write(f(data))
-        case_failures = 0
-        for c in commands:
-            args = [a.replace("D", d) if a.startswith("D") else a for a in c]
-            bad, rc, msg = run(binary, args, work)
-            case_failures += report(bad, f"{name}: {' '.join(c[:2])}", rc, msg)
-        if case_failures:
-            shutil.copytree(d, os.path.join(work, f"failed-{name.replace(' ', '-')}"))
-        failures += case_failures
+    failures = run_mutations(binary, work, base, "case-folder", mutations, commands, n, words=2)
     reports = {
         "report garbage": b"{\"samples\": [1, 2",
         "report without samples": b"{}",

@@ -13,6 +13,7 @@
 //!
 //! Axes are the camera's (x right, y down, z forward): the error is `T_est * T_ref^-1`, a
 //! cam-from-cam transform, as roll/pitch/yaw about x/y/z (degrees) and x/y/z (cm).
+use crate::metrics::median;
 use crate::pnp::PnpResult;
 use serde::{Deserialize, Serialize};
 use unicalib_core::geometry::Se3;
@@ -207,16 +208,6 @@ fn erf(x: f64) -> f64 {
         }
     }
     1.0 - (-x * x).exp() / (f * std::f64::consts::PI.sqrt())
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    match n {
-        0 => f64::NAN,
-        _ if n % 2 == 1 => v[n / 2],
-        _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
 }
 
 impl ConfidenceModel {

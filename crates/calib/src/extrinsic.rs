@@ -124,14 +124,7 @@ pub struct FrameEstimate {
 /// 1-sigma where the frames' errors are alike). `None` for no estimates.
 pub fn combine(estimates: &[Se3]) -> Option<(Se3, AxisStd)> {
     let first = estimates.first()?;
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        match n % 2 {
-            1 => v[n / 2],
-            _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-        }
-    };
+    let median = |mut v: Vec<f64>| crate::metrics::median(&mut v);
     // Rotations as vectors about the camera axes, relative to a reference near the answer.
     let about = |r: DQuat| -> Vec<DVec3> {
         estimates

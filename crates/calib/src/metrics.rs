@@ -56,6 +56,17 @@ pub struct Stats {
     pub max: f64,
 }
 
+/// The median of `v` (the mean of the middle two for an even count; NaN for none), sorting it.
+pub fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => v[n / 2],
+        _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
 pub fn stats(values: &[f64]) -> Stats {
     if values.is_empty() {
         return Stats::default();

@@ -714,7 +714,8 @@ fn read_skin(
         }
         row.iter_mut().for_each(|(_, w)| *w /= sum);
     }
-    let data = SkinnedMeshData {
+    // SceneBuilder::build validates the whole (SkinnedMeshData::validate).
+    Ok(SkinnedMeshData {
         positions: v.positions,
         influences,
         influences_per_vertex: k,
@@ -722,9 +723,7 @@ fn read_skin(
         attrs: v.attrs,
         joints,
         inverse_bind,
-    };
-    data.validate().map_err(bad)?;
-    Ok(data)
+    })
 }
 
 /// Decodes one image; the digest of its bytes goes into `digest` (also when it does not decode).

@@ -80,8 +80,15 @@ pub struct SceneState {
     local_from_world: Vec<Affine3A>,
     /// World-space bounds of each dynamic mesh, tested before a ray is transformed.
     world_bounds: Vec<(Vec3A, Vec3A)>,
-    /// Moving skinned meshes posed at this time, in world space.
-    skins: PosedSkins,
+    /// Moving skinned meshes posed at this time, in world space (None: the scene has none,
+    /// so that a state costs no allocation there).
+    skins: Option<PosedSkins>,
+}
+
+impl SceneState {
+    fn skins(&self) -> &[Option<TriangleMesh>] {
+        self.skins.as_deref().map_or(&[], Vec::as_slice)
+    }
 }
 
 impl std::fmt::Debug for SceneState {
@@ -89,7 +96,7 @@ impl std::fmt::Debug for SceneState {
         f.debug_struct("SceneState")
             .field("time", &self.time)
             .field("local_from_world", &self.local_from_world)
-            .field("skins", &self.skins.len())
+            .field("skins", &self.skins().len())
             .finish()
     }
 }
@@ -448,12 +455,12 @@ impl Scene {
     }
 
     /// The moving skinned meshes posed at `t`'s grid tick (built once per tick).
-    fn posed_skins(&self, t: f64) -> PosedSkins {
+    fn posed_skins(&self, t: f64) -> Option<PosedSkins> {
         if self.skinned_meshes.is_empty() {
-            return PosedSkins::default();
+            return None;
         }
         let (tick, tick_time) = skin::pose_tick(t);
-        self.pose_cache.get_or_build(tick, || {
+        Some(self.pose_cache.get_or_build(tick, || {
             let world = self.dynamic_world(tick_time as f32);
             let node_world = |j: usize| match self.dynamic_slot[j] {
                 Some(s) => world[s],
@@ -467,7 +474,7 @@ impl Scene {
                 })
                 .collect();
             std::sync::Arc::new(posed)
-        })
+        }))
     }
 
     /// Samples every dynamic object's transform at time t (seconds).
@@ -524,7 +531,7 @@ impl Scene {
                 v2: world.transform_point3a(t.v2),
             }));
         }
-        out.extend(state.skins.iter().flatten().flat_map(mesh_tris));
+        out.extend(state.skins().iter().flatten().flat_map(mesh_tris));
         out
     }
 
@@ -550,7 +557,7 @@ impl Scene {
                 Some(i),
             ),
             Part::Skinned(i) => (
-                state.skins[i].as_ref().unwrap(),
+                state.skins()[i].as_ref().unwrap(),
                 self.skinned_meshes[i].instance_id,
                 None,
             ),
@@ -632,7 +639,7 @@ impl Scene {
                 }
             }
         }
-        for (i, m) in state.skins.iter().enumerate() {
+        for (i, m) in state.skins().iter().enumerate() {
             let Some(m) = m else { continue };
             let (lo, hi) = m.bounds();
             if !ray_hits_box(ray, lo, hi, tmax) {
@@ -676,7 +683,7 @@ impl Scene {
                 ray.tmax,
             );
             d.mesh.occluded(&local)
-        }) || state.skins.iter().flatten().any(|m| {
+        }) || state.skins().iter().flatten().any(|m| {
             let (lo, hi) = m.bounds();
             ray_hits_box(ray, lo, hi, ray.tmax) && m.occluded(ray)
         })
