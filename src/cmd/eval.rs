@@ -21,7 +21,7 @@ use unicalib_calib::perturb::PerturbRange;
 use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
 use unicalib_core::io::frame::{read_frame, Layout};
 use unicalib_core::io::point_meta::PointMeta;
-use unicalib_core::io::sequence::SequenceLayout;
+use unicalib_core::io::sequence::{frame_extrinsic, SequenceLayout};
 use unicalib_net::mono_depth::LearnedDepth;
 use unicalib_sim::view::{point_metas, view_shares, ViewShares, ViewedFrame};
 
@@ -266,7 +266,11 @@ fn evaluate_layout(
     for i in 0..n {
         let f = read_frame(layout, &a.data, i, seq)
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
-        let truth = f.cam_from_lidar.with_context(|| {
+        let per_frame = match layout {
+            Layout::Odometry => frame_extrinsic(&SequenceLayout::new(&a.data), i)?,
+            _ => None,
+        };
+        let truth = per_frame.or(f.cam_from_lidar).with_context(|| {
             format!(
                 "{} frame {i} has no calibration to evaluate against",
                 a.data.display()

@@ -9,7 +9,7 @@ use unicalib_core::error::IoError;
 use unicalib_core::geometry::Se3;
 use unicalib_core::io::images::read_depth_exr;
 use unicalib_core::io::kitti::read_velodyne_bin;
-use unicalib_core::io::sequence::{read_calib, SequenceLayout};
+use unicalib_core::io::sequence::{frame_extrinsic, read_calib, SequenceLayout};
 use unicalib_core::sensor::PinholeCamera;
 
 /// Why a frame or a sample cannot be made.
@@ -334,7 +334,9 @@ impl CalibFrame {
                 (w, h, CameraDepthSource::Absent)
             }
         };
-        let (camera, cam_from_lidar) = read_calib(&layout.calib(), w, h)?;
+        let (camera, calibrated) = read_calib(&layout.calib(), w, h)?;
+        // A rig whose camera mounting changes: the frame's own truth, not calib.txt's.
+        let cam_from_lidar = frame_extrinsic(layout, i)?.unwrap_or(calibrated);
         let name = format!("{}/{i:06}", layout.root.display());
         CalibFrame::new(name, i, points, &camera, cam_from_lidar, depth)
     }

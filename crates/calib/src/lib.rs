@@ -26,3 +26,4 @@ pub mod pipeline;
 pub mod plot;
 pub mod pnp;
 pub mod sample;
+pub mod track;

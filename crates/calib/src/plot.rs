@@ -261,6 +261,8 @@ pub fn panel(
         let mut prev: Option<(f64, f64)> = None;
         for &(x, y) in s {
             if !(x.is_finite() && y.is_finite()) || (log_y && y <= 0.0) {
+                // A gap: the line resumes at the next point.
+                prev = None;
                 continue;
             }
             let p = (px(x), py(if log_y { y.log10() } else { y }));

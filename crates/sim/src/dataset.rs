@@ -66,6 +66,9 @@ pub struct SequenceSpec {
     pub world: Option<WorldParams>,
     /// Scene time of the first frame, seconds.
     pub start_time: Option<f64>,
+    /// The camera's mounting changing during this sequence (`[sequence.extrinsic_change]`,
+    /// the fields of a rig file's `[extrinsic.change]`).
+    pub extrinsic_change: Option<crate::rig::ExtrinsicChange>,
 }
 
 impl Recipe {
@@ -195,6 +198,9 @@ pub fn make_dataset(
         }
         if let Some(t) = spec.start_time {
             cfg.timing.start_time = t;
+        }
+        if let Some(c) = spec.extrinsic_change {
+            cfg.extrinsic.change = Some(c);
         }
         cfg.seed = unicalib_core::hash::hash4(recipe.rig.seed, i as u64, spec.seed, 0);
         if let Some(sampling) = &recipe.rig_sampling {

@@ -165,6 +165,93 @@ impl EgoShadow {
     }
 }
 
+/// The camera's mounting changing during a sequence: a bumped camera (a jump) or one working
+/// loose (a ramp). The change is applied in the camera frame, as a perturbation is:
+/// `cam_from_lidar(t) = delta(a(t)) * cam_from_lidar`, with `a` rising from 0 to 1 over
+/// `ramp_s` from `at_s` (the rotation slerped, the translation scaled). The LiDAR, the
+/// camera's trigger and the sequence's `calib.txt` keep the mounting before the change; each
+/// frame's true extrinsic is in `sequence.json`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtrinsicChange {
+    /// When the change starts, seconds after frame 0's sweep start.
+    pub at_s: f64,
+    /// Seconds it takes; 0 is a jump.
+    #[serde(default)]
+    pub ramp_s: f64,
+    /// Roll, pitch, yaw about the camera's x (right), y (down), z (optical axis), degrees.
+    #[serde(default)]
+    pub rotation_deg: [f64; 3],
+    /// Along the camera's x, y, z, metres.
+    #[serde(default)]
+    pub translation_m: [f64; 3],
+}
+
+impl ExtrinsicChange {
+    /// Beyond these a change is no longer a bumped camera but another rig.
+    pub const MAX_ROTATION_DEG: f64 = 30.0;
+    pub const MAX_TRANSLATION_M: f64 = 2.0;
+
+    pub fn validate(&self) -> Result<(), SensorError> {
+        let bad = |m: String| Err(SensorError::Rig(format!("extrinsic change: {m}")));
+        let all = [self.at_s, self.ramp_s]
+            .into_iter()
+            .chain(self.rotation_deg)
+            .chain(self.translation_m);
+        if all.into_iter().any(|v| !v.is_finite()) {
+            return bad(format!("{self:?} is not finite"));
+        }
+        if !(0.0..=MAX_START_TIME).contains(&self.at_s)
+            || !(0.0..=MAX_START_TIME).contains(&self.ramp_s)
+        {
+            return bad(format!(
+                "at_s {} and ramp_s {} must lie within [0, {MAX_START_TIME}] s",
+                self.at_s, self.ramp_s
+            ));
+        }
+        if self
+            .rotation_deg
+            .iter()
+            .any(|a| a.abs() > Self::MAX_ROTATION_DEG)
+            || self
+                .translation_m
+                .iter()
+                .any(|t| t.abs() > Self::MAX_TRANSLATION_M)
+        {
+            return bad(format!(
+                "rotation {:?} deg or translation {:?} m beyond +-{} deg / +-{} m per axis",
+                self.rotation_deg,
+                self.translation_m,
+                Self::MAX_ROTATION_DEG,
+                Self::MAX_TRANSLATION_M
+            ));
+        }
+        Ok(())
+    }
+
+    /// The whole change as a transform of the camera frame.
+    pub fn delta(&self) -> Se3 {
+        let [r, p, y] = self.rotation_deg.map(f64::to_radians);
+        Se3::from_euler_xyz(r, p, y, DVec3::from_array(self.translation_m))
+    }
+
+    /// How much of the change has happened `since_start` seconds after frame 0's sweep start.
+    pub fn progress(&self, since_start: f64) -> f64 {
+        let t = since_start - self.at_s;
+        match (t < 0.0, self.ramp_s > 0.0) {
+            (true, _) => 0.0,
+            (false, false) => 1.0,
+            (false, true) => (t / self.ramp_s).min(1.0),
+        }
+    }
+
+    /// The part of the change that has happened: `delta` at `progress` `a`.
+    pub fn delta_at(&self, a: f64) -> Se3 {
+        let d = self.delta();
+        Se3::new(DQuat::IDENTITY.slerp(d.rotation, a), d.translation * a)
+    }
+}
+
 /// The sensor rig.
 #[derive(Clone, Debug)]
 pub struct Rig {
@@ -180,6 +267,8 @@ pub struct Rig {
     pub frame_rate: f64,
     /// The vehicle's body as the LiDAR sees it; `None`: no body.
     pub ego_body: Option<EgoBody>,
+    /// The camera's mounting changing during the sequence; `None`: it holds.
+    pub extrinsic_change: Option<ExtrinsicChange>,
 }
 
 impl Rig {
@@ -196,6 +285,7 @@ impl Rig {
             start_time: 0.0,
             frame_rate,
             ego_body: None,
+            extrinsic_change: None,
         }
     }
 
@@ -217,6 +307,9 @@ impl Rig {
         }
         if let Some(body) = &self.ego_body {
             body.validate()?;
+        }
+        if let Some(c) = &self.extrinsic_change {
+            c.validate()?;
         }
         if let Trajectory::Node(n) = self.trajectory {
             if n >= scene.nodes.len() {
@@ -243,7 +336,16 @@ impl Rig {
     }
 
     pub fn world_from_cam(&self, scene: &Scene, t: f64) -> Se3 {
-        self.world_from_lidar(scene, t) * self.cam_from_lidar.inverse()
+        self.world_from_lidar(scene, t) * self.cam_from_lidar_at(t).inverse()
+    }
+
+    /// The true extrinsic at scene time `t`: `cam_from_lidar` changed by the part of
+    /// [`Rig::extrinsic_change`] that has happened by then.
+    pub fn cam_from_lidar_at(&self, t: f64) -> Se3 {
+        match &self.extrinsic_change {
+            None => self.cam_from_lidar,
+            Some(c) => c.delta_at(c.progress(t - self.start_time)) * self.cam_from_lidar,
+        }
     }
 
     /// Scene time at which frame i's LiDAR sweep starts.

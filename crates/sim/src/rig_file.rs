@@ -16,6 +16,11 @@
 //! [extrinsic]
 //! cam_from_lidar = [ ...12 values, row-major 3x4... ]
 //! lidar_position = [0.0, 0.0, 1.73]   # in the vehicle frame
+//! [extrinsic.change]  # the camera bumped (ramp_s = 0) or working loose during the sequence
+//! at_s = 8.0          # seconds after frame 0's sweep start
+//! ramp_s = 0.0
+//! rotation_deg = [0.3, -0.5, 0.2]     # roll, pitch, yaw about the camera's x, y, z
+//! translation_m = [0.0, 0.02, 0.0]    # along the camera's x, y, z
 //! [trajectory]
 //! kind = "auto"       # auto (the scene's "ego" node if any, else static) | node | static | linear
 //! node = "ego"
@@ -41,7 +46,7 @@
 //! ```
 use crate::render::{CameraRenderOptions, Lighting};
 use crate::rig::{pose_from_position_yaw, KITTI_LIDAR_HEIGHT};
-use crate::rig::{EgoBody, Rig, Trajectory};
+use crate::rig::{EgoBody, ExtrinsicChange, Rig, Trajectory};
 use crate::scene::Scene;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -165,6 +170,8 @@ impl EgoBodyConfig {
 pub struct ExtrinsicConfig {
     pub cam_from_lidar: Option<Vec<f64>>,
     pub lidar_position: Option<[f64; 3]>,
+    /// The camera's mounting changing during the sequence (`[extrinsic.change]`).
+    pub change: Option<ExtrinsicChange>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -356,6 +363,7 @@ impl RigFile {
             start_time: self.timing.start_time,
             frame_rate,
             ego_body: self.ego_body.build()?,
+            extrinsic_change: self.extrinsic.change,
         };
         rig.validate(scene)?;
         Ok(rig)

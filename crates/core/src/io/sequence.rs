@@ -101,6 +101,10 @@ pub struct FrameInfo {
     pub world_from_lidar_at_camera: [f64; 12],
     pub world_from_cam: [f64; 12],
     pub points: usize,
+    /// The true extrinsic at this frame's exposure where the rig's camera mounting changes
+    /// during the sequence (`calib.txt` holds the one before the change); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cam_from_lidar: Option<[f64; 12]>,
     /// Fraction of points on dynamic objects.
     pub dynamic_point_fraction: f64,
     pub dynamic_pixel_fraction: f64,
@@ -133,6 +137,44 @@ impl SequenceInfo {
         let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
         serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))
     }
+}
+
+/// The most `sequence.json` may hold (a million frames' entries take about 1 GB).
+pub const MAX_INFO_BYTES: u64 = 1 << 30;
+
+/// Frame `i`'s true extrinsic where `sequence.json` records one per frame (a rig whose camera
+/// mounting changes during the sequence; `calib.txt` holds the mounting before the change);
+/// `None` where it records none, or the folder has no `sequence.json` (a recording), and the
+/// calibration file's extrinsic holds for every frame.
+pub fn frame_extrinsic(layout: &SequenceLayout, i: u32) -> Result<Option<Se3>, IoError> {
+    let path = layout.info();
+    let len = match std::fs::metadata(&path) {
+        Ok(m) => m.len(),
+        Err(_) => return Ok(None),
+    };
+    if len > MAX_INFO_BYTES {
+        return Err(IoError::format(
+            &path,
+            format!("{len} bytes: beyond the {MAX_INFO_BYTES} a sequence.json may hold"),
+        ));
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))?;
+    let Some(m) = v["frames"].get(i as usize).map(|f| &f["cam_from_lidar"]) else {
+        return Ok(None);
+    };
+    if m.is_null() {
+        return Ok(None);
+    }
+    let m: [f64; 12] = serde_json::from_value(m.clone())
+        .map_err(|e| IoError::format(&path, format!("frame {i}'s cam_from_lidar: {e}")))?;
+    Se3::from_row_major_3x4(&m).map(Some).ok_or_else(|| {
+        IoError::format(
+            &path,
+            format!("frame {i}'s cam_from_lidar is not a rigid transform"),
+        )
+    })
 }
 
 /// Writes `calib.txt` for a camera and an extrinsic (KITTI odometry keys).

@@ -40,6 +40,8 @@ pub struct RenderSettings<'a> {
     pub trajectory: String,
     pub start_time: f64,
     pub frame_rate: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub extrinsic_change: Option<crate::rig::ExtrinsicChange>,
     pub lighting: &'a Lighting,
     pub options: &'a CameraRenderOptions,
 }
@@ -57,6 +59,7 @@ impl SequenceJob<'_> {
             trajectory: format!("{:?}", rig.trajectory),
             start_time: rig.start_time,
             frame_rate: rig.frame_rate,
+            extrinsic_change: rig.extrinsic_change,
             lighting: self.lighting,
             options: self.options,
         }
@@ -302,6 +305,8 @@ pub fn render_sequence(
             world_from_lidar_at_camera: rig.world_from_lidar(scene, tc).to_row_major_3x4(),
             world_from_cam: world_from_cam.to_row_major_3x4(),
             points,
+            cam_from_lidar: (rig.extrinsic_change.is_some())
+                .then(|| rig.cam_from_lidar_at(tc).to_row_major_3x4()),
             dynamic_point_fraction: dyn_pts as f64 / points.max(1) as f64,
             dynamic_pixel_fraction: dyn_px as f64 / px.max(1) as f64,
         });

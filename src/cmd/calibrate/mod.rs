@@ -2,6 +2,8 @@
 //! calibration, a given initial extrinsic or (with `--gt`) a perturbation of the ground truth,
 //! with the oracle flow (needs `--gt`) or the network cascade; prints each estimate, writes
 //! `calibration.json`, the calibration file in the input's layout and before/after overlays.
+mod track;
+
 use crate::args::FlowArgs;
 use crate::cmd;
 use crate::cmd::networks::{flow_source, networks_for};
@@ -23,7 +25,7 @@ use unicalib_calib::pnp::PnpParams;
 use unicalib_core::io::calib_out::write_calibration;
 use unicalib_core::io::frame::{read_frame, Frame, Layout};
 use unicalib_core::io::images::write_rgb_png;
-use unicalib_core::io::sequence::SequenceLayout;
+use unicalib_core::io::sequence::{frame_extrinsic, SequenceLayout};
 use unicalib_core::Se3;
 
 #[derive(clap::Args)]
@@ -98,6 +100,8 @@ pub struct CalibrateArgs {
     /// enters the verdict (a calibration that ends where it began disagrees). Twice the time.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
     starts: u8,
+    #[command(flatten)]
+    track: track::TrackArgs,
 }
 
 /// Where the initial extrinsic comes from.
@@ -138,7 +142,10 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     };
     crate::args::writable_out_dir(&a.out)?;
     let sequence = SequenceLayout::new(&a.data);
-    let frames: Vec<u32> = match a.all {
+    if a.track.track && a.joint {
+        bail!("--track calibrates frame by frame: it does not take --joint");
+    }
+    let frames: Vec<u32> = match a.all || a.track.track {
         true if layout == Layout::Odometry => (0..sequence.frame_count()?).collect(),
         true => {
             let n = layout.frame_count(&a.data, a.sequence.as_deref(), 1 << 20);
@@ -210,15 +217,16 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         model,
         sequence,
     };
-    let results = match a.joint {
-        true => run.joint(&frames, &mut *source)?,
-        false => run.each(&frames, &mut *source)?,
+    let results = match (a.track.track, a.joint) {
+        (true, _) => run.track(&frames, &mut *source)?,
+        (false, true) => run.joint(&frames, &mut *source)?,
+        (false, false) => run.each(&frames, &mut *source)?,
     };
     if results.is_empty() {
         bail!("none of the {} frames could be calibrated", frames.len());
     }
     run.write_outputs(&results)?;
-    if frames.len() > 1 {
+    if frames.len() > 1 && !a.track.track {
         if a.gt {
             let errors: Vec<CalibError> = results.iter().map(|r| r.1.error).collect();
             print!(
@@ -298,31 +306,40 @@ impl Run<'_> {
     /// the initial guess, and the frame as the pipeline holds it (`Err`: this frame cannot be
     /// prepared, such as an empty scan). Without ground truth the reference is the initial
     /// guess itself, so the pipeline's "error" measures nothing and is not printed.
-    fn read(&self, i: u32) -> Result<(Frame, Perturbation, Result<CalibFrame>)> {
+    /// `start` replaces the initial guess (the tracker's current estimate).
+    fn read(
+        &self,
+        i: u32,
+        start: Option<Se3>,
+    ) -> Result<(Frame, Perturbation, Result<CalibFrame>)> {
         let a = self.a;
         let f = read_frame(self.layout, &a.data, i, a.sequence.as_deref())
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
-        let (reference, p) = match (&self.initial, a.gt) {
-            (_, true) => {
-                let gt = f
-                    .cam_from_lidar
+        let given = match (start, &self.initial) {
+            (Some(t), _) | (None, &Initial::Given(t)) => Some(t),
+            (None, _) => None,
+        };
+        let (reference, p) = match (given, &self.initial, a.gt) {
+            (_, _, true) => {
+                let gt = self
+                    .truth(i, &f)?
                     .context("the data's calibration gives no ground truth")?;
-                let p = match &self.initial {
-                    Initial::Perturbed(p) => *p,
+                let p = match (given, &self.initial) {
                     // T_init = dT^-1 T_gt, so dT = T_gt T_init^-1.
-                    Initial::Given(t) => Perturbation::from_se3(&(gt * t.inverse())),
-                    Initial::DataCalibration => unreachable!("--gt always has an initial guess"),
+                    (Some(t), _) => Perturbation::from_se3(&(gt * t.inverse())),
+                    (None, Initial::Perturbed(p)) => *p,
+                    (None, _) => unreachable!("--gt always has an initial guess"),
                 };
                 (gt, p)
             }
-            (Initial::Given(t), false) => (*t, Perturbation::from_se3(&Se3::IDENTITY)),
-            (Initial::DataCalibration, false) => (
+            (Some(t), _, false) => (t, Perturbation::from_se3(&Se3::IDENTITY)),
+            (None, Initial::DataCalibration, false) => (
                 f.cam_from_lidar.with_context(|| {
                     format!("frame {i} has no calibration to start from: pass --init-extrinsic")
                 })?,
                 Perturbation::from_se3(&Se3::IDENTITY),
             ),
-            (Initial::Perturbed(_), false) => unreachable!("--init needs --gt"),
+            (None, _, false) => unreachable!("--init needs --gt; --init-extrinsic is given"),
         };
         let t_init = p.initial_extrinsic(&reference);
         let odometry = self.layout == Layout::Odometry;
@@ -359,13 +376,22 @@ impl Run<'_> {
         Ok((f, p, cf))
     }
 
+    /// Frame `i`'s ground truth: unicalib's per-frame extrinsic where its camera mounting
+    /// changes during the sequence, the calibration file's otherwise.
+    fn truth(&self, i: u32, f: &Frame) -> Result<Option<Se3>> {
+        Ok(match self.layout {
+            Layout::Odometry => frame_extrinsic(&self.sequence, i)?.or(f.cam_from_lidar),
+            _ => f.cam_from_lidar,
+        })
+    }
+
     /// Each frame on its own: one frame of several that cannot be calibrated (a view filled
     /// by a truck, an empty scan) is reported and skipped; a single frame's failure is the
     /// command's.
     fn each(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<Calibrated>> {
         let mut done = vec![];
         for &i in frames {
-            let (f, p, cf) = self.read(i)?;
+            let (f, p, cf) = self.read(i, None)?;
             let outcome = cf.and_then(|cf| {
                 let c = calibrate(source, &[&cf], &p, &self.pnp, &self.opts, i as u64)?;
                 report(&format!("frame {i}"), &c, source.flow_report(), self.a.gt);
@@ -390,7 +416,7 @@ impl Run<'_> {
     fn joint(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<Calibrated>> {
         let (mut read, mut held, mut p) = (vec![], vec![], None);
         for &i in frames {
-            let (f, pi, cf) = self.read(i)?;
+            let (f, pi, cf) = self.read(i, None)?;
             // Frames of one rig share the reference and so the perturbation; the pipeline
             // refuses frames that do not (PipelineError::NotOneRig).
             p.get_or_insert(pi);
