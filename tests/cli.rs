@@ -894,3 +894,112 @@ fn a_confidence_model_fitted_on_a_report_states_calibrated_sigmas() {
         "{err}"
     );
 }
+
+/// A camera bumped 6 s into a 12 s drive (1 deg and 5 cm): `calibrate --track` declares the
+/// change within a few frames, places it, re-estimates, raises no false alarm; a replay of
+/// its estimates with the same settings gives the same track, and with a test that cannot
+/// pass, none.
+#[test]
+fn the_tracker_finds_a_bumped_camera_and_re_estimates() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let rig = "seed = 5\n[camera]\nwidth = 620\nheight = 188\nkitti_p = [359.428, 0, 303.5964, 0, 0, 359.428, 92.60785, 0, 0, 0, 1, 0]\n[lidar]\npreset = \"vlp16\"\ncolumns = 900\n[timing]\nframe_rate = 2.0\n[extrinsic.change]\nat_s = 6.0\nrotation_deg = [0.4, -0.7, 0.6]\ntranslation_m = [0.03, -0.024, 0.032]\n";
+    std::fs::write(d.join("rig.toml"), rig).unwrap();
+    render_bundled(d, "seq", &["--frames", "24", "--rig", "rig.toml"]);
+    let track = |extra: &[&str], out: &str| -> serde_json::Value {
+        let mut args = vec![
+            "calibrate",
+            "--data",
+            "seq",
+            "--gt",
+            "--init",
+            "0,0,0,0,0,0",
+            "--track",
+            "--out",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        let o = unicalib(&args, d);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(d.join(out).join("track.json")).unwrap();
+        serde_json::from_str(&text).unwrap()
+    };
+    let t = track(&[], "t");
+    let s = &t["score"];
+    assert_eq!(s["false_alarms"], 0, "{s}");
+    let c = &s["changes"][0];
+    assert_eq!(c["first_frame"], 12, "{s}");
+    assert!(
+        (c["rotation_deg"].as_f64().unwrap() - 1.005).abs() < 0.01,
+        "{c}"
+    );
+    let detected = c["detected_frame"].as_u64().expect("detected");
+    assert!((12..=16).contains(&detected), "{c}");
+    let event = (t["states"].as_array().unwrap().iter())
+        .find_map(|s| s.get("event"))
+        .unwrap();
+    assert!(
+        event["change_frame"].as_u64().unwrap().abs_diff(12) <= 1,
+        "{event}"
+    );
+    // The oracle's floor on this rig is 0.10 deg / 2.1 cm at the end (measured); without the
+    // re-estimate it would be the whole change, 1 deg / 5 cm.
+    let e = s["final_error"].as_array().unwrap();
+    assert!(
+        e[0].as_f64().unwrap() < 0.25 && e[1].as_f64().unwrap() < 4.0,
+        "{s}"
+    );
+    // calibration.json holds the new mounting.
+    assert!(d.join("t/calibration.json").exists() && d.join("t/track.png").exists());
+    // The replay's estimates round-trip through their offsets (to 1e-15): the same track.
+    let again = track(&["--track-from", "t/track.json"], "r");
+    let digest = |t: &serde_json::Value| -> Vec<(u64, Option<u64>, f64)> {
+        (t["states"].as_array().unwrap().iter())
+            .map(|s| {
+                let change = s.get("event").map(|e| e["change_frame"].as_u64().unwrap());
+                let z = s["z"].as_f64().unwrap_or(-1.0);
+                (
+                    s["frames_used"].as_u64().unwrap(),
+                    change,
+                    (z * 1e6).round(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(digest(&again), digest(&t));
+    let never = track(&["--track-from", "t/track.json", "--track-z", "1e9"], "n");
+    assert!(never["score"]["changes"][0]["detected_frame"].is_null());
+    assert_fails(
+        &unicalib(
+            &[
+                "calibrate",
+                "--data",
+                "seq",
+                "--gt",
+                "--track",
+                "--joint",
+                "--out",
+                "x",
+            ],
+            d,
+        ),
+        "does not take --joint",
+    );
+    assert_fails(
+        &unicalib(
+            &[
+                "calibrate",
+                "--data",
+                "seq",
+                "--gt",
+                "--track",
+                "--track-window",
+                "1",
+                "--out",
+                "x",
+            ],
+            d,
+        ),
+        "window",
+    );
+}

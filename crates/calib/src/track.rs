@@ -190,6 +190,12 @@ fn two_sample(a: &[[f64; 6]], b: &[[f64; 6]], floor: &[f64; 6]) -> (f64, [f64; 6
     (z, d)
 }
 
+/// The extrinsic `offset` (per axis, camera frame) away from `start`: the inverse of
+/// `camera_frame_error(T, start)` for the small offsets a tracker sees.
+pub fn offset_extrinsic(offset: &AxisValues, start: &Se3) -> Se3 {
+    to_se3(&offset.all(), start)
+}
+
 fn to_se3(offset: &[f64; 6], start: &Se3) -> Se3 {
     let r = [offset[0], offset[1], offset[2]].map(f64::to_radians);
     let t = glam::DVec3::new(offset[3], offset[4], offset[5]) / 100.0;

@@ -142,6 +142,9 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
     };
     crate::args::writable_out_dir(&a.out)?;
     let sequence = SequenceLayout::new(&a.data);
+    if a.track.track_from.is_some() && !a.track.track {
+        bail!("--track-from replays a track: it needs --track");
+    }
     if a.track.track && a.joint {
         bail!("--track calibrates frame by frame: it does not take --joint");
     }
@@ -222,6 +225,10 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         (false, true) => run.joint(&frames, &mut *source)?,
         (false, false) => run.each(&frames, &mut *source)?,
     };
+    if a.track.track_from.is_some() {
+        // A replay calibrates nothing: there is no new estimate to write.
+        return Ok(());
+    }
     if results.is_empty() {
         bail!("none of the {} frames could be calibrated", frames.len());
     }

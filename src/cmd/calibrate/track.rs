@@ -8,7 +8,10 @@ use serde::Serialize;
 use unicalib_calib::confidence::camera_frame_error;
 use unicalib_calib::pipeline::{calibrate, FlowSource};
 use unicalib_calib::plot::{line_panel, Canvas};
-use unicalib_calib::track::{score, Observation, TrackParams, TrackScore, TrackState, Tracker};
+use unicalib_calib::track::{
+    offset_extrinsic, score, Observation, TrackParams, TrackScore, TrackState, Tracker,
+};
+use unicalib_core::io::frame::read_frame;
 use unicalib_core::Se3;
 
 #[derive(clap::Args, Clone, Debug)]
@@ -33,6 +36,11 @@ pub struct TrackArgs {
     /// The smallest change declared: translation, centimetres.
     #[arg(long, default_value_t = TrackParams::DEFAULT.min_translation_cm)]
     pub track_min_translation_cm: f64,
+    /// Replay the per-frame estimates of an earlier run's track.json instead of calibrating
+    /// (to try tracker settings; each frame's estimate is kept as it was, although its
+    /// calibration started from that run's track). Writes track.json and track.png only.
+    #[arg(long)]
+    pub track_from: Option<std::path::PathBuf>,
     /// With --gt: how long after a true change a declaration still counts as its detection
     /// (later, it is a false alarm), seconds.
     #[arg(long, default_value_t = 10.0)]
@@ -50,6 +58,34 @@ impl TrackArgs {
             ..TrackParams::DEFAULT
         }
     }
+}
+
+/// An earlier run's start and per-frame observations (`--track-from`).
+fn read_replay(
+    path: &std::path::Path,
+) -> Result<(Se3, std::collections::BTreeMap<u32, Observation>)> {
+    #[derive(serde::Deserialize)]
+    struct Earlier {
+        start: [f64; 12],
+        states: Vec<TrackState>,
+    }
+    let text = unicalib_core::io::read_text_bounded(path, 1 << 28)?;
+    let e: Earlier = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a track.json", path.display()))?;
+    let start = Se3::from_row_major_3x4(&e.start)
+        .with_context(|| format!("{}: start is not a rigid transform", path.display()))?;
+    let observed = (e.states.iter())
+        .map(|s| {
+            let o = Observation {
+                frame: s.frame,
+                time_s: s.time_s,
+                estimate: s.frame_offset.map(|o| offset_extrinsic(&o, &start)),
+                trusted: s.frame_offset.is_some(),
+            };
+            (s.frame, o)
+        })
+        .collect();
+    Ok((start, observed))
 }
 
 /// `track.json`.
@@ -93,6 +129,11 @@ impl Run<'_> {
             super::Initial::Given(t) => *t,
             _ => p0.initial_extrinsic(&reference0),
         };
+        let replay = match &a.track.track_from {
+            Some(p) => Some(read_replay(p)?),
+            None => None,
+        };
+        let start = replay.as_ref().map_or(start, |r| r.0);
         let mut tracker = Tracker::new(params, start)?;
         let (mut states, mut truth, mut done) = (vec![], vec![], vec![]);
         let pb = crate::progress::bar(
@@ -100,6 +141,22 @@ impl Run<'_> {
             "track {bar:30} {pos}/{len} frames {elapsed} (eta {eta})",
         );
         for &i in frames {
+            if let Some((_, observed)) = &replay {
+                let o = *observed.get(&i).with_context(|| {
+                    format!(
+                        "{} has no frame {i}",
+                        a.track.track_from.as_ref().unwrap().display()
+                    )
+                })?;
+                let s = tracker.push(o)?;
+                print_state(&s, o.trusted, None);
+                if a.gt {
+                    let f = read_frame(self.layout, &a.data, i, a.sequence.as_deref())?;
+                    truth.push(self.truth(i, &f)?.context("no ground truth")?);
+                }
+                states.push(s);
+                continue;
+            }
             let (f, p, cf) = self.read(i, Some(tracker.current()))?;
             let outcome = cf.and_then(|cf| {
                 let c = calibrate(source, &[&cf], &p, &self.pnp, &self.opts, i as u64)?;

@@ -161,17 +161,8 @@ pub struct RigCamera {
 impl RigFolder {
     pub fn read(root: &Path) -> Result<Self, IoError> {
         let path = root.join(RIG_FILE);
-        let len = std::fs::metadata(&path)
-            .map_err(|e| IoError::io(&path, e))?
-            .len();
         // A rig file is a few hundred bytes.
-        if len > 1 << 20 {
-            return Err(IoError::format(
-                &path,
-                format!("{len} bytes is not a rig.json"),
-            ));
-        }
-        let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
+        let text = super::read_text_bounded(&path, 1 << 20)?;
         serde_json::from_str(&text)
             .map_err(|e| IoError::format(&path, format!("not a rig file: {e}")))
     }

@@ -148,17 +148,10 @@ pub const MAX_INFO_BYTES: u64 = 1 << 30;
 /// calibration file's extrinsic holds for every frame.
 pub fn frame_extrinsic(layout: &SequenceLayout, i: u32) -> Result<Option<Se3>, IoError> {
     let path = layout.info();
-    let len = match std::fs::metadata(&path) {
-        Ok(m) => m.len(),
-        Err(_) => return Ok(None),
-    };
-    if len > MAX_INFO_BYTES {
-        return Err(IoError::format(
-            &path,
-            format!("{len} bytes: beyond the {MAX_INFO_BYTES} a sequence.json may hold"),
-        ));
+    if !path.exists() {
+        return Ok(None);
     }
-    let text = std::fs::read_to_string(&path).map_err(|e| IoError::io(&path, e))?;
+    let text = super::read_text_bounded(&path, MAX_INFO_BYTES)?;
     let v: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| IoError::format(&path, e.to_string()))?;
     let Some(m) = v["frames"].get(i as usize).map(|f| &f["cam_from_lidar"]) else {
