@@ -41,14 +41,16 @@ pub struct TrackParams {
 }
 
 impl TrackParams {
+    /// Chosen on validation (`tools/drift_grid.py`): no change missed and the fewest false
+    /// alarms, then the shortest delay.
     pub const DEFAULT: TrackParams = TrackParams {
-        window: 5,
+        window: 8,
         min_reference: 5,
         max_reference: 30,
-        z: 4.0,
+        z: 5.0,
         min_rotation_deg: 0.2,
         min_translation_cm: 1.5,
-        confirm: 2,
+        confirm: 1,
         min_scatter: AxisValues {
             rot_deg: [0.02; 3],
             trans_cm: [0.3; 3],

@@ -11,7 +11,8 @@ use unicalib_calib::plot::{line_panel, Canvas};
 use unicalib_calib::track::{
     offset_extrinsic, score, Observation, TrackParams, TrackScore, TrackState, Tracker,
 };
-use unicalib_core::io::frame::read_frame;
+use unicalib_core::io::frame::{read_frame, Layout};
+use unicalib_core::io::sequence::frame_extrinsic;
 use unicalib_core::Se3;
 
 #[derive(clap::Args, Clone, Debug)]
@@ -151,8 +152,19 @@ impl Run<'_> {
                 let s = tracker.push(o)?;
                 print_state(&s, o.trusted, None);
                 if a.gt {
-                    let f = read_frame(self.layout, &a.data, i, a.sequence.as_deref())?;
-                    truth.push(self.truth(i, &f)?.context("no ground truth")?);
+                    // A rendered sequence's per-frame truth needs no frame read.
+                    let recorded = match self.layout {
+                        Layout::Odometry => frame_extrinsic(&self.sequence, i)?,
+                        _ => None,
+                    };
+                    let t = match recorded {
+                        Some(t) => t,
+                        None => {
+                            let f = read_frame(self.layout, &a.data, i, a.sequence.as_deref())?;
+                            self.truth(i, &f)?.context("no ground truth")?
+                        }
+                    };
+                    truth.push(t);
                 }
                 states.push(s);
                 continue;
