@@ -363,9 +363,16 @@ pub struct TrackScore {
 }
 
 /// Scores a track against each frame's true extrinsic. A declaration counts for a true
-/// change when it comes at or after the change's first frame and at most `max_delay_s` after
-/// its last; later ones within that span are repeats; the rest are false alarms.
-pub fn score(states: &[TrackState], truth: &[Se3], max_delay_s: f64) -> TrackScore {
+/// change when it comes at or after the change's first frame, at most `max_delay_s` after its
+/// last, and places the change within `placement_frames` frames of it (a declaration that
+/// happens to come just after a change but places it elsewhere saw something else); later
+/// ones that also fit are repeats; the rest are false alarms.
+pub fn score(
+    states: &[TrackState],
+    truth: &[Se3],
+    max_delay_s: f64,
+    placement_frames: u32,
+) -> TrackScore {
     assert_eq!(states.len(), truth.len(), "one truth per tracked frame");
     let moved = |a: &Se3, b: &Se3| {
         let d = camera_frame_error(a, b);
@@ -396,10 +403,12 @@ pub fn score(states: &[TrackState], truth: &[Se3], max_delay_s: f64) -> TrackSco
         (c.rotation_deg, c.translation_cm) = (d.rot_norm(), d.trans_norm());
     }
     let (mut false_alarms, mut repeat_detections) = (0, 0);
-    for s in states.iter().filter(|s| s.event.is_some()) {
+    for (s, e) in states.iter().filter_map(|s| Some((s, s.event.as_ref()?))) {
         let owner = changes.iter_mut().rev().find(|c| {
             let end = states[index_of(c.last_frame)].time_s;
-            s.time_s >= c.time_s && s.time_s <= end + max_delay_s
+            let placed = e.change_frame + placement_frames >= c.first_frame
+                && e.change_frame <= c.last_frame + placement_frames;
+            placed && s.time_s >= c.time_s && s.time_s <= end + max_delay_s
         });
         match owner {
             Some(c) if c.detected_frame.is_none() => {
@@ -418,8 +427,8 @@ pub fn score(states: &[TrackState], truth: &[Se3], max_delay_s: f64) -> TrackSco
     // Settled: before the first change, and from each change's first declaration on (or
     // never, for an undetected one) until the next change.
     let mut settled = vec![];
-    for k in 0..states.len() {
-        let t = states[k].time_s;
+    for (k, state) in states.iter().enumerate() {
+        let t = state.time_s;
         let last = changes.iter().rev().find(|c| c.time_s <= t);
         let ok = match last {
             None => true,
@@ -494,7 +503,7 @@ mod tests {
         for seed in 0..20 {
             let (start, obs, truth) = stream(120, u32::MAX, [0.0; 6], seed);
             let states = run(start, &obs);
-            let s = score(&states, &truth, 10.0);
+            let s = score(&states, &truth, 10.0, 2);
             assert_eq!(s.false_alarms, 0, "seed {seed}");
             // 30 frames' median: 1.25 x 0.5 cm / sqrt(30) = 0.11 cm per axis.
             let last = states.last().unwrap();
@@ -517,7 +526,7 @@ mod tests {
             for seed in 0..10 {
                 let (start, obs, truth) = stream(80, 40, jump, seed);
                 let states = run(start, &obs);
-                let s = score(&states, &truth, 10.0);
+                let s = score(&states, &truth, 10.0, 2);
                 assert_eq!(s.false_alarms, 0, "{what} seed {seed}");
                 let c = &s.changes[0];
                 assert_eq!(c.first_frame, 40);
@@ -551,20 +560,20 @@ mod tests {
             o.estimate = Some(to_se3(&[5.0, 0.0, 0.0, 30.0, 0.0, 0.0], &start));
             o.trusted = false;
         }
-        let s = score(&run(start, &obs), &truth, 10.0);
+        let s = score(&run(start, &obs), &truth, 10.0, 2);
         assert_eq!(s.false_alarms, 0);
         assert!(s.final_error[0] < 0.05, "{:?}", s.final_error);
         for o in obs.iter_mut() {
             o.trusted = true;
         }
-        let bad = score(&run(start, &obs), &truth, 10.0);
+        let bad = score(&run(start, &obs), &truth, 10.0, 2);
         assert_eq!(bad.false_alarms, 1, "{bad:?}");
     }
 
     #[test]
     fn a_jump_below_the_smallest_change_is_not_declared() {
         let (start, obs, truth) = stream(80, 40, [0.0, 0.0, 0.0, 0.5, 0.5, 0.0], 1);
-        let s = score(&run(start, &obs), &truth, 10.0);
+        let s = score(&run(start, &obs), &truth, 10.0, 2);
         assert_eq!(s.changes.len(), 1);
         assert_eq!(s.changes[0].detected_frame, None);
         assert_eq!(s.false_alarms, 0);

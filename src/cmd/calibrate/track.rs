@@ -61,6 +61,10 @@ impl TrackArgs {
     }
 }
 
+/// How far from a true change (frames) a declaration may place it and still count as its
+/// detection.
+const PLACEMENT_FRAMES: u32 = 2;
+
 /// An earlier run's start and per-frame observations (`--track-from`).
 fn read_replay(
     path: &std::path::Path,
@@ -207,7 +211,7 @@ impl Run<'_> {
         let truth = a.gt.then_some(truth);
         let score = truth
             .as_ref()
-            .map(|t| score(&states, t, a.track.track_max_delay_s));
+            .map(|t| score(&states, t, a.track.track_max_delay_s, PLACEMENT_FRAMES));
         if let Some(s) = &score {
             print_score(s);
         }
