@@ -136,8 +136,9 @@ fn first_existing(root: &Path, dir: &str, index: u32, exts: &[&str]) -> PathBuf 
 ///   "cam_from_lidar": [0.0, -1.0, 0.0, 0.0,  0.0, 0.0, -1.0, -0.08,  1.0, 0.0, 0.0, -0.27]
 /// }
 /// ```
-/// `distortion` is OpenCV's k1, k2, p1, p2[, k3] (left out: none); images are undistorted to
-/// the pinhole of the same K on reading. `cam_from_lidar` is 3x4 row-major, LiDAR to camera
+/// `distortion` is OpenCV's k1, k2, p1, p2[, k3] (left out: none); with `"model": "fisheye"`
+/// it is OpenCV `cv::fisheye`'s k1, k2, k3, k4 (left out: the equidistant fisheye). Images are
+/// undistorted to the pinhole of the same K on reading. `cam_from_lidar` is 3x4 row-major, LiDAR to camera
 /// (x right, y down, z forward), metres.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -154,8 +155,22 @@ pub struct RigCamera {
     pub fy: f64,
     pub cx: f64,
     pub cy: f64,
+    /// The lens model `distortion` is for.
+    #[serde(default)]
+    pub model: LensModel,
     #[serde(default)]
     pub distortion: Vec<f64>,
+}
+
+/// Which lens model a rig folder's `distortion` is for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LensModel {
+    /// OpenCV's `distCoeffs`: k1, k2, p1, p2[, k3].
+    #[default]
+    BrownConrady,
+    /// OpenCV `cv::fisheye`: k1, k2, k3, k4 (Kannala-Brandt).
+    Fisheye,
 }
 
 impl RigFolder {
@@ -197,11 +212,19 @@ fn read_folder_frame(root: &Path, index: u32) -> Result<Frame, IoError> {
     let camera = PinholeCamera::new(width, height, c.fx, c.fy, c.cx, c.cy)
         .map_err(|e| IoError::format(&rig_path, e.to_string()))?;
     check_principal_point(&camera, &rig_path)?;
-    let lens = crate::sensor::distortion::BrownConrady::from_opencv(&c.distortion)
-        .map_err(|e| IoError::format(&rig_path, e.to_string()))?;
-    let rgb = match lens.is_identity() {
-        true => rgb,
-        false => lens.undistort_image(&camera, &rgb),
+    let bad = |e: crate::error::SensorError| IoError::format(&rig_path, e.to_string());
+    let rgb = match c.model {
+        LensModel::BrownConrady => {
+            let lens =
+                crate::sensor::distortion::BrownConrady::from_opencv(&c.distortion).map_err(bad)?;
+            match lens.is_identity() {
+                true => rgb,
+                false => lens.undistort_image(&camera, &rgb),
+            }
+        }
+        LensModel::Fisheye => crate::sensor::distortion::Fisheye::from_opencv(&c.distortion)
+            .map_err(bad)?
+            .undistort_image(&camera, &rgb),
     };
     let points = match scan.extension().and_then(|e| e.to_str()) {
         Some("bin") => read_velodyne_bin(&scan)?,
@@ -642,6 +665,7 @@ fn write_folder_frame(
             fy: c.fy,
             cx: c.cx,
             cy: c.cy,
+            model: LensModel::BrownConrady,
             distortion: vec![],
         },
         cam_from_lidar: frame.cam_from_lidar.map(|e| e.to_row_major_3x4().to_vec()),
@@ -652,4 +676,63 @@ fn write_folder_frame(
         root.join(format!("images/{index:06}.png")),
         root.join(format!("scans/{index:06}.bin")),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rig folder whose rig.json names a fisheye lens: its image is undistorted with the
+    /// fisheye model (the middle pixel stays, the edge moves inwards), and a fisheye with the
+    /// Brown-Conrady model's five coefficients is refused by name.
+    #[test]
+    fn a_rig_folder_with_a_fisheye_lens_is_undistorted_by_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let camera = PinholeCamera::new(64, 48, 30.0, 30.0, 31.5, 23.5).unwrap();
+        let rgb: Vec<[u8; 3]> = (0..64 * 48)
+            .map(|i| [(i % 64 * 4) as u8, (i / 64 * 5) as u8, 9])
+            .collect();
+        let frame = Frame {
+            width: 64,
+            height: 48,
+            rgb: rgb.clone(),
+            points: vec![[5.0, 0.0, 0.0, 0.5]],
+            camera,
+            cam_from_lidar: Some(Se3::IDENTITY),
+            timestamp: None,
+            image_path: PathBuf::new(),
+            velodyne_path: PathBuf::new(),
+        };
+        write_frame(Layout::Folder, dir.path(), 0, None, &frame, &Se3::IDENTITY).unwrap();
+        let plain = read_frame(Layout::Folder, dir.path(), 0, None).unwrap();
+        assert_eq!(plain.rgb, rgb);
+        let rig_json = |model: &str, d: &str| {
+            format!(
+                r#"{{"camera": {{"fx": 30, "fy": 30, "cx": 31.5, "cy": 23.5, "model": "{model}", "distortion": {d}}}}}"#
+            )
+        };
+        std::fs::write(
+            dir.path().join(RIG_FILE),
+            rig_json("fisheye", "[0.01, 0, 0, 0]"),
+        )
+        .unwrap();
+        let f = read_frame(Layout::Folder, dir.path(), 0, None).unwrap();
+        let lens = crate::sensor::distortion::Fisheye::from_opencv(&[0.01, 0.0, 0.0, 0.0]).unwrap();
+        assert_eq!(f.rgb, lens.undistort_image(&camera, &rgb));
+        assert_ne!(f.rgb, rgb);
+        std::fs::write(
+            dir.path().join(RIG_FILE),
+            rig_json("fisheye", "[-0.3, 0.1, 0, 0, 0]"),
+        )
+        .unwrap();
+        let e = read_frame(Layout::Folder, dir.path(), 0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("fisheye") && e.contains("k4"), "{e}");
+        std::fs::write(dir.path().join(RIG_FILE), rig_json("kannala", "[]")).unwrap();
+        let e = read_frame(Layout::Folder, dir.path(), 0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("kannala"), "{e}");
+    }
 }

@@ -1,11 +1,15 @@
-//! Lens distortion: the Brown-Conrady model in OpenCV's order (k1, k2, p1, p2, k3), and the
-//! undistortion of an image to the pinhole camera of the same K, which is what the rest of
-//! unicalib projects with.
+//! Lens distortion: the Brown-Conrady model in OpenCV's order (k1, k2, p1, p2, k3), the
+//! Kannala-Brandt fisheye model of OpenCV's `cv::fisheye` (k1..k4), and the undistortion of an
+//! image to the pinhole camera of the same K, which is what the rest of unicalib projects
+//! with.
 //!
 //! A point at normalised image coordinates (x, y) = ((u - cx) / fx, (v - cy) / fy) of the
-//! ideal pinhole lands, through the lens, at
+//! ideal pinhole lands, through a Brown-Conrady lens, at
 //! `x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)` and
-//! `y_d = y (1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y^2) + 2 p2 x y`, `r^2 = x^2 + y^2`.
+//! `y_d = y (1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y^2) + 2 p2 x y`, `r^2 = x^2 + y^2`;
+//! through a fisheye, at `(x, y) theta_d / r` with `theta = atan(r)` the ray's angle from the
+//! axis and `theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)` (all
+//! k zero: the equidistant fisheye, image radius f theta).
 use crate::error::SensorError;
 use crate::sensor::PinholeCamera;
 
@@ -55,25 +59,76 @@ impl BrownConrady {
     }
 
     /// The image an ideal pinhole with `camera`'s K and size would have taken, from one taken
-    /// through this lens: each output pixel samples the input where the lens put it
-    /// (bilinear); pixels whose source lies outside the input are black.
+    /// through this lens (see [`undistort_image`]).
     pub fn undistort_image(&self, camera: &PinholeCamera, rgb: &[[u8; 3]]) -> Vec<[u8; 3]> {
-        let (w, h) = (camera.width as usize, camera.height as usize);
-        let mut out = vec![[0u8; 3]; w * h];
-        for v in 0..h {
-            for u in 0..w {
-                // Pixel centres at integer coordinates, as PinholeCamera::project gives them.
-                let x = (u as f64 - camera.cx) / camera.fx;
-                let y = (v as f64 - camera.cy) / camera.fy;
-                let (xd, yd) = self.distort(x, y);
-                let (su, sv) = (camera.fx * xd + camera.cx, camera.fy * yd + camera.cy);
-                if let Some(p) = bilinear(rgb, w, h, su, sv) {
-                    out[v * w + u] = p;
-                }
+        undistort_image(|x, y| self.distort(x, y), camera, rgb)
+    }
+}
+
+/// Kannala-Brandt fisheye coefficients, OpenCV `cv::fisheye`'s `D = (k1, k2, k3, k4)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Fisheye {
+    pub k: [f64; 4],
+}
+
+impl Fisheye {
+    /// From OpenCV's list (4 values; none: the equidistant fisheye).
+    pub fn from_opencv(c: &[f64]) -> Result<Self, SensorError> {
+        if !(c.is_empty() || c.len() == 4) || c.iter().any(|v| !v.is_finite()) {
+            return Err(SensorError::Camera(format!(
+                "a fisheye's distortion takes OpenCV's k1, k2, k3, k4 (4 finite values), not {c:?}"
+            )));
+        }
+        let mut k = [0.0; 4];
+        k[..c.len()].copy_from_slice(c);
+        Ok(Fisheye { k })
+    }
+
+    /// Where the lens puts the ideal normalised point (x, y).
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let r = (x * x + y * y).sqrt();
+        if r < 1e-12 {
+            return (x, y);
+        }
+        let t = r.atan();
+        let t2 = t * t;
+        let [k1, k2, k3, k4] = self.k;
+        let td = t * (1.0 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))));
+        (x * td / r, y * td / r)
+    }
+
+    /// The image an ideal pinhole with `camera`'s K and size would have taken, from one taken
+    /// through this lens (see [`undistort_image`]): the pinhole of the fisheye's K sees only
+    /// its middle (a 1280-pixel-wide image at f = 400 px keeps 116 deg of the field across).
+    pub fn undistort_image(&self, camera: &PinholeCamera, rgb: &[[u8; 3]]) -> Vec<[u8; 3]> {
+        undistort_image(|x, y| self.distort(x, y), camera, rgb)
+    }
+}
+
+/// The image an ideal pinhole with `camera`'s K and size would have taken, from one taken
+/// through a lens that puts the ideal normalised point (x, y) at `distort(x, y)`: each output
+/// pixel samples the input where the lens put it (bilinear); pixels whose source lies outside
+/// the input are black.
+pub fn undistort_image(
+    distort: impl Fn(f64, f64) -> (f64, f64),
+    camera: &PinholeCamera,
+    rgb: &[[u8; 3]],
+) -> Vec<[u8; 3]> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let mut out = vec![[0u8; 3]; w * h];
+    for v in 0..h {
+        for u in 0..w {
+            // Pixel centres at integer coordinates, as PinholeCamera::project gives them.
+            let x = (u as f64 - camera.cx) / camera.fx;
+            let y = (v as f64 - camera.cy) / camera.fy;
+            let (xd, yd) = distort(x, y);
+            let (su, sv) = (camera.fx * xd + camera.cx, camera.fy * yd + camera.cy);
+            if let Some(p) = bilinear(rgb, w, h, su, sv) {
+                out[v * w + u] = p;
             }
         }
-        out
     }
+    out
 }
 
 fn bilinear(rgb: &[[u8; 3]], w: usize, h: usize, u: f64, v: f64) -> Option<[u8; 3]> {
@@ -126,6 +181,48 @@ mod tests {
         }
         assert_eq!(at, (170, 100));
         assert!(best > 200);
+    }
+
+    /// An equidistant fisheye images a ray theta off the axis at radius f theta; undistorted,
+    /// the spot moves to the pinhole's f tan(theta). With k1 the radius follows the
+    /// polynomial.
+    #[test]
+    fn a_fisheye_spot_moves_to_its_pinhole_pixel() {
+        let cam = PinholeCamera::new(240, 160, 100.0, 100.0, 119.5, 80.0).unwrap();
+        let theta = 40f64.to_radians();
+        for k1 in [0.0, -0.05] {
+            let lens = Fisheye::from_opencv(&[k1, 0.0, 0.0, 0.0]).unwrap();
+            let (xd, _) = lens.distort(theta.tan(), 0.0);
+            let td = theta * (1.0 + k1 * theta * theta);
+            assert!((xd - td).abs() < 1e-12, "{xd} against {td}");
+            let du = cam.fx * xd + cam.cx;
+            let mut img = vec![[0u8; 3]; 240 * 160];
+            for v in 0..160 {
+                for u in 0..240 {
+                    let d2 = (u as f64 - du).powi(2) + (v as f64 - cam.cy).powi(2);
+                    let g = (255.0 * (-d2 / 2.0).exp()) as u8;
+                    img[v * 240 + u] = [g, g, g];
+                }
+            }
+            let out = lens.undistort_image(&cam, &img);
+            let at = (0..240 * 160).max_by_key(|&i| out[i][0]).unwrap();
+            assert_eq!(at / 240, 80, "k1 {k1}: on the middle row");
+            // The spot's centre along that row lands on the ray's pinhole column:
+            // 119.5 + 100 tan(40 deg) = 203.41.
+            let row = &out[80 * 240..81 * 240];
+            let (sum, mass) = (row.iter().enumerate())
+                .map(|(u, p)| (u as f64 * p[0] as f64, p[0] as f64))
+                .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+            let expected = cam.cx + cam.fx * theta.tan();
+            assert!(
+                (sum / mass - expected).abs() < 0.25,
+                "k1 {k1}: {} against {expected}",
+                sum / mass
+            );
+        }
+        assert_eq!(Fisheye::from_opencv(&[]).unwrap(), Fisheye::default());
+        assert!(Fisheye::from_opencv(&[0.1, 0.2, 0.3]).is_err());
+        assert!(Fisheye::from_opencv(&[0.0, f64::INFINITY, 0.0, 0.0]).is_err());
     }
 
     #[test]
