@@ -14,7 +14,7 @@
 //! Axes are the camera's (x right, y down, z forward): the error is `T_est * T_ref^-1`, a
 //! cam-from-cam transform, as roll/pitch/yaw about x/y/z (degrees) and x/y/z (cm).
 use crate::metrics::median;
-use crate::pnp::PnpResult;
+use crate::pnp::{Correspondence, PnpResult};
 use serde::{Deserialize, Serialize};
 use unicalib_core::geometry::Se3;
 
@@ -73,12 +73,17 @@ pub struct Evidence {
     /// RANSAC inliers over correspondences, final pass.
     pub inlier_ratio: f64,
     pub inliers: usize,
+    /// The median over the final pass's inliers of the flow's predicted Laplace scale b
+    /// (pixels at the network's scale; the inverse of a match's weight): the network's own
+    /// word on how well it matched. None where the matches carry no predicted variance.
+    #[serde(default)]
+    pub predicted_flow_scale: Option<f64>,
 }
 
 impl Evidence {
     /// From the final pass's PnP result on `correspondences` matches; None without a
     /// covariance (a singular system).
-    pub fn from_pass(pass: &PnpResult, correspondences: usize) -> Option<Evidence> {
+    pub fn from_pass(pass: &PnpResult, correspondences: &[Correspondence]) -> Option<Evidence> {
         let cov = pass.covariance?;
         // The twist is (rho, phi): translation in metres first, rotation in radians after.
         let sd = |i: usize| cov[i][i].max(0.0).sqrt();
@@ -87,11 +92,18 @@ impl Evidence {
             trans_cm: [sd(0), sd(1), sd(2)].map(|m| m * 100.0),
         };
         let step = AxisValues::of_transform(&pass.pose);
+        let mut scales: Vec<f64> = (pass.inliers.iter())
+            .filter_map(|&i| correspondences.get(i))
+            .map(|c| 1.0 / c.weight)
+            .collect();
+        // Unit weights are no prediction (the oracle, or variance weighting off).
+        let predicted = scales.iter().any(|&b| b != 1.0);
         Some(Evidence {
             pnp_sigma,
             last_step: AxisValues::from_all(step.all().map(f64::abs)),
-            inlier_ratio: pass.inliers.len() as f64 / correspondences.max(1) as f64,
+            inlier_ratio: pass.inliers.len() as f64 / correspondences.len().max(1) as f64,
             inliers: pass.inliers.len(),
+            predicted_flow_scale: predicted.then(|| median(&mut scales)),
         })
     }
 
@@ -123,9 +135,13 @@ pub struct ConfidenceModel {
     /// ... at least this share of the matches RANSAC inliers ...
     pub min_inlier_ratio: f64,
     /// ... and, where the calibration ran from two starts, their estimates at most this far
-    /// apart (rotation degrees, translation cm, norms; None: no limit).
+    /// apart (rotation degrees, translation cm, norms; None: no limit) ...
     #[serde(default)]
     pub max_disagreement: [Option<f64>; 2],
+    /// ... and the network's predicted flow scale ([`Evidence::predicted_flow_scale`]) at
+    /// most this (pixels; None: no limit).
+    #[serde(default)]
+    pub max_predicted_flow_scale: Option<f64>,
     /// A bad calibration, as the fit took it: no estimate, or an error beyond these norms.
     pub bad_rot_deg: f64,
     pub bad_trans_cm: f64,
@@ -249,6 +265,13 @@ impl ConfidenceModel {
                 }
             }
         }
+        if let (Some(b), Some(max)) = (e.predicted_flow_scale, self.max_predicted_flow_scale) {
+            if b > max {
+                reasons.push(format!(
+                    "the network's predicted flow scale {b:.2} px above {max:.2}"
+                ));
+            }
+        }
         if e.inlier_ratio < self.min_inlier_ratio {
             reasons.push(format!(
                 "{:.0}% RANSAC inliers, below {:.0}%",
@@ -295,6 +318,7 @@ impl ConfidenceModel {
             max_trans_sigma_cm: None,
             min_inlier_ratio: 0.0,
             max_disagreement: [None, None],
+            max_predicted_flow_scale: None,
             bad_rot_deg,
             bad_trans_cm,
             fitted_on: fitted_on.to_string(),
@@ -303,16 +327,18 @@ impl ConfidenceModel {
             .map(|o| o.is_bad(bad_rot_deg, bad_trans_cm))
             .collect();
         // What the verdict looks at, once per calibration (None: no estimate): stated sigma
-        // norms, inlier ratio, the two starts' disagreement (0 where there is none).
-        let seen: Vec<Option<[f64; 5]>> = (outcomes.iter())
+        // norms, inlier ratio, the two starts' disagreement (0 where there is none), the
+        // predicted flow scale (0 where there is none).
+        let seen: Vec<Option<[f64; 6]>> = (outcomes.iter())
             .map(|o| {
                 let e = o.evidence.as_ref()?;
                 let s = model.stated(e);
                 let d = o.disagreement.unwrap_or([0.0; 2]);
-                Some([s.rot_norm(), s.trans_norm(), e.inlier_ratio, d[0], d[1]])
+                let b = e.predicted_flow_scale.unwrap_or(0.0);
+                Some([s.rot_norm(), s.trans_norm(), e.inlier_ratio, d[0], d[1], b])
             })
             .collect();
-        let good_seen: Vec<[f64; 5]> = (seen.iter().zip(&bad))
+        let good_seen: Vec<[f64; 6]> = (seen.iter().zip(&bad))
             .filter(|(_, b)| !**b)
             .filter_map(|(v, _)| *v)
             .collect();
@@ -327,10 +353,10 @@ impl ConfidenceModel {
             c.dedup();
             c
         };
-        let cand: Vec<Vec<f64>> = (0..5).map(|k| candidates(k, k == 2)).collect();
+        let cand: Vec<Vec<f64>> = (0..6).map(|k| candidates(k, k == 2)).collect();
         let n_bad = bad.iter().filter(|b| **b).count();
-        let mut best: Option<(usize, f64, [f64; 5])> = None;
-        let mut consider = |limit: [f64; 5]| {
+        let mut best: Option<(usize, f64, [f64; 6])> = None;
+        let mut consider = |limit: [f64; 6]| {
             let (mut flagged, mut kept) = (0, 0);
             for (v, &b) in seen.iter().zip(&bad) {
                 // As `verdict` decides.
@@ -340,6 +366,7 @@ impl ConfidenceModel {
                         && v[2] >= limit[2]
                         && v[3] <= limit[3]
                         && v[4] <= limit[4]
+                        && v[5] <= limit[5]
                 });
                 flagged += (b && !trust) as usize;
                 kept += (!b && trust) as usize;
@@ -363,7 +390,9 @@ impl ConfidenceModel {
                 for &c in &cand[2] {
                     for &d in &cand[3] {
                         for &e in &cand[4] {
-                            consider([a, b, c, d, e]);
+                            for &f in &cand[5] {
+                                consider([a, b, c, d, e, f]);
+                            }
                         }
                     }
                 }
@@ -376,6 +405,7 @@ impl ConfidenceModel {
         model.max_trans_sigma_cm = finite(l[1]);
         model.min_inlier_ratio = l[2];
         model.max_disagreement = [finite(l[3]), finite(l[4])];
+        model.max_predicted_flow_scale = finite(l[5]);
         Ok(model)
     }
 }
@@ -547,6 +577,7 @@ mod tests {
                     last_step: AxisValues::default(),
                     inlier_ratio: 0.8,
                     inliers: 500,
+                    predicted_flow_scale: None,
                 };
                 // The true sigma is 3x the raw one on rotations, 10x on translations.
                 let err = std::array::from_fn(|k| {
@@ -586,6 +617,7 @@ mod tests {
                     last_step: AxisValues::default(),
                     inlier_ratio: if bad { 0.3 } else { 0.7 },
                     inliers: 300,
+                    predicted_flow_scale: None,
                 }),
                 disagreement: None,
                 error: Some(AxisValues::from_all([if bad { 5.0 } else { 0.1 }; 6])),
@@ -600,5 +632,41 @@ mod tests {
         let r = reliability(&outcomes, &m);
         assert_eq!((r.bad, r.bad_flagged), (11, 11));
         assert_eq!(r.good_flagged, 0, "{m:?}");
+    }
+
+    /// Bad calibrations that look like good ones in every other piece of evidence but the
+    /// network's predicted flow scale are flagged by it; without it, they cannot be told
+    /// apart (the fit then flags good ones to reach its target).
+    #[test]
+    fn the_predicted_flow_scale_flags_what_nothing_else_sees() {
+        let outcomes = |with_scale: bool| -> Vec<Outcome> {
+            (0..100)
+                .map(|i| {
+                    let bad = i % 10 == 0;
+                    let raw = 0.05 + 0.001 * ((i * 37) % 100) as f64;
+                    let b = if bad { 3.0 } else { 0.8 + 0.004 * i as f64 };
+                    Outcome {
+                        evidence: Some(Evidence {
+                            pnp_sigma: AxisValues::from_all([raw; 6]),
+                            last_step: AxisValues::default(),
+                            inlier_ratio: 0.7,
+                            inliers: 300,
+                            predicted_flow_scale: with_scale.then_some(b),
+                        }),
+                        disagreement: None,
+                        error: Some(AxisValues::from_all([if bad { 5.0 } else { 0.1 }; 6])),
+                    }
+                })
+                .collect()
+        };
+        let o = outcomes(true);
+        let m = ConfidenceModel::fit(&o, 1.0, 10.0, "test").unwrap();
+        let r = reliability(&o, &m);
+        assert_eq!((r.bad, r.bad_flagged, r.good_flagged), (10, 10, 0), "{m:?}");
+        assert!(m.max_predicted_flow_scale.is_some_and(|b| b < 3.0), "{m:?}");
+        let o = outcomes(false);
+        let m = ConfidenceModel::fit(&o, 1.0, 10.0, "test").unwrap();
+        let r = reliability(&o, &m);
+        assert!(r.bad_flagged >= 9 && r.good_flagged > 40, "{r:?}");
     }
 }

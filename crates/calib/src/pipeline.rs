@@ -284,7 +284,7 @@ pub fn calibrate<S: FlowSource + ?Sized>(
                     error: calib_error(&p.to_se3(), &correction),
                     correspondences: corr.len(),
                     inliers: r.inliers.len(),
-                    evidence: Evidence::from_pass(&r, corr.len()),
+                    evidence: Evidence::from_pass(&r, &corr),
                 });
                 // est = residual'^-1 T_ref.
                 residual = Perturbation::from_se3(&(frame.cam_from_lidar * est.inverse()));
