@@ -364,9 +364,11 @@ pub struct TrackScore {
 
 /// Scores a track against each frame's true extrinsic. A declaration counts for a true
 /// change when it comes at or after the change's first frame, at most `max_delay_s` after its
-/// last, and places the change within `placement_frames` frames of it (a declaration that
-/// happens to come just after a change but places it elsewhere saw something else); later
-/// ones that also fit are repeats; the rest are false alarms.
+/// last, places the change within `placement_frames` frames of it, and, for a jump, declares
+/// at least half its size (in rotation where it turns the camera by 0.1 deg or more, else in
+/// translation): a declaration that happens to come just after a jump but places it
+/// elsewhere, or sees a fraction of it, saw something else (a ramp is declared in parts).
+/// Later ones that also fit are repeats; the rest are false alarms.
 pub fn score(
     states: &[TrackState],
     truth: &[Se3],
@@ -408,7 +410,13 @@ pub fn score(
             let end = states[index_of(c.last_frame)].time_s;
             let placed = e.change_frame + placement_frames >= c.first_frame
                 && e.change_frame <= c.last_frame + placement_frames;
-            placed && s.time_s >= c.time_s && s.time_s <= end + max_delay_s
+            let ramp = c.first_frame != c.last_frame;
+            let sized = ramp
+                || match c.rotation_deg >= 0.1 {
+                    true => e.change.rot_norm() >= 0.5 * c.rotation_deg,
+                    false => e.change.trans_norm() >= 0.5 * c.translation_cm,
+                };
+            placed && sized && s.time_s >= c.time_s && s.time_s <= end + max_delay_s
         });
         match owner {
             Some(c) if c.detected_frame.is_none() => {
