@@ -969,37 +969,20 @@ fn the_tracker_finds_a_bumped_camera_and_re_estimates() {
     assert_eq!(digest(&again), digest(&t));
     let never = track(&["--track-from", "t/track.json", "--track-z", "1e9"], "n");
     assert!(never["score"]["changes"][0]["detected_frame"].is_null());
-    assert_fails(
-        &unicalib(
-            &[
-                "calibrate",
-                "--data",
-                "seq",
-                "--gt",
-                "--track",
-                "--joint",
-                "--out",
-                "x",
-            ],
-            d,
-        ),
-        "does not take --joint",
-    );
-    assert_fails(
-        &unicalib(
-            &[
-                "calibrate",
-                "--data",
-                "seq",
-                "--gt",
-                "--track",
-                "--track-window",
-                "1",
-                "--out",
-                "x",
-            ],
-            d,
-        ),
-        "window",
-    );
+    for (flags, needle) in [
+        (["--joint", "--starts=1"], "does not take --joint"),
+        (["--track-window", "1"], "window"),
+    ] {
+        let mut args = vec![
+            "calibrate",
+            "--data",
+            "seq",
+            "--gt",
+            "--track",
+            "--out",
+            "x",
+        ];
+        args.extend(flags);
+        assert_fails(&unicalib(&args, d), needle);
+    }
 }
