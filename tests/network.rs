@@ -1118,3 +1118,79 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
         assert!(!o.status.success() && err.contains("needs --gt"), "{err}");
     }
 }
+
+/// The bundled cascade on the regression subset (`recipes/test-regression.toml`: the first 3
+/// frames of the test set's urban and suburban sequences, 12 exp2 samples) as documented in
+/// docs/results.md ("The regression subset"): 0 failures, 0.384 cm / 0.0188 deg, before the
+/// edge step 1.365 cm / 0.0539 deg. Each mean must stay within 30% of its figure (other CPUs'
+/// oneDNN kernels round differently); the first network alone (`--no-refine`) ends at 2.02 cm
+/// / 0.097 deg and fails it.
+#[test]
+fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .current_dir(root)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let data = dir.path().join("data");
+    let eval = dir.path().join("eval");
+    let (data_s, eval_s) = (data.to_str().unwrap(), eval.to_str().unwrap());
+    run(&[
+        "dataset",
+        "make",
+        "--recipe",
+        "recipes/test-regression.toml",
+        "--out",
+        data_s,
+    ]);
+    run(&[
+        "eval",
+        "--flow",
+        "model",
+        "--data",
+        data_s,
+        "--protocol",
+        "exp2",
+        "--per-frame",
+        "2",
+        "--out",
+        eval_s,
+    ]);
+    let text = std::fs::read_to_string(eval.join("report.json")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let o = &r["overall"];
+    assert_eq!(
+        (o["failures"].as_u64(), o["summary"]["count"].as_u64()),
+        (Some(0), Some(12)),
+        "{o}"
+    );
+    for (what, value, documented) in [
+        ("translation", &o["summary"]["trans_mean_cm"], 0.384),
+        ("rotation", &o["summary"]["rot_mean_deg"], 0.0188),
+        (
+            "translation before the edge step",
+            &o["before_edge"]["trans_mean_cm"],
+            1.365,
+        ),
+        (
+            "rotation before the edge step",
+            &o["before_edge"]["rot_mean_deg"],
+            0.0539,
+        ),
+    ] {
+        let v = value.as_f64().unwrap();
+        assert!(
+            (v / documented - 1.0).abs() <= 0.3,
+            "{what}: {v} against the documented {documented}"
+        );
+    }
+}
