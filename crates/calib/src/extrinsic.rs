@@ -17,6 +17,8 @@ pub enum ExtrinsicError {
     Parse { text: String, reason: String },
     #[error("{path}: {reason}")]
     File { path: String, reason: String },
+    #[error(transparent)]
+    Io(#[from] unicalib_core::error::IoError),
 }
 
 /// The camera axes of a forward-looking camera in the LiDAR frame: its x (right) is the
@@ -218,13 +220,8 @@ impl CalibrationRecord {
             reason,
         };
         // A calibration record is a few hundred bytes; anything large is not one.
-        let len = std::fs::metadata(path)
-            .map_err(|e| file(e.to_string()))?
-            .len();
-        if len > 1 << 20 {
-            return Err(file(format!("{len} bytes is not a calibration.json")));
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
+        let text =
+            unicalib_core::io::read_text_bounded(path, 1 << 20).map_err(|e| file(e.to_string()))?;
         serde_json::from_str(&text).map_err(|e| file(format!("not a calibration.json: {e}")))
     }
 

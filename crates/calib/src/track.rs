@@ -217,6 +217,11 @@ impl Tracker {
         })
     }
 
+    /// The extrinsic the track started from, which every offset is relative to.
+    pub fn start(&self) -> Se3 {
+        self.start
+    }
+
     /// The current mounting's estimate: where the next frame's calibration starts from.
     pub fn current(&self) -> Se3 {
         to_se3(&self.current, &self.start)
@@ -224,9 +229,9 @@ impl Tracker {
 
     /// Trusted offsets of `frames[range]`, the newest `max_reference` of them.
     fn trusted(&self, from: usize, to: usize) -> Vec<[f64; 6]> {
-        let v: Vec<[f64; 6]> = self.frames[from..to].iter().filter_map(|f| f.2).collect();
-        let skip = v.len().saturating_sub(self.params.max_reference);
-        v[skip..].to_vec()
+        let mut v = self.trusted_all(from, to);
+        v.drain(..v.len().saturating_sub(self.params.max_reference));
+        v
     }
 
     /// Where in `frames[segment..]` the new mounting begins: the split whose two sides, each

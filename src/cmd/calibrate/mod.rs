@@ -310,15 +310,15 @@ type Calibrated = (u32, FrameCalibration, Frame, Option<[f64; 2]>);
 
 impl Run<'_> {
     /// Frame `i` as read, the perturbation that takes the pipeline's reference extrinsic to
-    /// the initial guess, and the frame as the pipeline holds it (`Err`: this frame cannot be
-    /// prepared, such as an empty scan). Without ground truth the reference is the initial
+    /// the initial guess, the initial guess, and the frame as the pipeline holds it (`Err`:
+    /// this frame cannot be prepared, such as an empty scan). Without ground truth the reference is the initial
     /// guess itself, so the pipeline's "error" measures nothing and is not printed.
     /// `start` replaces the initial guess (the tracker's current estimate).
     fn read(
         &self,
         i: u32,
         start: Option<Se3>,
-    ) -> Result<(Frame, Perturbation, Result<CalibFrame>)> {
+    ) -> Result<(Frame, Perturbation, Se3, Result<CalibFrame>)> {
         let a = self.a;
         let f = read_frame(self.layout, &a.data, i, a.sequence.as_deref())
             .with_context(|| format!("reading frame {i} of {}", a.data.display()))?;
@@ -380,15 +380,20 @@ impl Run<'_> {
             }
         }
         let cf = cf.with_context(|| format!("calibrating frame {i}"));
-        Ok((f, p, cf))
+        Ok((f, p, t_init, cf))
     }
 
     /// Frame `i`'s ground truth: unicalib's per-frame extrinsic where its camera mounting
     /// changes during the sequence, the calibration file's otherwise.
     fn truth(&self, i: u32, f: &Frame) -> Result<Option<Se3>> {
+        Ok(self.recorded_truth(i)?.or(f.cam_from_lidar))
+    }
+
+    /// Frame `i`'s own truth where unicalib's sequence records one per frame (no frame read).
+    fn recorded_truth(&self, i: u32) -> Result<Option<Se3>> {
         Ok(match self.layout {
-            Layout::Odometry => frame_extrinsic(&self.sequence, i)?.or(f.cam_from_lidar),
-            _ => f.cam_from_lidar,
+            Layout::Odometry => frame_extrinsic(&self.sequence, i)?,
+            _ => None,
         })
     }
 
@@ -398,7 +403,7 @@ impl Run<'_> {
     fn each(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<Calibrated>> {
         let mut done = vec![];
         for &i in frames {
-            let (f, p, cf) = self.read(i, None)?;
+            let (f, p, _, cf) = self.read(i, None)?;
             let outcome = cf.and_then(|cf| {
                 let c = calibrate(source, &[&cf], &p, &self.pnp, &self.opts, i as u64)?;
                 report(&format!("frame {i}"), &c, source.flow_report(), self.a.gt);
@@ -423,7 +428,7 @@ impl Run<'_> {
     fn joint(&self, frames: &[u32], source: &mut dyn FlowSource) -> Result<Vec<Calibrated>> {
         let (mut read, mut held, mut p) = (vec![], vec![], None);
         for &i in frames {
-            let (f, pi, cf) = self.read(i, None)?;
+            let (f, pi, _, cf) = self.read(i, None)?;
             // Frames of one rig share the reference and so the perturbation; the pipeline
             // refuses frames that do not (PipelineError::NotOneRig).
             p.get_or_insert(pi);

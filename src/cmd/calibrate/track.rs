@@ -11,8 +11,7 @@ use unicalib_calib::plot::{line_panel, Canvas};
 use unicalib_calib::track::{
     offset_extrinsic, score, Observation, TrackParams, TrackScore, TrackState, Tracker,
 };
-use unicalib_core::io::frame::{read_frame, Layout};
-use unicalib_core::io::sequence::frame_extrinsic;
+use unicalib_core::io::frame::read_frame;
 use unicalib_core::Se3;
 
 #[derive(clap::Args, Clone, Debug)]
@@ -125,21 +124,15 @@ impl Run<'_> {
     ) -> Result<Vec<Calibrated>> {
         let a = self.a;
         let params = a.track.params();
-        let (f0, p0, _) = self.read(frames[0], None)?;
-        let reference0 = match a.gt {
-            true => self.truth(frames[0], &f0)?.context("no ground truth")?,
-            false => f0.cam_from_lidar.unwrap_or_default(),
-        };
-        let start = match &self.initial {
-            super::Initial::Given(t) => *t,
-            _ => p0.initial_extrinsic(&reference0),
-        };
         let replay = match &a.track.track_from {
             Some(p) => Some(read_replay(p)?),
             None => None,
         };
-        let start = replay.as_ref().map_or(start, |r| r.0);
-        let mut tracker = Tracker::new(params, start)?;
+        // A replay starts where its run did; a run, from its first frame's initial guess.
+        let mut tracker = match &replay {
+            Some((start, _)) => Some(Tracker::new(params, *start)?),
+            None => None,
+        };
         let (mut states, mut truth, mut done) = (vec![], vec![], vec![]);
         let pb = crate::progress::bar(
             frames.len() as u64,
@@ -153,15 +146,11 @@ impl Run<'_> {
                         a.track.track_from.as_ref().unwrap().display()
                     )
                 })?;
-                let s = tracker.push(o)?;
+                let s = tracker.as_mut().expect("a replay's tracker").push(o)?;
                 print_state(&s, o.trusted, None);
                 if a.gt {
                     // A rendered sequence's per-frame truth needs no frame read.
-                    let recorded = match self.layout {
-                        Layout::Odometry => frame_extrinsic(&self.sequence, i)?,
-                        _ => None,
-                    };
-                    let t = match recorded {
+                    let t = match self.recorded_truth(i)? {
                         Some(t) => t,
                         None => {
                             let f = read_frame(self.layout, &a.data, i, a.sequence.as_deref())?;
@@ -173,7 +162,11 @@ impl Run<'_> {
                 states.push(s);
                 continue;
             }
-            let (f, p, cf) = self.read(i, Some(tracker.current()))?;
+            let (f, p, t_init, cf) = self.read(i, tracker.as_ref().map(Tracker::current))?;
+            let tracker = match &mut tracker {
+                Some(t) => t,
+                None => tracker.insert(Tracker::new(params, t_init)?),
+            };
             let outcome = cf.and_then(|cf| {
                 let c = calibrate(source, &[&cf], &p, &self.pnp, &self.opts, i as u64)?;
                 let r = c.result.with_context(|| format!("calibrating frame {i}"))?;
@@ -208,6 +201,7 @@ impl Run<'_> {
             pb.inc(1);
         }
         pb.finish_and_clear();
+        let start = tracker.context("no frames to track")?.start();
         let truth = a.gt.then_some(truth);
         let score = truth
             .as_ref()
