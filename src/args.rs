@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use tch::Device;
 use unicalib_calib::depth::camera_depth::CameraDepth;
 use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
+use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::edges::EdgeRefineParams;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::oracle::OracleNoise;
@@ -80,8 +81,11 @@ pub struct RefineArgs {
     /// full resolution, see unicalib_calib::edges).
     #[arg(long)]
     pub no_edge_refine: bool,
-    /// A TOML file of unicalib_calib::edges::EdgeRefineParams fields for the depth-edge
-    /// refinement (missing ones take the defaults).
+    /// The depth-edge refinement's settings: a preset (`default`: chosen for networks whose
+    /// passes end within a few centimetres, on the camera depth they were trained on;
+    /// `realistic`: chosen on validation with a realistic estimator's depth, where the passes
+    /// end decimetres off: a wider search and prior) or a TOML file of
+    /// unicalib_calib::edges::EdgeRefineParams fields (missing ones take the defaults).
     #[arg(long)]
     pub edge_params: Option<PathBuf>,
     /// Use the sweeps as measured: no compensation of the rig's motion during each sweep (by
@@ -89,6 +93,33 @@ pub struct RefineArgs {
     /// the camera's exposure under its estimate, see unicalib_calib::depth::deskew).
     #[arg(long)]
     pub no_deskew: bool,
+    /// Move the camera depth's boundaries onto the camera image's intensity edges before the
+    /// networks and the edge step read them, where a frame has its image (a monocular
+    /// estimator spreads the nearer surface a few pixels over the farther one; see
+    /// unicalib_calib::depth::guided).
+    #[arg(long)]
+    pub guided_boundaries: bool,
+    /// A TOML file of unicalib_calib::depth::guided::GuidedBoundaries fields (missing ones
+    /// take the defaults); implies --guided-boundaries.
+    #[arg(long)]
+    pub guided_params: Option<PathBuf>,
+}
+
+impl RefineArgs {
+    /// The image-guided boundaries' settings, if asked for.
+    pub fn guided(&self) -> Result<Option<GuidedBoundaries>> {
+        match &self.guided_params {
+            None => Ok(self.guided_boundaries.then_some(GuidedBoundaries::DEFAULT)),
+            Some(f) => {
+                let what = || format!("--guided-params {}", f.display());
+                let text = std::fs::read_to_string(f)
+                    .with_context(|| format!("cannot read {}", what()))?;
+                let p: GuidedBoundaries = toml::from_str(&text).with_context(what)?;
+                p.validate().with_context(what)?;
+                Ok(Some(p))
+            }
+        }
+    }
 }
 
 /// Where rendered frames' camera depth comes from, for `eval` and `selftest`.
@@ -325,6 +356,9 @@ pub fn edge_params(off: bool, file: Option<&Path>) -> Result<Option<EdgeRefinePa
         Some(_) if off => bail!("--edge-params and --no-edge-refine contradict each other"),
         None if off => Ok(None),
         None => Ok(Some(Default::default())),
+        Some(f) if EdgeRefineParams::preset(&f.to_string_lossy()).is_some() => {
+            Ok(EdgeRefineParams::preset(&f.to_string_lossy()))
+        }
         Some(f) => {
             let text = std::fs::read_to_string(f)
                 .with_context(|| format!("cannot read --edge-params {}", f.display()))?;
@@ -403,6 +437,8 @@ mod tests {
             "contradicting flags"
         );
         assert!(edge_params(false, Some(&dir.path().join("none.toml"))).is_err());
+        let realistic = edge_params(false, Some(Path::new("realistic"))).unwrap();
+        assert_eq!(realistic, Some(EdgeRefineParams::REALISTIC));
     }
 
     #[test]

@@ -710,6 +710,42 @@ fn depth_stats_scores_presets_against_the_ground_truth() {
     assert_fails(&out, "not a preset");
 }
 
+/// The camera image puts a fattened estimate's boundaries back where the objects end
+/// (`--guided-boundaries`, unicalib_calib::depth::guided): on the realistic preset, whose
+/// foreground spreads 3 px over the background, boundary recall and AbsRel both improve.
+#[test]
+fn guided_boundaries_take_a_fattened_estimate_back_to_the_silhouettes() {
+    let dir = render_tiny_sequence(1);
+    let stats = |guided: bool| {
+        let mut args = vec![
+            "depth",
+            "stats",
+            "--preset",
+            "realistic",
+            "--data",
+            "seq",
+            "--json",
+            "--seeds",
+            "2",
+        ];
+        if guided {
+            args.push("--guided-boundaries");
+        }
+        let v = unicalib_json(&args, dir.path());
+        assert_eq!(v["guided_boundaries"], guided);
+        let m = |k: &str| v["metrics"][k].as_f64().unwrap();
+        (m("boundary_recall"), m("abs_rel"))
+    };
+    let (recall_off, abs_rel_off) = stats(false);
+    let (recall_on, abs_rel_on) = stats(true);
+    eprintln!(
+        "recall {recall_off:.3} -> {recall_on:.3}, AbsRel {abs_rel_off:.4} -> {abs_rel_on:.4}"
+    );
+    // Measured on this render: 0.741 -> 0.924; half the gain is required.
+    assert!(recall_on > recall_off + 0.09, "{recall_off} -> {recall_on}");
+    assert!(abs_rel_on < abs_rel_off, "{abs_rel_off} -> {abs_rel_on}");
+}
+
 /// An output folder that cannot be made is an error before any work (issue 32): nothing is
 /// calibrated or evaluated first.
 #[test]

@@ -6,8 +6,10 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use unicalib_calib::depth::camera_depth::ESTIMATOR_TARGETS;
+use unicalib_calib::depth::guided::{sharpen_boundaries, GuidedBoundaries};
 use unicalib_calib::depth::metrics::{depth_metrics, DepthMetrics};
 use unicalib_calib::depth::projection::project_to_sparse_depth;
+use unicalib_calib::frame::luminance_of;
 use unicalib_calib::overlay::turbo;
 use unicalib_calib::plot::Canvas;
 use unicalib_core::io::frame::{read_frame, Frame, Layout};
@@ -53,6 +55,10 @@ pub struct StatsArgs {
     /// published figures of relative estimators are): what is left is the map's shape error.
     #[arg(long)]
     pub median_align: bool,
+    /// Move the estimate's boundaries onto the image's intensity edges first, as
+    /// `--guided-boundaries` does before calibration (unicalib_calib::depth::guided).
+    #[arg(long)]
+    pub guided_boundaries: bool,
     /// Write a picture of the first frame: image, ground truth, estimate (turbo, 0-80 m).
     #[arg(long)]
     pub picture: Option<PathBuf>,
@@ -123,13 +129,18 @@ pub fn run(c: &DepthCommand) -> Result<()> {
                     gt
                 }
             };
+            let luminance = a.guided_boundaries.then(|| luminance_of(&frame.rgb));
             for seed in 0..draws {
-                let d = match &est {
+                let mut d = match &est {
                     Estimator::Emulated(m) => m.apply(&gt, frame.width, frame.height, seed, f),
                     Estimator::Learned(net) => {
                         net.predict(&frame.rgb, frame.width, frame.height, &frame.camera)?
                     }
                 };
+                if let Some(l) = &luminance {
+                    let p = GuidedBoundaries::DEFAULT;
+                    sharpen_boundaries(&mut d, l, frame.width, frame.height, &p)?;
+                }
                 if frames == 0 && seed == 0 {
                     if let Some(p) = &a.picture {
                         picture(&frame, &gt, &d, a.max_depth).save(p)?;
@@ -159,17 +170,22 @@ pub fn run(c: &DepthCommand) -> Result<()> {
         println!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
-                "preset": a.preset, "median_align": a.median_align, "frames": frames, "maps": all.len(), "metrics": m,
+                "preset": a.preset, "median_align": a.median_align, "guided_boundaries": a.guided_boundaries, "frames": frames, "maps": all.len(), "metrics": m,
                 "target": t, "ground_truth": if real { "lidar" } else { "rendered" }
             }))?
         );
         return Ok(());
     }
     println!(
-        "{}{} on {} ({frames} frames x {draws} draws, ground truth {} up to {} m):",
+        "{}{}{} on {} ({frames} frames x {draws} draws, ground truth {} up to {} m):",
         a.preset,
         if a.median_align {
             " (median-aligned)"
+        } else {
+            ""
+        },
+        if a.guided_boundaries {
+            " (image-guided boundaries)"
         } else {
             ""
         },

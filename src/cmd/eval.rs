@@ -12,10 +12,11 @@ use crate::progress::{bar, note};
 use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
+use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::eval::{
     evaluate, mean_present, summarize_samples, Protocol, SampleResult, Summary,
 };
-use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
+use unicalib_calib::frame::{luminance_of, CalibFrame, CameraDepthSource};
 use unicalib_calib::perturb::load_or_create_list;
 use unicalib_calib::perturb::PerturbRange;
 use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
@@ -144,6 +145,8 @@ struct Setup<'a> {
     nets: Option<&'a Networks>,
     /// The learned camera depth, with `--camera-depth learned`.
     learned: Option<LearnedDepth>,
+    /// `--guided-boundaries`.
+    guided: Option<GuidedBoundaries>,
 }
 
 fn evaluate_dataset(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result<()> {
@@ -158,6 +161,7 @@ fn evaluate_dataset(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result
         opts,
         nets: nets.as_ref(),
         learned: a.depth.learned()?,
+        guided: a.flow.refine.guided()?,
     };
     let pb = bar(0, "eval {bar:30} {pos}/{len} samples {elapsed} (eta {eta})");
     let (mut all, mut per_seq) = (vec![], vec![]);
@@ -283,7 +287,10 @@ fn evaluate_layout(
             None => CameraDepthSource::Absent,
         };
         let name = format!("{}/{i:06}", a.data.display());
-        frames.push(CalibFrame::new(name, i, f.points, &f.camera, truth, depth)?);
+        let mut frame = CalibFrame::new(name, i, f.points, &f.camera, truth, depth)?
+            .with_luminance(Some(luminance_of(&f.rgb)))?;
+        frame.guided_boundaries = s.guided;
+        frames.push(frame);
     }
     let total = (n as usize).div_ceil(a.joint_frames) * a.per_frame;
     // The list lives with the results: the user's data folder is not written to.
@@ -315,7 +322,8 @@ fn load_sequence(
     let seq = layout.root.display();
     let frames: Vec<CalibFrame> = (0..n)
         .map(|i| {
-            let f = CalibFrame::from_sequence(layout, i)?;
+            let mut f = CalibFrame::from_sequence(layout, i)?;
+            f.guided_boundaries = s.guided;
             match &s.learned {
                 Some(net) => with_learned_depth(f, layout, i, net),
                 None => Ok(f),

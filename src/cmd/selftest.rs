@@ -165,8 +165,10 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     );
     let (mut errors, mut failures, mut times) = (vec![], 0, vec![]);
     std::fs::create_dir_all(&a.out)?;
+    let guided = a.refine.guided()?;
     for i in 0..n {
-        let frame = CalibFrame::from_sequence(&layout, i)?;
+        let mut frame = CalibFrame::from_sequence(&layout, i)?;
+        frame.guided_boundaries = guided;
         let frame = match &learned {
             Some(net) => crate::args::with_learned_depth(frame, &layout, i, net)?,
             None => frame,

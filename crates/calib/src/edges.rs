@@ -131,6 +131,29 @@ impl EdgeRefineParams {
 }
 
 impl EdgeRefineParams {
+    /// For passes that end decimetres off: the networks on a realistic estimator's depth
+    /// (`MonoDepthErrorModel::realistic`, its boundaries image-guided:
+    /// [`crate::depth::guided`]). Chosen on `datasets/val-world` with the world cascade
+    /// (docs/results.md, "The edge step on a realistic camera depth"): the search reaches
+    /// 12 px, the prior is 5 times [`EdgeRefineParams::DEFAULT`]'s, and the column matches
+    /// weigh more (2 px).
+    pub const REALISTIC: EdgeRefineParams = EdgeRefineParams {
+        search_px: 12.0,
+        prior_trans_m: [0.15, 0.0375, 0.17],
+        prior_rot_deg: [0.2, 0.52, 0.32],
+        column_sigma_px: 2.0,
+        ..EdgeRefineParams::DEFAULT
+    };
+
+    /// The presets by name: `default`, `realistic`.
+    pub fn preset(name: &str) -> Option<EdgeRefineParams> {
+        match name {
+            "default" => Some(Self::DEFAULT),
+            "realistic" => Some(Self::REALISTIC),
+            _ => None,
+        }
+    }
+
     /// Settings a refinement can run with: the priors' and the residuals' standard deviations
     /// positive and finite (a zero prior would make the normal equations infinite).
     pub fn validate(&self) -> Result<(), EdgeRefineError> {
@@ -404,7 +427,7 @@ impl DepthEdges {
 /// keeps that crossing where the step was. Each side's level is the pixel just beyond the
 /// band, or with `level_fit_px` > 1 a line through that many pixels (a sloping side read at
 /// the edge instead of a few pixels out).
-fn line_edges(d: &[f32], p: &EdgeRefineParams, level_fit_px: usize) -> Vec<Edge> {
+pub(crate) fn line_edges(d: &[f32], p: &EdgeRefineParams, level_fit_px: usize) -> Vec<Edge> {
     let (n, s) = (d.len(), p.camera_span_px.max(1));
     // Missing depth (0) gives -inf, and the validity check below skips it.
     let ln: Vec<f32> = d.iter().map(|v| v.ln()).collect();

@@ -21,6 +21,8 @@ pub enum FrameError {
     Invalid(String),
     #[error(transparent)]
     Io(#[from] IoError),
+    #[error(transparent)]
+    Guided(#[from] crate::depth::guided::GuidedError),
 }
 
 /// Where a frame's camera depth comes from.
@@ -64,6 +66,32 @@ pub struct CalibFrame {
     /// edge step then tells a ring's neighbours by their laser, which a head whose lasers sit
     /// off the axis needs ([`crate::edges::lidar_boundaries`]).
     pub rings: Option<Arc<[u16]>>,
+    /// The camera image's luminance (0-1, row-major, the camera's size), where the data has
+    /// an image: the edge step can place the camera's depth edges on its intensity edges
+    /// ([`crate::edges::DepthEdges::snap_to_image`]). Shared, as the passes copy the frame.
+    pub luminance: Option<Arc<[f32]>>,
+    /// With an image, the camera depth's boundaries are moved onto its intensity edges
+    /// before the networks and the edge step read them ([`crate::depth::guided`]).
+    pub guided_boundaries: Option<crate::depth::guided::GuidedBoundaries>,
+}
+
+/// An 8-bit image's luminance (Rec. 601 weights, 0-1), refused unless it is `size`.
+pub fn read_luminance(path: &std::path::Path, size: (u32, u32)) -> Result<Vec<f32>, FrameError> {
+    let (w, h, rgb) = unicalib_core::io::images::read_rgb_png(path)?;
+    if (w, h) != size {
+        return Err(FrameError::Shape {
+            expected: format!("an image of {}x{} (the camera's size)", size.0, size.1),
+            actual: format!("{}: {w}x{h}", path.display()),
+        });
+    }
+    Ok(luminance_of(&rgb))
+}
+
+/// Rec. 601 luminance of 8-bit RGB pixels, 0-1.
+pub fn luminance_of(rgb: &[[u8; 3]]) -> Vec<f32> {
+    (rgb.iter())
+        .map(|p| (0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32) / 255.0)
+        .collect()
 }
 
 /// The fewest pixels with camera depth a usable map has, as a share of the image.
@@ -174,6 +202,8 @@ impl CalibFrame {
             depth_area: None,
             masked_depth,
             rings: None,
+            luminance: None,
+            guided_boundaries: None,
         })
     }
 
@@ -205,6 +235,21 @@ impl CalibFrame {
             }
         }
         self.depth_area = depth_area.map(Arc::from);
+        Ok(self)
+    }
+
+    /// The frame with its image's luminance (of the camera's size).
+    pub fn with_luminance(mut self, luminance: Option<Vec<f32>>) -> Result<Self, FrameError> {
+        if let Some(l) = &luminance {
+            let (w, h) = (self.camera.width, self.camera.height);
+            if l.len() != (w * h) as usize {
+                return Err(FrameError::Shape {
+                    expected: format!("an image of {w}x{h} (the camera's size)"),
+                    actual: format!("{} pixels", l.len()),
+                });
+            }
+        }
+        self.luminance = luminance.map(Arc::from);
         Ok(self)
     }
 
@@ -281,6 +326,8 @@ impl CalibFrame {
                 depth_area: self.depth_area.clone(),
                 masked_depth: self.masked_depth,
                 rings: self.rings.clone(),
+                luminance: self.luminance.clone(),
+                guided_boundaries: self.guided_boundaries,
             }),
         }
     }
@@ -299,7 +346,15 @@ impl CalibFrame {
             }
             false => None,
         };
-        frame.with_depth_area(area)
+        let image = layout.image(i);
+        let luminance = match image.exists() {
+            true => Some(read_luminance(
+                &image,
+                (frame.camera.width, frame.camera.height),
+            )?),
+            false => None,
+        };
+        frame.with_depth_area(area)?.with_luminance(luminance)
     }
 
     /// The frame with what its sequence's `velodyne_meta/` says of its points, read once:

@@ -6,6 +6,7 @@
 //! the network crate stacks them into tensors.
 use crate::depth::camera_depth::MonoDepthErrorModel;
 use crate::depth::completion::{fill_in_fast, DepthImage, FastOptions};
+use crate::depth::guided::{downscale_luminance, sharpen_boundaries};
 use crate::depth::normalize_log_depth;
 use crate::flow::{crop_camera, crop_map, flip_flow, flip_map, ground_truth_flow, FlowSample};
 use crate::frame::{downscale_camera, downscale_depth, CalibFrame, CameraDepthSource, FrameError};
@@ -132,24 +133,45 @@ fn camera_depth_with(
 ) -> Result<Vec<f32>, FrameError> {
     let camera = crate::frame::downscale_camera(&frame.camera, downscale);
     let down = |d: &[f32]| downscale_depth(d, frame.camera.width, frame.camera.height, downscale);
-    match &frame.depth {
-        CameraDepthSource::Emulate(gt) => Ok(mono.apply(
+    let mut d = match &frame.depth {
+        CameraDepthSource::Emulate(gt) => mono.apply(
             &down(gt),
             camera.width,
             camera.height,
             mono_seed,
             frame.index,
-        )),
+        ),
         CameraDepthSource::Given(d) => {
             let mut d = down(d);
             mono.cut(&mut d);
-            Ok(d)
+            d
         }
-        CameraDepthSource::Absent => Err(FrameError::Invalid(format!(
-            "{}: no camera depth (neither a depth map nor --camera-depth)",
-            frame.name
-        ))),
-    }
+        CameraDepthSource::Absent => {
+            return Err(FrameError::Invalid(format!(
+                "{}: no camera depth (neither a depth map nor --camera-depth)",
+                frame.name
+            )))
+        }
+    };
+    guide_boundaries(frame, &mut d, downscale)?;
+    Ok(d)
+}
+
+/// Moves a camera depth's boundaries onto the frame's image edges
+/// ([`crate::depth::guided`]) where the frame asks for it and has an image; `depth` is at
+/// the camera's resolution brought down by `downscale`.
+fn guide_boundaries(
+    frame: &CalibFrame,
+    depth: &mut [f32],
+    downscale: u32,
+) -> Result<(), FrameError> {
+    let (Some(p), Some(lum)) = (&frame.guided_boundaries, &frame.luminance) else {
+        return Ok(());
+    };
+    let c = crate::frame::downscale_camera(&frame.camera, downscale);
+    let lum = downscale_luminance(lum, frame.camera.width, frame.camera.height, downscale);
+    sharpen_boundaries(depth, &lum, c.width, c.height, p)?;
+    Ok(())
 }
 
 /// The camera depth at the camera's own resolution for the depth-edge refinement
@@ -166,7 +188,9 @@ pub fn edge_depth(
     match (&frame.depth, &frame.depth_area) {
         (CameraDepthSource::Emulate(_), Some(area)) => {
             let c = frame.camera;
-            Ok(mono.apply(area, c.width, c.height, mono_seed, frame.index))
+            let mut d = mono.apply(area, c.width, c.height, mono_seed, frame.index);
+            guide_boundaries(frame, &mut d, 1)?;
+            Ok(d)
         }
         _ => camera_depth_with(frame, 1, mono, mono_seed),
     }

@@ -500,3 +500,99 @@ fn compensating_the_ego_motion_puts_a_static_wall_back_at_its_distance_at_the_ex
         );
     }
 }
+
+/// A monocular estimator's fattened foreground misplaces every depth edge by the same few
+/// pixels, and the edge step follows it; the rendered image's silhouettes put the edges back
+/// (`depth::guided`), and the edge step then pulls a decimetre-sized error most of the way back
+/// with its `realistic` settings.
+#[test]
+fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
+    use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
+    use unicalib_calib::depth::guided::{sharpen_boundaries, GuidedBoundaries};
+    use unicalib_calib::edges::{
+        lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineParams, FrameEdges,
+    };
+    use unicalib_calib::frame::luminance_of;
+    let scene = posts_scene();
+    let cam = PinholeCamera::new(480, 160, 240.0, 240.0, 239.5, 79.5).unwrap();
+    let cam_from_lidar = Se3::from_row_major_3x4(&[
+        0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, -0.08, 1.0, 0.0, 0.0, -0.27,
+    ])
+    .unwrap();
+    let init = Se3::exp([
+        0.06,
+        -0.01,
+        0.08,
+        0.1f64.to_radians(),
+        -0.25f64.to_radians(),
+        0.1f64.to_radians(),
+    ]) * cam_from_lidar;
+    let p = EdgeRefineParams::REALISTIC;
+    let fattened = MonoDepthErrorModel {
+        fatten_px: 3,
+        ..MonoDepthErrorModel::perfect()
+    };
+    let state = scene.state_at(0.0);
+    let lidar = SpinningLidar::new(SpinningLidarParams::hdl64e_ideal().ideal()).unwrap();
+    let frames: Vec<_> = [0.0, 0.13, 0.29]
+        .into_iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let world_from_lidar = Se3::from_translation(DVec3::new(x, 0.0, 0.0));
+            let f = render_camera(
+                &scene,
+                &cam,
+                &(world_from_lidar * cam_from_lidar.inverse()),
+                &state,
+                &Lighting::default(),
+                &CameraRenderOptions::default(),
+                1,
+            );
+            let scan = scan_lidar(&scene, &lidar, |_| world_from_lidar, None, 0.0, 3, 0);
+            let points: Vec<[f32; 4]> = (scan.points.iter())
+                .map(|q| [q.x, q.y, q.z, q.intensity])
+                .collect();
+            let b = lidar_boundaries(&points, &points, None, &cam, &init, &p);
+            let depth = fattened.apply(&f.depth, cam.width, cam.height, 7, i as u32);
+            (b, depth, luminance_of(&f.rgb))
+        })
+        .collect();
+    // The error left on the pan (about y) and in x and z together, deg and cm.
+    let left = |guided: bool| {
+        let edges: Vec<DepthEdges> = (frames.iter())
+            .map(|(_, d, lum)| {
+                let mut d = d.clone();
+                if guided {
+                    let g = GuidedBoundaries::DEFAULT;
+                    let moved = sharpen_boundaries(&mut d, lum, cam.width, cam.height, &g).unwrap();
+                    assert!(moved > 100, "{moved} boundaries moved");
+                }
+                DepthEdges::detect(&d, cam.width, cam.height, &p).unwrap()
+            })
+            .collect();
+        let fe: Vec<FrameEdges> = (frames.iter().zip(&edges))
+            .map(|((b, _, _), e)| FrameEdges {
+                boundaries: b,
+                edges: e,
+            })
+            .collect();
+        let r = refine_with_edges(&fe, &cam, &init, &p).unwrap();
+        let e = (r.cam_from_lidar * cam_from_lidar.inverse()).log();
+        (e[4].to_degrees().abs(), 100.0 * e[0].hypot(e[2]))
+    };
+    let before = {
+        let e = (init * cam_from_lidar.inverse()).log();
+        (e[4].to_degrees().abs(), 100.0 * e[0].hypot(e[2]))
+    };
+    let (fat, guided) = (left(false), left(true));
+    eprintln!("pan deg, x-z cm: before {before:.4?}, fattened {fat:.4?}, guided {guided:.4?}");
+    // Measured: pan 0.142 -> 0.035 deg, x-z 4.29 -> 3.65 cm (from 0.25 deg, 10 cm).
+    assert!(
+        guided.0 < 0.5 * fat.0 && guided.1 < fat.1,
+        "{fat:?} -> {guided:?}"
+    );
+    assert!(
+        guided.0 < 0.5 * before.0 && guided.1 < 0.5 * before.1,
+        "{before:?} -> {guided:?}"
+    );
+}

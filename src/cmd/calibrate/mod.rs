@@ -12,8 +12,10 @@ use std::path::{Path, PathBuf};
 use unicalib_calib::confidence::{AxisValues, ConfidenceModel, StatedConfidence};
 use unicalib_calib::depth::alignment::{align, DepthKind};
 use unicalib_calib::depth::camera_depth::{CameraDepth, DepthFiles};
+use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::depth::projection::project_to_sparse_depth;
 use unicalib_calib::extrinsic::{combine, parse_extrinsic, CalibrationRecord, FrameEstimate};
+use unicalib_calib::frame::luminance_of;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::CalibError;
 use unicalib_calib::overlay::{draw_overlay, parse_perturbation, project_points};
@@ -210,6 +212,7 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         },
     };
     let run = Run {
+        guided: flow.refine.guided()?,
         confidence,
         learned,
         a,
@@ -301,6 +304,8 @@ struct Run<'a> {
     learned: Option<unicalib_net::mono_depth::LearnedDepth>,
     /// The confidence model and where it came from.
     confidence: Option<(ConfidenceModel, String)>,
+    /// `--guided-boundaries`.
+    guided: Option<GuidedBoundaries>,
 }
 
 /// A calibrated frame: its index, the estimate, the frame as read.
@@ -365,10 +370,17 @@ impl Run<'_> {
         let depth = metric_depth(depth, &f, &t_init, a.camera_depth_kind, i)?;
         let name = format!("{}/{i:06}", a.data.display());
         let cf = CalibFrame::new(name, i, f.points.clone(), &f.camera, reference, depth).and_then(
-            |cf| match odometry {
-                // unicalib's own sequences carry the sweep's timing, the rig's motion and rings.
-                true => cf.with_sequence_meta(&self.sequence, i),
-                false => Ok(cf),
+            |cf| {
+                match odometry {
+                    // unicalib's own sequences carry the sweep's timing, the rig's motion and rings.
+                    true => cf.with_sequence_meta(&self.sequence, i),
+                    false => Ok(cf),
+                }
+                .and_then(|cf| cf.with_luminance(Some(luminance_of(&f.rgb))))
+                .map(|mut cf| {
+                    cf.guided_boundaries = self.guided;
+                    cf
+                })
             },
         );
         if let Ok(cf) = &cf {

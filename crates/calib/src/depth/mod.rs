@@ -4,6 +4,7 @@ pub mod alignment;
 pub mod camera_depth;
 pub mod completion;
 pub mod deskew;
+pub mod guided;
 pub mod metrics;
 pub mod projection;
 
