@@ -225,10 +225,11 @@ fn axes(r: &serde_json::Value, key: &str) -> [f64; 3] {
     [v[0], v[1], v[2]]
 }
 
-/// The default selftest's errors per axis, as measured (docs/results.md, "The selftest"):
-/// translation x, y, z 0.362 / 3.264 / 0.482 cm, rotation 0.2031 / 0.0178 / 0.0504 deg on
-/// this project's 2-core machine. A regression beyond the stated thresholds (about twice
-/// these) fails.
+/// The default selftest's errors per axis, as measured (docs/results.md, "The selftest"),
+/// on the realistic camera depth, image-guided: translation x, y, z 0.604 / 1.734 / 0.533 cm,
+/// rotation 0.0538 / 0.0217 / 0.0450 deg on this project's 2-core machine, and the passes
+/// alone 2.331 / 13.263 / 3.719 cm, 0.5507 / 0.1091 / 0.3627 deg. A regression beyond the
+/// stated thresholds (1.6 times the first, twice the second) fails.
 #[test]
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let dir = tempfile::tempdir().unwrap();
@@ -237,10 +238,18 @@ fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let (max_t, max_r) = (axes(&r, "max_trans_cm"), axes(&r, "max_rot_deg"));
     assert_eq!(r["failures"], 0);
     assert_eq!(r["samples"], 12);
+    let passes = &r["passes"];
+    let (pt, prot) = (axes(passes, "trans_axes_cm"), axes(passes, "rot_axes_deg"));
+    let (max_pt, max_pr) = (axes(passes, "max_trans_cm"), axes(passes, "max_rot_deg"));
+    assert_eq!(passes["failures"], 0);
     for k in 0..3 {
         assert!(
             t[k] < max_t[k] && rot[k] < max_r[k],
             "axis {k}: {t:?} cm, {rot:?} deg"
+        );
+        assert!(
+            pt[k] < max_pt[k] && prot[k] < max_pr[k],
+            "passes, axis {k}: {pt:?} cm, {prot:?} deg"
         );
     }
     assert!(pass && r["pass"] == true);
@@ -263,9 +272,15 @@ fn the_selftest_fails_when_it_should() {
         let (pass, r) = selftest(dir.path(), fault);
         let (t, rot) = (axes(&r, "trans_axes_cm"), axes(&r, "rot_axes_deg"));
         let (max_t, max_r) = (axes(&r, "max_trans_cm"), axes(&r, "max_rot_deg"));
-        let beyond = (0..3).any(|k| t[k] >= max_t[k] || rot[k] >= max_r[k]);
+        let p = &r["passes"];
+        let (pt, prot) = (axes(p, "trans_axes_cm"), axes(p, "rot_axes_deg"));
+        let (max_pt, max_pr) = (axes(p, "max_trans_cm"), axes(p, "max_rot_deg"));
+        let beyond = (0..3).any(|k| {
+            t[k] >= max_t[k] || rot[k] >= max_r[k] || pt[k] >= max_pt[k] || prot[k] >= max_pr[k]
+        });
+        let failed = r["failures"].as_u64().unwrap() + p["failures"].as_u64().unwrap();
         assert!(
-            beyond || r["failures"].as_u64().unwrap() > 0,
+            beyond || failed > 0,
             "{fault:?}: {t:?} cm, {rot:?} deg, {} failures, within the thresholds",
             r["failures"]
         );

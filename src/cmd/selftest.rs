@@ -7,6 +7,7 @@ use crate::cmd::networks::{cascade_name, depth_error_label, load_plan, views_lab
 use crate::cmd::render::{render, Stale};
 use anyhow::{bail, Result};
 use std::path::{Path, PathBuf};
+use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::{calib_error, summarize, CalibError};
 use unicalib_calib::perturb::{PerturbRange, Perturbation};
@@ -37,12 +38,25 @@ pub struct SelftestArgs {
     /// under these, degrees; one number stands for all three.
     #[arg(long, value_parser = axes, default_value = SELFTEST_MAX_ROT_DEG)]
     max_rot_deg: [f64; 3],
-    /// The emulated monocular estimator's error for every stage: `own` (each network's
-    /// training setting), `realistic`, `perfect` (ground-truth depth), `default`, another
-    /// preset (`da1-kitti`, ...), or a TOML file of `MonoDepthErrorModel` fields (missing ones
-    /// take the defaults).
-    #[arg(long, default_value = "own")]
+    /// PASS also needs the networks' passes alone (their estimate before the edge step) under
+    /// these per axis, cm and degrees, so that a broken cascade fails even where the edge step
+    /// would make up for it; and no pass may end beyond the bound. Checked when the edge step
+    /// runs.
+    #[arg(long, value_parser = axes, default_value = SELFTEST_MAX_PASSES_TRANS_CM)]
+    max_passes_trans_cm: [f64; 3],
+    #[arg(long, value_parser = axes, default_value = SELFTEST_MAX_PASSES_ROT_DEG)]
+    max_passes_rot_deg: [f64; 3],
+    /// The emulated monocular estimator's error for every stage: `realistic` (the default:
+    /// as a real estimator errs, with its foreground fattened), `own` (each network's training
+    /// setting), `perfect` (ground-truth depth), `default`, another preset (`da1-kitti`, ...),
+    /// or a TOML file of `MonoDepthErrorModel` fields (missing ones take the defaults).
+    #[arg(long, default_value = "realistic")]
     camera_depth_error: String,
+    /// Read the camera depth as the estimator gives it: by default the selftest moves its
+    /// boundaries onto the image's silhouettes (`--guided-boundaries`) and runs the edge step
+    /// with its `realistic` settings unless `--edge-params` says otherwise.
+    #[arg(long)]
+    no_guided_boundaries: bool,
     /// A fault to inject, to show that the selftest fails when it should: the camera depth
     /// shifted right by this many pixels (an estimator registered to another pixel grid).
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
@@ -64,12 +78,18 @@ pub struct SelftestArgs {
     refine: RefineArgs,
 }
 
-/// The selftest's stated thresholds per axis: about twice the mean error per axis the
-/// default cascade reaches on the default rig (measured x, y, z 0.362 / 3.264 / 0.482 cm and
-/// roll, pitch, yaw 0.2031 / 0.0178 / 0.0504 deg; docs/results.md, "The selftest"), so that a
-/// real regression or an injected fault fails it (tests/network.rs).
-pub const SELFTEST_MAX_TRANS_CM: &str = "0.65,6.0,0.9";
-pub const SELFTEST_MAX_ROT_DEG: &str = "0.4,0.035,0.1";
+/// The selftest's stated thresholds per axis: 1.6 times the mean error per axis the default
+/// cascade reaches on the default rig with the realistic camera depth, image-guided (measured
+/// x, y, z 0.604 / 1.734 / 0.533 cm and roll, pitch, yaw 0.0538 / 0.0217 / 0.0450 deg;
+/// docs/results.md, "The selftest"), so that a real regression or an injected fault fails it
+/// (tests/network.rs). Twice the mean would let the LiDAR's ignored timestamps pass: they cost
+/// 1.74x in x and 1.92x in z.
+pub const SELFTEST_MAX_TRANS_CM: &str = "0.97,2.8,0.85";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.086,0.035,0.072";
+/// The same for the passes alone, before the edge step, at twice their measured mean (x, y,
+/// z 2.331 / 13.263 / 3.719 cm, roll, pitch, yaw 0.5507 / 0.1091 / 0.3627 deg).
+pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "4.7,26.5,7.4";
+pub const SELFTEST_MAX_PASSES_ROT_DEG: &str = "1.1,0.22,0.73";
 
 /// Per-axis thresholds: three comma-separated numbers, or one for all three axes.
 fn axes(s: &str) -> Result<[f64; 3], String> {
@@ -142,7 +162,11 @@ pub fn run(a: &SelftestArgs) -> Result<()> {
 fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     let c = &a.cascade;
     let (plan, device) = (c.plan()?, c.device()?);
-    let opts = c.infer_options(&plan, &a.refine)?;
+    let mut refine = a.refine.clone();
+    if refine.edge_params.is_none() && !refine.no_edge_refine && !a.no_guided_boundaries {
+        refine.edge_params = Some(PathBuf::from("realistic"));
+    }
+    let opts = c.infer_options(&plan, &refine)?;
     let learned = a.depth.learned()?;
     let depth_error = (a.camera_depth_error != "own" && learned.is_none())
         .then_some(a.camera_depth_error.as_str());
@@ -164,8 +188,16 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
         "init deg"
     );
     let (mut errors, mut failures, mut times) = (vec![], 0, vec![]);
+    // The passes' own estimates before the edge step, and how many ended beyond the bound.
+    let (mut passes_errors, mut passes_failures) = (vec![], 0);
     std::fs::create_dir_all(&a.out)?;
-    let guided = a.refine.guided()?;
+    let guided = match a.no_guided_boundaries {
+        true if a.refine.guided_boundaries || a.refine.guided_params.is_some() => {
+            bail!("--no-guided-boundaries contradicts --guided-boundaries / --guided-params")
+        }
+        true => None,
+        false => a.refine.guided()?.or(Some(GuidedBoundaries::DEFAULT)),
+    };
     for i in 0..n {
         let mut frame = CalibFrame::from_sequence(&layout, i)?;
         frame.guided_boundaries = guided;
@@ -179,6 +211,10 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
             let p = list[idx];
             let c = calibrate_frame(&stages, &frame, &p, &pnp, &opts, idx as u64, device)?;
             times.push(c.times);
+            match c.passes_error {
+                Some(e) => passes_errors.push(e),
+                None => passes_failures += 1,
+            }
             let delta = p.to_se3();
             let r = match &c.result {
                 Ok(r) => r,
@@ -201,13 +237,29 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
         }
     }
     let label = format!(
-        "selftest (network {}, unseen scene, Exp2 range{}{}{})",
+        "selftest (network {}, unseen scene, Exp2 range{}{}{}{})",
         cascade_name(&loaded),
         views_label(&opts),
         depth_error_label(depth_error, learned.is_some()),
+        if guided.is_some() {
+            ", image-guided boundaries"
+        } else {
+            ""
+        },
         fault_label(a)
     );
-    Ok(verdict(a, &label, &errors, failures, &times))
+    let passes = opts.edge_refine.is_some().then_some(PassesCheck {
+        errors: &passes_errors,
+        failures: passes_failures,
+    });
+    Ok(verdict(a, &label, &errors, failures, passes, &times))
+}
+
+/// The passes' own estimates (before the edge step) that the verdict also checks.
+struct PassesCheck<'a> {
+    errors: &'a [CalibError],
+    /// Samples whose passes gave no estimate within the bound.
+    failures: usize,
 }
 
 /// What the table's label adds for injected faults.
@@ -259,6 +311,7 @@ fn verdict(
     label: &str,
     errors: &[CalibError],
     failures: usize,
+    passes: Option<PassesCheck>,
     times: &[StageTimes],
 ) -> bool {
     let s = summarize(errors);
@@ -273,11 +326,28 @@ fn verdict(
         mean(|t| t.total_ms)
     );
     let under = |v: [f64; 3], max: [f64; 3]| v.iter().zip(max).all(|(v, m)| *v < m);
+    let f = |v: [f64; 3], p: usize| format!("{:.p$} / {:.p$} / {:.p$}", v[0], v[1], v[2]);
+    let passes = passes.map(|p| (summarize(p.errors), p.failures));
+    let passes_pass = passes.as_ref().is_none_or(|(ps, pf)| {
+        *pf == 0
+            && under(ps.trans_axes_cm, a.max_passes_trans_cm)
+            && under(ps.rot_axes_deg, a.max_passes_rot_deg)
+    });
+    if let Some((ps, pf)) = &passes {
+        println!(
+            "passes alone (before the edge step): mean error per axis x/y/z {} cm (thresholds {}), roll/pitch/yaw {} deg (thresholds {}); {} beyond the bound or without an estimate",
+            f(ps.trans_axes_cm, 3),
+            f(a.max_passes_trans_cm, 2),
+            f(ps.rot_axes_deg, 4),
+            f(a.max_passes_rot_deg, 3),
+            pf
+        );
+    }
     let pass = failures == 0
         && s.count > 0
         && under(s.trans_axes_cm, a.max_trans_cm)
-        && under(s.rot_axes_deg, a.max_rot_deg);
-    let f = |v: [f64; 3], p: usize| format!("{:.p$} / {:.p$} / {:.p$}", v[0], v[1], v[2]);
+        && under(s.rot_axes_deg, a.max_rot_deg)
+        && passes_pass;
     println!(
         "{}: mean error per axis x/y/z {} cm (thresholds {}), roll/pitch/yaw {} deg (thresholds {}); {} samples, {} failures; overlays (initial / estimated / ground truth) in {}",
         if pass { "PASS" } else { "FAIL" },
@@ -300,6 +370,14 @@ fn verdict(
         "rot_mean_deg": s.rot_mean_deg,
         "max_trans_cm": a.max_trans_cm,
         "max_rot_deg": a.max_rot_deg,
+        "passes": passes.as_ref().map(|(ps, pf)| serde_json::json!({
+            "samples": ps.count,
+            "failures": pf,
+            "trans_axes_cm": ps.trans_axes_cm,
+            "rot_axes_deg": ps.rot_axes_deg,
+            "max_trans_cm": a.max_passes_trans_cm,
+            "max_rot_deg": a.max_passes_rot_deg,
+        })),
     });
     let path = a.out.join("report.json");
     let text = serde_json::to_string_pretty(&report).unwrap_or_default();
