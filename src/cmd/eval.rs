@@ -287,9 +287,11 @@ fn evaluate_layout(
             None => CameraDepthSource::Absent,
         };
         let name = format!("{}/{i:06}", a.data.display());
-        let mut frame = CalibFrame::new(name, i, f.points, &f.camera, truth, depth)?
-            .with_luminance(Some(luminance_of(&f.rgb)))?;
-        frame.guided_boundaries = s.guided;
+        let mut frame = CalibFrame::new(name, i, f.points, &f.camera, truth, depth)?;
+        if let Some(p) = s.guided {
+            frame = frame.with_luminance(Some(luminance_of(&f.rgb)))?;
+            frame.guided_boundaries = Some(p);
+        }
         frames.push(frame);
     }
     let total = (n as usize).div_ceil(a.joint_frames) * a.per_frame;
@@ -322,8 +324,8 @@ fn load_sequence(
     let seq = layout.root.display();
     let frames: Vec<CalibFrame> = (0..n)
         .map(|i| {
-            let mut f = CalibFrame::from_sequence(layout, i)?;
-            f.guided_boundaries = s.guided;
+            let f = CalibFrame::from_sequence(layout, i)?
+                .with_sequence_guidance(layout, i, s.guided)?;
             match &s.learned {
                 Some(net) => with_learned_depth(f, layout, i, net),
                 None => Ok(f),

@@ -199,8 +199,8 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
         false => a.refine.guided()?.or(Some(GuidedBoundaries::DEFAULT)),
     };
     for i in 0..n {
-        let mut frame = CalibFrame::from_sequence(&layout, i)?;
-        frame.guided_boundaries = guided;
+        let frame =
+            CalibFrame::from_sequence(&layout, i)?.with_sequence_guidance(&layout, i, guided)?;
         let frame = match &learned {
             Some(net) => crate::args::with_learned_depth(frame, &layout, i, net)?,
             None => frame,

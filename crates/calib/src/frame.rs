@@ -346,15 +346,26 @@ impl CalibFrame {
             }
             false => None,
         };
+        frame.with_depth_area(area)
+    }
+
+    /// The frame guided by its sequence's image (`image_2/`, where there is one): its
+    /// camera depth's boundaries are moved onto the image's edges with `guided`
+    /// ([`CalibFrame::guided_boundaries`]). None leaves the frame as it is.
+    pub fn with_sequence_guidance(
+        self,
+        layout: &SequenceLayout,
+        i: u32,
+        guided: Option<crate::depth::guided::GuidedBoundaries>,
+    ) -> Result<Self, FrameError> {
         let image = layout.image(i);
-        let luminance = match image.exists() {
-            true => Some(read_luminance(
-                &image,
-                (frame.camera.width, frame.camera.height),
-            )?),
-            false => None,
+        let Some(p) = guided.filter(|_| image.exists()) else {
+            return Ok(self);
         };
-        frame.with_depth_area(area)?.with_luminance(luminance)
+        let size = (self.camera.width, self.camera.height);
+        let mut frame = self.with_luminance(Some(read_luminance(&image, size)?))?;
+        frame.guided_boundaries = Some(p);
+        Ok(frame)
     }
 
     /// The frame with what its sequence's `velodyne_meta/` says of its points, read once:

@@ -15,8 +15,7 @@ use unicalib_calib::depth::camera_depth::{CameraDepth, DepthFiles};
 use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::depth::projection::project_to_sparse_depth;
 use unicalib_calib::extrinsic::{combine, parse_extrinsic, CalibrationRecord, FrameEstimate};
-use unicalib_calib::frame::luminance_of;
-use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
+use unicalib_calib::frame::{luminance_of, CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::CalibError;
 use unicalib_calib::overlay::{draw_overlay, parse_perturbation, project_points};
 use unicalib_calib::perturb::Perturbation;
@@ -376,10 +375,13 @@ impl Run<'_> {
                     true => cf.with_sequence_meta(&self.sequence, i),
                     false => Ok(cf),
                 }
-                .and_then(|cf| cf.with_luminance(Some(luminance_of(&f.rgb))))
-                .map(|mut cf| {
-                    cf.guided_boundaries = self.guided;
-                    cf
+                .and_then(|cf| match self.guided {
+                    Some(p) => {
+                        let mut cf = cf.with_luminance(Some(luminance_of(&f.rgb)))?;
+                        cf.guided_boundaries = Some(p);
+                        Ok(cf)
+                    }
+                    None => Ok(cf),
                 })
             },
         );
