@@ -306,6 +306,53 @@ fn posts_scene() -> unicalib_sim::scene::Scene {
     build(b).unwrap()
 }
 
+/// The posts scene's camera and its true extrinsic: KITTI's axes (camera x = -LiDAR y, y =
+/// -LiDAR z, z = LiDAR x), the camera 0.27 m ahead of and 0.08 m below the LiDAR.
+fn posts_rig() -> (PinholeCamera, Se3) {
+    let cam = PinholeCamera::new(480, 160, 240.0, 240.0, 239.5, 79.5).unwrap();
+    let cam_from_lidar = Se3::from_row_major_3x4(&[
+        0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, -0.08, 1.0, 0.0, 0.0, -0.27,
+    ])
+    .unwrap();
+    (cam, cam_from_lidar)
+}
+
+/// The posts scene from three rig positions a few centimetres apart (the beams' fixed
+/// azimuths land elsewhere on each post, so each view's boundaries err differently): each
+/// view's camera image, LiDAR points and their rings.
+fn posts_views(
+    scene: &unicalib_sim::scene::Scene,
+    lidar: &SpinningLidar,
+) -> Vec<(
+    unicalib_core::measurement::CameraImage,
+    Vec<[f32; 4]>,
+    Vec<u16>,
+)> {
+    let (cam, cam_from_lidar) = posts_rig();
+    let state = scene.state_at(0.0);
+    [0.0, 0.13, 0.29]
+        .into_iter()
+        .map(|x| {
+            let world_from_lidar = Se3::from_translation(DVec3::new(x, 0.0, 0.0));
+            let image = render_camera(
+                scene,
+                &cam,
+                &(world_from_lidar * cam_from_lidar.inverse()),
+                &state,
+                &Lighting::default(),
+                &CameraRenderOptions::default(),
+                1,
+            );
+            let scan = scan_lidar(scene, lidar, |_| world_from_lidar, None, 0.0, 3, 0);
+            let points = (scan.points.iter())
+                .map(|q| [q.x, q.y, q.z, q.intensity])
+                .collect();
+            let rings = scan.points.iter().map(|q| q.ring).collect();
+            (image, points, rings)
+        })
+        .collect()
+}
+
 #[test]
 fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
     use unicalib_calib::depth::camera_depth::MonoDepthErrorModel;
@@ -314,13 +361,7 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
         FrameEdges,
     };
     let scene = posts_scene();
-    let cam = PinholeCamera::new(480, 160, 240.0, 240.0, 239.5, 79.5).unwrap();
-    // KITTI's axes: camera x = -LiDAR y, y = -LiDAR z, z = LiDAR x; the camera 0.27 m ahead
-    // of and 0.08 m below the LiDAR.
-    let cam_from_lidar = Se3::from_row_major_3x4(&[
-        0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, -0.08, 1.0, 0.0, 0.0, -0.27,
-    ])
-    .unwrap();
+    let (cam, cam_from_lidar) = posts_rig();
     let init = Se3::exp([
         0.02,
         -0.01,
@@ -330,31 +371,12 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
         0.04f64.to_radians(),
     ]) * cam_from_lidar;
     let p = EdgeRefineParams::DEFAULT;
-    let state = scene.state_at(0.0);
     let build = |lidar: &SpinningLidar, with_rings: bool| -> Vec<_> {
-        // Three frames from rig positions a few centimetres apart: the beams' fixed azimuths
-        // land elsewhere on each post, so each frame's boundaries err differently.
-        [0.0, 0.13, 0.29]
-            .into_iter()
-            .map(|x| {
-                let world_from_lidar = Se3::from_translation(DVec3::new(x, 0.0, 0.0));
-                let f = render_camera(
-                    &scene,
-                    &cam,
-                    &(world_from_lidar * cam_from_lidar.inverse()),
-                    &state,
-                    &Lighting::default(),
-                    &CameraRenderOptions::default(),
-                    1,
-                );
-                let scan = scan_lidar(&scene, lidar, |_| world_from_lidar, None, 0.0, 3, 0);
-                let points: Vec<[f32; 4]> = (scan.points.iter())
-                    .map(|q| [q.x, q.y, q.z, q.intensity])
-                    .collect();
-                let rings: Vec<u16> = scan.points.iter().map(|q| q.ring).collect();
+        (posts_views(&scene, lidar).into_iter())
+            .map(|(image, points, rings)| {
                 let rings = with_rings.then_some(&rings[..]);
                 let b = lidar_boundaries(&points, &points, rings, &cam, &init, &p);
-                (b, f.depth)
+                (b, image.depth)
             })
             .collect()
     };
@@ -514,11 +536,7 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
     };
     use unicalib_calib::frame::luminance_of;
     let scene = posts_scene();
-    let cam = PinholeCamera::new(480, 160, 240.0, 240.0, 239.5, 79.5).unwrap();
-    let cam_from_lidar = Se3::from_row_major_3x4(&[
-        0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, -0.08, 1.0, 0.0, 0.0, -0.27,
-    ])
-    .unwrap();
+    let (cam, cam_from_lidar) = posts_rig();
     let init = Se3::exp([
         0.06,
         -0.01,
@@ -532,29 +550,12 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
         fatten_px: 3,
         ..MonoDepthErrorModel::perfect()
     };
-    let state = scene.state_at(0.0);
     let lidar = SpinningLidar::new(SpinningLidarParams::hdl64e_ideal().ideal()).unwrap();
-    let frames: Vec<_> = [0.0, 0.13, 0.29]
-        .into_iter()
-        .enumerate()
-        .map(|(i, x)| {
-            let world_from_lidar = Se3::from_translation(DVec3::new(x, 0.0, 0.0));
-            let f = render_camera(
-                &scene,
-                &cam,
-                &(world_from_lidar * cam_from_lidar.inverse()),
-                &state,
-                &Lighting::default(),
-                &CameraRenderOptions::default(),
-                1,
-            );
-            let scan = scan_lidar(&scene, &lidar, |_| world_from_lidar, None, 0.0, 3, 0);
-            let points: Vec<[f32; 4]> = (scan.points.iter())
-                .map(|q| [q.x, q.y, q.z, q.intensity])
-                .collect();
+    let frames: Vec<_> = (posts_views(&scene, &lidar).into_iter().enumerate())
+        .map(|(i, (image, points, _))| {
             let b = lidar_boundaries(&points, &points, None, &cam, &init, &p);
-            let depth = fattened.apply(&f.depth, cam.width, cam.height, 7, i as u32);
-            (b, depth, luminance_of(&f.rgb))
+            let depth = fattened.apply(&image.depth, cam.width, cam.height, 7, i as u32);
+            (b, depth, luminance_of(&image.rgb))
         })
         .collect();
     // The error left on the pan (about y) and in x and z together, deg and cm.
@@ -586,7 +587,7 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
     };
     let (fat, guided) = (left(false), left(true));
     eprintln!("pan deg, x-z cm: before {before:.4?}, fattened {fat:.4?}, guided {guided:.4?}");
-    // Measured: pan 0.142 -> 0.035 deg, x-z 4.29 -> 3.65 cm (from 0.25 deg, 10 cm).
+    // Measured: pan 0.118 -> 0.038 deg, x-z 4.55 -> 3.89 cm (from 0.25 deg, 10 cm).
     assert!(
         guided.0 < 0.5 * fat.0 && guided.1 < fat.1,
         "{fat:?} -> {guided:?}"
