@@ -66,16 +66,16 @@ pub struct CalibFrame {
     /// edge step then tells a ring's neighbours by their laser, which a head whose lasers sit
     /// off the axis needs ([`crate::edges::lidar_boundaries`]).
     pub rings: Option<Arc<[u16]>>,
-    /// The camera image's luminance (0-1, row-major, the camera's size), where the data has
-    /// an image: the edge step can place the camera's depth edges on its intensity edges
-    /// ([`crate::edges::DepthEdges::snap_to_image`]). Shared, as the passes copy the frame.
+    /// The camera image's luminance (0-1, row-major, the camera's size), where the frame is
+    /// to be guided by its image ([`CalibFrame::guided_boundaries`]). Shared, as the passes
+    /// copy the frame.
     pub luminance: Option<Arc<[f32]>>,
     /// With an image, the camera depth's boundaries are moved onto its intensity edges
     /// before the networks and the edge step read them ([`crate::depth::guided`]).
     pub guided_boundaries: Option<crate::depth::guided::GuidedBoundaries>,
 }
 
-/// An 8-bit image's luminance (Rec. 601 weights, 0-1), refused unless it is `size`.
+/// A PNG image's luminance (Rec. 601 weights, 0-1), refused unless it is `size`.
 pub fn read_luminance(path: &std::path::Path, size: (u32, u32)) -> Result<Vec<f32>, FrameError> {
     let (w, h, rgb) = unicalib_core::io::images::read_rgb_png(path)?;
     if (w, h) != size {
