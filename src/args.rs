@@ -356,10 +356,10 @@ pub fn edge_params(off: bool, file: Option<&Path>) -> Result<Option<EdgeRefinePa
         Some(_) if off => bail!("--edge-params and --no-edge-refine contradict each other"),
         None if off => Ok(None),
         None => Ok(Some(Default::default())),
-        Some(f) if EdgeRefineParams::preset(&f.to_string_lossy()).is_some() => {
-            Ok(EdgeRefineParams::preset(&f.to_string_lossy()))
-        }
         Some(f) => {
+            if let Some(p) = EdgeRefineParams::preset(&f.to_string_lossy()) {
+                return Ok(Some(p));
+            }
             let text = std::fs::read_to_string(f)
                 .with_context(|| format!("cannot read --edge-params {}", f.display()))?;
             let p: EdgeRefineParams =

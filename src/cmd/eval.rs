@@ -287,12 +287,11 @@ fn evaluate_layout(
             None => CameraDepthSource::Absent,
         };
         let name = format!("{}/{i:06}", a.data.display());
-        let mut frame = CalibFrame::new(name, i, f.points, &f.camera, truth, depth)?;
-        if let Some(p) = s.guided {
-            frame = frame.with_luminance(Some(luminance_of(&f.rgb)))?;
-            frame.guided_boundaries = Some(p);
-        }
-        frames.push(frame);
+        let frame = CalibFrame::new(name, i, f.points, &f.camera, truth, depth)?;
+        frames.push(match s.guided {
+            Some(p) => frame.with_guidance(luminance_of(&f.rgb), p)?,
+            None => frame,
+        });
     }
     let total = (n as usize).div_ceil(a.joint_frames) * a.per_frame;
     // The list lives with the results: the user's data folder is not written to.

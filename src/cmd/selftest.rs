@@ -8,6 +8,7 @@ use crate::cmd::render::{render, Stale};
 use anyhow::{bail, Result};
 use std::path::{Path, PathBuf};
 use unicalib_calib::depth::guided::GuidedBoundaries;
+use unicalib_calib::edges::EdgeRefineParams;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::{calib_error, summarize, CalibError};
 use unicalib_calib::perturb::{PerturbRange, Perturbation};
@@ -162,11 +163,15 @@ pub fn run(a: &SelftestArgs) -> Result<()> {
 fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     let c = &a.cascade;
     let (plan, device) = (c.plan()?, c.device()?);
-    let mut refine = a.refine.clone();
-    if refine.edge_params.is_none() && !refine.no_edge_refine && !a.no_guided_boundaries {
-        refine.edge_params = Some(PathBuf::from("realistic"));
+    let mut opts = c.infer_options(&plan, &a.refine)?;
+    // The edge step's settings for this depth, unless --edge-params names others.
+    if let (Some(e), None, false) = (
+        &mut opts.edge_refine,
+        &a.refine.edge_params,
+        a.no_guided_boundaries,
+    ) {
+        *e = EdgeRefineParams::REALISTIC;
     }
-    let opts = c.infer_options(&plan, &refine)?;
     let learned = a.depth.learned()?;
     let depth_error = (a.camera_depth_error != "own" && learned.is_none())
         .then_some(a.camera_depth_error.as_str());

@@ -238,18 +238,22 @@ impl CalibFrame {
         Ok(self)
     }
 
-    /// The frame with its image's luminance (of the camera's size).
-    pub fn with_luminance(mut self, luminance: Option<Vec<f32>>) -> Result<Self, FrameError> {
-        if let Some(l) = &luminance {
-            let (w, h) = (self.camera.width, self.camera.height);
-            if l.len() != (w * h) as usize {
-                return Err(FrameError::Shape {
-                    expected: format!("an image of {w}x{h} (the camera's size)"),
-                    actual: format!("{} pixels", l.len()),
-                });
-            }
+    /// The frame guided by its image: `luminance` (of the camera's size, [`luminance_of`])
+    /// moves its camera depth's boundaries onto the image's edges with `guided`.
+    pub fn with_guidance(
+        mut self,
+        luminance: Vec<f32>,
+        guided: crate::depth::guided::GuidedBoundaries,
+    ) -> Result<Self, FrameError> {
+        let (w, h) = (self.camera.width, self.camera.height);
+        if luminance.len() != (w * h) as usize {
+            return Err(FrameError::Shape {
+                expected: format!("an image of {w}x{h} (the camera's size)"),
+                actual: format!("{} pixels", luminance.len()),
+            });
         }
-        self.luminance = luminance.map(Arc::from);
+        self.luminance = Some(Arc::from(luminance));
+        self.guided_boundaries = Some(guided);
         Ok(self)
     }
 
@@ -363,9 +367,7 @@ impl CalibFrame {
             return Ok(self);
         };
         let size = (self.camera.width, self.camera.height);
-        let mut frame = self.with_luminance(Some(read_luminance(&image, size)?))?;
-        frame.guided_boundaries = Some(p);
-        Ok(frame)
+        self.with_guidance(read_luminance(&image, size)?, p)
     }
 
     /// The frame with what its sequence's `velodyne_meta/` says of its points, read once:

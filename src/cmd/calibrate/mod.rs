@@ -376,11 +376,7 @@ impl Run<'_> {
                     false => Ok(cf),
                 }
                 .and_then(|cf| match self.guided {
-                    Some(p) => {
-                        let mut cf = cf.with_luminance(Some(luminance_of(&f.rgb)))?;
-                        cf.guided_boundaries = Some(p);
-                        Ok(cf)
-                    }
+                    Some(p) => cf.with_guidance(luminance_of(&f.rgb), p),
                     None => Ok(cf),
                 })
             },
