@@ -58,6 +58,32 @@ fn rendered_sequence_with(dir: &Path, extra: &[&std::ffi::OsStr]) -> std::path::
     seq
 }
 
+/// A config's `[data.guided_boundaries]` reaches the training frames: the loader gives them
+/// their image, and their samples' camera depth is the image-guided one.
+#[test]
+fn training_frames_are_guided_by_their_images_where_the_config_says() {
+    use unicalib_calib::depth::guided::GuidedBoundaries;
+    let dir = tempfile::tempdir().unwrap();
+    let seq = rendered_sequence(dir.path());
+    let cfg = tiny();
+    let load = |g| unicalib_net::data::load_frames(&seq, Some(1), g, |_, _| {}).unwrap();
+    let (plain, guided) = (load(None), load(Some(GuidedBoundaries::DEFAULT)));
+    assert!(plain[0].luminance.is_none() && plain[0].guided_boundaries.is_none());
+    let f = &guided[0];
+    let (w, h) = (f.camera.width as usize, f.camera.height as usize);
+    assert_eq!(f.luminance.as_ref().map(|l| l.len()), Some(w * h));
+    assert_eq!(f.guided_boundaries, Some(GuidedBoundaries::DEFAULT));
+    let p = cfg.data.perturbation.test_list(1, 1)[0];
+    let view = View::centre_bottom(&f.camera_at(&cfg.data), &cfg.data).unwrap();
+    let a = make_sample(&plain[0], &p, view, &cfg.data, 1).unwrap();
+    let b = make_sample(f, &p, view, &cfg.data, 1).unwrap();
+    let moved = (a.camera_depth.iter().zip(&b.camera_depth))
+        .filter(|(x, y)| x != y)
+        .count();
+    assert!(moved > 0, "the guidance moved no camera depth pixel");
+    assert_eq!(a.flow, b.flow, "guidance changes the camera depth only");
+}
+
 #[test]
 fn samples_have_exact_flow_and_training_resumes_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
@@ -1035,10 +1061,17 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
         );
         let estimate = unicalib_calib::extrinsic::parse_extrinsic(json.to_str().unwrap()).unwrap();
         let place = match layout {
-            Layout::Raw => root.parent().unwrap().join(calibration_file(layout, 0)),
-            _ => root.join(calibration_file(layout, 0)),
+            Layout::Raw => root
+                .parent()
+                .unwrap()
+                .join(calibration_file(layout, &root, 0).unwrap()),
+            _ => root.join(calibration_file(layout, &root, 0).unwrap()),
         };
-        std::fs::copy(out.join(calibration_file(layout, 0)), &place).unwrap();
+        std::fs::copy(
+            out.join(calibration_file(layout, &root, 0).unwrap()),
+            &place,
+        )
+        .unwrap();
         let back = read_frame(layout, &root, 0, Some("s")).unwrap();
         let d = back.cam_from_lidar.unwrap().inverse() * estimate;
         assert!(

@@ -18,10 +18,11 @@ import tempfile
 
 BIN = os.environ.get("BIN", "target/release/unicalib")
 GRID = {
-    "--track-window": [4, 6, 8],
-    "--track-z": [3.0, 4.0, 5.0, 6.0],
-    "--track-confirm": [1, 2, 3],
+    "--track-window": [6, 8, 10],
+    "--track-z": [2.0, 3.0, 4.0, 5.0, 6.0],
+    "--track-confirm": [1, 2],
     "--track-min-translation-cm": [1.0, 1.5, 2.5],
+    "--track-serial-correlation": ["false", "true"],
 }
 
 

@@ -12,6 +12,7 @@
 # weights.safetensors) is skipped, an unfinished one continues from its checkpoint.
 #
 #   tools/train-world.sh [RUNS]        # default RUNS: runs/world
+#   GUIDED_ROUND=1 tools/train-world.sh   # also the third round (image-guided depth)
 #
 # The cascade it makes runs with the flags printed at the end (unicalib eval / selftest).
 set -euo pipefail
@@ -51,6 +52,15 @@ done
 for n in 1 4 5; do
   train_stage "world-long-$n" "$runs/world-long-$n" "$runs/world-$n/weights.safetensors"
 done
+# With GUIDED_ROUND=1, a third round trains every stage on image-guided camera depth
+# (configs/world-guided-*.toml) from the weights the second round's cascade uses; validation
+# did not prefer it (docs/results.md, "A third round on image-guided camera depth").
+if [ "${GUIDED_ROUND:-0}" = 1 ]; then
+  chosen=(world-long-1 world-2 world-3 world-long-4 world-long-5)
+  for n in 1 2 3 4 5; do
+    train_stage "world-guided-$n" "$runs/world-guided-$n" "$runs/${chosen[$((n - 1))]}/weights.safetensors"
+  done
+fi
 
 # The cascade validation chose (docs/results.md): the second round's stages 1, 4, 5.
 echo "train-world: the cascade, coarse first:"

@@ -5,6 +5,7 @@ use crate::progress::bar;
 use anyhow::{bail, Result};
 use std::path::PathBuf;
 use tch::Device;
+use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::frame::CalibFrame;
 use unicalib_net::data::load_frames;
 use unicalib_net::train::{train, TrainOptions};
@@ -120,11 +121,17 @@ fn load_data(a: &TrainArgs, config: &StageConfig) -> Result<(Vec<CalibFrame>, Ve
     if train_dirs.is_empty() {
         bail!("no training sequences left after holding out validation sequences");
     }
-    let train_frames = load_with_bar(&train_dirs, a.max_frames_per_sequence, "training data")?;
+    let guided = config.data.guided_boundaries;
+    let train_frames = load_with_bar(
+        &train_dirs,
+        a.max_frames_per_sequence,
+        guided,
+        "training data",
+    )?;
     let val_frames = {
         // Validation uses a few frames spread over each held-out sequence.
         let per = (config.train.validation_samples / val_dirs.len().max(1)).max(1) as u32;
-        load_with_bar(&val_dirs, Some(per), "validation data")?
+        load_with_bar(&val_dirs, Some(per), guided, "validation data")?
     };
     let params = {
         let vs = tch::nn::VarStore::new(Device::Cpu);
@@ -145,14 +152,20 @@ fn load_data(a: &TrainArgs, config: &StageConfig) -> Result<(Vec<CalibFrame>, Ve
     Ok((train_frames, val_frames))
 }
 
-pub fn load_with_bar(dirs: &[PathBuf], max: Option<u32>, what: &str) -> Result<Vec<CalibFrame>> {
+/// The frames of `dirs` (at most `max` per sequence), guided by their images with `guided`.
+pub fn load_with_bar(
+    dirs: &[PathBuf],
+    max: Option<u32>,
+    guided: Option<GuidedBoundaries>,
+    what: &str,
+) -> Result<Vec<CalibFrame>> {
     let pb = bar(
         0,
         &format!("loading {what} {{bar:30}} {{pos}}/{{len}} frames"),
     );
     let mut out = vec![];
     for d in dirs {
-        out.extend(load_frames(d, max, |i, n| {
+        out.extend(load_frames(d, max, guided, |i, n| {
             if i == 1 {
                 pb.inc_length(n as u64);
             }

@@ -34,6 +34,13 @@ pub struct DataConfig {
     /// The emulated monocular depth estimator's error model.
     #[serde(default)]
     pub mono_depth: MonoDepthErrorModel,
+    /// Training frames guided by their images (`[data.guided_boundaries]`, its fields as
+    /// `--guided-params`): the camera depth's boundaries are moved onto the image's edges
+    /// ([`crate::depth::guided`]) before the network sees them, as `eval --guided-boundaries`
+    /// does. Absent: the depth as the estimator gives it. Training reads it; at evaluation the
+    /// frames' own setting (`--guided-boundaries`) applies to every stage.
+    #[serde(default)]
+    pub guided_boundaries: Option<crate::depth::guided::GuidedBoundaries>,
 }
 
 impl CalibFrame {

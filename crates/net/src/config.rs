@@ -27,6 +27,26 @@ pub const BUNDLED: &[(&str, &str)] = &[
         "world-long-5",
         include_str!("../../../configs/world-long-5.toml"),
     ),
+    (
+        "world-guided-1",
+        include_str!("../../../configs/world-guided-1.toml"),
+    ),
+    (
+        "world-guided-2",
+        include_str!("../../../configs/world-guided-2.toml"),
+    ),
+    (
+        "world-guided-3",
+        include_str!("../../../configs/world-guided-3.toml"),
+    ),
+    (
+        "world-guided-4",
+        include_str!("../../../configs/world-guided-4.toml"),
+    ),
+    (
+        "world-guided-5",
+        include_str!("../../../configs/world-guided-5.toml"),
+    ),
     ("cpu", include_str!("../../../configs/cpu.toml")),
     (
         "cpu-variety",
@@ -242,6 +262,11 @@ impl StageConfig {
         if d.downscale == 0 {
             return bad("downscale must be at least 1".into());
         }
+        if let Some(g) = &d.guided_boundaries {
+            if let Err(e) = g.validate() {
+                return bad(format!("data.guided_boundaries: {e}"));
+            }
+        }
         let m = &self.model;
         if m.corr_levels < 1 || m.corr_radius < 1 {
             return bad("corr_levels and corr_radius must be at least 1".into());
@@ -379,6 +404,35 @@ mod tests {
         assert_eq!(
             (c.name.as_str(), c.train.steps, c.train.lr),
             ("a", 3, cpu.train.lr)
+        );
+    }
+
+    /// `[data.guided_boundaries]` guides the training frames (an empty table: the default
+    /// settings); absent it does not, and impossible settings are refused by name.
+    #[test]
+    fn guided_boundaries_are_a_data_section_with_defaults_and_checked_settings() {
+        use unicalib_calib::depth::guided::GuidedBoundaries;
+        assert_eq!(
+            StageConfig::load("cpu").unwrap().data.guided_boundaries,
+            None
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("a.toml");
+        std::fs::write(
+            &a,
+            "base = \"cpu\"\nname = \"a\"\n[data.guided_boundaries]\n",
+        )
+        .unwrap();
+        let c = StageConfig::load(a.to_str().unwrap()).unwrap();
+        assert_eq!(c.data.guided_boundaries, Some(GuidedBoundaries::DEFAULT));
+        let text = "base = \"cpu\"\nname = \"a\"\n[data.guided_boundaries]\nreach_px = -1.0\n";
+        std::fs::write(&a, text).unwrap();
+        let e = StageConfig::load(a.to_str().unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("guided_boundaries") && e.contains("reach_px"),
+            "{e}"
         );
     }
 }

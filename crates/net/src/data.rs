@@ -4,16 +4,19 @@
 use super::model::NetInput;
 use std::path::{Path, PathBuf};
 use tch::Tensor;
+use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::frame::CalibFrame;
 use unicalib_calib::sample::Sample;
 use unicalib_core::io::sequence::SequenceLayout;
 
 /// Every frame of every sequence under `dir` (a dataset or one sequence), at most
 /// `max_per_sequence` per sequence (evenly spaced), for training: without their sweeps'
-/// motion ([`CalibFrame::sweep`]).
+/// motion ([`CalibFrame::sweep`]); guided by their images with `guided`
+/// ([`unicalib_calib::sample::DataConfig::guided_boundaries`]).
 pub fn load_frames(
     dir: &Path,
     max_per_sequence: Option<u32>,
+    guided: Option<GuidedBoundaries>,
     mut progress: impl FnMut(usize, usize),
 ) -> anyhow::Result<Vec<CalibFrame>> {
     let jobs = frame_jobs(dir, max_per_sequence)?;
@@ -21,10 +24,11 @@ pub fn load_frames(
     for (k, (s, i)) in jobs.iter().enumerate() {
         // Training samples use the sweeps as measured (the bundled networks were trained so):
         // their times and the poses are not even read.
-        out.push(CalibFrame::from_sequence_as_measured(
-            &SequenceLayout::new(s),
-            *i,
-        )?);
+        let layout = SequenceLayout::new(s);
+        out.push(
+            CalibFrame::from_sequence_as_measured(&layout, *i)?
+                .with_sequence_guidance(&layout, *i, guided)?,
+        );
         progress(k + 1, jobs.len());
     }
     Ok(out)

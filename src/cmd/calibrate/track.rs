@@ -36,6 +36,10 @@ pub struct TrackArgs {
     /// The smallest change declared: translation, centimetres.
     #[arg(long, default_value_t = TrackParams::DEFAULT.min_translation_cm)]
     pub track_min_translation_cm: f64,
+    /// Widen the change test for serially correlated estimates (consecutive frames err
+    /// alike; `TrackParams::serial_correlation`): true or false.
+    #[arg(long, default_value_t = TrackParams::DEFAULT.serial_correlation, action = clap::ArgAction::Set)]
+    pub track_serial_correlation: bool,
     /// Replay the per-frame estimates of an earlier run's track.json instead of calibrating
     /// (to try tracker settings; each frame's estimate is kept as it was, although its
     /// calibration started from that run's track). Writes track.json and track.png only.
@@ -55,6 +59,7 @@ impl TrackArgs {
             confirm: self.track_confirm,
             min_rotation_deg: self.track_min_rotation_deg,
             min_translation_cm: self.track_min_translation_cm,
+            serial_correlation: self.track_serial_correlation,
             ..TrackParams::DEFAULT
         }
     }

@@ -8,7 +8,8 @@
 //! - raw `calib_velo_to_cam.txt`: `[R | T] = R_rect_00^-1 * B^-1 * cam_from_lidar` (B: P_rect_02's);
 //! - object `calib/NNNNNN.txt`: `Tr_velo_to_cam = R0_rect^-1 * B^-1 * cam_from_lidar`;
 //! - KITTI-360 `calibration/calib_cam_to_velo.txt`: `(R_rect_00^-1 * B^-1 * cam_from_lidar)^-1`;
-//! - a rig folder's `rig.json`: `cam_from_lidar` itself (its camera and lens kept).
+//! - a rig folder's `rig.json` or `rig.yaml`: `cam_from_lidar` itself (its camera and lens
+//!   kept, in the input's format).
 use super::atomic::write_atomic;
 use super::frame::{rotation_from_rows, Layout, OBJECT_CALIB_KEYS};
 use super::kitti::CalibFile;
@@ -31,15 +32,19 @@ fn rectification(c: &CalibFile, key: &str, path: &Path) -> Result<Se3, IoError> 
 }
 
 /// The file (relative to a layout's root) that holds frame `index`'s extrinsic, as
-/// [`write_calibration`] names it under its output folder.
-pub fn calibration_file(layout: Layout, index: u32) -> PathBuf {
-    match layout {
+/// [`write_calibration`] names it under its output folder (a rig folder's: the name of its
+/// own rig file, `root`'s, [`super::frame::RigFolder::path`]).
+pub fn calibration_file(layout: Layout, root: &Path, index: u32) -> Result<PathBuf, IoError> {
+    Ok(match layout {
         Layout::Odometry => "calib.txt".into(),
         Layout::Raw => "calib_velo_to_cam.txt".into(),
         Layout::Object => format!("calib/{index:06}.txt").into(),
         Layout::Kitti360 => "calibration/calib_cam_to_velo.txt".into(),
-        Layout::Folder => super::frame::RIG_FILE.into(),
-    }
+        Layout::Folder => {
+            let path = super::frame::RigFolder::path(root)?;
+            PathBuf::from(path.file_name().unwrap_or_default())
+        }
+    })
 }
 
 /// Writes `cam_from_lidar` (as the readers give it: rectified camera from LiDAR) into a copy
@@ -52,7 +57,7 @@ pub fn write_calibration(
     cam_from_lidar: &Se3,
     out: &Path,
 ) -> Result<PathBuf, IoError> {
-    let dest = out.join(calibration_file(layout, index));
+    let dest = out.join(calibration_file(layout, root, index)?);
     match layout {
         Layout::Odometry => {
             let path = root.join("calib.txt");
@@ -81,7 +86,7 @@ pub fn write_calibration(
             v.write(&dest, &["calib_time", "R", "T", "delta_f", "delta_c"])?;
         }
         Layout::Object => {
-            let path = root.join(calibration_file(layout, index));
+            let path = root.join(calibration_file(layout, root, index)?);
             let mut c = CalibFile::read(&path)?;
             let b = baseline(&c.get_3x4("P2", &path)?, &path)?;
             let r0 = rectification(&c, "R0_rect", &path)?;
@@ -103,8 +108,7 @@ pub fn write_calibration(
         Layout::Folder => {
             let mut rig = super::frame::RigFolder::read(root)?;
             rig.cam_from_lidar = Some(cam_from_lidar.to_row_major_3x4().to_vec());
-            let text = serde_json::to_string_pretty(&rig).expect("a rig serialises");
-            write_atomic(&dest, text.as_bytes())?;
+            write_atomic(&dest, rig.to_text(&dest).as_bytes())?;
         }
     }
     Ok(dest)
@@ -184,6 +188,79 @@ mod tests {
         assert!(e.contains("not a rig file") && e.contains("k1"), "{e}");
     }
 
+    /// A rig folder's calibration in YAML reads as its JSON does, the calibration is written
+    /// back as YAML under the input's name, and a folder with two rig files is refused.
+    #[test]
+    fn a_yaml_rig_file_reads_and_writes_back_as_yaml() {
+        let camera = PinholeCamera::new(64, 48, 50.0, 51.0, 31.5, 23.5).unwrap();
+        let truth = Se3::from_euler_xyz(-1.5, 0.01, -1.6, DVec3::new(0.1, -0.08, -0.27));
+        let estimate = Se3::from_euler_xyz(-1.52, 0.02, -1.58, DVec3::new(0.05, -0.1, -0.2));
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("rig");
+        let frame = Frame {
+            width: 64,
+            height: 48,
+            rgb: (0..64 * 48).map(|i| [(i % 251) as u8, 40, 90]).collect(),
+            points: vec![[5.0, 0.0, 0.0, 0.5]],
+            camera,
+            cam_from_lidar: Some(truth),
+            timestamp: None,
+            image_path: PathBuf::new(),
+            velodyne_path: PathBuf::new(),
+        };
+        write_frame(Layout::Folder, &root, 0, None, &frame, &Se3::IDENTITY).unwrap();
+        let json = root.join("rig.json");
+        let from_json = read_frame(Layout::Folder, &root, 0, None).unwrap();
+        let m = truth
+            .to_row_major_3x4()
+            .map(|v| format!("{v:.17e}"))
+            .join(", ");
+        let yaml = format!(
+            "# the rig of a test\ncamera:\n  fx: 50.0\n  fy: 51.0\n  cx: 31.5\n  cy: 23.5\n  distortion: [-0.2, 0.05, 0.0, 0.0]\ncam_from_lidar: [{m}]\n"
+        );
+        let yaml_path = root.join("rig.yaml");
+        std::fs::write(&yaml_path, &yaml).unwrap();
+        let e = read_frame(Layout::Folder, &root, 0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not 2") && e.contains("rig.yaml"), "{e}");
+        assert_eq!(Layout::detect(&root), Some(Layout::Folder));
+        std::fs::remove_file(&json).unwrap();
+        assert_eq!(Layout::detect(&root), Some(Layout::Folder));
+        let from_yaml = read_frame(Layout::Folder, &root, 0, None).unwrap();
+        assert_eq!(from_yaml.camera, from_json.camera);
+        let d = from_yaml.cam_from_lidar.unwrap().inverse() * truth;
+        assert!(d.angle() < 1e-12 && d.translation.length() < 1e-12);
+        assert_ne!(
+            from_yaml.rgb, from_json.rgb,
+            "the YAML's lens undistorts the image"
+        );
+        let out = dir.path().join("out");
+        let written = write_calibration(Layout::Folder, &root, 0, &estimate, &out).unwrap();
+        assert_eq!(written, out.join("rig.yaml"));
+        let text = std::fs::read_to_string(&written).unwrap();
+        assert!(text.contains("fy: 51.0") && !text.contains('{'), "{text}");
+        std::fs::copy(&written, &yaml_path).unwrap();
+        let back = read_frame(Layout::Folder, &root, 0, None).unwrap();
+        let d = back.cam_from_lidar.unwrap().inverse() * estimate;
+        assert!(d.angle() < 1e-12 && d.translation.length() < 1e-12);
+        assert!(back.rgb == from_yaml.rgb, "the lens is kept");
+        std::fs::write(
+            &yaml_path,
+            "camera:\n  fx: 50\n  fy: 50\n  cx: 31.5\n  cy: 23.5\n  k1: 0.1\n",
+        )
+        .unwrap();
+        let e = read_frame(Layout::Folder, &root, 0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a rig file") && e.contains("k1"), "{e}");
+        std::fs::remove_file(&yaml_path).unwrap();
+        let e = read_frame(Layout::Folder, &root, 0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("rig.json, rig.yaml, rig.yml"), "{e}");
+    }
+
     /// Written in each layout and read back in place of the input's file, the new extrinsic
     /// is what the reader gives, with a rectification and a baseline column in the files.
     #[test]
@@ -231,11 +308,17 @@ mod tests {
             c.write(&file, &[]).unwrap();
             let out = dir.path().join("out");
             let written = write_calibration(layout, &root, 3, &estimate, &out).unwrap();
-            assert_eq!(written, out.join(calibration_file(layout, 3)));
+            assert_eq!(
+                written,
+                out.join(calibration_file(layout, &root, 3).unwrap())
+            );
             // The written file takes the input's place.
             let place = match layout {
-                Layout::Raw => root.parent().unwrap().join(calibration_file(layout, 3)),
-                _ => root.join(calibration_file(layout, 3)),
+                Layout::Raw => root
+                    .parent()
+                    .unwrap()
+                    .join(calibration_file(layout, &root, 3).unwrap()),
+                _ => root.join(calibration_file(layout, &root, 3).unwrap()),
             };
             std::fs::copy(&written, &place).unwrap();
             let back = read_frame(layout, &root, 3, seq).unwrap();

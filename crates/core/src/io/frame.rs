@@ -46,7 +46,8 @@ pub enum Layout {
     Object,
     /// `ROOT/{calibration, data_2d_raw/SEQ/image_00/data_rect, data_3d_raw/SEQ/velodyne_points/data}`.
     Kitti360,
-    /// `ROOT/{rig.json, images/NNNNNN.{png,jpg}, scans/NNNNNN.{bin,pcd,ply}}` ([`RigFolder`]).
+    /// `ROOT/{rig.json or rig.yaml, images/NNNNNN.{png,jpg}, scans/NNNNNN.{bin,pcd,ply}}`
+    /// ([`RigFolder`]).
     Folder,
 }
 
@@ -68,7 +69,10 @@ impl Layout {
                 Layout::Kitti360,
                 root.join("calibration/perspective.txt").is_file(),
             ),
-            (Layout::Folder, root.join(RIG_FILE).is_file()),
+            (
+                Layout::Folder,
+                RIG_FILES.iter().any(|f| root.join(f).is_file()),
+            ),
         ]
         .into_iter()
         .filter_map(|(l, here)| here.then_some(l))
@@ -114,8 +118,11 @@ impl Layout {
     }
 }
 
-/// A rig folder's calibration file.
+/// A rig folder's calibration file as unicalib writes it.
 pub const RIG_FILE: &str = "rig.json";
+
+/// The names a rig folder's calibration file may have: JSON, or the same fields in YAML.
+pub const RIG_FILES: [&str; 3] = [RIG_FILE, "rig.yaml", "rig.yml"];
 
 /// `ROOT/DIR/NNNNNN.EXT` for the first of `exts` that exists (the first if none does, so
 /// that the error names a file).
@@ -135,6 +142,17 @@ fn first_existing(root: &Path, dir: &str, index: u32, exts: &[&str]) -> PathBuf 
 ///               "distortion": [-0.37, 0.20, 0.0002, -0.0004, -0.07] },
 ///   "cam_from_lidar": [0.0, -1.0, 0.0, 0.0,  0.0, 0.0, -1.0, -0.08,  1.0, 0.0, 0.0, -0.27]
 /// }
+/// ```
+/// or the same fields as YAML in `rig.yaml` (or `rig.yml`; a folder holds one of the three):
+///
+/// ```yaml
+/// camera:
+///   fx: 721.5
+///   fy: 721.5
+///   cx: 609.6
+///   cy: 172.9
+///   distortion: [-0.37, 0.20, 0.0002, -0.0004, -0.07]
+/// cam_from_lidar: [0.0, -1.0, 0.0, 0.0,  0.0, 0.0, -1.0, -0.08,  1.0, 0.0, 0.0, -0.27]
 /// ```
 /// `distortion` is OpenCV's k1, k2, p1, p2[, k3] (left out: none); with `"model": "fisheye"`
 /// it is OpenCV `cv::fisheye`'s k1, k2, k3, k4 (left out: the equidistant fisheye). Images are
@@ -174,12 +192,49 @@ pub enum LensModel {
 }
 
 impl RigFolder {
+    /// The rig folder's calibration file: the one of [`RIG_FILES`] it holds (none, or more
+    /// than one, is an error).
+    pub fn path(root: &Path) -> Result<PathBuf, IoError> {
+        let found: Vec<PathBuf> = (RIG_FILES.iter().map(|f| root.join(f)))
+            .filter(|p| p.is_file())
+            .collect();
+        match &found[..] {
+            [one] => Ok(one.clone()),
+            [] => Err(IoError::format(
+                root,
+                format!("a rig folder needs one of {}", RIG_FILES.join(", ")),
+            )),
+            _ => Err(IoError::format(
+                root,
+                format!(
+                    "a rig folder holds one calibration file, not {} ({})",
+                    found.len(),
+                    (found.iter().filter_map(|p| p.file_name()?.to_str()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            )),
+        }
+    }
+
+    /// Reads the folder's calibration file, JSON or YAML by its name ([`RigFolder::path`]).
     pub fn read(root: &Path) -> Result<Self, IoError> {
-        let path = root.join(RIG_FILE);
+        let path = Self::path(root)?;
         // A rig file is a few hundred bytes.
         let text = super::read_text_bounded(&path, 1 << 20)?;
-        serde_json::from_str(&text)
-            .map_err(|e| IoError::format(&path, format!("not a rig file: {e}")))
+        let bad = |e: String| IoError::format(&path, format!("not a rig file: {e}"));
+        match is_yaml(&path) {
+            true => serde_yaml::from_str(&text).map_err(|e| bad(e.to_string())),
+            false => serde_json::from_str(&text).map_err(|e| bad(e.to_string())),
+        }
+    }
+
+    /// The rig as the text of a file named `path`: YAML for `.yaml` / `.yml`, else JSON.
+    pub fn to_text(&self, path: &Path) -> String {
+        match is_yaml(path) {
+            true => serde_yaml::to_string(self).expect("a rig serialises"),
+            false => serde_json::to_string_pretty(self).expect("a rig serialises"),
+        }
     }
 
     /// The extrinsic it holds, if any.
@@ -203,7 +258,7 @@ impl RigFolder {
 /// Reads a rig folder's frame: the image (undistorted where the rig has a lens model), the
 /// scan (KITTI `.bin`, or unicalib's PCD or PLY).
 fn read_folder_frame(root: &Path, index: u32) -> Result<Frame, IoError> {
-    let rig_path = root.join(RIG_FILE);
+    let rig_path = RigFolder::path(root)?;
     let rig = RigFolder::read(root)?;
     let image = Layout::Folder.image_path(root, index, None);
     let scan = Layout::Folder.velodyne_path(root, index, None);
@@ -243,6 +298,13 @@ fn read_folder_frame(root: &Path, index: u32) -> Result<Frame, IoError> {
         image_path: image,
         velodyne_path: scan,
     })
+}
+
+fn is_yaml(path: &Path) -> bool {
+    matches!(
+        path.extension().and_then(|e| e.to_str()),
+        Some("yaml" | "yml")
+    )
 }
 
 /// A principal point outside the image means the image and the calibration do not belong
@@ -670,8 +732,8 @@ fn write_folder_frame(
         },
         cam_from_lidar: frame.cam_from_lidar.map(|e| e.to_row_major_3x4().to_vec()),
     };
-    let text = serde_json::to_string_pretty(&rig).expect("a rig serialises");
-    super::atomic::write_atomic(&root.join(RIG_FILE), text.as_bytes())?;
+    let path = root.join(RIG_FILE);
+    super::atomic::write_atomic(&path, rig.to_text(&path).as_bytes())?;
     Ok((
         root.join(format!("images/{index:06}.png")),
         root.join(format!("scans/{index:06}.bin")),
