@@ -120,20 +120,16 @@ mod tests {
     use crate::io::frame::{read_frame, small_rotation, write_frame, Frame};
     use glam::DVec3;
 
-    /// A rig folder: the written rig.json keeps the camera and lens and reads back as the
-    /// estimate; a lens model undistorts the image on reading.
-    #[test]
-    fn a_rig_folder_round_trips_its_calibration() {
+    /// A rig folder's frame (a textured 64x48 image, two points), its true extrinsic and an
+    /// estimate to write back.
+    fn rig_frame() -> (Frame, Se3, Se3) {
         let camera = PinholeCamera::new(64, 48, 50.0, 51.0, 31.5, 23.5).unwrap();
         let truth = Se3::from_euler_xyz(-1.5, 0.01, -1.6, DVec3::new(0.1, -0.08, -0.27));
         let estimate = Se3::from_euler_xyz(-1.52, 0.02, -1.58, DVec3::new(0.05, -0.1, -0.2));
-        let dir = tempfile::tempdir().unwrap();
-        let root = dir.path().join("rig");
-        let rgb: Vec<[u8; 3]> = (0..64 * 48).map(|i| [(i % 251) as u8, 40, 90]).collect();
         let frame = Frame {
             width: 64,
             height: 48,
-            rgb: rgb.clone(),
+            rgb: (0..64 * 48).map(|i| [(i % 251) as u8, 40, 90]).collect(),
             points: vec![[5.0, 0.0, 0.0, 0.5], [6.0, 1.0, 0.5, 0.2]],
             camera,
             cam_from_lidar: Some(truth),
@@ -141,6 +137,17 @@ mod tests {
             image_path: PathBuf::new(),
             velodyne_path: PathBuf::new(),
         };
+        (frame, truth, estimate)
+    }
+
+    /// A rig folder: the written rig.json keeps the camera and lens and reads back as the
+    /// estimate; a lens model undistorts the image on reading.
+    #[test]
+    fn a_rig_folder_round_trips_its_calibration() {
+        let (frame, truth, estimate) = rig_frame();
+        let (camera, rgb) = (frame.camera, frame.rgb.clone());
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("rig");
         write_frame(Layout::Folder, &root, 0, None, &frame, &Se3::IDENTITY).unwrap();
         assert_eq!(Layout::detect(&root), Some(Layout::Folder));
         assert_eq!(Layout::Folder.frame_count(&root, None, 100), 1);
@@ -192,22 +199,9 @@ mod tests {
     /// back as YAML under the input's name, and a folder with two rig files is refused.
     #[test]
     fn a_yaml_rig_file_reads_and_writes_back_as_yaml() {
-        let camera = PinholeCamera::new(64, 48, 50.0, 51.0, 31.5, 23.5).unwrap();
-        let truth = Se3::from_euler_xyz(-1.5, 0.01, -1.6, DVec3::new(0.1, -0.08, -0.27));
-        let estimate = Se3::from_euler_xyz(-1.52, 0.02, -1.58, DVec3::new(0.05, -0.1, -0.2));
+        let (frame, truth, estimate) = rig_frame();
         let dir = tempfile::tempdir().unwrap();
         let root = dir.path().join("rig");
-        let frame = Frame {
-            width: 64,
-            height: 48,
-            rgb: (0..64 * 48).map(|i| [(i % 251) as u8, 40, 90]).collect(),
-            points: vec![[5.0, 0.0, 0.0, 0.5]],
-            camera,
-            cam_from_lidar: Some(truth),
-            timestamp: None,
-            image_path: PathBuf::new(),
-            velodyne_path: PathBuf::new(),
-        };
         write_frame(Layout::Folder, &root, 0, None, &frame, &Se3::IDENTITY).unwrap();
         let json = root.join("rig.json");
         let from_json = read_frame(Layout::Folder, &root, 0, None).unwrap();
