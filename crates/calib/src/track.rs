@@ -199,11 +199,11 @@ const MAX_SERIAL_CORRELATION: f64 = 0.9;
 /// Per axis, the lag-1 autocorrelation of time-ordered groups about their own medians
 /// (pooled over the groups' consecutive pairs), clamped to 0..[`MAX_SERIAL_CORRELATION`].
 fn serial_correlation(groups: &[&[[f64; 6]]]) -> [f64; 6] {
+    let centres: Vec<[f64; 6]> = groups.iter().map(|g| axis_median(g)).collect();
     std::array::from_fn(|k| {
         let (mut lagged, mut square) = (0.0, 0.0);
-        for g in groups {
-            let c = axis_median(g)[k];
-            let r: Vec<f64> = g.iter().map(|row| row[k] - c).collect();
+        for (g, c) in groups.iter().zip(&centres) {
+            let r: Vec<f64> = g.iter().map(|row| row[k] - c[k]).collect();
             lagged += r.windows(2).map(|w| w[0] * w[1]).sum::<f64>();
             square += r.iter().map(|v| v * v).sum::<f64>();
         }

@@ -57,7 +57,8 @@ pub fn write_calibration(
     cam_from_lidar: &Se3,
     out: &Path,
 ) -> Result<PathBuf, IoError> {
-    let dest = out.join(calibration_file(layout, root, index)?);
+    let file = calibration_file(layout, root, index)?;
+    let dest = out.join(&file);
     match layout {
         Layout::Odometry => {
             let path = root.join("calib.txt");
@@ -86,7 +87,7 @@ pub fn write_calibration(
             v.write(&dest, &["calib_time", "R", "T", "delta_f", "delta_c"])?;
         }
         Layout::Object => {
-            let path = root.join(calibration_file(layout, root, index)?);
+            let path = root.join(&file);
             let mut c = CalibFile::read(&path)?;
             let b = baseline(&c.get_3x4("P2", &path)?, &path)?;
             let r0 = rectification(&c, "R0_rect", &path)?;
@@ -106,7 +107,7 @@ pub fn write_calibration(
             write_atomic(&dest, (text.join(" ") + "\n").as_bytes())?;
         }
         Layout::Folder => {
-            let mut rig = super::frame::RigFolder::read(root)?;
+            let mut rig = super::frame::RigFolder::read_file(&root.join(&file))?;
             rig.cam_from_lidar = Some(cam_from_lidar.to_row_major_3x4().to_vec());
             write_atomic(&dest, rig.to_text(&dest).as_bytes())?;
         }

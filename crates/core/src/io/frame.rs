@@ -217,13 +217,17 @@ impl RigFolder {
         }
     }
 
-    /// Reads the folder's calibration file, JSON or YAML by its name ([`RigFolder::path`]).
+    /// Reads the folder's calibration file ([`RigFolder::path`]).
     pub fn read(root: &Path) -> Result<Self, IoError> {
-        let path = Self::path(root)?;
+        Self::read_file(&Self::path(root)?)
+    }
+
+    /// Reads a rig file, JSON or YAML by its name.
+    pub fn read_file(path: &Path) -> Result<Self, IoError> {
         // A rig file is a few hundred bytes.
-        let text = super::read_text_bounded(&path, 1 << 20)?;
-        let bad = |e: String| IoError::format(&path, format!("not a rig file: {e}"));
-        match is_yaml(&path) {
+        let text = super::read_text_bounded(path, 1 << 20)?;
+        let bad = |e: String| IoError::format(path, format!("not a rig file: {e}"));
+        match is_yaml(path) {
             true => serde_yaml::from_str(&text).map_err(|e| bad(e.to_string())),
             false => serde_json::from_str(&text).map_err(|e| bad(e.to_string())),
         }
@@ -259,7 +263,7 @@ impl RigFolder {
 /// scan (KITTI `.bin`, or unicalib's PCD or PLY).
 fn read_folder_frame(root: &Path, index: u32) -> Result<Frame, IoError> {
     let rig_path = RigFolder::path(root)?;
-    let rig = RigFolder::read(root)?;
+    let rig = RigFolder::read_file(&rig_path)?;
     let image = Layout::Folder.image_path(root, index, None);
     let scan = Layout::Folder.velodyne_path(root, index, None);
     let (width, height, rgb) = read_rgb_png(&image)?;
