@@ -54,7 +54,7 @@ for n in 1 4 5; do
 done
 # With GUIDED_ROUND=1, a third round trains every stage on image-guided camera depth
 # (configs/world-guided-*.toml) from the weights the second round's cascade uses; validation
-# did not prefer it (docs/results.md, "A third round on image-guided camera depth").
+# did not prefer it (docs/results.md, "What did not help"; figures in docs/log/2026-12-24.md).
 if [ "${GUIDED_ROUND:-0}" = 1 ]; then
   chosen=(world-long-1 world-2 world-3 world-long-4 world-long-5)
   for n in 1 2 3 4 5; do
