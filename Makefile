@@ -2,7 +2,7 @@
 # Both install CPU libtorch into .deps/ first (once; tools/setup-libtorch.sh).
 CARGO ?= cargo
 
-.PHONY: setup setup-gpu selftest demo stress test bench train-cascade setup-cuda build-cuda test-cuda fuzz
+.PHONY: setup setup-gpu selftest demo stress test bench train-cascade train-world setup-cuda build-cuda test-cuda fuzz
 
 # The CUDA build (for `--device cuda` on a machine with an NVIDIA driver): the same wheel's
 # libtorch_cuda.so and its CUDA 13 libraries (about 3 GB more in .deps/), built into its own
@@ -23,12 +23,12 @@ demo: setup
 	$(CARGO) run --release --quiet -- demo
 
 # How calibration holds up under traffic, crowds and near occluders (docs/results.md,
-# "Robustness to moving objects and occlusion"): 80 frames rendered, then 320 calibrations,
-# about 11 minutes on 2 cores. Results in out/eval-stress/ (report.json, error_vs_moving.png).
+# "Robustness to moving objects and occlusion"): 80 frames rendered, then 160 calibrations,
+# about 5 minutes on 2 cores. Results in out/eval-stress/ (report.json, error_vs_moving.png).
 stress: setup
 	$(CARGO) run --release --quiet -- dataset make --recipe recipes/stress.toml --out datasets/stress
 	$(CARGO) run --release --quiet -- eval --flow model --data datasets/stress --protocol exp2 \
-		--max-frames 10 --per-frame 4 --out out/eval-stress
+		--max-frames 10 --per-frame 2 --out out/eval-stress
 
 # The test suite (what CI runs), with the optional GPU path so its tests run wherever a Vulkan
 # device exists. First the crates that never link libtorch, before libtorch is installed (on a
@@ -41,7 +41,13 @@ test: setup-gpu
 	@bash tools/setup-libtorch.sh
 	$(CARGO) test --release -p unicalib-net -p unicalib --features gpu
 
-# The default cascade's whole stage chain (tools/train-cascade.sh; resumes): about 7 hours.
+# The default cascade's whole stage chain, from scratch (resumes): the ideal-world cascade
+# (tools/train-cascade.sh, about 7 hours on 2 cores), then each of its stages fine-tuned on the
+# varied world (tools/train-world.sh, about 2.5 hours); the manifest is runs/world/cascade.toml.
+train-world: train-cascade
+	IDEAL_RUNS=runs/cascade bash tools/train-world.sh runs/world
+
+# The ideal-world cascade's stage chain (weights/ideal/; tools/train-cascade.sh; resumes).
 train-cascade: setup
 	bash tools/train-cascade.sh runs/cascade
 

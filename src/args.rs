@@ -29,6 +29,11 @@ pub enum FlowChoice {
 /// Which networks run and how their predictions become an extrinsic (`--flow model`).
 #[derive(clap::Args, Clone)]
 pub struct CascadeArgs {
+    /// A cascade manifest (`cascade.toml`: its stages' weights, passes, views and how it
+    /// reads the camera depth) to run in place of the bundled weights/cascade.toml;
+    /// weights/ideal/cascade.toml is the cascade trained in the ideal world.
+    #[arg(long, conflicts_with = "weights")]
+    pub cascade: Option<PathBuf>,
     /// The first network's weights (default: the bundled cascade, weights/cascade.toml).
     #[arg(long)]
     pub weights: Option<PathBuf>,
@@ -86,6 +91,7 @@ pub struct RefineArgs {
     /// `realistic`: chosen on validation with a realistic estimator's depth, where the passes
     /// end decimetres off: a wider search and prior) or a TOML file of
     /// unicalib_calib::edges::EdgeRefineParams fields (missing ones take the defaults).
+    /// Default: the bundled cascade's (weights/cascade.toml), `default` for other weights.
     #[arg(long)]
     pub edge_params: Option<PathBuf>,
     /// Use the sweeps as measured: no compensation of the rig's motion during each sweep (by
@@ -96,9 +102,13 @@ pub struct RefineArgs {
     /// Move the camera depth's boundaries onto the camera image's intensity edges before the
     /// networks and the edge step read them, where a frame has its image (a monocular
     /// estimator spreads the nearer surface a few pixels over the farther one; see
-    /// unicalib_calib::depth::guided).
+    /// unicalib_calib::depth::guided). The bundled cascade does by default
+    /// (weights/cascade.toml); other weights do not unless asked.
     #[arg(long)]
     pub guided_boundaries: bool,
+    /// Read the camera depth as the estimator gives it, without the image's guidance.
+    #[arg(long, conflicts_with_all = ["guided_boundaries", "guided_params"])]
+    pub no_guided_boundaries: bool,
     /// A TOML file of unicalib_calib::depth::guided::GuidedBoundaries fields (missing ones
     /// take the defaults); implies --guided-boundaries.
     #[arg(long)]
@@ -106,10 +116,15 @@ pub struct RefineArgs {
 }
 
 impl RefineArgs {
-    /// The image-guided boundaries' settings, if asked for.
-    pub fn guided(&self) -> Result<Option<GuidedBoundaries>> {
+    /// The image-guided boundaries' settings, if the flags ask for them or, where they say
+    /// nothing, `by_default` (the cascade's [`CascadePlan::guided_boundaries`], or a command's
+    /// own default).
+    pub fn guided(&self, by_default: bool) -> Result<Option<GuidedBoundaries>> {
+        if self.no_guided_boundaries {
+            return Ok(None);
+        }
         match &self.guided_params {
-            None => Ok(self.guided_boundaries.then_some(GuidedBoundaries::DEFAULT)),
+            None => Ok((self.guided_boundaries || by_default).then_some(GuidedBoundaries::DEFAULT)),
             Some(f) => {
                 let what = || format!("--guided-params {}", f.display());
                 let text = std::fs::read_to_string(f)
@@ -211,6 +226,7 @@ impl CascadeArgs {
     /// The networks, coarse first, with their default passes and views.
     pub fn plan(&self) -> Result<CascadePlan> {
         Ok(CascadePlan::choose(
+            self.cascade.as_deref(),
             self.weights.as_deref(),
             &self.refine_weights,
             self.no_refine,
@@ -239,7 +255,11 @@ impl CascadeArgs {
             views,
             view_passes,
             max_correction: max_correction(self.max_correction)?,
-            edge_refine: edge_params(refine.no_edge_refine, refine.edge_params.as_deref())?,
+            edge_refine: edge_params(
+                refine.no_edge_refine,
+                refine.edge_params.as_deref(),
+                plan.edge_refine,
+            )?,
             deskew: !refine.no_deskew,
         })
     }
@@ -252,12 +272,13 @@ impl CascadeArgs {
 impl FlowArgs {
     pub fn source(&self) -> FlowChoice {
         let c = &self.cascade;
-        self.flow
-            .unwrap_or(if c.weights.is_some() || !c.refine_weights.is_empty() {
+        self.flow.unwrap_or(
+            if c.cascade.is_some() || c.weights.is_some() || !c.refine_weights.is_empty() {
                 FlowChoice::Model
             } else {
                 FlowChoice::Oracle
-            })
+            },
+        )
     }
 
     /// The pipeline around the oracle flow: `--passes` (default 1), the edge step and motion
@@ -271,7 +292,11 @@ impl FlowArgs {
         Ok(PipelineOptions {
             passes,
             max_correction: max_correction(self.cascade.max_correction)?,
-            edge_refine: edge_params(r.no_edge_refine, r.edge_params.as_deref())?,
+            edge_refine: edge_params(
+                r.no_edge_refine,
+                r.edge_params.as_deref(),
+                Default::default(),
+            )?,
             deskew: !r.no_deskew,
         })
     }
@@ -350,12 +375,16 @@ pub fn max_correction(k: f64) -> Result<Option<f64>> {
 }
 
 /// `--no-edge-refine` / `--edge-params FILE`: the depth-edge refinement's settings, if any
-/// (on by default).
-pub fn edge_params(off: bool, file: Option<&Path>) -> Result<Option<EdgeRefineParams>> {
+/// (on by default, with `default_params` where no file or preset is named).
+pub fn edge_params(
+    off: bool,
+    file: Option<&Path>,
+    default_params: EdgeRefineParams,
+) -> Result<Option<EdgeRefineParams>> {
     match file {
         Some(_) if off => bail!("--edge-params and --no-edge-refine contradict each other"),
         None if off => Ok(None),
-        None => Ok(Some(Default::default())),
+        None => Ok(Some(default_params)),
         Some(f) => {
             if let Some(p) = EdgeRefineParams::preset(&f.to_string_lossy()) {
                 return Ok(Some(p));
@@ -426,19 +455,28 @@ mod tests {
         let (good, bad) = (dir.path().join("good.toml"), dir.path().join("bad.toml"));
         std::fs::write(&good, "search_px = 2.5\n").unwrap();
         std::fs::write(&bad, "serch_px = 2.5\n").unwrap();
-        assert_eq!(edge_params(false, None).unwrap(), Some(Default::default()));
-        assert_eq!(edge_params(true, None).unwrap(), None);
-        let p = edge_params(false, Some(&good)).unwrap().unwrap();
+        let d = EdgeRefineParams::DEFAULT;
+        assert_eq!(edge_params(false, None, d).unwrap(), Some(d));
+        let r = EdgeRefineParams::REALISTIC;
+        assert_eq!(
+            edge_params(false, None, r).unwrap(),
+            Some(r),
+            "the cascade's default"
+        );
+        assert_eq!(edge_params(true, None, d).unwrap(), None);
+        let p = edge_params(false, Some(&good), r).unwrap().unwrap();
         assert_eq!((p.search_px, p.min_matches), (2.5, 30));
-        let e = format!("{:#}", edge_params(false, Some(&bad)).unwrap_err());
+        let e = format!("{:#}", edge_params(false, Some(&bad), d).unwrap_err());
         assert!(e.contains("serch_px"), "{e}");
         assert!(
-            edge_params(true, Some(&good)).is_err(),
+            edge_params(true, Some(&good), d).is_err(),
             "contradicting flags"
         );
-        assert!(edge_params(false, Some(&dir.path().join("none.toml"))).is_err());
-        let realistic = edge_params(false, Some(Path::new("realistic"))).unwrap();
+        assert!(edge_params(false, Some(&dir.path().join("none.toml")), d).is_err());
+        let realistic = edge_params(false, Some(Path::new("realistic")), d).unwrap();
         assert_eq!(realistic, Some(EdgeRefineParams::REALISTIC));
+        let default = edge_params(false, Some(Path::new("default")), r).unwrap();
+        assert_eq!(default, Some(EdgeRefineParams::DEFAULT));
     }
 
     #[test]
@@ -479,8 +517,8 @@ mod tests {
 
     #[test]
     fn views_come_from_the_flags_or_else_from_the_cascade_plan() {
-        let bundled = CascadePlan::choose(None, &[], false).unwrap();
-        let other = CascadePlan::choose(Some(Path::new("a")), &[], false).unwrap();
+        let bundled = CascadePlan::choose(None, None, &[], false).unwrap();
+        let other = CascadePlan::choose(None, Some(Path::new("a")), &[], false).unwrap();
         assert_eq!(
             test_views(None, None, 7, &bundled).unwrap(),
             (bundled.views, bundled.view_passes)

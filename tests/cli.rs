@@ -146,7 +146,7 @@ fn render_then_overlay() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(
-        err.contains("unicalib-cpu-polish-wide-phased") && err.contains("at least 480x160"),
+        err.contains("unicalib-world-long-5") && err.contains("at least 480x160"),
         "{err}"
     );
 }

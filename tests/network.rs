@@ -252,9 +252,9 @@ fn axes(r: &serde_json::Value, key: &str) -> [f64; 3] {
 }
 
 /// The default selftest's errors per axis, as measured (docs/results.md, "The selftest"),
-/// on the realistic camera depth, image-guided: translation x, y, z 0.604 / 1.734 / 0.533 cm,
-/// rotation 0.0538 / 0.0217 / 0.0450 deg on this project's 2-core machine, and the passes
-/// alone 2.331 / 13.263 / 3.719 cm, 0.5507 / 0.1091 / 0.3627 deg. A regression beyond the
+/// on the realistic camera depth, image-guided: translation x, y, z 0.394 / 1.874 / 0.509 cm,
+/// rotation 0.0748 / 0.0158 / 0.0358 deg on this project's 2-core machine, and the passes
+/// alone 9.458 / 6.729 / 9.549 cm, 0.0893 / 0.2898 / 0.1509 deg. A regression beyond the
 /// stated thresholds (1.6 times the first, twice the second) fails.
 #[test]
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
@@ -1167,12 +1167,12 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
     }
 }
 
-/// The bundled cascade on the regression subset (`recipes/test-regression.toml`: the first 3
-/// frames of the test set's urban and suburban sequences, 12 exp2 samples) as documented in
-/// docs/results.md ("The regression subset"): 0 failures, 0.384 cm / 0.0188 deg, before the
-/// edge step 1.365 cm / 0.0539 deg. Each mean must stay within 30% of its figure (other CPUs'
-/// oneDNN kernels round differently); the first network alone (`--no-refine`) ends at 2.02 cm
-/// / 0.097 deg and fails it.
+/// The bundled cascade on the regression subset (`recipes/test-world-regression.toml`: the
+/// first 2 frames of each of test-world's four sequences, 16 exp2 samples, the realistic camera
+/// depth, image-guided) as documented in docs/results.md ("The regression subset"): 0
+/// failures, 3.913 cm / 0.1297 deg, before the edge step 7.508 cm / 0.2368 deg. Each mean must
+/// stay within 30% of its figure (other CPUs' oneDNN kernels round differently); the first
+/// network alone (`--no-refine`) fails it.
 #[test]
 fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -1196,7 +1196,7 @@ fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
         "dataset",
         "make",
         "--recipe",
-        "recipes/test-regression.toml",
+        "recipes/test-world-regression.toml",
         "--out",
         data_s,
     ]);
@@ -1218,21 +1218,21 @@ fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
     let o = &r["overall"];
     assert_eq!(
         (o["failures"].as_u64(), o["summary"]["count"].as_u64()),
-        (Some(0), Some(12)),
+        (Some(0), Some(16)),
         "{o}"
     );
     for (what, value, documented) in [
-        ("translation", &o["summary"]["trans_mean_cm"], 0.384),
-        ("rotation", &o["summary"]["rot_mean_deg"], 0.0188),
+        ("translation", &o["summary"]["trans_mean_cm"], 3.913),
+        ("rotation", &o["summary"]["rot_mean_deg"], 0.1297),
         (
             "translation before the edge step",
             &o["before_edge"]["trans_mean_cm"],
-            1.365,
+            7.508,
         ),
         (
             "rotation before the edge step",
             &o["before_edge"]["rot_mean_deg"],
-            0.0539,
+            0.2368,
         ),
     ] {
         let v = value.as_f64().unwrap();
@@ -1241,4 +1241,70 @@ fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
             "{what}: {v} against the documented {documented}"
         );
     }
+}
+
+/// `bench cascade` times the default pipeline stage by stage as JSON: what ran (the cascade's
+/// passes and guidance, or the flags'), and per-stage means whose parts add up to the total.
+#[test]
+fn bench_cascade_reports_each_stage_of_the_default_pipeline() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let bench = |extra: &[&str]| -> serde_json::Value {
+        let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .current_dir(root)
+            .args([
+                "bench",
+                "cascade",
+                "--frames",
+                "1",
+                "--per-frame",
+                "1",
+                "--out",
+            ])
+            .arg(dir.path())
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let v = bench(&["--passes", "2"]);
+    assert_eq!(
+        (&v["passes"], &v["calibrations"], &v["guided_boundaries"]),
+        (
+            &serde_json::json!(2),
+            &serde_json::json!(1),
+            &serde_json::json!(true)
+        ),
+        "{v}"
+    );
+    let t = &v["mean_ms"];
+    let ms = |k: &str| t[k].as_f64().unwrap();
+    let parts: f64 = [
+        "projection_ms",
+        "completion_ms",
+        "camera_depth_ms",
+        "network_ms",
+        "pnp_ms",
+    ]
+    .iter()
+    .map(|k| ms(k))
+    .sum();
+    assert!(ms("network_ms") > 0.0 && ms("edge_ms") > 0.0, "{t}");
+    assert!(parts <= ms("total_ms") * 1.001, "{t}");
+    let plain = bench(&[
+        "--passes",
+        "1",
+        "--no-guided-boundaries",
+        "--no-edge-refine",
+    ]);
+    assert_eq!(
+        (&plain["guided_boundaries"], &plain["edge_refine"]),
+        (&serde_json::json!(false), &serde_json::json!(false)),
+        "{plain}"
+    );
 }

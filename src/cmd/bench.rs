@@ -1,10 +1,16 @@
 //! `bench`: the renderer, the classical pipeline, the GPU path and the network, as JSON.
-use crate::args::{parse_device, rig_file, scene_or_bundled};
-use crate::cmd::networks::load_nets;
-use anyhow::Result;
+use crate::args::{parse_device, rig_file, scene_or_bundled, CascadeArgs, RefineArgs};
+use crate::cmd::networks::{cascade_name, guided_for, load_nets, Networks};
+use crate::cmd::render::{render, Stale};
+use crate::cmd::selftest::selftest_perturbations;
+use anyhow::{bail, Result};
 use clap::Subcommand;
 use std::path::PathBuf;
 use tch::{Device, Tensor};
+use unicalib_calib::frame::CalibFrame;
+use unicalib_calib::pipeline::StageTimes;
+use unicalib_core::io::sequence::SequenceLayout;
+use unicalib_net::infer::calibrate_frame;
 use unicalib_net::StageConfig;
 
 #[derive(Subcommand)]
@@ -31,6 +37,12 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 20)]
         reps: usize,
     },
+    /// The whole calibration per frame, stage by stage (projection, completion, camera depth,
+    /// network, PnP, edge step, motion compensation), with the default cascade (or the
+    /// cascade flags') on the bundled scene's frames as the selftest renders them (the
+    /// default rig, each network's own camera-depth model, the cascade's guidance), from the
+    /// selftest's perturbations; one untimed calibration first.
+    Cascade(CascadeBenchArgs),
     /// Camera depth on the GPU path (wgpu) against the CPU renderer: ms, Mrays/s, agreement
     /// (needs a build with `--features gpu`).
     Gpu(RenderBenchArgs),
@@ -49,6 +61,24 @@ pub struct RenderBenchArgs {
     rig: Option<PathBuf>,
     #[arg(long, default_value_t = 5)]
     frames: u32,
+}
+
+/// What `bench cascade` calibrates and with which networks.
+#[derive(clap::Args)]
+pub struct CascadeBenchArgs {
+    /// Frames rendered (one every 0.5 s of driving).
+    #[arg(long, default_value_t = 4)]
+    frames: u32,
+    /// Calibrations per frame.
+    #[arg(long, default_value_t = 3)]
+    per_frame: usize,
+    /// Where the frames are rendered (replaced on each run).
+    #[arg(long, default_value = "out/bench-cascade")]
+    out: PathBuf,
+    #[command(flatten)]
+    cascade: CascadeArgs,
+    #[command(flatten)]
+    refine: RefineArgs,
 }
 
 pub fn run(c: &BenchCommand) -> Result<()> {
@@ -77,6 +107,7 @@ pub fn run(c: &BenchCommand) -> Result<()> {
             )?;
             serde_json::to_string_pretty(&r)?
         }
+        BenchCommand::Cascade(a) => bench_cascade(a)?,
         BenchCommand::Gpu(a) => bench_gpu(a)?,
         BenchCommand::Render(a) => {
             let rig = rig_file(a.rig.as_deref())?;
@@ -87,6 +118,69 @@ pub fn run(c: &BenchCommand) -> Result<()> {
     };
     println!("{json}");
     Ok(())
+}
+
+/// Mean milliseconds per calibration of each stage, and what ran.
+fn bench_cascade(a: &CascadeBenchArgs) -> Result<String> {
+    if a.per_frame == 0 {
+        bail!("--per-frame must be at least 1");
+    }
+    let mut rig = rig_file(None)?;
+    rig.timing.frame_rate = rig.timing.frame_rate.or(Some(2.0));
+    let seq = a.out.join("sequence");
+    // stdout is the JSON's.
+    let scene = scene_or_bundled(None)?;
+    eprintln!("{}", render(&scene, a.frames, &seq, &rig, Stale::Replace)?);
+    let nets = Networks::load(&a.cascade, &a.refine, None)?;
+    let guided = guided_for(&a.refine, Some(&nets))?;
+    let stages = nets.stages();
+    let layout = SequenceLayout::new(&seq);
+    let list = selftest_perturbations(a.frames as usize * a.per_frame);
+    let pnp = unicalib_net::infer::model_pnp_params();
+    let (mut times, mut failures) = (vec![], 0);
+    // One calibration first, untimed: oneDNN builds its kernels on the first forward of each
+    // shape.
+    let first =
+        CalibFrame::from_sequence(&layout, 0)?.with_sequence_guidance(&layout, 0, guided)?;
+    calibrate_frame(
+        &stages,
+        &first,
+        &list[0],
+        &pnp,
+        &nets.filter,
+        0,
+        nets.device,
+    )?;
+    for i in 0..a.frames {
+        let frame =
+            CalibFrame::from_sequence(&layout, i)?.with_sequence_guidance(&layout, i, guided)?;
+        for k in 0..a.per_frame {
+            let idx = i as usize * a.per_frame + k;
+            let c = calibrate_frame(
+                &stages,
+                &frame,
+                &list[idx],
+                &pnp,
+                &nets.filter,
+                idx as u64,
+                nets.device,
+            )?;
+            failures += c.result.is_err() as usize;
+            times.push(c.times);
+        }
+    }
+    let camera = first.camera;
+    Ok(serde_json::to_string_pretty(&serde_json::json!({
+        "cascade": cascade_name(&nets.loaded),
+        "passes": nets.filter.passes,
+        "guided_boundaries": guided.is_some(),
+        "edge_refine": nets.filter.edge_refine.is_some(),
+        "image": [camera.width, camera.height],
+        "threads": rayon::current_num_threads(),
+        "calibrations": times.len(),
+        "failures": failures,
+        "mean_ms": StageTimes::mean(&times),
+    }))?)
 }
 
 #[cfg(feature = "gpu")]

@@ -6,7 +6,7 @@
 use crate::args::with_learned_depth;
 use crate::args::{FlowArgs, FlowChoice};
 use crate::cmd::networks::{
-    cascade_name, depth_error_label, flow_source, networks_for, views_label, Networks,
+    cascade_name, depth_error_label, flow_source, guided_for, networks_for, views_label, Networks,
 };
 use crate::progress::{bar, note};
 use anyhow::{bail, Context, Result};
@@ -145,7 +145,7 @@ struct Setup<'a> {
     nets: Option<&'a Networks>,
     /// The learned camera depth, with `--camera-depth learned`.
     learned: Option<LearnedDepth>,
-    /// `--guided-boundaries`.
+    /// Image-guided boundaries (the cascade's, or the flags').
     guided: Option<GuidedBoundaries>,
 }
 
@@ -161,7 +161,7 @@ fn evaluate_dataset(a: &EvalArgs, range: PerturbRange, list_seed: u64) -> Result
         opts,
         nets: nets.as_ref(),
         learned: a.depth.learned()?,
-        guided: a.flow.refine.guided()?,
+        guided: guided_for(&a.flow.refine, nets.as_ref())?,
     };
     let pb = bar(0, "eval {bar:30} {pos}/{len} samples {elapsed} (eta {eta})");
     let (mut all, mut per_seq) = (vec![], vec![]);

@@ -4,6 +4,7 @@ use crate::args::{camera_depth_error, CascadeArgs, FlowArgs, FlowChoice, RefineA
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use tch::Device;
+use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::oracle::OracleFlow;
 use unicalib_calib::pipeline::{FlowSource, PipelineOptions};
 use unicalib_net::cascade::CascadePlan;
@@ -47,6 +48,15 @@ pub fn networks_for(flow: &FlowArgs, depth_error: Option<&str>) -> Result<Option
         )?)),
         FlowChoice::Oracle => Ok(None),
     }
+}
+
+/// The image-guided boundaries the flags ask for or, where they say nothing, the cascade
+/// reads its depth with (none for the oracle flow).
+pub fn guided_for(
+    refine: &RefineArgs,
+    nets: Option<&Networks>,
+) -> Result<Option<GuidedBoundaries>> {
+    refine.guided(nets.is_some_and(|n| n.plan.guided_boundaries))
 }
 
 /// The flow source and the pipeline options a command calibrates with: the cascade when

@@ -90,7 +90,11 @@ pub struct DemoArgs {
 
 pub fn run_render(a: &RenderArgs) -> Result<()> {
     let rig = rig_file(a.rig.as_deref())?;
-    render(&a.scene, a.frames, &a.out, &rig, Stale::Refuse)
+    println!(
+        "{}",
+        render(&a.scene, a.frames, &a.out, &rig, Stale::Refuse)?
+    );
+    Ok(())
 }
 
 pub fn run_overlay(a: &OverlayArgs) -> Result<()> {
@@ -122,7 +126,10 @@ pub fn run_export(a: &ExportArgs) -> Result<()> {
 
 pub fn run_demo(a: &DemoArgs) -> Result<()> {
     let (scene, out) = (scene_or_bundled(a.scene.clone())?, &a.out);
-    render(&scene, a.frames, out, &RigFile::default(), Stale::Replace)?;
+    println!(
+        "{}",
+        render(&scene, a.frames, out, &RigFile::default(), Stale::Replace)?
+    );
     let png = out.join("overlay_000000.png");
     overlay(out, Layout::Odometry, None, 0, Draw::default(), &png, 60.0)?;
     let bad = out.join("overlay_000000_perturbed.png");
@@ -158,13 +165,14 @@ pub enum Stale {
     Replace,
 }
 
+/// Renders `frames` frames of a scene into `out`; what was rendered, as a line to print.
 pub fn render(
     scene_path: &Path,
     frames: u32,
     out: &Path,
     rig_file: &RigFile,
     stale: Stale,
-) -> Result<()> {
+) -> Result<String> {
     if frames == 0 {
         bail!("--frames must be at least 1");
     }
@@ -206,7 +214,7 @@ pub fn render(
     .with_context(|| format!("writing the sequence to {}", out.display()))?;
     bar.finish();
     let pts: usize = info.frames.iter().map(|f| f.points).sum();
-    println!(
+    Ok(format!(
         "rendered {} frames of {} to {} ({}x{} camera, {} with {} points per sweep on average)",
         frames,
         scene_path.display(),
@@ -215,8 +223,7 @@ pub fn render(
         rig.camera.height,
         rig.lidar.params.name,
         pts / frames as usize
-    );
-    Ok(())
+    ))
 }
 
 /// The extrinsic an overlay draws with: `extrinsic` (default: the data's calibration),

@@ -7,7 +7,6 @@ use crate::cmd::networks::{cascade_name, depth_error_label, load_plan, views_lab
 use crate::cmd::render::{render, Stale};
 use anyhow::{bail, Result};
 use std::path::{Path, PathBuf};
-use unicalib_calib::depth::guided::GuidedBoundaries;
 use unicalib_calib::edges::EdgeRefineParams;
 use unicalib_calib::frame::{CalibFrame, CameraDepthSource};
 use unicalib_calib::metrics::{calib_error, summarize, CalibError};
@@ -53,11 +52,6 @@ pub struct SelftestArgs {
     /// or a TOML file of `MonoDepthErrorModel` fields (missing ones take the defaults).
     #[arg(long, default_value = "realistic")]
     camera_depth_error: String,
-    /// Read the camera depth as the estimator gives it: by default the selftest moves its
-    /// boundaries onto the image's silhouettes (`--guided-boundaries`) and runs the edge step
-    /// with its `realistic` settings unless `--edge-params` says otherwise.
-    #[arg(long)]
-    no_guided_boundaries: bool,
     /// A fault to inject, to show that the selftest fails when it should: the camera depth
     /// shifted right by this many pixels (an estimator registered to another pixel grid).
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
@@ -69,7 +63,7 @@ pub struct SelftestArgs {
     #[command(flatten)]
     depth: crate::args::CameraDepthArgs,
     /// Rig file (default: KITTI's rig with the real HDL-64E and the car's body;
-    /// `rigs/kitti-ideal.toml` is the sensor the bundled networks were trained on). Its frame
+    /// `rigs/kitti-ideal.toml` is the sensor the ideal-world cascade was trained on). Its frame
     /// rate defaults to 2 frames per second here.
     #[arg(long)]
     rig: Option<PathBuf>,
@@ -81,16 +75,16 @@ pub struct SelftestArgs {
 
 /// The selftest's stated thresholds per axis: 1.6 times the mean error per axis the default
 /// cascade reaches on the default rig with the realistic camera depth, image-guided (measured
-/// x, y, z 0.604 / 1.734 / 0.533 cm and roll, pitch, yaw 0.0538 / 0.0217 / 0.0450 deg;
+/// x, y, z 0.394 / 1.874 / 0.509 cm and roll, pitch, yaw 0.0748 / 0.0158 / 0.0358 deg;
 /// docs/results.md, "The selftest"), so that a real regression or an injected fault fails it
 /// (tests/network.rs). Twice the mean would let the LiDAR's ignored timestamps pass: they cost
-/// 1.74x in x and 1.92x in z.
-pub const SELFTEST_MAX_TRANS_CM: &str = "0.97,2.8,0.85";
-pub const SELFTEST_MAX_ROT_DEG: &str = "0.086,0.035,0.072";
+/// 1.85x in x and 1.36x in z.
+pub const SELFTEST_MAX_TRANS_CM: &str = "0.63,3.0,0.81";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.12,0.025,0.057";
 /// The same for the passes alone, before the edge step, at twice their measured mean (x, y,
-/// z 2.331 / 13.263 / 3.719 cm, roll, pitch, yaw 0.5507 / 0.1091 / 0.3627 deg).
-pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "4.7,26.5,7.4";
-pub const SELFTEST_MAX_PASSES_ROT_DEG: &str = "1.1,0.22,0.73";
+/// z 9.458 / 6.729 / 9.549 cm, roll, pitch, yaw 0.0893 / 0.2898 / 0.1509 deg).
+pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "18.9,13.5,19.1";
+pub const SELFTEST_MAX_PASSES_ROT_DEG: &str = "0.18,0.58,0.30";
 
 /// Per-axis thresholds: three comma-separated numbers, or one for all three axes.
 fn axes(s: &str) -> Result<[f64; 3], String> {
@@ -151,7 +145,7 @@ pub fn run(a: &SelftestArgs) -> Result<()> {
     let mut rig = crate::args::rig_file(a.rig.as_deref())?;
     rig.timing.frame_rate = rig.timing.frame_rate.or(Some(2.0));
     let scene = scene_or_bundled(a.scene.clone())?;
-    render(&scene, a.frames, &seq, &rig, Stale::Replace)?;
+    println!("{}", render(&scene, a.frames, &seq, &rig, Stale::Replace)?);
     if !selftest(a, &seq)? {
         std::process::exit(1);
     }
@@ -164,12 +158,11 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     let c = &a.cascade;
     let (plan, device) = (c.plan()?, c.device()?);
     let mut opts = c.infer_options(&plan, &a.refine)?;
-    // The edge step's settings for this depth, unless --edge-params names others.
-    if let (Some(e), None, false) = (
-        &mut opts.edge_refine,
-        &a.refine.edge_params,
-        a.no_guided_boundaries,
-    ) {
+    // The selftest reads the realistic depth image-guided whatever the cascade, unless
+    // --no-guided-boundaries, and then the edge step's settings for that depth, unless
+    // --edge-params names others.
+    let guided = a.refine.guided(true)?;
+    if let (Some(e), None, Some(_)) = (&mut opts.edge_refine, &a.refine.edge_params, guided) {
         *e = EdgeRefineParams::REALISTIC;
     }
     let learned = a.depth.learned()?;
@@ -196,13 +189,6 @@ fn selftest(a: &SelftestArgs, seq: &Path) -> Result<bool> {
     // The passes' own estimates before the edge step, and how many ended beyond the bound.
     let (mut passes_errors, mut passes_failures) = (vec![], 0);
     std::fs::create_dir_all(&a.out)?;
-    let guided = match a.no_guided_boundaries {
-        true if a.refine.guided_boundaries || a.refine.guided_params.is_some() => {
-            bail!("--no-guided-boundaries contradicts --guided-boundaries / --guided-params")
-        }
-        true => None,
-        false => a.refine.guided()?.or(Some(GuidedBoundaries::DEFAULT)),
-    };
     for i in 0..n {
         let frame =
             CalibFrame::from_sequence(&layout, i)?.with_sequence_guidance(&layout, i, guided)?;
@@ -321,14 +307,13 @@ fn verdict(
 ) -> bool {
     let s = summarize(errors);
     print!("{}", s.table(label));
-    let mean =
-        |f: fn(&StageTimes) -> f64| times.iter().map(f).sum::<f64>() / times.len().max(1) as f64;
+    let t = StageTimes::mean(times);
     println!(
         "per sample: depth generation {:.1} ms, network {:.1} ms, PnP {:.1} ms, total {:.1} ms",
-        mean(|t| t.projection_ms + t.completion_ms + t.camera_depth_ms),
-        mean(|t| t.network_ms),
-        mean(|t| t.pnp_ms),
-        mean(|t| t.total_ms)
+        t.projection_ms + t.completion_ms + t.camera_depth_ms,
+        t.network_ms,
+        t.pnp_ms,
+        t.total_ms
     );
     let under = |v: [f64; 3], max: [f64; 3]| v.iter().zip(max).all(|(v, m)| *v < m);
     let f = |v: [f64; 3], p: usize| format!("{:.p$} / {:.p$} / {:.p$}", v[0], v[1], v[2]);

@@ -119,8 +119,6 @@ pub fn mean_present(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {
 
 pub fn summarize_samples(label: &str, samples: &[SampleResult]) -> Summary {
     let errors: Vec<CalibError> = samples.iter().filter_map(|s| s.error).collect();
-    let n = samples.len().max(1) as f64;
-    let mean = |f: fn(&StageTimes) -> f64| samples.iter().map(|s| f(&s.times)).sum::<f64>() / n;
     Summary {
         label: label.into(),
         summary: summarize(&errors),
@@ -137,16 +135,7 @@ pub fn summarize_samples(label: &str, samples: &[SampleResult]) -> Summary {
             let f: Vec<FlowMetrics> = samples.iter().filter_map(|s| s.flow).collect();
             (!f.is_empty()).then(|| combine(&f))
         },
-        mean_times: StageTimes {
-            projection_ms: mean(|t| t.projection_ms),
-            completion_ms: mean(|t| t.completion_ms),
-            camera_depth_ms: mean(|t| t.camera_depth_ms),
-            network_ms: mean(|t| t.network_ms),
-            pnp_ms: mean(|t| t.pnp_ms),
-            edge_ms: mean(|t| t.edge_ms),
-            deskew_ms: mean(|t| t.deskew_ms),
-            total_ms: mean(|t| t.total_ms),
-        },
+        mean_times: StageTimes::mean(samples.iter().map(|s| &s.times)),
         moving_points_in_view: mean_present(samples.iter().map(|s| s.moving_points_in_view)),
         hidden_from_camera: mean_present(samples.iter().map(|s| s.hidden_from_camera)),
     }

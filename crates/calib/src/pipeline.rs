@@ -130,6 +130,35 @@ pub struct StageTimes {
     pub total_ms: f64,
 }
 
+impl StageTimes {
+    /// The mean of each stage's time over `times` (zeros for none).
+    pub fn mean<'a>(times: impl IntoIterator<Item = &'a StageTimes>) -> StageTimes {
+        let (mut sum, mut n) = (StageTimes::default(), 0usize);
+        for t in times {
+            sum.projection_ms += t.projection_ms;
+            sum.completion_ms += t.completion_ms;
+            sum.camera_depth_ms += t.camera_depth_ms;
+            sum.network_ms += t.network_ms;
+            sum.pnp_ms += t.pnp_ms;
+            sum.edge_ms += t.edge_ms;
+            sum.deskew_ms += t.deskew_ms;
+            sum.total_ms += t.total_ms;
+            n += 1;
+        }
+        let k = 1.0 / n.max(1) as f64;
+        StageTimes {
+            projection_ms: sum.projection_ms * k,
+            completion_ms: sum.completion_ms * k,
+            camera_depth_ms: sum.camera_depth_ms * k,
+            network_ms: sum.network_ms * k,
+            pnp_ms: sum.pnp_ms * k,
+            edge_ms: sum.edge_ms * k,
+            deskew_ms: sum.deskew_ms * k,
+            total_ms: sum.total_ms * k,
+        }
+    }
+}
+
 /// What the depth-edge refinement did to one calibration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum EdgeOutcome {

@@ -1,11 +1,13 @@
-//! The cascade as data: which trained networks run, coarse first, for how many passes and with
-//! which test-time views. The default is `weights/cascade.toml` ([`BUNDLED_MANIFEST`]); flags
-//! compose other cascades from weight files ([`CascadePlan::choose`]).
+//! The cascade as data: which trained networks run, coarse first, for how many passes, with
+//! which test-time views and how they read the camera depth. The default is
+//! `weights/cascade.toml` ([`BUNDLED_MANIFEST`]); flags compose other cascades from weight files
+//! ([`CascadePlan::choose`]).
 use crate::checkpoint::LoadedNet;
 use crate::error::NetError;
 use crate::infer::{stage_views, TestViews};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use unicalib_calib::edges::EdgeRefineParams;
 use unicalib_core::error::IoError;
 
 /// The default cascade's manifest, repository-relative ([`unicalib_core::bundled`] finds it).
@@ -22,6 +24,14 @@ pub struct CascadeManifest {
     pub views: TestViews,
     #[serde(default)]
     pub view_passes: usize,
+    /// Whether the camera depth's boundaries move onto the image's silhouettes before the
+    /// networks read it (`unicalib_calib::depth::guided`), as the cascade was chosen with.
+    #[serde(default)]
+    pub guided_boundaries: bool,
+    /// The edge step's preset (`EdgeRefineParams::preset`: `default`, `realistic`) the
+    /// cascade was chosen with; `default` when absent.
+    #[serde(default)]
+    pub edge_params: Option<String>,
     /// The stages, coarse first.
     pub stage: Vec<StageEntry>,
 }
@@ -51,6 +61,13 @@ impl CascadeManifest {
         if m.passes == 0 {
             return Err(bad("passes must be at least 1".into()));
         }
+        if let Some(name) = &m.edge_params {
+            if EdgeRefineParams::preset(name).is_none() {
+                return Err(bad(format!(
+                    "edge_params {name:?} is not a preset (default, realistic)"
+                )));
+            }
+        }
         if m.view_passes > m.passes.max(m.stage.len()) {
             return Err(bad(format!(
                 "view_passes {} is more than the {} passes",
@@ -70,12 +87,17 @@ impl CascadeManifest {
         Ok((m, paths))
     }
 
-    /// The bundled default cascade, found wherever the binary runs; a missing weights file is
-    /// an error, not a shorter cascade.
+    /// The bundled default cascade, found wherever the binary runs.
     pub fn bundled() -> Result<(CascadeManifest, Vec<PathBuf>), NetError> {
         let path = unicalib_core::bundled::locate(BUNDLED_MANIFEST)
             .map_err(|e| NetError::Cascade(e.to_string()))?;
-        let (m, paths) = CascadeManifest::load(&path)?;
+        CascadeManifest::load_checked(&path)
+    }
+
+    /// [`CascadeManifest::load`], and every weights file it names is there: a missing one is
+    /// an error, not a shorter cascade.
+    pub fn load_checked(path: &Path) -> Result<(CascadeManifest, Vec<PathBuf>), NetError> {
+        let (m, paths) = CascadeManifest::load(path)?;
         for p in &paths {
             if !p.is_file() {
                 return Err(NetError::Cascade(format!(
@@ -118,60 +140,90 @@ impl CascadeManifest {
         }
         Ok(())
     }
+
+    /// The edge step's settings the manifest names.
+    pub fn edge_refine(&self) -> EdgeRefineParams {
+        self.edge_params
+            .as_deref()
+            .and_then(EdgeRefineParams::preset)
+            .unwrap_or_default()
+    }
 }
 
-/// The cascade a command runs: the weights, coarse first, and the pass and view defaults that
-/// go with them (flags may override passes and views).
+/// The cascade a command runs: the weights, coarse first, and the pass, view and camera-depth
+/// defaults that go with them (flags may override each).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CascadePlan {
     pub weights: Vec<PathBuf>,
     pub passes: usize,
     pub views: TestViews,
     pub view_passes: usize,
-    /// The bundled manifest, when the plan is the whole default cascade (for its checks).
+    /// Whether the camera depth's boundaries are image-guided by default.
+    pub guided_boundaries: bool,
+    /// The edge step's default settings.
+    pub edge_refine: EdgeRefineParams,
+    /// The manifest, when the plan is a manifest's whole cascade (for its checks).
     pub manifest: Option<CascadeManifest>,
 }
 
 impl CascadePlan {
-    /// From `--weights` (the first network; default: the bundled first stage),
+    /// From `--cascade` (a manifest in place of the bundled one), `--weights` (the first
+    /// network; default: the manifest's first stage),
     /// `--refine-weights` (the networks after it; default with no `--weights`: the bundled
-    /// later stages) and `--no-refine` (the first network alone). Only the whole bundled
-    /// cascade takes the manifest's passes and views; any other runs one pass per network in
-    /// the trained window.
+    /// later stages) and `--no-refine` (the first network alone). Only a manifest's whole
+    /// cascade takes its passes and views; any other runs one pass per network in the trained
+    /// window. A cascade that starts with a manifest's first stage reads the camera depth as
+    /// the manifest says (guidance, edge step); one from `--weights` with the defaults (no
+    /// guidance, the default edge step).
     pub fn choose(
+        manifest: Option<&Path>,
         weights: Option<&Path>,
         refine: &[PathBuf],
         no_refine: bool,
     ) -> Result<CascadePlan, NetError> {
         // One pass per network (the pass loop runs at least one per network).
-        let single = |weights: Vec<PathBuf>| CascadePlan {
+        let single = |weights: Vec<PathBuf>, m: Option<&CascadeManifest>| CascadePlan {
             passes: 1,
             weights,
             views: TestViews::Centre,
             view_passes: 0,
+            guided_boundaries: m.is_some_and(|m| m.guided_boundaries),
+            edge_refine: m.map(CascadeManifest::edge_refine).unwrap_or_default(),
             manifest: None,
         };
+        if let (Some(m), Some(w)) = (manifest, weights) {
+            return Err(NetError::Cascade(format!(
+                "the manifest {} and the first network's weights {} name two cascades",
+                m.display(),
+                w.display()
+            )));
+        }
         if let Some(w) = weights {
             let mut all = vec![w.to_path_buf()];
             if !no_refine {
                 all.extend(refine.iter().cloned());
             }
-            return Ok(single(all));
+            return Ok(single(all, None));
         }
-        let (m, paths) = CascadeManifest::bundled()?;
+        let (m, paths) = match manifest {
+            Some(path) => CascadeManifest::load_checked(path)?,
+            None => CascadeManifest::bundled()?,
+        };
         if no_refine {
-            return Ok(single(vec![paths[0].clone()]));
+            return Ok(single(vec![paths[0].clone()], Some(&m)));
         }
         if !refine.is_empty() {
             let mut all = vec![paths[0].clone()];
             all.extend(refine.iter().cloned());
-            return Ok(single(all));
+            return Ok(single(all, Some(&m)));
         }
         Ok(CascadePlan {
             weights: paths,
             passes: m.passes,
             views: m.views,
             view_passes: m.view_passes,
+            guided_boundaries: m.guided_boundaries,
+            edge_refine: m.edge_refine(),
             manifest: Some(m),
         })
     }
@@ -188,21 +240,32 @@ mod tests {
     #[test]
     fn flags_compose_a_cascade_and_only_the_bundled_one_takes_the_manifests_passes() {
         let (m, bundled) = CascadeManifest::bundled().unwrap();
-        let all = CascadePlan::choose(None, &[], false).unwrap();
+        let all = CascadePlan::choose(None, None, &[], false).unwrap();
         assert_eq!(all.weights, bundled);
         assert_eq!(
             (all.passes, all.views, all.view_passes),
             (m.passes, m.views, m.view_passes)
         );
-        let a = CascadePlan::choose(Some(&p("a")), &[], false).unwrap();
+        let a = CascadePlan::choose(None, Some(&p("a")), &[], false).unwrap();
         assert_eq!((a.weights, a.passes), (vec![p("a")], 1));
-        let abc = CascadePlan::choose(Some(&p("a")), &[p("b"), p("c")], false).unwrap();
-        assert_eq!((abc.weights, abc.passes), (vec![p("a"), p("b"), p("c")], 1));
-        let b = CascadePlan::choose(None, &[p("b")], false).unwrap();
+        let abc = CascadePlan::choose(None, Some(&p("a")), &[p("b"), p("c")], false).unwrap();
+        assert_eq!(
+            (&abc.weights, abc.passes),
+            (&vec![p("a"), p("b"), p("c")], 1)
+        );
+        let b = CascadePlan::choose(None, None, &[p("b")], false).unwrap();
         assert_eq!(b.weights, vec![bundled[0].clone(), p("b")]);
-        let first = CascadePlan::choose(None, &[p("b")], true).unwrap();
-        assert_eq!((first.weights, first.passes), (vec![bundled[0].clone()], 1));
+        let first = CascadePlan::choose(None, None, &[p("b")], true).unwrap();
+        assert_eq!(
+            (&first.weights, first.passes),
+            (&vec![bundled[0].clone()], 1)
+        );
         assert!(all.manifest.is_some() && b.manifest.is_none());
+        // The bundled first stage reads the depth as the manifest says; other weights do not.
+        let depth = |p: &CascadePlan| (p.guided_boundaries, p.edge_refine);
+        assert_eq!(depth(&all), (m.guided_boundaries, m.edge_refine()));
+        assert_eq!(depth(&first), depth(&all));
+        assert_eq!(depth(&abc), (false, EdgeRefineParams::DEFAULT));
     }
 
     #[test]
@@ -214,5 +277,14 @@ mod tests {
         assert!(e.to_string().contains("view_passes"), "{e}");
         let text = "passes = 1\nstages = 3\n";
         assert!(CascadeManifest::parse(text, "m").is_err());
+        let text = "passes = 1\nedge_params = \"wide\"\n[[stage]]\nweights = \"a\"\n";
+        let e = CascadeManifest::parse(text, "m").unwrap_err();
+        assert!(e.to_string().contains("not a preset"), "{e}");
+        let text = "passes = 1\nedge_params = \"realistic\"\nguided_boundaries = true\n[[stage]]\nweights = \"a\"\n";
+        let m = CascadeManifest::parse(text, "m").unwrap();
+        assert_eq!(
+            (m.guided_boundaries, m.edge_refine()),
+            (true, EdgeRefineParams::REALISTIC)
+        );
     }
 }

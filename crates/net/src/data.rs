@@ -22,7 +22,7 @@ pub fn load_frames(
     let jobs = frame_jobs(dir, max_per_sequence)?;
     let mut out = Vec::with_capacity(jobs.len());
     for (k, (s, i)) in jobs.iter().enumerate() {
-        // Training samples use the sweeps as measured (the bundled networks were trained so):
+        // Training samples use the sweeps as measured (every bundled stage was trained so):
         // their times and the poses are not even read.
         let layout = SequenceLayout::new(s);
         out.push(

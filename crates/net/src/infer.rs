@@ -95,7 +95,7 @@ impl Default for InferOptions {
 }
 
 /// [`InferOptions::max_correction`]'s default: twice the trained range. No estimate of the
-/// bundled cascade on `datasets/val` or in the selftest comes near it; a truck filling the
+/// ideal-world cascade on `datasets/val` or in the selftest came near it; a truck filling the
 /// view gave 78 m (docs/log/2026-12-15.md, "Frames that cannot be calibrated").
 pub const DEFAULT_MAX_CORRECTION: f64 = 2.0;
 

@@ -6,7 +6,7 @@ mod track;
 
 use crate::args::FlowArgs;
 use crate::cmd;
-use crate::cmd::networks::{flow_source, networks_for};
+use crate::cmd::networks::{flow_source, guided_for, networks_for};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use unicalib_calib::confidence::{AxisValues, ConfidenceModel, StatedConfidence};
@@ -211,7 +211,7 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         },
     };
     let run = Run {
-        guided: flow.refine.guided()?,
+        guided: guided_for(&flow.refine, nets.as_ref())?,
         confidence,
         learned,
         a,
@@ -303,7 +303,7 @@ struct Run<'a> {
     learned: Option<unicalib_net::mono_depth::LearnedDepth>,
     /// The confidence model and where it came from.
     confidence: Option<(ConfidenceModel, String)>,
-    /// `--guided-boundaries`.
+    /// Image-guided boundaries (the cascade's, or the flags').
     guided: Option<GuidedBoundaries>,
 }
 

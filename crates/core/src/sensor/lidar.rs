@@ -129,7 +129,7 @@ impl SpinningLidarParams {
     /// blocks (upper 32 at 1/3 deg down to -8.33, lower 32 at about 1/2 deg down to -24.8),
     /// every laser at the sensor origin, made-up azimuth offsets
     /// ([`Self::hdl64e_azimuth_offsets`]), 2.5-120 m, 2 cm range noise, a continuous intensity
-    /// that never reads 0. The bundled networks were trained on its sweeps; kept to make
+    /// that never reads 0. The ideal-world cascade was trained on its sweeps; kept to make
     /// their data and for diagnostics.
     pub fn hdl64e_ideal() -> Self {
         let mut el = Vec::with_capacity(64);
