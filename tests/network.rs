@@ -1027,22 +1027,23 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
         let r_rect = small_rotation(0.004, -0.006, 0.003);
         write_frame(layout, &root, 0, Some("s"), &frame, &r_rect).unwrap();
         let out = dir.path().join(format!("{name}-out"));
-        let mut args = vec![
-            "--layout",
-            name,
-            "--sequence",
-            "s",
-            "--camera-depth",
-            "learned",
-            "--passes",
-            "1",
-        ];
+        let mut args = vec!["--layout", name, "--sequence", "s", "--passes", "1"];
+        // Data without camera depth of its own falls back to the learned camera depth; the
+        // object layout is left to find that out.
+        if layout != Layout::Object {
+            args.extend(["--camera-depth", "learned"]);
+        }
         // Two starts once: their disagreement enters the verdict.
         if layout == Layout::Odometry {
             args.extend(["--starts", "2"]);
         }
         let (ok, text) = with_cpu_weights("calibrate", &root, &out, &args);
         assert!(ok, "{name}: {text}");
+        assert_eq!(
+            text.contains("the bundled learned camera depth predicts"),
+            layout == Layout::Object,
+            "{name}: {text}"
+        );
         assert_eq!(
             text.contains("a second start"),
             layout == Layout::Odometry,

@@ -75,8 +75,8 @@ pub struct CalibrateArgs {
     flow: FlowArgs,
     /// Camera depth for --flow model: a folder of maps (NNNNNN.exr/.png/.npy, metres), or
     /// `learned` (the learned camera depth predicts each frame's from its image; a folder of
-    /// that name is `./learned`); default: the sequence's ground truth (depth_2/) through the
-    /// emulated monocular estimator.
+    /// that name is `./learned`); default: a rendered sequence's ground truth (depth_2/) through
+    /// the emulated monocular estimator, and for data without it the learned camera depth.
     #[arg(long)]
     camera_depth: Option<PathBuf>,
     /// The learned camera depth's weights (default: the bundled weights/mono-depth.safetensors).
@@ -189,6 +189,19 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
             bail!("--camera-depth-weights is for --camera-depth learned")
         }
         false => None,
+    };
+    // The network needs camera depth: without maps of the user's or rendered ground truth it
+    // falls back to the bundled learned camera depth.
+    let data_has_depth =
+        layout == Layout::Odometry && frames.first().is_some_and(|&i| sequence.depth(i).exists());
+    let learned = match learned {
+        None if model && a.camera_depth.is_none() && !data_has_depth => {
+            println!(
+                "camera depth: none given and none in the data; the bundled learned camera depth predicts each frame's from its image (--camera-depth DIR takes a monocular estimator's maps)"
+            );
+            Some(crate::args::learned_depth(None)?)
+        }
+        l => l,
     };
     let maps = a.camera_depth.is_some() && learned.is_none();
     if a.camera_depth_kind != DepthKind::Metric && !maps {
