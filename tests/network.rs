@@ -37,25 +37,31 @@ fn rendered_sequence(dir: &Path) -> std::path::PathBuf {
 /// The same with more `render` arguments (a rig config).
 fn rendered_sequence_with(dir: &Path, extra: &[&std::ffi::OsStr]) -> std::path::PathBuf {
     let seq = dir.join("seq");
-    let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
-        .args(["render", "--frames", "2", "--out"])
-        .arg(&seq)
-        .arg("--scene")
-        .arg(
-            unicalib_core::bundled::scene()
-                .unwrap()
-                .canonicalize()
-                .unwrap(),
-        )
-        .args(extra)
-        .output()
-        .unwrap();
+    succeed(
+        Command::new(env!("CARGO_BIN_EXE_unicalib"))
+            .args(["render", "--frames", "2", "--out"])
+            .arg(&seq)
+            .arg("--scene")
+            .arg(
+                unicalib_core::bundled::scene()
+                    .unwrap()
+                    .canonicalize()
+                    .unwrap(),
+            )
+            .args(extra),
+    );
+    seq
+}
+
+/// Runs `cmd`; its output, or the test fails with its stderr.
+fn succeed(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    seq
+    out
 }
 
 /// A config's `[data.guided_boundaries]` reaches the training frames: the loader gives them
@@ -1251,25 +1257,20 @@ fn bench_cascade_reports_each_stage_of_the_default_pipeline() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = tempfile::tempdir().unwrap();
     let bench = |extra: &[&str]| -> serde_json::Value {
-        let out = Command::new(env!("CARGO_BIN_EXE_unicalib"))
-            .current_dir(root)
-            .args([
-                "bench",
-                "cascade",
-                "--frames",
-                "1",
-                "--per-frame",
-                "1",
-                "--out",
-            ])
-            .arg(dir.path())
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let out = succeed(
+            Command::new(env!("CARGO_BIN_EXE_unicalib"))
+                .current_dir(root)
+                .args([
+                    "bench",
+                    "cascade",
+                    "--frames",
+                    "1",
+                    "--per-frame",
+                    "1",
+                    "--out",
+                ])
+                .arg(dir.path())
+                .args(extra),
         );
         serde_json::from_slice(&out.stdout).unwrap()
     };
