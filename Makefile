@@ -43,7 +43,7 @@ test: setup-gpu
 
 # The default cascade's whole stage chain, from scratch (resumes): the ideal-world cascade
 # (tools/train-cascade.sh, about 7 hours on 2 cores), then each of its stages fine-tuned on the
-# varied world (tools/train-world.sh, about 2.5 hours); the manifest is runs/world/cascade.toml.
+# varied world (tools/train-world.sh, about 2 hours); the manifest is runs/world/cascade.toml.
 train-world: train-cascade
 	IDEAL_RUNS=runs/cascade bash tools/train-world.sh runs/world
 
