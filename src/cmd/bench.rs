@@ -137,39 +137,25 @@ fn bench_cascade(a: &CascadeBenchArgs) -> Result<String> {
     let layout = SequenceLayout::new(&seq);
     let list = selftest_perturbations(a.frames as usize * a.per_frame);
     let pnp = unicalib_net::infer::model_pnp_params();
-    let (mut times, mut failures) = (vec![], 0);
+    let frames = (0..a.frames)
+        .map(|i| CalibFrame::from_sequence(&layout, i)?.with_sequence_guidance(&layout, i, guided))
+        .collect::<Result<Vec<_>, _>>()?;
+    let calibrate = |frame: &CalibFrame, idx: usize| {
+        let (p, opts) = (&list[idx], &nets.filter);
+        calibrate_frame(&stages, frame, p, &pnp, opts, idx as u64, nets.device)
+    };
     // One calibration first, untimed: oneDNN builds its kernels on the first forward of each
     // shape.
-    let first =
-        CalibFrame::from_sequence(&layout, 0)?.with_sequence_guidance(&layout, 0, guided)?;
-    calibrate_frame(
-        &stages,
-        &first,
-        &list[0],
-        &pnp,
-        &nets.filter,
-        0,
-        nets.device,
-    )?;
-    for i in 0..a.frames {
-        let frame =
-            CalibFrame::from_sequence(&layout, i)?.with_sequence_guidance(&layout, i, guided)?;
+    calibrate(&frames[0], 0)?;
+    let (mut times, mut failures) = (vec![], 0);
+    for (i, frame) in frames.iter().enumerate() {
         for k in 0..a.per_frame {
-            let idx = i as usize * a.per_frame + k;
-            let c = calibrate_frame(
-                &stages,
-                &frame,
-                &list[idx],
-                &pnp,
-                &nets.filter,
-                idx as u64,
-                nets.device,
-            )?;
+            let c = calibrate(frame, i * a.per_frame + k)?;
             failures += c.result.is_err() as usize;
             times.push(c.times);
         }
     }
-    let camera = first.camera;
+    let camera = frames[0].camera;
     Ok(serde_json::to_string_pretty(&serde_json::json!({
         "cascade": cascade_name(&nets.loaded),
         "passes": nets.filter.passes,

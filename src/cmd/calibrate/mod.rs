@@ -181,6 +181,11 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
             "the oracle flow is built from the ground truth: it needs --gt (an uncalibrated rig calibrates with the network, --flow model)"
         );
     }
+    // The network needs camera depth: without maps of the user's or rendered ground truth it
+    // falls back to the bundled learned camera depth.
+    let data_has_depth = || {
+        layout == Layout::Odometry && frames.first().is_some_and(|&i| sequence.depth(i).exists())
+    };
     let learned = match a.camera_depth.as_deref() == Some(Path::new("learned")) {
         true => Some(crate::args::learned_depth(
             a.camera_depth_weights.as_deref(),
@@ -188,20 +193,13 @@ pub fn run(a: &CalibrateArgs) -> Result<()> {
         false if a.camera_depth_weights.is_some() => {
             bail!("--camera-depth-weights is for --camera-depth learned")
         }
-        false => None,
-    };
-    // The network needs camera depth: without maps of the user's or rendered ground truth it
-    // falls back to the bundled learned camera depth.
-    let data_has_depth =
-        layout == Layout::Odometry && frames.first().is_some_and(|&i| sequence.depth(i).exists());
-    let learned = match learned {
-        None if model && a.camera_depth.is_none() && !data_has_depth => {
+        false if model && a.camera_depth.is_none() && !data_has_depth() => {
             println!(
                 "camera depth: none given and none in the data; the bundled learned camera depth predicts each frame's from its image (--camera-depth DIR takes a monocular estimator's maps)"
             );
             Some(crate::args::learned_depth(None)?)
         }
-        l => l,
+        false => None,
     };
     let maps = a.camera_depth.is_some() && learned.is_none();
     if a.camera_depth_kind != DepthKind::Metric && !maps {
