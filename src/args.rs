@@ -73,6 +73,10 @@ pub struct CascadeArgs {
     /// the sample is a failure instead of a wild estimate (`inf`: no check).
     #[arg(long, default_value_t = DEFAULT_MAX_CORRECTION)]
     pub max_correction: f64,
+    /// Drop a later pass's step that lies beyond this multiple of its stage's training range
+    /// on any axis (the next pass starts from the estimate before it; `inf`: keep every step).
+    #[arg(long, default_value_t = f64::INFINITY)]
+    pub max_pass_step: f64,
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     pub device: String,
@@ -255,6 +259,7 @@ impl CascadeArgs {
             views,
             view_passes,
             max_correction: max_correction(self.max_correction)?,
+            max_pass_step: max_correction(self.max_pass_step)?,
             edge_refine: edge_params(
                 refine.no_edge_refine,
                 refine.edge_params.as_deref(),
@@ -292,6 +297,7 @@ impl FlowArgs {
         Ok(PipelineOptions {
             passes,
             max_correction: max_correction(self.cascade.max_correction)?,
+            max_pass_step: None,
             edge_refine: edge_params(
                 r.no_edge_refine,
                 r.edge_params.as_deref(),

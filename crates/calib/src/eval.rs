@@ -6,7 +6,8 @@ use super::frame::CalibFrame;
 use super::metrics::{combine, summarize, CalibError, ErrorSummary, FlowMetrics};
 use super::perturb::{load_or_create_list, PerturbRange, Perturbation};
 use super::pipeline::{
-    calibrate, Calibration, EdgeOutcome, FlowSource, PipelineError, PipelineOptions, StageTimes,
+    calibrate, Calibration, EdgeOutcome, FlowSource, PassStep, PipelineError, PipelineOptions,
+    StageTimes,
 };
 use super::pnp::PnpParams;
 use crate::confidence::{camera_frame_error, AxisValues, Evidence};
@@ -62,6 +63,9 @@ pub struct SampleResult {
     /// The passes' estimate's error before that refinement ([`Calibration::passes_error`]).
     #[serde(default)]
     pub network_error: Option<CalibError>,
+    /// Each pass's step ([`Calibration::steps`]).
+    #[serde(default)]
+    pub steps: Vec<PassStep>,
     pub correspondences: usize,
     pub inliers: usize,
     /// The first pass's flow accuracy, where the source measures it (the network).
@@ -190,6 +194,7 @@ pub fn evaluate<S: FlowSource + ?Sized>(
                 stop: c.stop.clone(),
                 edge: c.edge.clone(),
                 network_error: c.passes_error,
+                steps: c.steps.clone(),
                 correspondences: c.result.as_ref().map_or(0, |r| r.correspondences),
                 inliers: c.result.as_ref().map_or(0, |r| r.inliers),
                 flow: report.map(|r| r.flow),

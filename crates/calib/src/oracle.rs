@@ -166,6 +166,7 @@ pub fn calibrate_with_oracle(
     let opts = PipelineOptions {
         passes: 1,
         max_correction: None,
+        max_pass_step: None,
         edge_refine: None,
         deskew: false,
     };

@@ -42,6 +42,12 @@ pub trait FlowSource {
     /// The per-axis range the initial error is assumed to lie in: a correction beyond
     /// [`PipelineOptions::max_correction`] times it is a failure (None: no bound).
     fn assumed_range(&self) -> Option<PerturbRange>;
+    /// The per-axis range of the residual that pass `pass` was made for (a cascade: its
+    /// stage's training range); [`PipelineOptions::max_pass_step`] bounds each later pass's
+    /// step by it (None: no bound).
+    fn pass_range(&self, _pass: usize) -> Option<PerturbRange> {
+        None
+    }
     /// Prepares for one calibration of `frames` (one rig).
     fn begin(&mut self, frames: &[&CalibFrame]) -> Result<(), SourceError>;
     /// The matches of one frame in one pass: points in the camera frame of the current
@@ -106,6 +112,11 @@ pub struct PipelineOptions {
     /// The correction must lie within this multiple of the source's assumed range on every
     /// axis (None: no check).
     pub max_correction: Option<f64>,
+    /// A pass after the first whose step lies beyond this multiple of its
+    /// [`FlowSource::pass_range`] on any axis is out of what it was made for: its step is
+    /// dropped and the next pass starts from the estimate before it (None: every step kept).
+    #[serde(default)]
+    pub max_pass_step: Option<f64>,
     /// Refine the passes' estimate on depth edges with these settings (None: no refinement).
     pub edge_refine: Option<EdgeRefineParams>,
     /// Compensate each sweep for the rig's motion under each pass's estimate, where the frame
@@ -191,6 +202,14 @@ fn describe(p: &Perturbation) -> String {
     )
 }
 
+/// What one pass did: the correction it made to the estimate before it (`est = step * estimate`,
+/// read as [`Perturbation::from_se3`]), and whether it was kept.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PassStep {
+    pub step: Perturbation,
+    pub kept: bool,
+}
+
 /// The estimate of one calibration.
 #[derive(Clone, Debug)]
 pub struct FrameCalibration {
@@ -221,6 +240,8 @@ pub struct Calibration {
     /// The passes' own estimate's error, before the depth-edge refinement (None: no estimate,
     /// or one beyond the bound); with the refinement off, the result's.
     pub passes_error: Option<CalibError>,
+    /// Each pass's step, in order (a pass whose PnP failed has none).
+    pub steps: Vec<PassStep>,
     pub times: StageTimes,
 }
 
@@ -265,7 +286,7 @@ pub fn calibrate<S: FlowSource + ?Sized>(
     let mut residual = *p;
     let mut result: Result<FrameCalibration, CalibFailure> =
         Err(PnpError::Degenerate("no pass ran".into()).into());
-    let (mut passes_kept, mut stop) = (0, None);
+    let (mut passes_kept, mut stop, mut steps) = (0, None, vec![]);
     let passes = opts.passes.max(source.min_passes());
     for pass in 0..passes {
         let estimate = residual.initial_extrinsic(&frame.cam_from_lidar);
@@ -303,6 +324,16 @@ pub fn calibrate<S: FlowSource + ?Sized>(
         times.pnp_ms += t.elapsed().as_secs_f64() * 1e3;
         match r {
             Ok(r) => {
+                let step = Perturbation::from_se3(&r.pose);
+                let beyond = |k: f64| {
+                    (source.pass_range(pass)).is_some_and(|g| !g.contains_scaled(&step, k))
+                };
+                // The first pass's own bound is the final one (`max_correction`).
+                let kept = pass == 0 || !opts.max_pass_step.is_some_and(beyond);
+                steps.push(PassStep { step, kept });
+                if !kept {
+                    continue;
+                }
                 // This pass's estimate of the residual; the total correction composes them.
                 let est = r.pose * estimate;
                 let correction = est * t_init.inverse();
@@ -357,6 +388,7 @@ pub fn calibrate<S: FlowSource + ?Sized>(
         stop,
         edge,
         passes_error,
+        steps,
         times,
     })
 }

@@ -41,6 +41,7 @@ fn options(passes: usize, edge: bool) -> PipelineOptions {
     PipelineOptions {
         passes,
         max_correction: Some(2.0),
+        max_pass_step: None,
         edge_refine: edge.then(EdgeRefineParams::default),
         deskew: true,
     }
@@ -152,4 +153,84 @@ fn the_edge_step_keeps_the_estimate_of_a_frame_without_camera_depth_and_says_why
         e => panic!("expected the estimate kept, got {e:?}"),
     }
     assert_eq!(c.passes_error, Some(c.result.unwrap().error));
+}
+
+/// A source whose second pass answers as if the residual were 30 cm further off along z (a
+/// stage that misreads its input), with a 5 cm / 1 deg range for that pass.
+struct WildSecondPass(OracleFlow);
+
+impl FlowSource for WildSecondPass {
+    fn min_passes(&self) -> usize {
+        3
+    }
+    fn assumed_range(&self) -> Option<PerturbRange> {
+        Some(PerturbRange {
+            rot_deg: 10.0,
+            trans_m: 0.25,
+        })
+    }
+    fn pass_range(&self, pass: usize) -> Option<PerturbRange> {
+        (pass > 0).then_some(PerturbRange {
+            rot_deg: 1.0,
+            trans_m: 0.05,
+        })
+    }
+    fn begin(&mut self, f: &[&CalibFrame]) -> Result<(), SourceError> {
+        self.0.begin(f)
+    }
+    fn matches(&mut self, q: &PassQuery, t: &mut StageTimes) -> Result<PassMatches, SourceError> {
+        if q.pass != 1 {
+            return self.0.matches(q, t);
+        }
+        let off = Perturbation {
+            z_m: q.residual.z_m + 0.3,
+            ..*q.residual
+        };
+        let wild = PassQuery {
+            residual: &off,
+            frame: q.frame,
+            ..*q
+        };
+        self.0.matches(&wild, t)
+    }
+    fn edge_depth_model(&self) -> &MonoDepthErrorModel {
+        self.0.edge_depth_model()
+    }
+}
+
+#[test]
+fn each_pass_step_is_recorded_and_one_beyond_its_range_is_dropped_when_bounded() {
+    let f = frame("a", 6);
+    let pnp = PnpParams::default();
+    let run = |max_pass_step| {
+        let mut wild = WildSecondPass(OracleFlow::new(OracleNoise::default()));
+        let opts = PipelineOptions {
+            max_pass_step,
+            ..options(3, false)
+        };
+        calibrate(&mut wild, &[&f], &P, &pnp, &opts, 0).unwrap()
+    };
+    // Unbounded, the wild step is taken (the third pass, right again, undoes it): every step
+    // is kept and recorded.
+    let c = run(None);
+    assert_eq!(c.steps.len(), 3);
+    assert!(c.steps.iter().all(|s| s.kept));
+    assert!(
+        (c.steps[1].step.z_m.abs() - 0.3).abs() < 0.01,
+        "{:?}",
+        c.steps[1]
+    );
+    // Bounded at 2x the pass's range (10 cm), the 30 cm step is dropped and the estimate
+    // stays the first pass's, which the third pass confirms.
+    let c = run(Some(2.0));
+    assert_eq!(c.steps.len(), 3);
+    assert!(
+        c.steps[0].kept && !c.steps[1].kept && c.steps[2].kept,
+        "{:?}",
+        c.steps
+    );
+    assert!(c.steps[2].step.z_m.abs() < 0.01, "{:?}", c.steps[2]);
+    let e = c.result.unwrap().error;
+    assert!(e.trans_mean_cm < 0.1 && e.rot_mean_deg < 0.01, "{e:?}");
+    assert_eq!(c.passes, 3);
 }

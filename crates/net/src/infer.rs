@@ -68,6 +68,10 @@ pub struct InferOptions {
     /// asked about a view it cannot read (a truck filling the frame, an unseen sensor) can
     /// still find a consistent, wildly wrong flow, and RANSAC agrees with it.
     pub max_correction: Option<f64>,
+    /// Each later pass's step must lie within this multiple of its stage's training range
+    /// ([`PipelineOptions::max_pass_step`]; None: every step kept).
+    #[serde(default)]
+    pub max_pass_step: Option<f64>,
     /// After the passes, refine the estimate on depth edges at full resolution
     /// ([`unicalib_calib::edges`]) with these settings (None: the network's estimate is final).
     #[serde(default)]
@@ -88,6 +92,7 @@ impl Default for InferOptions {
             views: TestViews::Centre,
             view_passes: 0,
             max_correction: Some(DEFAULT_MAX_CORRECTION),
+            max_pass_step: None,
             edge_refine: None,
             deskew: false,
         }
@@ -520,6 +525,7 @@ impl InferOptions {
         PipelineOptions {
             passes: self.passes,
             max_correction: self.max_correction,
+            max_pass_step: self.max_pass_step,
             edge_refine: self.edge_refine,
             deskew: self.deskew,
         }
@@ -635,6 +641,14 @@ impl FlowSource for CascadeFlow<'_> {
 
     fn assumed_range(&self) -> Option<PerturbRange> {
         Some(self.stages[0].data.perturbation)
+    }
+
+    fn pass_range(&self, pass: usize) -> Option<PerturbRange> {
+        Some(
+            self.stages[pass.min(self.stages.len() - 1)]
+                .data
+                .perturbation,
+        )
     }
 
     fn begin(&mut self, frames: &[&CalibFrame]) -> Result<(), SourceError> {

@@ -139,6 +139,7 @@ pub fn validate(
         // half-trained one's wild estimates are part of that (and of the recorded curves).
         &InferOptions {
             max_correction: None,
+            max_pass_step: None,
             ..Default::default()
         },
         device,
