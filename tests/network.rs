@@ -19,7 +19,10 @@ fn tiny() -> StageConfig {
     StageConfig::load("tiny").unwrap()
 }
 
+/// Tests in this process draw from libtorch's global generator under its guard
+/// (`unicalib_net::torch_rng`): a training run beside them seeds it.
 fn random_input(b: i64, h: i64, w: i64) -> NetInput {
+    let _generator = unicalib_net::torch_rng();
     tch::manual_seed(3);
     let r = || Tensor::rand([b, 1, h, w], (Kind::Float, Device::Cpu)) * 2.0 - 1.0;
     NetInput {
@@ -642,9 +645,11 @@ fn overfit_fixed_real_samples() {
         .collect();
     let samples = unicalib_net::train::step_samples(&frames, &cfg, 0).unwrap();
     let batch = unicalib_net::data::collate(&samples, Device::Cpu);
+    let generator = unicalib_net::torch_rng();
     tch::manual_seed(0);
     let vs = nn::VarStore::new(Device::Cpu);
     let net = UniCalibNet::new(&vs.root(), &cfg.model);
+    drop(generator);
     let mut opt = AdamW::new(&vs, 0.0);
     for i in 0..300 {
         let preds = net.forward_t(&batch.input, cfg.model.iters, true);
@@ -772,11 +777,13 @@ fn on_a_cuda_device_the_network_matches_the_cpu_trains_and_calibrates() {
     }
     let cuda = Device::Cuda(0);
     let cfg = tiny();
+    let generator = unicalib_net::torch_rng();
     tch::manual_seed(0);
     let vs = nn::VarStore::new(Device::Cpu);
     let net = UniCalibNet::new(&vs.root(), &cfg.model);
     let mut vs_cuda = nn::VarStore::new(cuda);
     let net_cuda = UniCalibNet::new(&vs_cuda.root(), &cfg.model);
+    drop(generator);
     vs_cuda.copy(&vs).unwrap();
     let x = random_input(2, 32, 64);
     let x_cuda = NetInput {

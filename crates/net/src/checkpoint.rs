@@ -315,8 +315,12 @@ pub struct LoadedNet {
 /// Builds the network from the file's own config and loads its weights strictly.
 pub fn load_weights(path: &Path, device: Device) -> Result<LoadedNet, NetError> {
     let (meta, tensors) = read::<CheckpointMeta>(path)?;
-    let mut vs = nn::VarStore::new(device);
-    let net = UniCalibNet::new(&vs.root(), &meta.config.model);
+    let (mut vs, net) = {
+        let _generator = crate::torch_rng();
+        let vs = nn::VarStore::new(device);
+        let net = UniCalibNet::new(&vs.root(), &meta.config.model);
+        (vs, net)
+    };
     load_model(path, &mut vs, &tensors)?;
     Ok(LoadedNet { vs, net, meta })
 }

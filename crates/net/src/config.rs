@@ -28,6 +28,10 @@ pub const BUNDLED: &[(&str, &str)] = &[
         include_str!("../../../configs/world-long-5.toml"),
     ),
     (
+        "world-longer-5",
+        include_str!("../../../configs/world-longer-5.toml"),
+    ),
+    (
         "world-guided-1",
         include_str!("../../../configs/world-guided-1.toml"),
     ),

@@ -83,3 +83,13 @@ mod tests {
         assert_eq!(super::libtorch_check().unwrap(), 52.0);
     }
 }
+
+/// Holds libtorch's one global generator for the caller. Training seeds it and draws a new
+/// network's initial weights from it, and building any network (to load weights into) draws
+/// from it too: where two of these run at once in one process (the test harness's threads),
+/// each holds this guard around its seeding and building so that a seeded run's draws stay its
+/// own. Nothing else in this crate draws from the generator.
+pub fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
+    static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    GENERATOR.lock().unwrap_or_else(|e| e.into_inner())
+}

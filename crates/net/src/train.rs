@@ -164,9 +164,13 @@ pub fn train(
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("creating {}", opts.out.display()))?;
     let ckpt = opts.out.join(CHECKPOINT);
-    tch::manual_seed(t.seed as i64);
-    let mut vs = nn::VarStore::new(opts.device);
-    let net = UniCalibNet::new(&vs.root(), &cfg.model);
+    let (mut vs, net) = {
+        let _generator = crate::torch_rng();
+        tch::manual_seed(t.seed as i64);
+        let vs = nn::VarStore::new(opts.device);
+        let net = UniCalibNet::new(&vs.root(), &cfg.model);
+        (vs, net)
+    };
     let mut optim = AdamW::new(&vs, t.weight_decay);
     let (mut step, mut seconds) = (0u64, 0f64);
     if opts.resume && !ckpt.exists() {

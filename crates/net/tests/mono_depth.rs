@@ -45,7 +45,11 @@ fn prediction_with_offset(depth: &Tensor, scale: &Tensor, offset: f64) -> DepthP
 #[test]
 fn the_loss_is_zero_at_the_truth_and_keeps_part_of_a_scale_error() {
     let cfg = MonoDepthConfig::DEFAULT;
-    let depth = Tensor::rand([2, 1, 32, 64], (Kind::Float, Device::Cpu)) * 60.0 + 2.0;
+    // Drawn under the generator's guard: a training run in this process may be seeding it.
+    let depth = {
+        let _generator = unicalib_net::torch_rng();
+        Tensor::rand([2, 1, 32, 64], (Kind::Float, Device::Cpu)) * 60.0 + 2.0
+    };
     let _ = depth.narrow(2, 0, 4).fill_(0.0); // a sky band
     let scale = Tensor::from_slice(&[1.0f32, 1.3]);
     let exact = depth_loss(
@@ -95,10 +99,6 @@ fn frames(cfg: &MonoDepthConfig, n: usize) -> Vec<DepthFrame> {
         .collect()
 }
 
-/// Training seeds libtorch's global generator (the initial weights): runs of this file's tests,
-/// which share the process, take turns.
-static TRAINING: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 fn options(
     cfg: &MonoDepthConfig,
     out: &std::path::Path,
@@ -119,11 +119,22 @@ fn options(
 
 #[test]
 fn a_resumed_run_ends_bit_for_bit_where_an_uninterrupted_one_does() {
-    let _turn = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
     let cfg = MonoDepthConfig::TINY;
     let (one, two) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    train(options(&cfg, one.path(), None), |_| {}, |_, _| {}).unwrap();
-    train(options(&cfg, two.path(), Some(13)), |_| {}, |_, _| {}).unwrap();
+    // A neighbour in the same process keeps drawing from libtorch's one generator, under its
+    // guard as every draw in this crate is, while the runs seed it and build their networks.
+    let done = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                let _generator = unicalib_net::torch_rng();
+                let _ = Tensor::rand([4096], (Kind::Float, Device::Cpu));
+            }
+        });
+        train(options(&cfg, one.path(), None), |_| {}, |_, _| {}).unwrap();
+        train(options(&cfg, two.path(), Some(13)), |_| {}, |_, _| {}).unwrap();
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
     assert!(two.path().join(CHECKPOINT).exists());
     let out = train(options(&cfg, two.path(), None), |_| {}, |_, _| {}).unwrap();
     assert_eq!(out.step, cfg.steps);
@@ -143,9 +154,7 @@ fn a_resumed_run_ends_bit_for_bit_where_an_uninterrupted_one_does() {
 fn weights_load_strictly_and_predict_at_the_images_resolution() {
     let cfg = MonoDepthConfig::TINY;
     let dir = tempfile::tempdir().unwrap();
-    let turn = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
     train(options(&cfg, dir.path(), None), |_| {}, |_, _| {}).unwrap();
-    drop(turn);
     let net = LearnedDepth::load(&dir.path().join(WEIGHTS), Device::Cpu).unwrap();
     assert_eq!(net.net.config, cfg);
     let (w, h) = (300u32, 100u32);

@@ -30,8 +30,12 @@ impl LearnedDepth {
     /// Loads a weights file strictly (its own config builds the network).
     pub fn load(path: &Path, device: Device) -> Result<Self, NetError> {
         let (meta, tensors) = checkpoint::read::<DepthMeta>(path)?;
-        let mut vs = nn::VarStore::new(device);
-        let net = MonoDepthNet::new(&vs.root(), &meta.config);
+        let (mut vs, net) = {
+            let _generator = crate::torch_rng();
+            let vs = nn::VarStore::new(device);
+            let net = MonoDepthNet::new(&vs.root(), &meta.config);
+            (vs, net)
+        };
         checkpoint::load_model(path, &mut vs, &tensors)?;
         Ok(LearnedDepth {
             _vs: vs,

@@ -135,9 +135,13 @@ pub fn train(
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| unicalib_core::error::IoError::io(&opts.out, e))?;
     let ckpt = opts.out.join(CHECKPOINT);
-    tch::manual_seed(cfg.seed as i64);
-    let mut vs = nn::VarStore::new(opts.device);
-    let net = MonoDepthNet::new(&vs.root(), &cfg);
+    let (mut vs, net) = {
+        let _generator = crate::torch_rng();
+        tch::manual_seed(cfg.seed as i64);
+        let vs = nn::VarStore::new(opts.device);
+        let net = MonoDepthNet::new(&vs.root(), &cfg);
+        (vs, net)
+    };
     let mut optim = AdamW::new(&vs, cfg.weight_decay);
     let (mut step, mut best) = (0u64, None);
     if ckpt.exists() {
