@@ -77,6 +77,10 @@ pub struct CascadeArgs {
     /// on any axis (the next pass starts from the estimate before it; `inf`: keep every step).
     #[arg(long, default_value_t = f64::INFINITY)]
     pub max_pass_step: f64,
+    /// The first N passes correct the rotation only: their PnP's translation is dropped
+    /// (default: the bundled cascade's, weights/cascade.toml; 0 for other weights).
+    #[arg(long)]
+    pub rotation_only_passes: Option<usize>,
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     pub device: String,
@@ -251,6 +255,12 @@ impl CascadeArgs {
         }
         let all = passes.max(plan.weights.len());
         let (views, view_passes) = test_views(self.views, self.view_passes, all, plan)?;
+        let rotation_only_passes = self
+            .rotation_only_passes
+            .unwrap_or(plan.rotation_only_passes);
+        if rotation_only_passes >= all {
+            bail!("--rotation-only-passes {rotation_only_passes} leaves none of the {all} passes to correct the translation");
+        }
         Ok(InferOptions {
             max_alpha: self.max_alpha,
             variance_weights: !self.no_variance_weights,
@@ -260,6 +270,7 @@ impl CascadeArgs {
             view_passes,
             max_correction: max_correction(self.max_correction)?,
             max_pass_step: max_correction(self.max_pass_step)?,
+            rotation_only_passes,
             edge_refine: edge_params(
                 refine.no_edge_refine,
                 refine.edge_params.as_deref(),
@@ -298,6 +309,7 @@ impl FlowArgs {
             passes,
             max_correction: max_correction(self.cascade.max_correction)?,
             max_pass_step: None,
+            rotation_only_passes: 0,
             edge_refine: edge_params(
                 r.no_edge_refine,
                 r.edge_params.as_deref(),

@@ -12,7 +12,8 @@
 # weights.safetensors) is skipped, an unfinished one continues from its checkpoint.
 #
 #   tools/train-world.sh [RUNS]        # default RUNS: runs/world
-#   GUIDED_ROUND=1 tools/train-world.sh   # also the third round (image-guided depth)
+#   GUIDED_ROUND=1 tools/train-world.sh   # also the guided round (image-guided depth)
+#   LONGER5_ROUND=1 tools/train-world.sh  # also stage 5 for 800 steps more (not chosen)
 #   IDEAL_RUNS=runs/cascade tools/train-world.sh   # from an ideal-world cascade trained by
 #                                                  # tools/train-cascade.sh (make train-world)
 #
@@ -58,7 +59,12 @@ done
 for n in 1 4 5; do
   train_stage "world-long-$n" "$runs/world-long-$n" "$runs/world-$n/weights.safetensors"
 done
-# With GUIDED_ROUND=1, a third round trains every stage on image-guided camera depth
+# With LONGER5_ROUND=1, stage 5 trains 800 steps more (configs/world-longer-5.toml): better
+# alone on validation (EPE 2.20 -> 1.91 px), not in the cascade (docs/log/2026-12-24.md).
+if [ "${LONGER5_ROUND:-0}" = 1 ]; then
+  train_stage world-longer-5 "$runs/world-longer-5" "$runs/world-long-5/weights.safetensors"
+fi
+# With GUIDED_ROUND=1, a further round trains every stage on image-guided camera depth
 # (configs/world-guided-*.toml) from the weights the second round's cascade uses; validation
 # did not prefer it (docs/results.md, "What did not help"; figures in docs/log/2026-12-24.md).
 chosen=(world-long-1 world-2 world-3 world-long-4 world-long-5)
@@ -73,7 +79,7 @@ fi
 manifest="$runs/cascade.toml"
 {
   echo "# The world cascade trained by tools/train-world.sh (settings: weights/cascade.toml)."
-  sed -n '/^passes/,/^edge_params/p' weights/cascade.toml
+  sed -n '/^passes/,/^rotation_only_passes/p' weights/cascade.toml
   for n in 1 2 3 4 5; do
     window="[960, 320]"; if [ "$n" = 5 ]; then window="[1232, 368]"; fi
     printf '\n[[stage]]\nweights = "%s/weights.safetensors"\nwindow = %s\ndownscale = 2\n' \

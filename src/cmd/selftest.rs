@@ -73,18 +73,18 @@ pub struct SelftestArgs {
     refine: RefineArgs,
 }
 
-/// The selftest's stated thresholds per axis: 1.6 times the mean error per axis the default
+/// The selftest's stated thresholds per axis: 1.5 times the mean error per axis the default
 /// cascade reaches on the default rig with the realistic camera depth, image-guided (measured
-/// x, y, z 0.394 / 1.874 / 0.509 cm and roll, pitch, yaw 0.0748 / 0.0158 / 0.0358 deg;
+/// x, y, z 0.367 / 1.842 / 0.479 cm and roll, pitch, yaw 0.0771 / 0.0153 / 0.0353 deg;
 /// docs/results.md, "The selftest"), so that a real regression or an injected fault fails it
 /// (tests/network.rs). Twice the mean would let the LiDAR's ignored timestamps pass: they cost
-/// 1.85x in x and 1.36x in z.
-pub const SELFTEST_MAX_TRANS_CM: &str = "0.63,3.0,0.81";
-pub const SELFTEST_MAX_ROT_DEG: &str = "0.12,0.025,0.057";
+/// 1.63x in x and 1.29x in z.
+pub const SELFTEST_MAX_TRANS_CM: &str = "0.55,2.8,0.72";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.12,0.023,0.053";
 /// The same for the passes alone, before the edge step, at twice their measured mean (x, y,
-/// z 9.458 / 6.729 / 9.549 cm, roll, pitch, yaw 0.0893 / 0.2898 / 0.1509 deg).
-pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "18.9,13.5,19.1";
-pub const SELFTEST_MAX_PASSES_ROT_DEG: &str = "0.18,0.58,0.30";
+/// z 9.816 / 7.145 / 5.315 cm, roll, pitch, yaw 0.0868 / 0.3326 / 0.1520 deg).
+pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "19.6,14.3,10.6";
+pub const SELFTEST_MAX_PASSES_ROT_DEG: &str = "0.17,0.67,0.30";
 
 /// Per-axis thresholds: three comma-separated numbers, or one for all three axes.
 fn axes(s: &str) -> Result<[f64; 3], String> {

@@ -167,6 +167,7 @@ pub fn calibrate_with_oracle(
         passes: 1,
         max_correction: None,
         max_pass_step: None,
+        rotation_only_passes: 0,
         edge_refine: None,
         deskew: false,
     };

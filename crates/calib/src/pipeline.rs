@@ -117,6 +117,11 @@ pub struct PipelineOptions {
     /// dropped and the next pass starts from the estimate before it (None: every step kept).
     #[serde(default)]
     pub max_pass_step: Option<f64>,
+    /// The first this many passes correct the rotation only: their PnP's translation is
+    /// dropped and the camera keeps its position (a coarse stage whose translation is worse
+    /// than the initial guess's).
+    #[serde(default)]
+    pub rotation_only_passes: usize,
     /// Refine the passes' estimate on depth edges with these settings (None: no refinement).
     pub edge_refine: Option<EdgeRefineParams>,
     /// Compensate each sweep for the rig's motion under each pass's estimate, where the frame
@@ -324,7 +329,11 @@ pub fn calibrate<S: FlowSource + ?Sized>(
         times.pnp_ms += t.elapsed().as_secs_f64() * 1e3;
         match r {
             Ok(r) => {
-                let step = Perturbation::from_se3(&r.pose);
+                let pose = match pass < opts.rotation_only_passes {
+                    true => Se3::new(r.pose.rotation, glam::DVec3::ZERO),
+                    false => r.pose,
+                };
+                let step = Perturbation::from_se3(&pose);
                 let beyond = |k: f64| {
                     (source.pass_range(pass)).is_some_and(|g| !g.contains_scaled(&step, k))
                 };
@@ -335,7 +344,7 @@ pub fn calibrate<S: FlowSource + ?Sized>(
                     continue;
                 }
                 // This pass's estimate of the residual; the total correction composes them.
-                let est = r.pose * estimate;
+                let est = pose * estimate;
                 let correction = est * t_init.inverse();
                 result = Ok(FrameCalibration {
                     t_init,

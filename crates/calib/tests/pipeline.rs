@@ -42,6 +42,7 @@ fn options(passes: usize, edge: bool) -> PipelineOptions {
         passes,
         max_correction: Some(2.0),
         max_pass_step: None,
+        rotation_only_passes: 0,
         edge_refine: edge.then(EdgeRefineParams::default),
         deskew: true,
     }
@@ -233,4 +234,31 @@ fn each_pass_step_is_recorded_and_one_beyond_its_range_is_dropped_when_bounded()
     let e = c.result.unwrap().error;
     assert!(e.trans_mean_cm < 0.1 && e.rot_mean_deg < 0.01, "{e:?}");
     assert_eq!(c.passes, 3);
+}
+
+#[test]
+fn a_rotation_only_pass_keeps_the_cameras_position_and_the_next_pass_corrects_it() {
+    let f = frame("a", 7);
+    let pnp = PnpParams::default();
+    let run = |passes, rotation_only_passes| {
+        let mut oracle = OracleFlow::new(OracleNoise::default());
+        let opts = PipelineOptions {
+            rotation_only_passes,
+            ..options(passes, false)
+        };
+        calibrate(&mut oracle, &[&f], &P, &pnp, &opts, 0).unwrap()
+    };
+    // One rotation-only pass: the rotation is found, the step moves the camera nowhere.
+    let c = run(1, 1);
+    let s = c.steps[0].step;
+    assert_eq!((s.x_m, s.y_m, s.z_m), (0.0, 0.0, 0.0));
+    let e = c.result.unwrap().error;
+    assert!(e.rot_mean_deg < 1e-3, "{e:?}");
+    assert!(
+        e.trans_mean_cm > 3.0,
+        "the translation error is left: {e:?}"
+    );
+    // A second, full pass then corrects the translation too.
+    let e = run(2, 1).result.unwrap().error;
+    assert!(e.trans_mean_cm < 1e-3 && e.rot_mean_deg < 1e-4, "{e:?}");
 }

@@ -32,6 +32,11 @@ pub struct CascadeManifest {
     /// cascade was chosen with; `default` when absent.
     #[serde(default)]
     pub edge_params: Option<String>,
+    /// The first this many passes correct the rotation only
+    /// (`PipelineOptions::rotation_only_passes`: a coarse stage's translation can be worse than
+    /// the initial guess's); 0 when absent.
+    #[serde(default)]
+    pub rotation_only_passes: usize,
     /// The stages, coarse first.
     pub stage: Vec<StageEntry>,
 }
@@ -67,6 +72,13 @@ impl CascadeManifest {
                     "edge_params {name:?} is not a preset (default, realistic)"
                 )));
             }
+        }
+        if m.rotation_only_passes >= m.passes.max(m.stage.len()) {
+            return Err(bad(format!(
+                "rotation_only_passes {} leaves none of the {} passes to correct the translation",
+                m.rotation_only_passes,
+                m.passes.max(m.stage.len())
+            )));
         }
         if m.view_passes > m.passes.max(m.stage.len()) {
             return Err(bad(format!(
@@ -162,6 +174,9 @@ pub struct CascadePlan {
     pub guided_boundaries: bool,
     /// The edge step's default settings.
     pub edge_refine: EdgeRefineParams,
+    /// The first passes that correct the rotation only (a manifest's whole cascade; 0 for
+    /// others).
+    pub rotation_only_passes: usize,
     /// The manifest, when the plan is a manifest's whole cascade (for its checks).
     pub manifest: Option<CascadeManifest>,
 }
@@ -189,6 +204,7 @@ impl CascadePlan {
             view_passes: 0,
             guided_boundaries: m.is_some_and(|m| m.guided_boundaries),
             edge_refine: m.map(CascadeManifest::edge_refine).unwrap_or_default(),
+            rotation_only_passes: 0,
             manifest: None,
         };
         if let (Some(m), Some(w)) = (manifest, weights) {
@@ -224,6 +240,7 @@ impl CascadePlan {
             view_passes: m.view_passes,
             guided_boundaries: m.guided_boundaries,
             edge_refine: m.edge_refine(),
+            rotation_only_passes: m.rotation_only_passes,
             manifest: Some(m),
         })
     }
@@ -266,6 +283,13 @@ mod tests {
         assert_eq!(depth(&all), (m.guided_boundaries, m.edge_refine()));
         assert_eq!(depth(&first), depth(&all));
         assert_eq!(depth(&abc), (false, EdgeRefineParams::DEFAULT));
+        // Only the manifest's whole cascade starts with rotation-only passes.
+        assert_eq!(all.rotation_only_passes, m.rotation_only_passes);
+        assert!(m.rotation_only_passes > 0);
+        assert_eq!(
+            (first.rotation_only_passes, abc.rotation_only_passes),
+            (0, 0)
+        );
     }
 
     #[test]
@@ -286,5 +310,13 @@ mod tests {
             (m.guided_boundaries, m.edge_refine()),
             (true, EdgeRefineParams::REALISTIC)
         );
+        // Some pass must correct the translation.
+        let two = "[[stage]]\nweights = \"a\"\n[[stage]]\nweights = \"b\"\n";
+        let m =
+            CascadeManifest::parse(&format!("passes = 2\nrotation_only_passes = 1\n{two}"), "m");
+        assert_eq!(m.unwrap().rotation_only_passes, 1);
+        let e =
+            CascadeManifest::parse(&format!("passes = 2\nrotation_only_passes = 2\n{two}"), "m");
+        assert!(e.unwrap_err().to_string().contains("rotation_only_passes"));
     }
 }

@@ -72,6 +72,10 @@ pub struct InferOptions {
     /// ([`PipelineOptions::max_pass_step`]; None: every step kept).
     #[serde(default)]
     pub max_pass_step: Option<f64>,
+    /// The first this many passes correct the rotation only
+    /// ([`PipelineOptions::rotation_only_passes`]).
+    #[serde(default)]
+    pub rotation_only_passes: usize,
     /// After the passes, refine the estimate on depth edges at full resolution
     /// ([`unicalib_calib::edges`]) with these settings (None: the network's estimate is final).
     #[serde(default)]
@@ -93,6 +97,7 @@ impl Default for InferOptions {
             view_passes: 0,
             max_correction: Some(DEFAULT_MAX_CORRECTION),
             max_pass_step: None,
+            rotation_only_passes: 0,
             edge_refine: None,
             deskew: false,
         }
@@ -526,6 +531,7 @@ impl InferOptions {
             passes: self.passes,
             max_correction: self.max_correction,
             max_pass_step: self.max_pass_step,
+            rotation_only_passes: self.rotation_only_passes,
             edge_refine: self.edge_refine,
             deskew: self.deskew,
         }
