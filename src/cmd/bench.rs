@@ -42,7 +42,7 @@ pub enum BenchCommand {
     /// cascade flags') on the bundled scene's frames as the selftest renders them (the
     /// default rig, each network's own camera-depth model, the cascade's guidance), from the
     /// selftest's perturbations; one untimed calibration first.
-    Cascade(CascadeBenchArgs),
+    Cascade(Box<CascadeBenchArgs>),
     /// Camera depth on the GPU path (wgpu) against the CPU renderer: ms, Mrays/s, agreement
     /// (needs a build with `--features gpu`).
     Gpu(RenderBenchArgs),

@@ -75,15 +75,6 @@ pub fn libtorch_check() -> Result<f64, tch::TchError> {
     b.f_sum(tch::Kind::Double)?.f_double_value(&[])
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn libtorch_runs_a_tensor_op() {
-        // [[1,2],[3,4]] x its transpose = [[5,11],[11,25]]: sum 52.
-        assert_eq!(super::libtorch_check().unwrap(), 52.0);
-    }
-}
-
 /// Holds libtorch's one global generator for the caller. Training seeds it and draws a new
 /// network's initial weights from it, and building any network (to load weights into) draws
 /// from it too: where two of these run at once in one process (the test harness's threads),
@@ -92,4 +83,13 @@ mod tests {
 pub fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
     static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
     GENERATOR.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn libtorch_runs_a_tensor_op() {
+        // [[1,2],[3,4]] x its transpose = [[5,11],[11,25]]: sum 52.
+        assert_eq!(super::libtorch_check().unwrap(), 52.0);
+    }
 }
