@@ -20,6 +20,7 @@
 use crate::pnp::refine::projection_jacobian;
 use glam::{DVec2, DVec3};
 use nalgebra::{Matrix6, Vector6};
+use rayon::prelude::*;
 use unicalib_core::geometry::Se3;
 use unicalib_core::sensor::PinholeCamera;
 
@@ -406,11 +407,14 @@ impl DepthEdges {
                 actual: depth.len(),
             });
         }
+        // Each line on its own, in parallel (collected in order).
         let rows = (0..h)
+            .into_par_iter()
             .map(|y| line_edges(&depth[y * w..(y + 1) * w], p, p.row_level_fit_px))
             .collect();
         let cols = match p.column_edges {
             true => (0..w)
+                .into_par_iter()
                 .map(|x| {
                     let col: Vec<f32> = (0..h).map(|y| depth[y * w + x]).collect();
                     line_edges(&col, p, p.column_level_fit_px)

@@ -2,6 +2,7 @@
 //! on the image; here a [`CameraDepth`] is either an emulator of such an estimator built from
 //! the simulator's ground-truth depth, or depth maps read from files, so a user can plug in any
 //! real estimator's output (EXR, KITTI-style 16-bit PNG, or `.npy`).
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use unicalib_core::error::IoError;
@@ -261,48 +262,32 @@ impl MonoDepthErrorModel {
                                 > self.edge_threshold * d.min(e).max(1e-3) as f64
                     })
             };
-            let mut near_edge = vec![false; w * h];
-            for y in 0..h {
-                for x in 0..w {
-                    if is_edge(x, y) {
-                        for dy in -r..=r {
-                            for dx in -r..=r {
-                                let (xx, yy) = (x as isize + dx, y as isize + dy);
-                                if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
-                                    near_edge[yy as usize * w + xx as usize] = true;
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            for y in 0..h {
-                for x in 0..w {
-                    if !near_edge[y * w + x] || gt[y * w + x] <= 0.0 {
+            let edge: Vec<f32> = (0..w * h)
+                .into_par_iter()
+                .map(|i| if is_edge(i % w, i / w) { 1.0 } else { 0.0 })
+                .collect();
+            // Within r of an edge pixel (a square): a separable max of the edge map.
+            let near_edge = square_pick(&edge, w, h, r as usize, 0.0, f32::max);
+            src.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+                for (x, v) in row.iter_mut().enumerate() {
+                    if near_edge[y * w + x] == 0.0 || gt[y * w + x] <= 0.0 {
                         continue;
                     }
                     let (mut s, mut n) = (0.0f64, 0.0f64);
-                    for dy in -r..=r {
-                        for dx in -r..=r {
-                            let (xx, yy) = (x as isize + dx, y as isize + dy);
-                            if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
-                                let v = gt[yy as usize * w + xx as usize];
-                                if v > 0.0 {
-                                    s += v as f64;
-                                    n += 1.0;
-                                }
-                            }
-                        }
+                    for v in window(gt, w, h, x, y, r).filter(|&v| v > 0.0) {
+                        s += v as f64;
+                        n += 1.0;
                     }
-                    src[y * w + x] = (s / n) as f32;
+                    *v = (s / n) as f32;
                 }
-            }
+            });
         }
         let field =
             (self.noise_correlation_px > 0).then(|| self.correlated_noise(w, h, seed, frame));
         let mut out = vec![0.0f32; w * h];
-        for y in 0..h {
-            for x in 0..w {
+        // Rows in parallel: every pixel's value depends on its own inputs only.
+        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for (x, o) in row.iter_mut().enumerate() {
                 let d = src[y * w + x] as f64;
                 if !self.reports(d) {
                     continue;
@@ -328,9 +313,9 @@ impl MonoDepthErrorModel {
                     false => 1.0,
                 };
                 let v = d * scale * squash * (1.0 + self.warp_amplitude * warp) * (1.0 + noise);
-                out[y * w + x] = v.max(0.0) as f32;
+                *o = v.max(0.0) as f32;
             }
-        }
+        });
         out
     }
 }
@@ -346,22 +331,31 @@ impl MonoDepthErrorModel {
     fn correlated_noise(&self, w: usize, h: usize, seed: u64, frame: u32) -> Vec<f32> {
         let r = self.noise_correlation_px as usize;
         let white: Vec<f32> = (0..w * h)
+            .into_par_iter()
             .map(|i| Self::pixel_normal(seed, frame, i) as f32)
             .collect();
-        let blur = |src: &[f32], n: usize, stride: usize, lines: usize, step: usize| {
+        // Sums over 2r + 1 values of a row (`along_rows`) or of a column, each output row
+        // on its own (in parallel), added in the same order either way.
+        let blur = |src: &[f32], along_rows: bool| {
             let mut out = vec![0f32; src.len()];
-            for l in 0..lines {
-                for i in 0..n {
+            out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+                for (x, o) in row.iter_mut().enumerate() {
+                    let (i, n) = if along_rows { (x, w) } else { (y, h) };
                     let (lo, hi) = (i.saturating_sub(r), (i + r).min(n - 1));
-                    let s: f32 = (lo..=hi).map(|k| src[l * step + k * stride]).sum();
+                    let s: f32 = (lo..=hi)
+                        .map(|k| match along_rows {
+                            true => src[y * w + k],
+                            false => src[k * w + x],
+                        })
+                        .sum();
                     // Divided by sqrt(count), a sum of unit-variance draws keeps unit variance.
-                    out[l * step + i * stride] = s / ((hi - lo + 1) as f32).sqrt();
+                    *o = s / ((hi - lo + 1) as f32).sqrt();
                 }
-            }
+            });
             out
         };
-        let rows = blur(&white, w, 1, h, w);
-        blur(&rows, h, w, w, 1)
+        let rows = blur(&white, true);
+        blur(&rows, false)
     }
 
     /// Thin structures lost, then sky bleed, then foreground fattening, on ground truth of
@@ -384,36 +378,26 @@ impl MonoDepthErrorModel {
             }
         }
         if self.sky_bleed_px > 0 {
-            // A sky pixel near a surface takes the farthest depth around it.
-            let r = self.sky_bleed_px as isize;
-            let src = d.clone();
-            for y in 0..h {
-                for x in 0..w {
-                    if src[y * w + x] > 0.0 {
-                        continue;
-                    }
-                    let far = window(&src, w, h, x, y, r)
-                        .filter(|&v| v > 0.0)
-                        .fold(0.0, f32::max);
-                    d[y * w + x] = far;
+            // A sky pixel near a surface takes the farthest depth around it (0 if none).
+            let surfaces: Vec<f32> = d.iter().map(|&v| if v > 0.0 { v } else { 0.0 }).collect();
+            let far = square_pick(&surfaces, w, h, self.sky_bleed_px as usize, 0.0, f32::max);
+            for (v, &f) in d.iter_mut().zip(&far) {
+                if !(*v > 0.0) {
+                    *v = f;
                 }
             }
         }
         if self.fatten_px > 0 {
             // A pixel within reach of a nearer surface across a jump takes that surface's
             // depth.
-            let r = self.fatten_px as isize;
-            let src = d.clone();
             let jump = self.edge_threshold as f32;
-            for y in 0..h {
-                for x in 0..w {
-                    let here = src[y * w + x];
-                    let near = (window(&src, w, h, x, y, r))
-                        .filter(|&v| v > 0.0)
-                        .fold(f32::INFINITY, f32::min);
-                    if near.is_finite() && (here <= 0.0 || here > near * (1.0 + jump)) {
-                        d[y * w + x] = near;
-                    }
+            let inf = f32::INFINITY;
+            let surfaces: Vec<f32> = d.iter().map(|&v| if v > 0.0 { v } else { inf }).collect();
+            let nearest = square_pick(&surfaces, w, h, self.fatten_px as usize, inf, f32::min);
+            for (v, &near) in d.iter_mut().zip(&nearest) {
+                let here = *v;
+                if near.is_finite() && (here <= 0.0 || here > near * (1.0 + jump)) {
+                    *v = near;
                 }
             }
         }
@@ -437,6 +421,36 @@ fn window(
                 .then(|| d[yy as usize * w + xx as usize])
         })
     })
+}
+
+/// `pick` (min or max) over the square of radius `r` around each pixel, inside the image:
+/// along rows, then along columns (exact for min and max); `empty` where a row's window
+/// holds nothing (it never does: the pixel itself is in it). Output rows in parallel.
+fn square_pick(
+    d: &[f32],
+    w: usize,
+    h: usize,
+    r: usize,
+    empty: f32,
+    pick: fn(f32, f32) -> f32,
+) -> Vec<f32> {
+    let pass = |src: &[f32], along_rows: bool| -> Vec<f32> {
+        let mut out = vec![empty; src.len()];
+        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            for (x, o) in row.iter_mut().enumerate() {
+                let (i, n) = if along_rows { (x, w) } else { (y, h) };
+                let (lo, hi) = (i.saturating_sub(r), (i + r).min(n - 1));
+                *o = (lo..=hi)
+                    .map(|k| match along_rows {
+                        true => src[y * w + k],
+                        false => src[k * w + x],
+                    })
+                    .fold(empty, pick);
+            }
+        });
+        out
+    };
+    pass(&pass(d, true), false)
 }
 
 /// A sliding `pick` (min or max) over `k` pixels of each row, the window starting at the

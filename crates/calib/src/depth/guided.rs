@@ -18,6 +18,7 @@
 //! assert_eq!(depth, row(16, 5.0, 10.0));
 //! ```
 use crate::edges::{line_edges, EdgeRefineParams};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How far the boundaries may move and what counts as an intensity edge.
@@ -107,72 +108,92 @@ pub fn sharpen_boundaries(
 }
 
 /// [`sharpen_boundaries`] along one direction: `n_lines` lines of `len` pixels, pixel k of
-/// line l at `index(l, k)`.
+/// line l at `index(l, k)`. A line reads and writes only its own depth (and the image), so the
+/// lines run in parallel and are written back in order.
 fn sharpen_lines(
     depth: &mut [f32],
     luminance: &[f32],
     n_lines: usize,
     len: usize,
-    index: impl Fn(usize, usize) -> usize,
+    index: impl Fn(usize, usize) -> usize + Sync,
     p: &GuidedBoundaries,
 ) -> usize {
+    let source: &[f32] = depth;
+    let lines: Vec<Option<(Vec<f32>, usize)>> = (0..n_lines)
+        .into_par_iter()
+        .map(|l| sharpen_line(source, luminance, n_lines, len, l, &index, p))
+        .collect();
+    let mut moved = 0;
+    for (l, line) in lines.into_iter().enumerate() {
+        let Some((out, n)) = line else { continue };
+        for (k, v) in out.iter().enumerate() {
+            depth[index(l, k)] = *v;
+        }
+        moved += n;
+    }
+    moved
+}
+
+/// Line `l` of [`sharpen_lines`]: its new depths and how many boundaries moved, or None where
+/// it has no depth edge.
+fn sharpen_line(
+    depth: &[f32],
+    luminance: &[f32],
+    n_lines: usize,
+    len: usize,
+    l: usize,
+    index: &impl Fn(usize, usize) -> usize,
+    p: &GuidedBoundaries,
+) -> Option<(Vec<f32>, usize)> {
     let ep = EdgeRefineParams::DEFAULT;
     // The detector's band half-width and where it reads each side's level.
     let s = ep.camera_span_px.max(1);
     let level_at = s + 2;
+    let line: Vec<f32> = (0..len).map(|k| depth[index(l, k)]).collect();
+    let edges = line_edges(&line, &ep, 1);
+    if edges.is_empty() {
+        return None;
+    }
+    let near = l.saturating_sub(1)..=(l + 1).min(n_lines - 1);
+    let count = near.clone().count() as f32;
+    let step = |k: usize| -> f32 {
+        let sum: f32 = (near.clone())
+            .map(|m| luminance[index(m, k + 1)] - luminance[index(m, k)])
+            .sum();
+        (sum / count).abs()
+    };
+    let mut out = line.clone();
     let mut moved = 0;
-    let mut line: Vec<f32> = vec![0.0; len];
-    for l in 0..n_lines {
-        for (k, v) in line.iter_mut().enumerate() {
-            *v = depth[index(l, k)];
-        }
-        let edges = line_edges(&line, &ep, 1);
-        if edges.is_empty() {
+    for e in edges {
+        let at = e.at as f64;
+        // Near side first (depth grows along the line): the silhouette lies before the
+        // depth edge, the fattened pixels after it.
+        let near_first = e.sign > 0;
+        let (lo, hi) = match near_first {
+            true => (at - p.reach_px, at + 1.0),
+            false => (at - 1.0, at + p.reach_px),
+        };
+        let Some(t) = strongest_step(lo, hi, len, p.min_step, step) else {
+            continue;
+        };
+        let c = at.round() as isize;
+        let (far_px, range) = match near_first {
+            true => (c + level_at as isize, (t.ceil() as isize, c + s as isize)),
+            false => (c - level_at as isize, (c - s as isize, t.floor() as isize)),
+        };
+        if far_px < 0 || far_px >= len as isize || range.0 > range.1 {
             continue;
         }
-        let near = l.saturating_sub(1)..=(l + 1).min(n_lines - 1);
-        let count = near.clone().count() as f32;
-        let step = |k: usize| -> f32 {
-            let sum: f32 = (near.clone())
-                .map(|m| luminance[index(m, k + 1)] - luminance[index(m, k)])
-                .sum();
-            (sum / count).abs()
-        };
-        let mut out = line.clone();
-        for e in edges {
-            let at = e.at as f64;
-            // Near side first (depth grows along the line): the silhouette lies before the
-            // depth edge, the fattened pixels after it.
-            let near_first = e.sign > 0;
-            let (lo, hi) = match near_first {
-                true => (at - p.reach_px, at + 1.0),
-                false => (at - 1.0, at + p.reach_px),
-            };
-            let Some(t) = strongest_step(lo, hi, len, p.min_step, step) else {
-                continue;
-            };
-            let c = at.round() as isize;
-            let (far_px, range) = match near_first {
-                true => (c + level_at as isize, (t.ceil() as isize, c + s as isize)),
-                false => (c - level_at as isize, (c - s as isize, t.floor() as isize)),
-            };
-            if far_px < 0 || far_px >= len as isize || range.0 > range.1 {
-                continue;
-            }
-            let far = line[far_px as usize];
-            if far <= 0.0 {
-                continue;
-            }
-            for k in range.0.max(0)..=range.1.min(len as isize - 1) {
-                out[k as usize] = far;
-            }
-            moved += 1;
+        let far = line[far_px as usize];
+        if far <= 0.0 {
+            continue;
         }
-        for (k, v) in out.iter().enumerate() {
-            depth[index(l, k)] = *v;
+        for k in range.0.max(0)..=range.1.min(len as isize - 1) {
+            out[k as usize] = far;
         }
+        moved += 1;
     }
-    moved
+    Some((out, moved))
 }
 
 /// Where the strongest intensity step between positions `lo` and `hi` lies on a line of `len`
