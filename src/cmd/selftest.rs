@@ -75,12 +75,12 @@ pub struct SelftestArgs {
 
 /// The selftest's stated thresholds per axis: 1.5 times the mean error per axis the default
 /// cascade reaches on the default rig with the realistic camera depth, image-guided (measured
-/// x, y, z 0.367 / 1.842 / 0.479 cm and roll, pitch, yaw 0.0771 / 0.0153 / 0.0353 deg;
+/// x, y, z 0.444 / 0.839 / 0.426 cm and roll, pitch, yaw 0.1068 / 0.0214 / 0.0590 deg;
 /// docs/results.md, "The selftest"), so that a real regression or an injected fault fails it
-/// (tests/network.rs). Twice the mean would let the LiDAR's ignored timestamps pass: they cost
-/// 1.63x in x and 1.29x in z.
-pub const SELFTEST_MAX_TRANS_CM: &str = "0.55,2.8,0.72";
-pub const SELFTEST_MAX_ROT_DEG: &str = "0.12,0.023,0.053";
+/// (tests/network.rs): the LiDAR's ignored timestamps cost 2.15x in x and 2.54x in z, the
+/// camera depth 2 px off 2.57x in x and 3.31x in pitch.
+pub const SELFTEST_MAX_TRANS_CM: &str = "0.67,1.26,0.64";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.16,0.032,0.089";
 /// The same for the passes alone, before the edge step, at twice their measured mean (x, y,
 /// z 9.816 / 7.145 / 5.315 cm, roll, pitch, yaw 0.0868 / 0.3326 / 0.1520 deg).
 pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "19.6,14.3,10.6";

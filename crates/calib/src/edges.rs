@@ -80,6 +80,10 @@ pub struct EdgeRefineParams {
     pub max_depth_m: f64,
     /// A boundary matches the nearest camera edge of its sign in its row within this, pixels.
     pub search_px: f64,
+    /// Where the search ends: the reach shrinks linearly from `search_px` in the first round
+    /// to this in the last, so that a start far off finds its edges and the end is not pulled
+    /// by edges that only a wide search reaches (None: `search_px` in every round).
+    pub final_search_px: Option<f64>,
     /// The camera's depth on the nearer side must agree with the LiDAR's within this
     /// log-ratio (the estimator's scale and warp errors fit inside).
     pub max_log_depth_ratio: f64,
@@ -121,6 +125,7 @@ impl EdgeRefineParams {
         level_fit_tolerance: 0.04,
         max_depth_m: 60.0,
         search_px: 4.0,
+        final_search_px: None,
         max_log_depth_ratio: 0.3,
         huber_px: 1.0,
         sigma_px: 1.0,
@@ -134,12 +139,15 @@ impl EdgeRefineParams {
 impl EdgeRefineParams {
     /// For passes that end decimetres off: the networks on a realistic estimator's depth
     /// (`MonoDepthErrorModel::realistic`, its boundaries image-guided:
-    /// [`crate::depth::guided`]). Chosen on `datasets/val-world` with the world cascade
-    /// (docs/results.md, "The edge step on a realistic camera depth"): the search reaches
-    /// 12 px, the prior is 5 times [`EdgeRefineParams::DEFAULT`]'s, and the column matches
-    /// weigh more (2 px).
+    /// [`crate::depth::guided`]). Chosen on `datasets/val-world` and `datasets/val-heldout`
+    /// with the world cascade (docs/results.md, "The edge step and the passes" and "The edge
+    /// step's search shrinks over its rounds"): the search reaches 12 px in the first of 20
+    /// rounds and shrinks to 3 px in the last, the prior is 5 times
+    /// [`EdgeRefineParams::DEFAULT`]'s, and the column matches weigh more (2 px).
     pub const REALISTIC: EdgeRefineParams = EdgeRefineParams {
         search_px: 12.0,
+        final_search_px: Some(3.0),
+        iterations: 20,
         prior_trans_m: [0.15, 0.0375, 0.17],
         prior_rot_deg: [0.2, 0.52, 0.32],
         column_sigma_px: 2.0,
@@ -175,6 +183,12 @@ impl EdgeRefineParams {
                     reason: format!("{v} is not a positive, finite standard deviation"),
                 });
             }
+        }
+        if let Some(v) = self.final_search_px.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(EdgeRefineError::InvalidParams {
+                field: "final_search_px",
+                reason: format!("{v} is not a finite, non-negative reach"),
+            });
         }
         Ok(())
     }
@@ -580,7 +594,15 @@ pub fn refine_with_edges(
     };
     let mut pose = *init;
     let (mut matches, mut rms, mut rounds) = (0, 0.0, 0);
-    for round in 0..p.iterations.max(1) {
+    let rounds_max = p.iterations.max(1);
+    for round in 0..rounds_max {
+        let search = match p.final_search_px {
+            Some(end) if rounds_max > 1 => {
+                let f = round as f64 / (rounds_max - 1) as f64;
+                p.search_px + (end - p.search_px) * f
+            }
+            _ => p.search_px,
+        };
         let mut h = Matrix6::zeros();
         let mut g = Vector6::zeros();
         let (mut n, mut sq) = (0usize, 0.0);
@@ -599,7 +621,7 @@ pub fn refine_with_edges(
                 if k < 0.0 {
                     continue;
                 }
-                let Some(e) = nearest(lines, k as usize, at, b.sign, p.search_px) else {
+                let Some(e) = nearest(lines, k as usize, at, b.sign, search) else {
                     continue;
                 };
                 if ((e.near_depth as f64) / x.z).ln().abs() > p.max_log_depth_ratio {
@@ -641,7 +663,9 @@ pub fn refine_with_edges(
         g += prior * xi;
         let delta = -h.cholesky().ok_or(EdgeRefineError::Singular)?.solve(&g);
         pose = Se3::exp([delta[0], delta[1], delta[2], delta[3], delta[4], delta[5]]) * pose;
-        if delta.norm() < 1e-8 {
+        // Settled, unless the reach is still shrinking: a narrower one may let go of matches.
+        let shrinking = p.final_search_px.is_some_and(|end| search > end);
+        if delta.norm() < 1e-8 && !shrinking {
             break;
         }
     }
@@ -898,6 +922,7 @@ mod tests {
             ("prior_rot_deg", "prior_rot_deg = [0.04, 0.0, 0.06]"),
             ("prior_trans_m", "prior_trans_m = [0.03, nan, 0.03]"),
             ("column_sigma_px", "column_sigma_px = -1.0"),
+            ("final_search_px", "final_search_px = -1.0"),
         ] {
             let p: EdgeRefineParams = toml::from_str(bad).unwrap();
             match p.validate() {

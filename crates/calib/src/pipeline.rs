@@ -137,7 +137,7 @@ pub struct StageTimes {
     pub camera_depth_ms: f64,
     pub network_ms: f64,
     pub pnp_ms: f64,
-    /// The depth-edge refinement, camera depth included.
+    /// The depth-edge refinement (its full-resolution camera depth is in `camera_depth_ms`).
     #[serde(default)]
     pub edge_ms: f64,
     /// Motion compensation of the sweeps for the passes (the edge step's is in `edge_ms`).
@@ -380,8 +380,18 @@ pub fn calibrate<S: FlowSource + ?Sized>(
     let mut edge = None;
     if let (Some(ep), Ok(r)) = (&opts.edge_refine, &mut result) {
         let t = Instant::now();
-        edge = Some(refine_on_edges(source, frames, r, p, ep, opts.deskew, seed));
-        times.edge_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut depth_ms = 0.0;
+        edge = Some(refine_on_edges(
+            source,
+            frames,
+            r,
+            (p, ep),
+            opts.deskew,
+            seed,
+            &mut depth_ms,
+        ));
+        times.camera_depth_ms += depth_ms;
+        times.edge_ms = t.elapsed().as_secs_f64() * 1e3 - depth_ms;
     }
     // Only the end result is bounded: the refining passes can bring back a first pass that
     // overshot.
@@ -425,20 +435,24 @@ fn within_bound(
 
 /// Refines `r` on the frames' depth edges at the camera's resolution, in place; too little
 /// edge evidence (an open highway) or no camera depth keeps the passes' estimate.
+/// `depth_ms` adds the time of the full-resolution camera depth (the estimator's map and its
+/// guided boundaries): the camera depth's share, not the step's.
 fn refine_on_edges<S: FlowSource + ?Sized>(
     source: &S,
     frames: &[&CalibFrame],
     r: &mut FrameCalibration,
-    p: &Perturbation,
-    ep: &EdgeRefineParams,
+    (p, ep): (&Perturbation, &EdgeRefineParams),
     deskew: bool,
     seed: u64,
+    depth_ms: &mut f64,
 ) -> EdgeOutcome {
     let cam = frames[0].camera;
     let evidence: Result<Vec<_>, SourceError> = (frames.iter().enumerate())
         .map(|(j, f)| {
             let model = source.edge_depth_model();
+            let t = Instant::now();
             let d = crate::sample::edge_depth(f, model, frame_seed(seed, j))?;
+            *depth_ms += t.elapsed().as_secs_f64() * 1e3;
             let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
             // Only the points: the frame's depth map is not copied for this.
             let moved = match deskew {

@@ -597,3 +597,75 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
         "{before:?} -> {guided:?}"
     );
 }
+
+/// A search that shrinks over the rounds lets go of the matches that only a wide one reaches:
+/// boundaries along a post 10 m ahead, the camera 2 px off; every third row's true edge is
+/// missing from the depth map and a same-signed edge lies 8 px to the right. A 12 px search
+/// in every round keeps those rows matched to the wrong edge and ends off to the right; one
+/// that shrinks to 4 px starts from the same wide reach and ends on the true edges.
+#[test]
+fn a_search_that_shrinks_over_the_rounds_drops_the_wrong_edges_only_a_wide_reach_finds() {
+    use unicalib_calib::edges::{
+        refine_with_edges, Along, Boundary, DepthEdges, Edge, EdgeRefineParams, FrameEdges,
+    };
+    let cam = PinholeCamera::new(200, 100, 100.0, 100.0, 99.5, 49.5).unwrap();
+    // LiDAR x forward, y left, z up; camera x right, y down, z forward.
+    let truth = Se3::from_row_major_3x4(&[
+        0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0,
+    ])
+    .unwrap();
+    // Boundaries on column 100 in rows 5..95 under the true extrinsic.
+    let boundaries: Vec<Boundary> = (5..95)
+        .map(|v| Boundary {
+            point: DVec3::new(10.0, -(100.0 - 99.5) / 10.0, -(v as f64 - 49.5) / 10.0),
+            sign: 1,
+            along: Along::Ring,
+        })
+        .collect();
+    let edge = |at: f32| Edge {
+        at,
+        sign: 1,
+        near_depth: 10.0,
+    };
+    let rows: Vec<Vec<Edge>> = (0..100)
+        .map(|v| match (5..95).contains(&v) {
+            true if v % 3 == 0 => vec![edge(108.0)],
+            true => vec![edge(100.0)],
+            false => vec![],
+        })
+        .collect();
+    let edges = DepthEdges {
+        rows,
+        cols: vec![vec![]; 200],
+    };
+    let frames = [FrameEdges {
+        boundaries: &boundaries,
+        edges: &edges,
+    }];
+    // 20 cm along the camera's x at 10 m: 2 px.
+    let init = Se3::exp([0.2, 0.0, 0.0, 0.0, 0.0, 0.0]) * truth;
+    let params = |final_search_px| EdgeRefineParams {
+        search_px: 12.0,
+        final_search_px,
+        iterations: 20,
+        // A weak prior: the matches decide.
+        prior_trans_m: [1.0; 3],
+        prior_rot_deg: [10.0; 3],
+        ..EdgeRefineParams::DEFAULT
+    };
+    // Mean column of the boundaries whose true edge is there, minus that edge's column.
+    let off = |final_search_px| {
+        let p = params(final_search_px);
+        let r = refine_with_edges(&frames, &cam, &init, &p).unwrap();
+        let u: Vec<f64> = (boundaries.iter())
+            .filter(|b| (-(b.point.z * 10.0) + 49.5).round() as i64 % 3 != 0)
+            .map(|b| cam.project(r.cam_from_lidar.transform_point(b.point), 0.5).unwrap().x)
+            .collect();
+        u.iter().sum::<f64>() / u.len() as f64 - 100.0
+    };
+    let (wide, shrinking) = (off(None), off(Some(4.0)));
+    eprintln!("columns off the true edges: 12 px every round {wide:.3}, 12 -> 4 px {shrinking:.3}");
+    // Measured: 0.500 px (the wrong rows' Huber pull balances the right rows') and 0.000 px.
+    assert!(wide > 0.25, "the wide search alone ends {wide} px off");
+    assert!(shrinking.abs() < 0.05, "the shrinking search ends {shrinking} px off");
+}
