@@ -184,7 +184,10 @@ impl EdgeRefineParams {
                 });
             }
         }
-        if let Some(v) = self.final_search_px.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+        if let Some(v) = self
+            .final_search_px
+            .filter(|v| !(v.is_finite() && *v >= 0.0))
+        {
             return Err(EdgeRefineError::InvalidParams {
                 field: "final_search_px",
                 reason: format!("{v} is not a finite, non-negative reach"),

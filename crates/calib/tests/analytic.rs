@@ -610,10 +610,9 @@ fn a_search_that_shrinks_over_the_rounds_drops_the_wrong_edges_only_a_wide_reach
     };
     let cam = PinholeCamera::new(200, 100, 100.0, 100.0, 99.5, 49.5).unwrap();
     // LiDAR x forward, y left, z up; camera x right, y down, z forward.
-    let truth = Se3::from_row_major_3x4(&[
-        0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0,
-    ])
-    .unwrap();
+    let truth =
+        Se3::from_row_major_3x4(&[0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+            .unwrap();
     // Boundaries on column 100 in rows 5..95 under the true extrinsic.
     let boundaries: Vec<Boundary> = (5..95)
         .map(|v| Boundary {
@@ -659,7 +658,11 @@ fn a_search_that_shrinks_over_the_rounds_drops_the_wrong_edges_only_a_wide_reach
         let r = refine_with_edges(&frames, &cam, &init, &p).unwrap();
         let u: Vec<f64> = (boundaries.iter())
             .filter(|b| (-(b.point.z * 10.0) + 49.5).round() as i64 % 3 != 0)
-            .map(|b| cam.project(r.cam_from_lidar.transform_point(b.point), 0.5).unwrap().x)
+            .map(|b| {
+                cam.project(r.cam_from_lidar.transform_point(b.point), 0.5)
+                    .unwrap()
+                    .x
+            })
             .collect();
         u.iter().sum::<f64>() / u.len() as f64 - 100.0
     };
@@ -667,5 +670,8 @@ fn a_search_that_shrinks_over_the_rounds_drops_the_wrong_edges_only_a_wide_reach
     eprintln!("columns off the true edges: 12 px every round {wide:.3}, 12 -> 4 px {shrinking:.3}");
     // Measured: 0.500 px (the wrong rows' Huber pull balances the right rows') and 0.000 px.
     assert!(wide > 0.25, "the wide search alone ends {wide} px off");
-    assert!(shrinking.abs() < 0.05, "the shrinking search ends {shrinking} px off");
+    assert!(
+        shrinking.abs() < 0.05,
+        "the shrinking search ends {shrinking} px off"
+    );
 }

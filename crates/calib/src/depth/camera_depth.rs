@@ -382,7 +382,7 @@ impl MonoDepthErrorModel {
             let surfaces: Vec<f32> = d.iter().map(|&v| if v > 0.0 { v } else { 0.0 }).collect();
             let far = square_pick(&surfaces, w, h, self.sky_bleed_px as usize, 0.0, f32::max);
             for (v, &f) in d.iter_mut().zip(&far) {
-                if !(*v > 0.0) {
+                if v.is_nan() || *v <= 0.0 {
                     *v = f;
                 }
             }
@@ -609,6 +609,67 @@ pub fn read_npy_2d(path: &Path) -> Result<(u32, u32, Vec<f32>), IoError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A street-like map: a far background, sky rows on top, near boxes of 1-9 px width
+    /// (some thinner than the opening), seeded.
+    fn boxes(w: usize, h: usize, seed: u64) -> Vec<f32> {
+        let mut rng = Rng::for_index(seed, 1, 2);
+        let mut d: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if i / w < h / 5 {
+                    0.0
+                } else {
+                    30.0 + (i % w) as f32 * 0.01
+                }
+            })
+            .collect();
+        for _ in 0..25 {
+            let (x0, y0) = (rng.below(w as u64) as usize, rng.below(h as u64) as usize);
+            let (bw, bh) = (1 + rng.below(9) as usize, 2 + rng.below(12) as usize);
+            let z = rng.range(3.0, 25.0) as f32;
+            for y in y0..(y0 + bh).min(h) {
+                for x in x0..(x0 + bw).min(w) {
+                    d[y * w + x] = z;
+                }
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn separable_windows_equal_the_square_and_every_thread_count_gives_the_same_map() {
+        let (w, h) = (97usize, 41usize);
+        let d = boxes(w, h, 3);
+        for r in [1usize, 3, 5] {
+            for (empty, pick) in [
+                (f32::INFINITY, f32::min as fn(f32, f32) -> f32),
+                (0.0, f32::max),
+            ] {
+                let fast = square_pick(&d, w, h, r, empty, pick);
+                for y in 0..h {
+                    for x in 0..w {
+                        let slow = window(&d, w, h, x, y, r as isize).fold(empty, pick);
+                        assert_eq!(fast[y * w + x], slow, "r {r} at ({x}, {y})");
+                    }
+                }
+            }
+        }
+        // Every preset's map is the same on 1, 2 and 3 threads.
+        for name in MonoDepthErrorModel::PRESETS {
+            let m = MonoDepthErrorModel::preset(name).unwrap();
+            let on = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                pool.install(|| m.apply(&d, w as u32, h as u32, 11, 4))
+            };
+            let one = on(1);
+            assert!(one.iter().any(|&v| v > 0.0), "{name}");
+            assert_eq!(one, on(2), "{name}");
+            assert_eq!(one, on(3), "{name}");
+        }
+    }
     #[test]
     fn perfect_model_is_identity_and_default_has_bounded_error() {
         let (w, h) = (40u32, 20u32);

@@ -283,6 +283,42 @@ mod tests {
     }
 
     #[test]
+    fn every_thread_count_moves_the_same_boundaries() {
+        // Rows of objects fattened by 0-4 px, shifted row by row, so rows and columns both
+        // have edges to move.
+        let (w, h) = (40usize, 30usize);
+        let (mut depth, mut image) = (vec![], vec![]);
+        for y in 0..h {
+            let (d, i) = scene(8.0 + (y % 7) as f32, (y % 5) as f32, y % 2 == 0);
+            depth.extend_from_slice(&d[..w]);
+            image.extend_from_slice(&i[..w]);
+        }
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut d = depth.clone();
+                let g = GuidedBoundaries::DEFAULT;
+                let moved = sharpen_boundaries(&mut d, &image, w as u32, h as u32, &g).unwrap();
+                let edges = crate::edges::DepthEdges::detect(
+                    &d,
+                    w as u32,
+                    h as u32,
+                    &EdgeRefineParams::DEFAULT,
+                )
+                .unwrap();
+                (moved, d, edges)
+            })
+        };
+        let one = on(1);
+        assert!(one.0 > 10, "{} boundaries moved", one.0);
+        assert_eq!(one, on(2));
+        assert_eq!(one, on(3));
+    }
+
+    #[test]
     fn a_fattened_foreground_goes_back_to_its_silhouette_on_either_side() {
         for near_left in [true, false] {
             let (mut d, img) = scene(17.0, 3.0, near_left);
