@@ -545,7 +545,16 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
         -0.25f64.to_radians(),
         0.1f64.to_radians(),
     ]) * cam_from_lidar;
-    let p = EdgeRefineParams::REALISTIC;
+    // The realistic preset's reach held at 12 px for 10 rounds: this scene is at half
+    // resolution (f = 240 px) and fattened by 3 px there, 9 px at the full resolution the
+    // preset's shrinking reach is set for; shrunk to 3 px here, the reach drops one side's
+    // matches, whose residuals stay offset by more than that, and biases the pan (measured:
+    // 0.31 deg and 6.7 cm guided, against 0.038 deg and 3.9 cm at 12 px; docs/results.md).
+    let p = EdgeRefineParams {
+        final_search_px: None,
+        iterations: 10,
+        ..EdgeRefineParams::REALISTIC
+    };
     let fattened = MonoDepthErrorModel {
         fatten_px: 3,
         ..MonoDepthErrorModel::perfect()
