@@ -380,16 +380,8 @@ pub fn calibrate<S: FlowSource + ?Sized>(
     let mut edge = None;
     if let (Some(ep), Ok(r)) = (&opts.edge_refine, &mut result) {
         let t = Instant::now();
-        let mut depth_ms = 0.0;
-        edge = Some(refine_on_edges(
-            source,
-            frames,
-            r,
-            (p, ep),
-            opts.deskew,
-            seed,
-            &mut depth_ms,
-        ));
+        let (outcome, depth_ms) = refine_on_edges(source, frames, r, p, ep, opts.deskew, seed);
+        edge = Some(outcome);
         times.camera_depth_ms += depth_ms;
         times.edge_ms = t.elapsed().as_secs_f64() * 1e3 - depth_ms;
     }
@@ -435,24 +427,25 @@ fn within_bound(
 
 /// Refines `r` on the frames' depth edges at the camera's resolution, in place; too little
 /// edge evidence (an open highway) or no camera depth keeps the passes' estimate.
-/// `depth_ms` adds the time of the full-resolution camera depth (the estimator's map and its
-/// guided boundaries): the camera depth's share, not the step's.
+/// Also returns the milliseconds of its full-resolution camera depth (the estimator's map and
+/// its guided boundaries): the camera depth's share, not the step's.
 fn refine_on_edges<S: FlowSource + ?Sized>(
     source: &S,
     frames: &[&CalibFrame],
     r: &mut FrameCalibration,
-    (p, ep): (&Perturbation, &EdgeRefineParams),
+    p: &Perturbation,
+    ep: &EdgeRefineParams,
     deskew: bool,
     seed: u64,
-    depth_ms: &mut f64,
-) -> EdgeOutcome {
+) -> (EdgeOutcome, f64) {
     let cam = frames[0].camera;
+    let mut depth_ms = 0.0;
     let evidence: Result<Vec<_>, SourceError> = (frames.iter().enumerate())
         .map(|(j, f)| {
             let model = source.edge_depth_model();
             let t = Instant::now();
             let d = crate::sample::edge_depth(f, model, frame_seed(seed, j))?;
-            *depth_ms += t.elapsed().as_secs_f64() * 1e3;
+            depth_ms += t.elapsed().as_secs_f64() * 1e3;
             let edges = DepthEdges::detect(&d, cam.width, cam.height, ep)?;
             // Only the points: the frame's depth map is not copied for this.
             let moved = match deskew {
@@ -474,7 +467,7 @@ fn refine_on_edges<S: FlowSource + ?Sized>(
             .collect();
         Ok(refine_with_edges(&views, &cam, &r.cam_from_lidar, ep)?)
     });
-    match refined {
+    let outcome = match refined {
         Ok(e) => {
             r.cam_from_lidar = e.cam_from_lidar;
             r.correction = e.cam_from_lidar * r.t_init.inverse();
@@ -485,5 +478,6 @@ fn refine_on_edges<S: FlowSource + ?Sized>(
             }
         }
         Err(e) => EdgeOutcome::Kept(e.to_string()),
-    }
+    };
+    (outcome, depth_ms)
 }

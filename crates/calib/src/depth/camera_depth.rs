@@ -334,25 +334,11 @@ impl MonoDepthErrorModel {
             .into_par_iter()
             .map(|i| Self::pixel_normal(seed, frame, i) as f32)
             .collect();
-        // Sums over 2r + 1 values of a row (`along_rows`) or of a column, each output row
-        // on its own (in parallel), added in the same order either way.
+        // Divided by sqrt(count), a sum of unit-variance draws keeps unit variance.
         let blur = |src: &[f32], along_rows: bool| {
-            let mut out = vec![0f32; src.len()];
-            out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-                for (x, o) in row.iter_mut().enumerate() {
-                    let (i, n) = if along_rows { (x, w) } else { (y, h) };
-                    let (lo, hi) = (i.saturating_sub(r), (i + r).min(n - 1));
-                    let s: f32 = (lo..=hi)
-                        .map(|k| match along_rows {
-                            true => src[y * w + k],
-                            false => src[k * w + x],
-                        })
-                        .sum();
-                    // Divided by sqrt(count), a sum of unit-variance draws keeps unit variance.
-                    *o = s / ((hi - lo + 1) as f32).sqrt();
-                }
-            });
-            out
+            along_lines(src, w, h, r, along_rows, |values, n| {
+                values.sum::<f32>() / (n as f32).sqrt()
+            })
         };
         let rows = blur(&white, true);
         blur(&rows, false)
@@ -424,8 +410,7 @@ fn window(
 }
 
 /// `pick` (min or max) over the square of radius `r` around each pixel, inside the image:
-/// along rows, then along columns (exact for min and max); `empty` where a row's window
-/// holds nothing (it never does: the pixel itself is in it). Output rows in parallel.
+/// along rows, then along columns (exact for min and max); `empty` is the fold's start.
 fn square_pick(
     d: &[f32],
     w: usize,
@@ -434,23 +419,38 @@ fn square_pick(
     empty: f32,
     pick: fn(f32, f32) -> f32,
 ) -> Vec<f32> {
-    let pass = |src: &[f32], along_rows: bool| -> Vec<f32> {
-        let mut out = vec![empty; src.len()];
-        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            for (x, o) in row.iter_mut().enumerate() {
-                let (i, n) = if along_rows { (x, w) } else { (y, h) };
-                let (lo, hi) = (i.saturating_sub(r), (i + r).min(n - 1));
-                *o = (lo..=hi)
-                    .map(|k| match along_rows {
-                        true => src[y * w + k],
-                        false => src[k * w + x],
-                    })
-                    .fold(empty, pick);
-            }
-        });
-        out
+    let pass = |src: &[f32], along_rows: bool| {
+        along_lines(src, w, h, r, along_rows, |values, _| {
+            values.fold(empty, pick)
+        })
     };
     pass(&pass(d, true), false)
+}
+
+/// Each pixel of a `w` x `h` map reduced from the values within `r` of it along its row
+/// (`along_rows`) or its column, inside the image, in order along the line; `reduce` also gets
+/// their count. Output rows in parallel: the same digits at any thread count.
+fn along_lines(
+    src: &[f32],
+    w: usize,
+    h: usize,
+    r: usize,
+    along_rows: bool,
+    reduce: impl Fn(&mut dyn Iterator<Item = f32>, usize) -> f32 + Sync,
+) -> Vec<f32> {
+    let mut out = vec![0f32; src.len()];
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, o) in row.iter_mut().enumerate() {
+            let (i, n) = if along_rows { (x, w) } else { (y, h) };
+            let (lo, hi) = (i.saturating_sub(r), (i + r).min(n - 1));
+            let mut values = (lo..=hi).map(|k| match along_rows {
+                true => src[y * w + k],
+                false => src[k * w + x],
+            });
+            *o = reduce(&mut values, hi - lo + 1);
+        }
+    });
+    out
 }
 
 /// A sliding `pick` (min or max) over `k` pixels of each row, the window starting at the
