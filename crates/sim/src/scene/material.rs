@@ -68,16 +68,17 @@ impl Texture {
         let y = uv.y * self.height as f32 - 0.5;
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
-        let w = self.width as i64;
-        let h = self.height as i64;
-        let at = |xi: i64, yi: i64| {
-            let xi = xi.rem_euclid(w) as usize;
-            let yi = yi.rem_euclid(h) as usize;
-            self.texels[yi * w as usize + xi]
+        let (w, h) = (self.width as i64, self.height as i64);
+        // The texture repeats: wrap the two columns and two rows once each.
+        let wrap = |i: i64, n: i64| {
+            let a = i.rem_euclid(n) as usize;
+            (a, if a + 1 == n as usize { 0 } else { a + 1 })
         };
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let top = at(x0, y0).lerp(at(x0 + 1, y0), fx);
-        let bottom = at(x0, y0 + 1).lerp(at(x0 + 1, y0 + 1), fx);
+        let ((xa, xb), (ya, yb)) = (wrap(x0 as i64, w), wrap(y0 as i64, h));
+        let row = |yi: usize| &self.texels[yi * w as usize..(yi + 1) * w as usize];
+        let (r0, r1) = (row(ya), row(yb));
+        let top = r0[xa].lerp(r0[xb], fx);
+        let bottom = r1[xa].lerp(r1[xb], fx);
         top.lerp(bottom, fy)
     }
 }

@@ -40,9 +40,40 @@ pub struct TriangleMesh {
     /// The same triangles in obvhs' precomputed (v0, edges, normal) form for fast tests.
     rt: Vec<RtTriangle>,
     attrs: Vec<TriAttr>,
+    /// What a hit's shading needs of each triangle, computed once (hits are per pixel).
+    frames: Vec<TriFrame>,
     bvh: Bvh8,
     bounds_min: Vec3A,
     bounds_max: Vec3A,
+}
+
+/// A triangle's unit normal and the dot products of its edges that barycentric weights
+/// divide by: the per-hit arithmetic of [`TriangleMesh::normal`] and
+/// [`TriangleMesh::barycentric`] without the parts that depend on the triangle alone (the
+/// same operations in the same order, so the same bits).
+#[derive(Clone, Copy, Debug)]
+struct TriFrame {
+    /// `(v1 - v0) x (v2 - v0)`, normalised (zero for a degenerate triangle).
+    normal: Vec3A,
+    /// `e0 . e0`, `e0 . e1`, `e1 . e1` and `d00 d11 - d01^2`, with e0 = v1 - v0, e1 = v2 - v0.
+    d00: f32,
+    d01: f32,
+    d11: f32,
+    den: f32,
+}
+
+impl TriFrame {
+    fn of(t: &Triangle) -> Self {
+        let (e0, e1) = (t.v1 - t.v0, t.v2 - t.v0);
+        let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+        TriFrame {
+            normal: t.compute_normal(),
+            d00,
+            d01,
+            d11,
+            den: d00 * d11 - d01 * d01,
+        }
+    }
 }
 
 /// Where a ray hit a mesh, in the mesh's own space.
@@ -77,6 +108,7 @@ impl TriangleMesh {
             .map(|&i| tris[i as usize])
             .collect();
         let rt = ordered_tris.iter().map(RtTriangle::from).collect();
+        let frames = ordered_tris.iter().map(TriFrame::of).collect();
         let bvh = Bvh8::from_cwbvh(&cwbvh, |i| ordered_tris[i as usize].aabb())?;
         let ordered_attrs = cwbvh
             .primitive_indices
@@ -94,6 +126,7 @@ impl TriangleMesh {
             tris: ordered_tris,
             rt,
             attrs: ordered_attrs,
+            frames,
             bvh,
             bounds_min: lo,
             bounds_max: hi,
@@ -111,6 +144,26 @@ impl TriangleMesh {
     }
     pub fn attr(&self, prim: u32) -> &TriAttr {
         &self.attrs[prim as usize]
+    }
+    /// The unit geometric normal of triangle `prim` (`Triangle::compute_normal`).
+    #[inline]
+    pub fn normal(&self, prim: u32) -> Vec3A {
+        self.frames[prim as usize].normal
+    }
+
+    /// Barycentric weights (for v0, v1, v2) of a point `p` in triangle `prim`'s plane;
+    /// `[1, 0, 0]` for a degenerate triangle.
+    #[inline]
+    pub fn barycentric(&self, prim: u32, p: Vec3A) -> [f32; 3] {
+        let (t, f) = (&self.tris[prim as usize], &self.frames[prim as usize]);
+        let ep = p - t.v0;
+        let (d20, d21) = (ep.dot(t.v1 - t.v0), ep.dot(t.v2 - t.v0));
+        if f.den.abs() < f32::MIN_POSITIVE {
+            return [1.0, 0.0, 0.0];
+        }
+        let v = (f.d11 * d20 - f.d01 * d21) / f.den;
+        let w = (f.d00 * d21 - f.d01 * d20) / f.den;
+        [1.0 - v - w, v, w]
     }
 
     /// Closest hit within the ray's [tmin, tmax].

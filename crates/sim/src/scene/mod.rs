@@ -562,14 +562,13 @@ impl Scene {
                 None,
             ),
         };
-        let tri = mesh.triangle(prim);
         let attr = mesh.attr(prim);
         let (local_pos, normal) = match to_world {
-            None => (position, tri.compute_normal()),
+            None => (position, mesh.normal(prim)),
             Some(i) => {
                 let inv = &state.local_from_world[i];
                 // Normals transform by the inverse transpose of the linear part.
-                let n = inv.matrix3.transpose() * tri.compute_normal();
+                let n = inv.matrix3.transpose() * mesh.normal(prim);
                 (inv.transform_point3a(position), n.normalize_or_zero())
             }
         };
@@ -578,7 +577,7 @@ impl Scene {
         } else {
             normal
         };
-        let [b0, b1, b2] = barycentric(tri, local_pos);
+        let [b0, b1, b2] = mesh.barycentric(prim, local_pos);
         let uv = attr.uv[0] * b0 + attr.uv[1] * b1 + attr.uv[2] * b2;
         Some(Hit {
             t: tmax,
@@ -710,20 +709,6 @@ impl Scene {
             .get(hit.material as usize)
             .map_or(0.2, |m| m.lidar_reflectivity)
     }
-}
-
-/// Barycentric weights of p (assumed in the triangle's plane) for v0, v1, v2.
-fn barycentric(t: &Triangle, p: Vec3A) -> [f32; 3] {
-    let (e0, e1, ep) = (t.v1 - t.v0, t.v2 - t.v0, p - t.v0);
-    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
-    let (d20, d21) = (ep.dot(e0), ep.dot(e1));
-    let den = d00 * d11 - d01 * d01;
-    if den.abs() < f32::MIN_POSITIVE {
-        return [1.0, 0.0, 0.0];
-    }
-    let v = (d11 * d20 - d01 * d21) / den;
-    let w = (d00 * d21 - d01 * d20) / den;
-    [1.0 - v - w, v, w]
 }
 
 #[cfg(test)]
