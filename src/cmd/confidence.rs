@@ -1,5 +1,5 @@
 //! `confidence fit` and `confidence check`: a confidence model (stated per-axis sigma and a
-//! verdict, `unicalib_calib::confidence`) fitted on a validation set's `eval` report, and how
+//! verdict, `unicalib_calib::confidence`) fitted on validation sets' `eval` reports, and how
 //! its statements hold up on test reports (a reliability diagram, failures flagged).
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
@@ -16,7 +16,7 @@ pub const BUNDLED_MODEL: &str = "configs/confidence.json";
 
 #[derive(Subcommand)]
 pub enum ConfidenceCommand {
-    /// Fit a confidence model on a validation set's eval report (with --flow model).
+    /// Fit a confidence model on validation sets' eval reports (with --flow model), pooled.
     Fit(FitArgs),
     /// Hold a model's stated sigma and verdict against eval reports' true errors: prints
     /// JSON, writes reliability.png and reliability.json to --out.
@@ -25,9 +25,9 @@ pub enum ConfidenceCommand {
 
 #[derive(Args)]
 pub struct FitArgs {
-    /// `eval` report.json of the validation set.
-    #[arg(long)]
-    pub report: PathBuf,
+    /// `eval` report.json files of validation sets (pooled).
+    #[arg(long, required = true, num_args = 1..)]
+    pub report: Vec<PathBuf>,
     /// Where the model goes.
     #[arg(long, default_value = BUNDLED_MODEL)]
     pub out: PathBuf,
@@ -117,13 +117,12 @@ fn fit(a: &FitArgs) -> Result<()> {
     if !(a.bad_rot_deg > 0.0 && a.bad_trans_cm > 0.0) {
         bail!("--bad-rot-deg and --bad-trans-cm must be positive");
     }
-    let o = outcomes(&a.report)?;
-    let m = ConfidenceModel::fit(
-        &o,
-        a.bad_rot_deg,
-        a.bad_trans_cm,
-        &a.report.display().to_string(),
-    )?;
+    let mut o = vec![];
+    for r in &a.report {
+        o.extend(outcomes(r)?);
+    }
+    let names: Vec<String> = a.report.iter().map(|r| r.display().to_string()).collect();
+    let m = ConfidenceModel::fit(&o, a.bad_rot_deg, a.bad_trans_cm, &names.join(", "))?;
     let json = serde_json::to_string_pretty(&m)? + "\n";
     write_atomic(&a.out, json.as_bytes())?;
     let r = reliability(&o, &m);
