@@ -158,8 +158,9 @@ fn lidar_geometry_hits(
         .map(|block| {
             let mut hints = vec![crate::scene::RayHint::default(); lidar.rings()];
             let mut hits = 0;
-            for col in block * per_block..((block + 1) * per_block).min(columns) {
-                for (ring, hint) in hints.iter_mut().enumerate() {
+            // Ring by ring along the block, as `scan_lidar` casts.
+            for (ring, hint) in hints.iter_mut().enumerate() {
+                for col in block * per_block..((block + 1) * per_block).min(columns) {
                     let dir = pose.transform_vector3a(lidar.generate_ray(ring, col));
                     let ray = obvhs::ray::Ray::new(pose.translation, dir, 0.0, max_range);
                     hits += scene.closest_distance_hinted(&ray, state, hint).is_some() as usize;

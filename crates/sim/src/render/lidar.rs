@@ -38,29 +38,37 @@ where
     let (min_r, max_r) = (p.min_range as f32, p.max_range as f32);
     let jitter_sigma = p.azimuth_jitter_deg.to_radians();
     let shadow = ego.map(|(body, vehicle_from_lidar)| body.for_rays(&vehicle_from_lidar));
-    // Columns in fixed blocks, each walked in order by one thread with one hint per beam: a
-    // beam's consecutive rays hit the same surfaces. Fixed blocks keep output thread-independent.
+    // Columns in fixed blocks, each cast by one thread, ring by ring along the block with one
+    // hint per beam: a beam's consecutive rays hit the same surfaces, and rays neighbouring in
+    // azimuth walk the same part of the tree, which stays in cache (the tree of a large scene
+    // does not). The points come out column by column, as the sensor fires them. Fixed blocks
+    // keep output thread-independent.
     let n_columns = lidar.columns();
     let blocks: Vec<Vec<LidarPoint>> = (0..n_columns.div_ceil(COLUMNS_PER_BLOCK))
         .into_par_iter()
         .map(|block| {
             let first = block * COLUMNS_PER_BLOCK;
-            let mut hints = vec![RayHint::default(); rings];
-            let mut out = Vec::with_capacity(COLUMNS_PER_BLOCK as usize * rings);
-            for col in first..(first + COLUMNS_PER_BLOCK).min(n_columns) {
-                let dt = lidar.column_time(col);
-                let t = sweep_start + dt;
-                let state = scene.state_at(t);
-                let pose = world_from_lidar(t).to_affine_f32();
-                let jitter = if jitter_sigma > 0.0 {
-                    let a = jitter_sigma
-                        * Rng::for_index(seed ^ STREAM_JITTER, frame, col as u64).normal();
-                    (a.cos() as f32, a.sin() as f32)
-                } else {
-                    (1.0, 0.0)
-                };
-                for (ring, hint) in hints.iter_mut().enumerate() {
-                    let (o_local, d_local) = lidar.firing(ring, col, jitter);
+            // Each column's time, scene state, sensor pose and azimuth jitter.
+            let columns: Vec<_> = (first..(first + COLUMNS_PER_BLOCK).min(n_columns))
+                .map(|col| {
+                    let dt = lidar.column_time(col);
+                    let t = sweep_start + dt;
+                    let jitter = if jitter_sigma > 0.0 {
+                        let a = jitter_sigma
+                            * Rng::for_index(seed ^ STREAM_JITTER, frame, col as u64).normal();
+                        (a.cos() as f32, a.sin() as f32)
+                    } else {
+                        (1.0, 0.0)
+                    };
+                    let pose = world_from_lidar(t).to_affine_f32();
+                    (col, dt, scene.state_at(t), pose, jitter)
+                })
+                .collect();
+            let mut slots = vec![None; columns.len() * rings];
+            for ring in 0..rings {
+                let mut hint = RayHint::default();
+                for (i, (col, dt, state, pose, jitter)) in columns.iter().enumerate() {
+                    let (o_local, d_local) = lidar.firing(ring, *col, *jitter);
                     let origin = pose.transform_point3a(o_local);
                     let dir = pose.transform_vector3a(d_local);
                     // The ego body hides what lies behind it.
@@ -71,30 +79,30 @@ where
                     let mut rng = Rng::for_index(
                         seed ^ STREAM_LIDAR,
                         frame,
-                        col as u64 * rings as u64 + ring as u64,
+                        *col as u64 * rings as u64 + ring as u64,
                     );
-                    let (range_true, signal, instance) =
-                        match scene.closest_hit_hinted(&ray, &state, hint) {
-                            Some(hit) => {
-                                if hit.t < min_r {
-                                    continue;
-                                }
-                                let cos_inc = -hit.normal.dot(dir);
-                                let signal =
-                                    lidar.signal(scene.lidar_reflectivity(&hit), cos_inc, hit.t);
-                                if rng.uniform() < lidar.dropout_probability(signal) {
-                                    continue;
-                                }
-                                (hit.t, signal, hit.instance_id)
+                    let hit = scene.closest_hit_hinted(&ray, state, &mut hint);
+                    let (range_true, signal, instance) = match hit {
+                        Some(hit) => {
+                            if hit.t < min_r {
+                                continue;
                             }
-                            None => match body_t {
-                                // A ray that reaches the body returns off it now and then.
-                                Some((t_body, prob)) if t_body >= min_r && rng.uniform() < prob => {
-                                    (t_body, lidar.signal(0.5, 0.5, t_body), 0)
-                                }
-                                _ => continue,
-                            },
-                        };
+                            let cos_inc = -hit.normal.dot(dir);
+                            let signal =
+                                lidar.signal(scene.lidar_reflectivity(&hit), cos_inc, hit.t);
+                            if rng.uniform() < lidar.dropout_probability(signal) {
+                                continue;
+                            }
+                            (hit.t, signal, hit.instance_id)
+                        }
+                        None => match body_t {
+                            // A ray that reaches the body returns off it now and then.
+                            Some((t_body, prob)) if t_body >= min_r && rng.uniform() < prob => {
+                                (t_body, lidar.signal(0.5, 0.5, t_body), 0)
+                            }
+                            _ => continue,
+                        },
+                    };
                     let range = range_true + (p.range_noise_sigma * rng.normal()) as f32;
                     // Drawn after the range noise, so the other draws stay what they are.
                     let speckle = if p.intensity_noise > 0.0 {
@@ -107,18 +115,18 @@ where
                         continue;
                     }
                     let q = o_local + d_local * range;
-                    out.push(LidarPoint {
+                    slots[i * rings + ring] = Some(LidarPoint {
                         x: q.x,
                         y: q.y,
                         z: q.z,
                         intensity,
                         ring: ring as u16,
-                        time: dt as f32,
+                        time: *dt as f32,
                         instance,
                     });
                 }
             }
-            out
+            slots.into_iter().flatten().collect()
         })
         .collect();
     LidarScan {
