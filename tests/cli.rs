@@ -881,7 +881,7 @@ fn every_command_refuses_a_frame_whose_files_disagree() {
 /// tests/data/confidence_report.json), then `confidence check` with what it fitted: on the
 /// data it was fitted on, about 68% of the errors lie within the stated 1-sigma (the scales
 /// are set so that half lie within 0.674 sigma) and the verdict flags at least 90% of the bad
-/// calibrations. A report without evidence is a clear error.
+/// calibrations. Several reports pool. A report without evidence is a clear error.
 #[test]
 fn a_confidence_model_fitted_on_a_report_states_calibrated_sigmas() {
     let dir = tempfile::tempdir().unwrap();
@@ -899,6 +899,31 @@ fn a_confidence_model_fitted_on_a_report_states_calibrated_sigmas() {
         dir.path(),
     );
     assert!(m["scale"]["rot_deg"][0].as_f64().unwrap() > 1.0, "{m}");
+    // Reports pool: the same report twice is twice the calibrations, the same medians.
+    let r1 = report.to_str().unwrap();
+    let out = unicalib(
+        &[
+            "confidence",
+            "fit",
+            "--report",
+            r1,
+            r1,
+            "--out",
+            "twice.json",
+        ],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    let samples: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let n = samples["samples"].as_array().unwrap().len();
+    assert!(
+        out.status.success() && err.contains(&format!("fitted on {} calibrations", 2 * n)),
+        "{err}"
+    );
+    let twice: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(twice["scale"], m["scale"]);
+    assert_eq!(twice["fitted_on"].as_str().unwrap(), format!("{r1}, {r1}"));
     let r = unicalib_json(
         &[
             "confidence",
