@@ -79,9 +79,10 @@ def main():
         print(f"| {name} | {what} | {det} | {delay} | {placed} | {s['false_alarms']} | {before} | {fe[0]:.3f} / {fe[1]:.2f} |")
     n_changes = sum(1 for r in rows if r[2]["changes"])
     print()
-    print(f"changes detected {n_changes - missed} of {n_changes}; mean delay "
-          f"{(sum(delays) / len(delays)) if delays else float('nan'):.2f} s (max {max(delays) if delays else float('nan'):.1f}); "
-          f"false alarms {fa:.0f} in {total_s:.0f} s of driving ({3600 * fa / total_s if total_s else float('nan'):.0f} per hour)")
+    delay = f"mean delay {sum(delays) / len(delays):.2f} s (max {max(delays):.1f})" if delays else "no delay (none detected)"
+    rate = f"{3600 * fa / total_s:.0f} per hour" if total_s else "no driving"
+    print(f"changes detected {n_changes - missed} of {n_changes}; {delay}; "
+          f"false alarms {fa:.0f} in {total_s:.0f} s of driving ({rate})")
 
 
 if __name__ == "__main__":
