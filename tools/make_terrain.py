@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """A large-scene anchor for `unicalib bench render` and `tools/bench_embree.py`: a rolling
-terrain of about a million triangles (docs/benchmarks.md, "A million triangles").
+terrain of about a million triangles (docs/benchmarks.md, "On the AVX-512 machine, and a
+million triangles").
 
     python3 tools/make_terrain.py /tmp/terrain/terrain.gltf [cells_x cells_y]
 
