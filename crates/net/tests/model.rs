@@ -103,8 +103,11 @@ fn forward_returns_every_iteration_at_full_resolution() {
         let alone = net.forward_last(&one(i), 3);
         let diff = (alone.flow - last.flow.narrow(0, i, 1)).abs().max();
         let scale = alone_max(&last.flow);
+        // Rounding only: libtorch may pick other kernels (and reduction orders) for another
+        // batch size or thread count, a few 1e-6 of the flow's scale (1.1e-5 seen with the
+        // suite's tests running side by side); a sample mixed with another is off by O(1).
         assert!(
-            diff.double_value(&[]) < 1e-5 * scale,
+            diff.double_value(&[]) < 1e-4 * scale,
             "sample {i}: {diff:?} of {scale}"
         );
     }

@@ -2,6 +2,7 @@
 use crate::render::camera::{area_depth, render_depth, AreaDepthParams};
 use crate::render::{render_camera, scan_rig, CameraRenderOptions, Lighting};
 use crate::rig_file::RigFile;
+use crate::scene::{RayHint, PACKET};
 use serde::Serialize;
 use std::time::Instant;
 use unicalib_core::timing::median;
@@ -140,8 +141,8 @@ pub fn bench_render(
     })
 }
 
-/// Casts a sweep's rays from one pose, in the sweep's block and beam order with one hint per
-/// beam (as `scan_lidar` walks them), and counts the hits.
+/// Casts a sweep's rays from one pose, in the sweep's blocks, beams and packets with hints per
+/// beam and lane (as `scan_lidar` walks them), and counts the hits.
 fn lidar_geometry_hits(
     scene: &crate::scene::Scene,
     lidar: &unicalib_core::sensor::SpinningLidar,
@@ -156,14 +157,23 @@ fn lidar_geometry_hits(
     (0..columns.div_ceil(per_block))
         .into_par_iter()
         .map(|block| {
-            let mut hints = vec![crate::scene::RayHint::default(); lidar.rings()];
             let mut hits = 0;
-            // Ring by ring along the block, as `scan_lidar` casts.
-            for (ring, hint) in hints.iter_mut().enumerate() {
-                for col in block * per_block..((block + 1) * per_block).min(columns) {
-                    let dir = pose.transform_vector3a(lidar.generate_ray(ring, col));
-                    let ray = obvhs::ray::Ray::new(pose.translation, dir, 0.0, max_range);
-                    hits += scene.closest_distance_hinted(&ray, state, hint).is_some() as usize;
+            let cols: Vec<u32> =
+                (block * per_block..((block + 1) * per_block).min(columns)).collect();
+            let states = [state; PACKET];
+            // Ring by ring along the block, a packet of neighbouring columns at a time, as
+            // `scan_lidar` casts.
+            for ring in 0..lidar.rings() {
+                let mut hints = [RayHint::default(); PACKET];
+                for packet in cols.chunks(PACKET) {
+                    let rays = std::array::from_fn(|k| {
+                        let col = packet[k.min(packet.len() - 1)];
+                        let dir = pose.transform_vector3a(lidar.generate_ray(ring, col));
+                        obvhs::ray::Ray::new(pose.translation, dir, 0.0, max_range)
+                    });
+                    let found =
+                        scene.closest_distance_packet(&rays, packet.len(), &states, &mut hints);
+                    hits += found.iter().flatten().count();
                 }
             }
             hits

@@ -1,10 +1,11 @@
 //! Camera rendering: RGB (base colour x sun + sky, with shadow rays), planar depth and an
-//! instance mask, one image row per parallel task. The primary ray of every pixel goes
-//! through its centre; extra anti-aliasing samples are jittered by a hash of (seed, pixel,
-//! sample), so the output is bit-identical whatever the thread count.
+//! instance mask, one image row per parallel task, its primary rays cast in packets of
+//! neighbouring pixels. The primary ray of every pixel goes through its centre; extra
+//! anti-aliasing samples are jittered by a hash of (seed, pixel, sample), so the output is
+//! bit-identical whatever the thread count.
 use crate::render::imaging::Imaging;
 use crate::scene::material::linear_to_srgb8;
-use crate::scene::{RayHint, Scene, SceneState};
+use crate::scene::{RayHint, Scene, SceneState, PACKET};
 use glam::{Vec3, Vec3A};
 use obvhs::ray::Ray;
 use rayon::prelude::*;
@@ -159,40 +160,53 @@ pub fn render_camera_moving(
         .zip(instance.par_chunks_mut(w))
         .enumerate()
         .for_each(|(row, ((rgb_row, depth_row), inst_row))| {
-            // Walked left to right by one thread: neighbours share surfaces and occluders.
-            let (mut primary_hint, mut shadow_hint) = (RayHint::default(), RayHint::default());
-            for col in 0..w {
-                let pixel = (row * w + col) as u64;
-                let mut color = Vec3::ZERO;
-                for s in 0..spp {
-                    let (du, dv) = if s == 0 {
-                        (0.0, 0.0)
-                    } else {
-                        let mut r = Rng::for_index(seed, s as u64, pixel);
-                        (r.uniform() - 0.5, r.uniform() - 0.5)
-                    };
-                    let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
-                    let pose = &poses[s as usize];
-                    let dir = pose.transform_vector3a(d_cam);
-                    let ray = Ray::new(pose.translation, dir, 0.0, options.max_depth);
-                    match scene.closest_hit_hinted(&ray, state, &mut primary_hint) {
-                        Some(hit) => {
-                            if s == 0 {
-                                depth_row[col] = hit.t; // direction has camera z = 1
-                                inst_row[col] = hit.instance_id;
+            // Walked left to right by one thread, a packet of neighbouring pixels at a time
+            // (one per sample index): neighbours share nodes, surfaces and occluders.
+            let mut primary_hints = vec![[RayHint::default(); PACKET]; spp as usize];
+            let mut shadow_hint = RayHint::default();
+            let states = [state; PACKET];
+            for first in (0..w).step_by(PACKET) {
+                let lanes = PACKET.min(w - first);
+                let mut color = [Vec3::ZERO; PACKET];
+                for (s, hints) in primary_hints.iter_mut().enumerate() {
+                    let pose = &poses[s];
+                    let rays: [Ray; PACKET] = std::array::from_fn(|k| {
+                        let col = first + k.min(lanes - 1);
+                        let (du, dv) = if s == 0 {
+                            (0.0, 0.0)
+                        } else {
+                            let mut r = Rng::for_index(seed, s as u64, (row * w + col) as u64);
+                            (r.uniform() - 0.5, r.uniform() - 0.5)
+                        };
+                        let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
+                        let dir = pose.transform_vector3a(d_cam);
+                        Ray::new(pose.translation, dir, 0.0, options.max_depth)
+                    });
+                    let hits = scene.closest_hit_packet(&rays, lanes, &states, hints);
+                    for (k, hit) in hits.iter().enumerate().take(lanes) {
+                        let ray = &rays[k];
+                        match hit {
+                            Some(hit) => {
+                                if s == 0 {
+                                    depth_row[first + k] = hit.t; // direction has camera z = 1
+                                    inst_row[first + k] = hit.instance_id;
+                                }
+                                color[k] +=
+                                    shade(scene, state, hit, ray, sun, lighting, &mut shadow_hint);
                             }
-                            color +=
-                                shade(scene, state, &hit, &ray, sun, lighting, &mut shadow_hint);
+                            None => color[k] += sky(ray.direction, lighting),
                         }
-                        None => color += sky(dir, lighting),
                     }
                 }
-                let c = color / spp as f32;
-                let (x, y) = (col as f32 - half_w, row as f32 - half_h);
-                let r2 = (x * x + y * y) * inv_corner2;
-                let mut noise = Imaging::rng(seed, pixel);
-                rgb_row[col] =
-                    [c.x, c.y, c.z].map(|v| linear_to_srgb8(imaging.record(v, r2, &mut noise)));
+                for (k, color) in color.iter().enumerate().take(lanes) {
+                    let col = first + k;
+                    let c = *color / spp as f32;
+                    let (x, y) = (col as f32 - half_w, row as f32 - half_h);
+                    let r2 = (x * x + y * y) * inv_corner2;
+                    let mut noise = Imaging::rng(seed, (row * w + col) as u64);
+                    rgb_row[col] =
+                        [c.x, c.y, c.z].map(|v| linear_to_srgb8(imaging.record(v, r2, &mut noise)));
+                }
             }
         });
     let depth_area = (options.area_depth_grid > 0).then(|| {
@@ -234,12 +248,20 @@ pub fn render_depth(
     let origin = pose.translation;
     let mut depth = vec![0f32; w * h];
     depth.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
-        let mut hint = RayHint::default();
-        for (col, d) in out.iter_mut().enumerate() {
-            let dir = pose.transform_vector3a(camera.generate_ray(col as f64, row as f64));
-            let ray = Ray::new(origin, dir, 0.0, max_depth);
-            if let Some(t) = scene.closest_distance_hinted(&ray, state, &mut hint) {
-                *d = t;
+        let mut hints = [RayHint::default(); PACKET];
+        let states = [state; PACKET];
+        for (p, chunk) in out.chunks_mut(PACKET).enumerate() {
+            let lanes = chunk.len();
+            let rays = std::array::from_fn(|k| {
+                let col = p * PACKET + k.min(lanes - 1);
+                let dir = pose.transform_vector3a(camera.generate_ray(col as f64, row as f64));
+                Ray::new(origin, dir, 0.0, max_depth)
+            });
+            let found = scene.closest_distance_packet(&rays, lanes, &states, &mut hints);
+            for (d, t) in chunk.iter_mut().zip(found) {
+                if let Some(t) = t {
+                    *d = t;
+                }
             }
         }
     });
@@ -291,12 +313,17 @@ pub(crate) fn area_depth(
     let origin = pose.translation;
     let n = p.grid.max(1);
     let offsets: Vec<f64> = (0..n).map(|i| (i as f64 + 0.5) / n as f64 - 0.5).collect();
+    let sub: Vec<(f64, f64)> = offsets
+        .iter()
+        .flat_map(|&dv| offsets.iter().map(move |&du| (du, dv)))
+        .collect();
     let jump = |a: f32, b: f32| (a > 0.0) != (b > 0.0) || (a - b).abs() > p.jump * a.min(b);
     let mut out = point_depth.to_vec();
     out.par_chunks_mut(w)
         .enumerate()
         .for_each(|(row, out_row)| {
-            let mut hint = RayHint::default();
+            let mut hints = [RayHint::default(); PACKET];
+            let states = [state; PACKET];
             let at = |c: usize, r: usize| point_depth[r * w + c];
             for (col, d) in out_row.iter_mut().enumerate() {
                 let centre = at(col, row);
@@ -307,15 +334,19 @@ pub(crate) fn area_depth(
                 if !edge {
                     continue;
                 }
+                // The sub-rays row by row, a packet at a time; summed in that order.
                 let (mut sum, mut hits) = (0.0f64, 0u32);
-                for &dv in &offsets {
-                    for &du in &offsets {
+                for first in (0..sub.len()).step_by(PACKET) {
+                    let lanes = PACKET.min(sub.len() - first);
+                    let rays = std::array::from_fn(|k| {
+                        let (du, dv) = sub[first + k.min(lanes - 1)];
                         let d_cam = camera.generate_ray(col as f64 + du, row as f64 + dv);
-                        let ray = Ray::new(origin, pose.transform_vector3a(d_cam), 0.0, max_depth);
-                        if let Some(t) = scene.closest_distance_hinted(&ray, state, &mut hint) {
-                            sum += t as f64; // direction has camera z = 1
-                            hits += 1;
-                        }
+                        Ray::new(origin, pose.transform_vector3a(d_cam), 0.0, max_depth)
+                    });
+                    let found = scene.closest_distance_packet(&rays, lanes, &states, &mut hints);
+                    for t in found.into_iter().flatten() {
+                        sum += t as f64; // direction has camera z = 1
+                        hits += 1;
                     }
                 }
                 *d = if hits == 0 {

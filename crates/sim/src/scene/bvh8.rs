@@ -10,11 +10,22 @@
 //! targets without AVX and checks the vector one), and to visit hit children by their entry
 //! distance, so a closest-hit query finds its hit early and culls the rest (as Embree does).
 //!
+//! Coherent rays (an image row's pixels, a LiDAR ring's neighbouring columns) are walked
+//! as packets of [`PACKET`]: the walk down a tree of a million triangles is a chain of
+//! dependent node fetches and branches, and a packet shares one chain among rays that mostly
+//! take the same path, testing each node for each of its rays (1.2-1.3x the rays per second
+//! on the terrain of `tools/make_terrain.py`, `docs/benchmarks.md`).
+//!
 //! Like obvhs' trees this one knows nothing of primitives: queries take the intersection as a
-//! closure of (ray with the current `tmax`, primitive index). The slab test is pbrt's robust
-//! one and boxes are padded by 0.1 mm, so rounding never culls a triangle that the ray hits:
-//! a query finds what a loop over all the triangles finds.
+//! closure of (ray with the current `tmax`, primitive index), or for a packet (primitive,
+//! lanes, their `tmax`). The slab test is pbrt's robust one and boxes are padded by 0.1 mm,
+//! so rounding never culls a triangle that the ray hits: a query finds what a loop over all
+//! the triangles finds, and of hits at exactly the same distance (coplanar decals) the lowest
+//! primitive index, whatever the order of the walk, the hint or the packet.
 use obvhs::{aabb::Aabb, cwbvh::CwBvh, ray::Ray};
+
+/// The most rays [`Bvh8::closest_hit_packet`] walks together.
+pub const PACKET: usize = 8;
 
 /// An unused child slot. Its box is empty (min +inf, max -inf), so the slab test never passes.
 const EMPTY: u32 = u32::MAX;
@@ -98,6 +109,35 @@ impl RaySlabs {
         }
     }
 
+    /// [`RaySlabs::test`] that lowers `near[c]` to this ray's entry distance of each child
+    /// it meets, and returns the mask of those.
+    #[inline(always)]
+    fn test_merge(&self, node: &Node8, tmax: f32, near: &mut [f32; 8]) -> u32 {
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+        {
+            // SAFETY: the target has AVX (checked at compile time).
+            unsafe {
+                use std::arch::x86_64::*;
+                let (tnear, hit) = self.test_avx_vec(node, tmax);
+                let inf = _mm256_set1_ps(f32::INFINITY);
+                let n = _mm256_loadu_ps(near.as_ptr());
+                let n = _mm256_min_ps(n, _mm256_blendv_ps(inf, tnear, hit));
+                _mm256_storeu_ps(near.as_mut_ptr(), n);
+                _mm256_movemask_ps(hit) as u32
+            }
+        }
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+        {
+            let (tnear, hit) = self.test_portable(node, tmax);
+            for c in 0..8 {
+                if hit & (1 << c) != 0 {
+                    near[c] = near[c].min(tnear[c]);
+                }
+            }
+            hit
+        }
+    }
+
     /// The same test one lane at a time; the reference for the vector one.
     #[allow(dead_code)]
     #[inline(always)]
@@ -123,6 +163,21 @@ impl RaySlabs {
     #[inline(always)]
     unsafe fn test_avx(&self, node: &Node8, tmax: f32) -> ([f32; 8], u32) {
         use std::arch::x86_64::*;
+        let (tnear, hit) = self.test_avx_vec(node, tmax);
+        let mut out = [0f32; 8];
+        _mm256_storeu_ps(out.as_mut_ptr(), tnear);
+        (out, _mm256_movemask_ps(hit) as u32)
+    }
+
+    /// Entry distances and the hit lanes (all bits set) as vectors.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    #[inline(always)]
+    unsafe fn test_avx_vec(
+        &self,
+        node: &Node8,
+        tmax: f32,
+    ) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+        use std::arch::x86_64::*;
         let mut tnear = _mm256_set1_ps(self.tmin);
         let mut tfar = _mm256_set1_ps(tmax);
         for axis in 0..3 {
@@ -135,9 +190,7 @@ impl RaySlabs {
             tfar = _mm256_min_ps(tfar, _mm256_mul_ps(_mm256_sub_ps(far, o), inv));
         }
         let hit = _mm256_cmp_ps::<_CMP_LE_OQ>(tnear, _mm256_mul_ps(tfar, _mm256_set1_ps(ROBUST)));
-        let mut out = [0f32; 8];
-        _mm256_storeu_ps(out.as_mut_ptr(), tnear);
-        (out, _mm256_movemask_ps(hit) as u32)
+        (tnear, hit)
     }
 }
 
@@ -145,13 +198,13 @@ impl RaySlabs {
 /// Uninitialised until pushed: zeroing 1 KiB per ray would cost more than a short query
 /// (with `len` beside the array, LLVM merges the two into one memset).
 #[repr(C)]
-struct TraversalStack {
+struct TraversalStack<E = (u32, f32)> {
     len: usize,
-    spill: Vec<(u32, f32)>,
-    inline: std::mem::MaybeUninit<[(u32, f32); INLINE_STACK]>,
+    spill: Vec<E>,
+    inline: std::mem::MaybeUninit<[E; INLINE_STACK]>,
 }
 
-impl TraversalStack {
+impl<E: Copy> TraversalStack<E> {
     #[inline(always)]
     fn new() -> Self {
         TraversalStack {
@@ -161,21 +214,17 @@ impl TraversalStack {
         }
     }
     #[inline(always)]
-    fn push(&mut self, e: (u32, f32)) {
+    fn push(&mut self, e: E) {
         if self.len < INLINE_STACK {
             // SAFETY: len < INLINE_STACK, inside the array.
-            unsafe {
-                (self.inline.as_mut_ptr() as *mut (u32, f32))
-                    .add(self.len)
-                    .write(e)
-            };
+            unsafe { (self.inline.as_mut_ptr() as *mut E).add(self.len).write(e) };
             self.len += 1;
         } else {
             self.spill.push(e);
         }
     }
     #[inline(always)]
-    fn pop(&mut self) -> Option<(u32, f32)> {
+    fn pop(&mut self) -> Option<E> {
         if let Some(e) = self.spill.pop() {
             return Some(e);
         }
@@ -184,11 +233,7 @@ impl TraversalStack {
         }
         self.len -= 1;
         // SAFETY: entries below `len` were written by `push`.
-        Some(unsafe {
-            (self.inline.as_ptr() as *const (u32, f32))
-                .add(self.len)
-                .read()
-        })
+        Some(unsafe { (self.inline.as_ptr() as *const E).add(self.len).read() })
     }
 }
 
@@ -250,11 +295,28 @@ impl Bvh8 {
     pub fn closest_hit(
         &self,
         ray: &Ray,
+        intersect: impl FnMut(&Ray, u32) -> f32,
+    ) -> Option<(f32, u32)> {
+        self.closest_hit_from(ray, None, intersect)
+    }
+
+    /// [`Bvh8::closest_hit`] given a hit already known (`start`, within the ray's range):
+    /// only what lies no farther is searched. Of hits at exactly the same distance the lowest
+    /// primitive index wins, so the answer does not depend on the order of the walk, the
+    /// start, or the packet a ray is cast in.
+    #[inline]
+    pub fn closest_hit_from(
+        &self,
+        ray: &Ray,
+        start: Option<(f32, u32)>,
         mut intersect: impl FnMut(&Ray, u32) -> f32,
     ) -> Option<(f32, u32)> {
         let slabs = RaySlabs::new(ray);
         let mut bounded = *ray;
-        let mut best = None;
+        let mut best = start;
+        if let Some((t, _)) = start {
+            bounded.tmax = t;
+        }
         let mut stack = TraversalStack::new();
         let mut current = 0u32;
         loop {
@@ -262,7 +324,7 @@ impl Bvh8 {
                 let (first, count) = leaf_range(current);
                 for prim in first..first + count {
                     let t = intersect(&bounded, prim);
-                    if t < bounded.tmax {
+                    if nearer(t, prim, bounded.tmax, best) {
                         bounded.tmax = t;
                         best = Some((t, prim));
                     }
@@ -280,6 +342,120 @@ impl Bvh8 {
                         break;
                     }
                     Some(_) => {}
+                }
+            }
+        }
+    }
+
+    /// Closest hits of a packet of coherent rays (neighbours in an image row or a LiDAR
+    /// ring), those of `rays` whose bits are set in `lanes`, walked together, each from its
+    /// `start` as in [`Bvh8::closest_hit_from`]: each node is fetched once for
+    /// the rays that reach it and tested for each of them, and a child is entered with the
+    /// rays whose own test it passed (so a node's fetch and the branches on its result are
+    /// shared where rays agree, which they mostly do near the root). Each ray's answer (slot
+    /// k for `rays[k]`) is the one it gets alone (ties go to the lowest index, as
+    /// there); the other slots are `None`. `intersect(prim, active, tmax)` gives the hit
+    /// distance of primitive `prim` for each lane set in `active` (ray k's range ending at
+    /// `tmax[k]`), infinity for a miss; the other lanes are not read.
+    #[inline(always)]
+    pub fn closest_hit_packet(
+        &self,
+        rays: &[Ray; PACKET],
+        lanes: u32,
+        start: &[Option<(f32, u32)>; PACKET],
+        mut intersect: impl FnMut(u32, u32, &[f32; PACKET]) -> [f32; PACKET],
+    ) -> [Option<(f32, u32)>; PACKET] {
+        debug_assert!(lanes < 1 << PACKET, "a lane mask of {PACKET} bits");
+        let slabs: [RaySlabs; PACKET] = std::array::from_fn(|r| RaySlabs::new(&rays[r]));
+        let mut tmax: [f32; PACKET] = std::array::from_fn(|r| rays[r].tmax);
+        let mut best = [None; PACKET];
+        for k in 0..PACKET {
+            if let Some((t, _)) = start[k].filter(|_| lanes & (1 << k) != 0) {
+                tmax[k] = t;
+                best[k] = start[k];
+            }
+        }
+        if lanes == 0 {
+            return best;
+        }
+        let mut stack: TraversalStack<(u32, u32, f32)> = TraversalStack::new();
+        let (mut current, mut active) = (0u32, lanes);
+        loop {
+            if current & LEAF != 0 {
+                let (first, count) = leaf_range(current);
+                for prim in first..first + count {
+                    let t = intersect(prim, active, &tmax);
+                    let mut m = active;
+                    while m != 0 {
+                        let r = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if nearer(t[r], prim, tmax[r], best[r]) {
+                            tmax[r] = t[r];
+                            best[r] = Some((t[r], prim));
+                        }
+                    }
+                }
+            } else {
+                let node = &self.nodes[current as usize];
+                // Byte r of `by_ray`: the children ray r meets; `near`: each child's nearest
+                // entry among those rays.
+                let mut by_ray = 0u64;
+                let mut near = [f32::INFINITY; 8];
+                let mut m = active;
+                while m != 0 {
+                    let r = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let hit = slabs[r].test_merge(node, tmax[r], &mut near);
+                    by_ray |= (hit as u64) << (8 * r);
+                }
+                // Byte c: the rays that meet child c.
+                let by_child = transpose_bits8x8(by_ray);
+                let mut any = 0u32;
+                for c in 0..8 {
+                    any |= (((by_child >> (8 * c)) & 0xff != 0) as u32) << c;
+                }
+                if any != 0 {
+                    // Nearest child next, the others pushed farthest first.
+                    let mut hits = [(0u32, 0u32, 0f32); 8];
+                    let mut n = 0;
+                    while any != 0 {
+                        let c = any.trailing_zeros() as usize;
+                        any &= any - 1;
+                        let e = (
+                            node.child[c],
+                            ((by_child >> (8 * c)) & 0xff) as u32,
+                            near[c],
+                        );
+                        let mut j = n;
+                        while j > 0 && hits[j - 1].2 < e.2 {
+                            hits[j] = hits[j - 1];
+                            j -= 1;
+                        }
+                        hits[j] = e;
+                        n += 1;
+                    }
+                    for &e in &hits[..n - 1] {
+                        stack.push(e);
+                    }
+                    (current, active) = (hits[n - 1].0, hits[n - 1].1);
+                    continue;
+                }
+            }
+            // Pop the next child that is still in front of the closest hit of one of its rays.
+            loop {
+                let Some((c, rays_in, t)) = stack.pop() else {
+                    return best;
+                };
+                let mut keep = 0u32;
+                let mut m = rays_in;
+                while m != 0 {
+                    let r = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    keep |= ((t <= tmax[r] * ROBUST) as u32) << r;
+                }
+                if keep != 0 {
+                    (current, active) = (c, keep);
+                    break;
                 }
             }
         }
@@ -310,6 +486,24 @@ impl Bvh8 {
             }
         }
     }
+}
+
+/// Whether a hit of `prim` at `t` (within the ray's range up to `tmax`) replaces `best`
+/// (whose distance is `tmax`, when there is one): nearer, or as near with a lower index.
+#[inline(always)]
+fn nearer(t: f32, prim: u32, tmax: f32, best: Option<(f32, u32)>) -> bool {
+    t < tmax || (t == tmax && best.is_some_and(|(_, b)| prim < b))
+}
+
+/// Transposes an 8 x 8 bit matrix stored row by row (bit 8 i + j is row i, column j).
+#[inline(always)]
+fn transpose_bits8x8(mut x: u64) -> u64 {
+    let t = (x ^ (x >> 7)) & 0x00AA_00AA_00AA_00AA;
+    x ^= t ^ (t << 7);
+    let t = (x ^ (x >> 14)) & 0x0000_CCCC_0000_CCCC;
+    x ^= t ^ (t << 14);
+    let t = (x ^ (x >> 28)) & 0x0000_0000_F0F0_F0F0;
+    x ^ t ^ (t << 28)
 }
 
 #[inline(always)]
@@ -457,12 +651,34 @@ mod tests {
         (bvh, ordered.iter().map(RtTriangle::from).collect())
     }
 
-    fn brute_force(rt: &[RtTriangle], ray: &Ray) -> Option<f32> {
-        let t = rt
-            .iter()
-            .map(|t| t.intersect(ray))
-            .fold(f32::INFINITY, f32::min);
-        (t < ray.tmax).then_some(t)
+    /// A packet's triangle test one lane at a time.
+    fn lane_by_lane(
+        rt: &[RtTriangle],
+        rays: &[Ray; PACKET],
+        prim: u32,
+        active: u32,
+        tmax: &[f32; PACKET],
+    ) -> [f32; PACKET] {
+        std::array::from_fn(|k| {
+            if active & (1 << k) == 0 {
+                return f32::NAN; // never read
+            }
+            let mut ray = rays[k];
+            ray.tmax = tmax[k];
+            rt[prim as usize].intersect(&ray)
+        })
+    }
+
+    /// The nearest hit with t < tmax, the lowest index among equally near ones.
+    fn brute_force(rt: &[RtTriangle], ray: &Ray) -> Option<(f32, u32)> {
+        let mut best: Option<(f32, u32)> = None;
+        for (i, tri) in rt.iter().enumerate() {
+            let t = tri.intersect(ray);
+            if t < ray.tmax && best.is_none_or(|(b, _)| t < b) {
+                best = Some((t, i as u32));
+            }
+        }
+        best
     }
 
     /// A street-like world: a tessellated ground at z = 0, boxes on it, and a soup of small
@@ -485,6 +701,9 @@ mod tests {
             b.box_(bottom, Vec3::new(4.0, 3.0, 3.0), 0.1 * k as f32, 1.0, false);
         }
         let mut tris = b.to_mesh_data(0).tris;
+        // Coplanar copies (road markings, decals): a ray meets both at exactly the same t.
+        let copies: Vec<Triangle> = tris.iter().step_by(3).copied().collect();
+        tris.extend(copies);
         for _ in 0..400 {
             let c = vec3a(
                 rng.range(-150.0, 150.0) as f32,
@@ -508,13 +727,16 @@ mod tests {
         tris
     }
 
+    /// Closest hits alone, from a start, and in packets, and any hits, against a loop over
+    /// all the triangles.
     #[test]
     fn closest_and_any_hit_equal_brute_force() {
         let mut rng = Rng::for_index(11, 0, 0);
         let tris = world(&mut rng);
         for params in [BvhBuildParams::medium_build(), BvhBuildParams::slow_build()] {
             let (bvh, rt) = build(&tris, params);
-            let mut hits = 0;
+            let (mut hits, mut ties) = (0, 0);
+            let mut rays = Vec::new();
             for k in 0..6000 {
                 // Sensor-like origins, far origins, and directions with zero components
                 // (axis-parallel rays skim the ground and the facades).
@@ -546,10 +768,20 @@ mod tests {
                 let ray = Ray::new(o, d.normalize(), 0.0, tmax);
                 let expected = brute_force(&rt, &ray);
                 let got = bvh.closest_hit(&ray, |r, i| rt[i as usize].intersect(r));
-                assert_eq!(got.map(|g| g.0), expected, "ray {k}: {ray:?}");
-                if let Some((t, prim)) = got {
-                    assert_eq!(rt[prim as usize].intersect(&ray), t);
+                assert_eq!(got, expected, "ray {k}: {ray:?}");
+                if let Some((t, _)) = got {
                     hits += 1;
+                    // Started from any hit no nearer than the answer: the same answer.
+                    let other = (0..rt.len() as u32)
+                        .find(|&i| rt[i as usize].intersect(&ray) < ray.tmax)
+                        .unwrap();
+                    let start = Some((rt[other as usize].intersect(&ray), other));
+                    let from =
+                        bvh.closest_hit_from(&ray, start, |r, i| rt[i as usize].intersect(r));
+                    assert_eq!(from, expected, "ray {k} started from {start:?}");
+                    ties += (rt[got.unwrap().1 as usize].intersect(&ray) == t
+                        && rt.iter().filter(|tri| tri.intersect(&ray) == t).count() > 1)
+                        as usize;
                 }
                 let mut any = false;
                 bvh.any_hit(&ray, |r, i| {
@@ -561,7 +793,58 @@ mod tests {
                     }
                 });
                 assert_eq!(any, expected.is_some(), "any hit, ray {k}");
+                rays.push((ray, expected));
             }
+            // The same rays in packets of every size, neighbours in the sequence (incoherent)
+            // and a fan of close directions (coherent, as a LiDAR ring's).
+            for lanes in 1..=PACKET {
+                for (p, chunk) in rays.chunks(lanes).enumerate() {
+                    let packet: [Ray; PACKET] =
+                        std::array::from_fn(|k| chunk[k.min(chunk.len() - 1)].0);
+                    // All the lanes, then every other one (a sparse mask).
+                    for mask in [
+                        (1u32 << chunk.len()) - 1,
+                        0b0101_0101 & ((1 << chunk.len()) - 1),
+                    ] {
+                        let got =
+                            bvh.closest_hit_packet(&packet, mask, &[None; PACKET], |i, a, t| {
+                                lane_by_lane(&rt, &packet, i, a, t)
+                            });
+                        for k in 0..PACKET {
+                            let expected = if mask & (1 << k) != 0 {
+                                chunk[k].1
+                            } else {
+                                None
+                            };
+                            assert_eq!(got[k], expected, "packet {p} of {lanes}, lane {k}");
+                        }
+                    }
+                }
+            }
+            for fan in 0..200 {
+                let o = vec3a(
+                    rng.range(-100.0, 100.0) as f32,
+                    rng.range(-5.0, 5.0) as f32,
+                    1.7,
+                );
+                let (az, el) = (rng.range(-3.2, 3.2), rng.range(-0.4, 0.05));
+                let packet: [Ray; PACKET] = std::array::from_fn(|k| {
+                    let a = (az + 0.003 * k as f64) as f32;
+                    let d = vec3a(
+                        a.cos() * (el as f32).cos(),
+                        a.sin() * (el as f32).cos(),
+                        el as f32,
+                    );
+                    Ray::new(o, d, 0.0, 200.0)
+                });
+                let got = bvh.closest_hit_packet(&packet, 0xff, &[None; PACKET], |i, a, t| {
+                    lane_by_lane(&rt, &packet, i, a, t)
+                });
+                for (k, ray) in packet.iter().enumerate() {
+                    assert_eq!(got[k], brute_force(&rt, ray), "fan {fan}, lane {k}");
+                }
+            }
+            assert!(ties > 100, "the coplanar copies must tie ({ties})");
             assert!(hits > 3000, "most rays must hit ({hits})");
         }
     }

@@ -3,7 +3,7 @@
 //! closure. Triangles and their attributes are reordered once into the BVH's primitive order
 //! so the closure indexes them directly.
 //! Closest-hit and any-hit (occlusion) queries are kept apart: shadow rays stop at the first hit.
-use super::bvh8::{Bvh8, Visit};
+use super::bvh8::{Bvh8, Visit, PACKET};
 use glam::{Vec2, Vec3A};
 use obvhs::{
     cwbvh::builder::build_cwbvh_from_tris, ray::Ray, rt_triangle::RtTriangle, triangle::Triangle,
@@ -32,6 +32,133 @@ pub fn is_usable(t: &Triangle) -> bool {
         && inside(t.v1)
         && inside(t.v2)
         && (t.v1 - t.v0).cross(t.v2 - t.v0).length_squared() > 0.0
+}
+
+/// A packet's rays component by component, for testing one triangle against all of them.
+struct PacketRays {
+    origin: [[f32; PACKET]; 3],
+    dir: [[f32; PACKET]; 3],
+    tmin: [f32; PACKET],
+}
+
+impl PacketRays {
+    #[inline(always)]
+    fn of(rays: &[Ray; PACKET]) -> Self {
+        PacketRays {
+            origin: std::array::from_fn(|a| rays.map(|r| r.origin[a])),
+            dir: std::array::from_fn(|a| rays.map(|r| r.direction[a])),
+            tmin: rays.map(|r| r.tmin),
+        }
+    }
+}
+
+/// `tri.intersect` (obvhs' Möller-Trumbore) of each ray of a packet set in `active`, ray k's
+/// range ending at `tmax[k]`: the same operations in the same order as the single-ray test
+/// (glam's cross product fuses its second product where the target has FMA), so the same bits.
+#[inline(always)]
+fn intersect_packet(
+    tri: &RtTriangle,
+    rays: &[Ray; PACKET],
+    soa: &PacketRays,
+    active: u32,
+    tmax: &[f32; PACKET],
+) -> [f32; PACKET] {
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        target_feature = "fma"
+    ))]
+    {
+        let _ = (rays, active);
+        // SAFETY: the target has AVX2 and FMA (checked at compile time).
+        unsafe { intersect_packet_avx2(tri, soa, tmax) }
+    }
+    #[cfg(not(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        target_feature = "fma"
+    )))]
+    {
+        let _ = soa;
+        std::array::from_fn(|k| {
+            if active & (1 << k) == 0 {
+                return f32::INFINITY;
+            }
+            let mut ray = rays[k];
+            ray.tmax = tmax[k];
+            tri.intersect(&ray)
+        })
+    }
+}
+
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    target_feature = "fma"
+))]
+#[inline(always)]
+unsafe fn intersect_packet_avx2(
+    tri: &RtTriangle,
+    rays: &PacketRays,
+    tmax: &[f32; PACKET],
+) -> [f32; PACKET] {
+    use std::arch::x86_64::*;
+    const { assert!(PACKET == 8) };
+    let splat = |v: Vec3A| {
+        [
+            _mm256_set1_ps(v.x),
+            _mm256_set1_ps(v.y),
+            _mm256_set1_ps(v.z),
+        ]
+    };
+    let load = |a: &[f32; PACKET]| _mm256_loadu_ps(a.as_ptr());
+    let (v0, e1, e2, ng) = (splat(tri.v0), splat(tri.e1), splat(tri.e2), splat(tri.ng));
+    let o = [
+        load(&rays.origin[0]),
+        load(&rays.origin[1]),
+        load(&rays.origin[2]),
+    ];
+    let d = [load(&rays.dir[0]), load(&rays.dir[1]), load(&rays.dir[2])];
+    // glam's dot: (x x' + y y') + z z', each product and sum rounded.
+    let dot = |a: &[__m256; 3], b: &[__m256; 3]| {
+        _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(a[0], b[0]), _mm256_mul_ps(a[1], b[1])),
+            _mm256_mul_ps(a[2], b[2]),
+        )
+    };
+    let c = [
+        _mm256_sub_ps(v0[0], o[0]),
+        _mm256_sub_ps(v0[1], o[1]),
+        _mm256_sub_ps(v0[2], o[2]),
+    ];
+    // glam's d x c: (d.y c.z - c.y d.z, d.z c.x - c.z d.x, d.x c.y - c.x d.y), the first
+    // product rounded, the second fused into the subtraction.
+    let r = [
+        _mm256_fnmadd_ps(c[1], d[2], _mm256_mul_ps(d[1], c[2])),
+        _mm256_fnmadd_ps(c[2], d[0], _mm256_mul_ps(d[2], c[0])),
+        _mm256_fnmadd_ps(c[0], d[1], _mm256_mul_ps(d[0], c[1])),
+    ];
+    let inv_det = _mm256_div_ps(_mm256_set1_ps(1.0), dot(&ng, &d));
+    let u = _mm256_mul_ps(dot(&r, &e2), inv_det);
+    let v = _mm256_mul_ps(dot(&r, &e1), inv_det);
+    let w = _mm256_sub_ps(_mm256_sub_ps(_mm256_set1_ps(1.0), u), v);
+    // A hit when u, v and w have their sign bits clear (-0.0 misses) and 1 / det is not 0.
+    let signs = _mm256_or_ps(_mm256_or_ps(u, v), w);
+    let inside = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+        _mm256_and_si256(_mm256_castps_si256(signs), _mm256_set1_epi32(i32::MIN)),
+        _mm256_setzero_si256(),
+    ));
+    let nonzero = _mm256_cmp_ps::<_CMP_NEQ_UQ>(inv_det, _mm256_setzero_ps());
+    let t = _mm256_mul_ps(dot(&ng, &c), inv_det);
+    let in_range = _mm256_and_ps(
+        _mm256_cmp_ps::<_CMP_GE_OQ>(t, load(&rays.tmin)),
+        _mm256_cmp_ps::<_CMP_LE_OQ>(t, load(tmax)),
+    );
+    let hit = _mm256_and_ps(_mm256_and_ps(inside, nonzero), in_range);
+    let out = _mm256_blendv_ps(_mm256_set1_ps(f32::INFINITY), t, hit);
+    let mut ts = [0f32; PACKET];
+    _mm256_storeu_ps(ts.as_mut_ptr(), out);
+    ts
 }
 
 /// A mesh ready for ray queries.
@@ -174,26 +301,48 @@ impl TriangleMesh {
 
     /// Closest hit, testing `hint` first: a triangle that a coherent neighbour ray hit (the
     /// pixel to the left, the same beam one column earlier). When this ray hits it too, the
-    /// traversal only looks nearer than that hit, which culls most of the tree. The answer is
-    /// the one without a hint, up to which of two triangles at exactly the same t wins.
+    /// traversal only looks no farther than that hit, which culls most of the tree. The
+    /// answer is the one without a hint: of triangles at exactly the same distance the one
+    /// with the lowest index wins, whichever is found first.
     #[inline]
     pub fn closest_hit_hinted(&self, ray: &Ray, hint: Option<u32>) -> Option<MeshHit> {
-        let mut bounded = *ray;
-        let mut best = None;
-        if let Some(h) = hint.filter(|&h| (h as usize) < self.rt.len()) {
-            let t = self.rt[h as usize].intersect(ray);
-            if t <= ray.tmax {
-                bounded.tmax = t;
-                best = Some(MeshHit { t, prim: h });
+        self.bvh
+            .closest_hit_from(ray, self.hinted_start(ray, hint), |r, id| {
+                self.rt[id as usize].intersect(r)
+            })
+            .map(|(t, prim)| MeshHit { t, prim })
+    }
+
+    /// The hint's hit, when the ray meets it within its range.
+    #[inline(always)]
+    fn hinted_start(&self, ray: &Ray, hint: Option<u32>) -> Option<(f32, u32)> {
+        let h = hint.filter(|&h| (h as usize) < self.rt.len())?;
+        let t = self.rt[h as usize].intersect(ray);
+        (t < ray.tmax).then_some((t, h))
+    }
+
+    /// [`TriangleMesh::closest_hit_hinted`] of the rays of a packet whose bits are set in
+    /// `lanes`, ray k with hint k (see [`Bvh8::closest_hit_packet`]); the same answers.
+    #[inline]
+    pub fn closest_hit_packet(
+        &self,
+        rays: &[Ray; PACKET],
+        lanes: u32,
+        hints: &[Option<u32>; PACKET],
+    ) -> [Option<MeshHit>; PACKET] {
+        let start = std::array::from_fn(|k| {
+            if lanes & (1 << k) != 0 {
+                self.hinted_start(&rays[k], hints[k])
+            } else {
+                None
             }
-        }
-        if let Some((t, prim)) = self
-            .bvh
-            .closest_hit(&bounded, |r, id| self.rt[id as usize].intersect(r))
-        {
-            best = Some(MeshHit { t, prim });
-        }
-        best
+        });
+        let soa = PacketRays::of(rays);
+        self.bvh
+            .closest_hit_packet(rays, lanes, &start, |prim, active, tmax| {
+                intersect_packet(&self.rt[prim as usize], rays, &soa, active, tmax)
+            })
+            .map(|f| f.map(|(t, prim)| MeshHit { t, prim }))
     }
 
     /// Any hit within the ray's [tmin, tmax]: stops at the first one found.
@@ -302,9 +451,62 @@ mod tests {
     }
 
     #[test]
+    fn a_packets_triangle_test_is_the_single_rays_bit_for_bit() {
+        // Rays aimed at random points, at points on the edges and at the vertices of random
+        // triangles (where rounding decides inside or out) from random origins, with ranges
+        // that end before, at and after the hit.
+        let mut rng = unicalib_core::hash::Rng::for_index(8, 0, 0);
+        let mut r = |lo: f64, hi: f64| rng.range(lo, hi) as f32;
+        let (mut hits, mut edge_hits) = (0, 0);
+        for case in 0..4000 {
+            let v0 = vec3a(r(-50.0, 50.0), r(-50.0, 50.0), r(-3.0, 3.0));
+            let tri = RtTriangle::new(
+                v0,
+                v0 + vec3a(r(-2.0, 2.0), r(-2.0, 2.0), r(-1.0, 1.0)),
+                v0 + vec3a(r(-2.0, 2.0), r(-2.0, 2.0), r(-1.0, 1.0)),
+            );
+            let (a, b, c) = (tri.v0, tri.v0 - tri.e1, tri.v0 + tri.e2);
+            let rays: [Ray; PACKET] = std::array::from_fn(|k| {
+                let w = r(0.0, 1.0);
+                let target = match k % 4 {
+                    0 => a + (b - a) * w,
+                    1 => b + (c - b) * w,
+                    2 => [a, b, c][case % 3],
+                    _ => a + (b - a) * w * 0.5 + (c - a) * r(0.0, 0.5),
+                };
+                let o = vec3a(r(-60.0, 60.0), r(-60.0, 60.0), r(-10.0, 10.0));
+                Ray::new(o, (target - o).normalize(), 0.0, 1e3)
+            });
+            let tmax: [f32; PACKET] = std::array::from_fn(|k| {
+                let t = tri.intersect(&rays[k]);
+                match k % 3 {
+                    0 => 1e3,
+                    1 if t.is_finite() => t,
+                    _ if t.is_finite() => t * 0.999_999,
+                    _ => 1e3,
+                }
+            });
+            let got = intersect_packet(&tri, &rays, &PacketRays::of(&rays), 0xff, &tmax);
+            for k in 0..PACKET {
+                let mut ray = rays[k];
+                ray.tmax = tmax[k];
+                let want = tri.intersect(&ray);
+                assert_eq!(got[k].to_bits(), want.to_bits(), "case {case}, lane {k}");
+                hits += want.is_finite() as u32;
+                edge_hits += (want.is_finite() && k % 4 != 3) as u32;
+            }
+        }
+        assert!(
+            hits > 10_000 && edge_hits > 4000,
+            "{hits} hits, {edge_hits} on edges"
+        );
+    }
+
+    #[test]
     fn hints_give_the_answers_without_hints() {
         // A soup of random triangles, rays swept like an image row: every hinted query (the
-        // previous ray's answer as hint, also a stale or out-of-range one) equals the plain one.
+        // previous ray's answer as hint, also a stale or out-of-range one) and every packet
+        // equals the plain query.
         let mut rng = unicalib_core::hash::Rng::for_index(7, 0, 0);
         let mut p = || {
             vec3a(
@@ -313,7 +515,7 @@ mod tests {
                 rng.range(2.0, 12.0) as f32,
             )
         };
-        let tris: Vec<Triangle> = (0..300)
+        let mut tris: Vec<Triangle> = (0..300)
             .map(|_| {
                 let c = p();
                 let (a, b) = (p() * 0.15, p() * 0.15);
@@ -324,6 +526,9 @@ mod tests {
                 }
             })
             .collect();
+        // Coplanar copies: hits at exactly the same distance, which the lowest index wins.
+        let copies: Vec<Triangle> = tris.iter().step_by(4).copied().collect();
+        tris.extend(copies);
         let n = tris.len();
         let mesh = TriangleMesh::build(
             tris,
@@ -332,13 +537,39 @@ mod tests {
         )
         .unwrap();
         let (mut hint, mut occ_hint, mut hits) = (Some(u32::MAX), None, 0);
+        let key = |h: Option<MeshHit>| h.map(|h| (h.t, h.prim));
+        let ray_at = |row: usize, col: usize| {
+            let d = vec3a(col as f32 / 40.0 - 1.0, row as f32 / 20.0 - 1.0, 1.0);
+            Ray::new(vec3a(0.0, 0.0, -1.0), d, 0.0, 9.0 + (col % 5) as f32)
+        };
         for row in 0..40 {
+            // The row in packets (the last one partial), each lane hinted by its lane of the
+            // packet before: the answers of the single-ray query, bit for bit.
+            let mut hints = [None; PACKET];
+            for first in (0..83).step_by(PACKET) {
+                let lanes = PACKET.min(83 - first);
+                let rays = std::array::from_fn(|k| ray_at(row, first + k.min(lanes - 1)));
+                let got = mesh.closest_hit_packet(&rays, (1 << lanes) - 1, &hints);
+                for k in 0..PACKET {
+                    let expected = if k < lanes {
+                        key(mesh.closest_hit(&rays[k]))
+                    } else {
+                        None
+                    };
+                    assert_eq!(
+                        key(got[k]),
+                        expected,
+                        "packet at ({row}, {}), lane {k}",
+                        first
+                    );
+                    hints[k] = got[k].map(|h| h.prim);
+                }
+            }
             for col in 0..80 {
-                let d = vec3a(col as f32 / 40.0 - 1.0, row as f32 / 20.0 - 1.0, 1.0);
-                let ray = Ray::new(vec3a(0.0, 0.0, -1.0), d, 0.0, 9.0 + (col % 5) as f32);
-                let plain = mesh.closest_hit(&ray).map(|h| h.t);
+                let ray = ray_at(row, col);
+                let plain = key(mesh.closest_hit(&ray));
                 let hinted = mesh.closest_hit_hinted(&ray, hint);
-                assert_eq!(plain, hinted.map(|h| h.t), "closest hit at ({row}, {col})");
+                assert_eq!(plain, key(hinted), "closest hit at ({row}, {col})");
                 hits += plain.is_some() as u32;
                 if let Some(h) = hinted {
                     hint = Some(h.prim);

@@ -21,6 +21,7 @@ pub mod skin;
 
 use crate::error::SceneError;
 use animation::{Channel, Trs};
+pub use bvh8::PACKET;
 use glam::{Affine3A, Vec2, Vec3A};
 use material::{Material, Texture};
 use mesh::{TriAttr, TriangleMesh};
@@ -111,11 +112,12 @@ enum Part {
     Skinned(usize),
 }
 
-/// What the previous ray of a coherent sequence hit in the static geometry (the pixel to the
-/// left in an image row, the same beam one column earlier in a sweep): tested first, it
-/// bounds the traversal (closest hit) or ends it (shadow rays). Exact: results equal those
-/// without a hint, up to which of two surfaces at exactly the same distance wins. Keep one per
-/// sequence that a single thread walks in a fixed order, so output does not depend on threads.
+/// What an earlier ray of a coherent sequence hit in the static geometry (the pixel to the
+/// left in an image row, the same beam one column earlier in a sweep; in a packet, the same
+/// lane of the packet before): tested first, it bounds the traversal (closest hit) or ends it
+/// (shadow rays). Exact: closest hits equal those without a hint (of surfaces at exactly the
+/// same distance the lowest triangle index wins either way). Keep one per sequence that a
+/// single thread walks in a fixed order, so output does not depend on threads.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RayHint {
     static_prim: Option<u32>,
@@ -547,7 +549,42 @@ impl Scene {
         state: &SceneState,
         hint: &mut RayHint,
     ) -> Option<Hit> {
-        let (tmax, part, prim) = self.closest_primitive(ray, state, hint)?;
+        let (t, part, prim) = self.closest_primitive(ray, state, hint)?;
+        Some(self.hit_of(ray, state, t, part, prim))
+    }
+
+    /// [`Scene::closest_hit_hinted`] of the first `lanes` rays of a packet (rays that
+    /// neighbour in an image row or a LiDAR ring), ray k with state k (`states` has `lanes`
+    /// entries) and hint k, which it updates as the single-ray query does: each answer is
+    /// the one that ray gets alone, bit for bit. The slots from `lanes` on are `None`.
+    pub fn closest_hit_packet(
+        &self,
+        rays: &[Ray; PACKET],
+        lanes: usize,
+        states: &[&SceneState],
+        hints: &mut [RayHint; PACKET],
+    ) -> [Option<Hit>; PACKET] {
+        let found = self.closest_primitive_packet(rays, lanes, states, hints);
+        std::array::from_fn(|k| {
+            found[k].map(|(t, part, prim)| self.hit_of(&rays[k], states[k], t, part, prim))
+        })
+    }
+
+    /// [`Scene::closest_distance_hinted`] of a packet, as [`Scene::closest_hit_packet`].
+    #[inline]
+    pub fn closest_distance_packet(
+        &self,
+        rays: &[Ray; PACKET],
+        lanes: usize,
+        states: &[&SceneState],
+        hints: &mut [RayHint; PACKET],
+    ) -> [Option<f32>; PACKET] {
+        self.closest_primitive_packet(rays, lanes, states, hints)
+            .map(|f| f.map(|(t, _, _)| t))
+    }
+
+    /// The hit record of primitive `prim` of `part`, met at distance `tmax` along `ray`.
+    fn hit_of(&self, ray: &Ray, state: &SceneState, tmax: f32, part: Part, prim: u32) -> Hit {
         let position = ray.origin + ray.direction * tmax;
         let (mesh, instance_id, to_world) = match part {
             Part::Static => (self.static_mesh.as_ref().unwrap(), 0, None),
@@ -579,14 +616,14 @@ impl Scene {
         };
         let [b0, b1, b2] = mesh.barycentric(prim, local_pos);
         let uv = attr.uv[0] * b0 + attr.uv[1] * b1 + attr.uv[2] * b2;
-        Some(Hit {
+        Hit {
             t: tmax,
             position,
             normal,
             uv,
             material: attr.material,
             instance_id,
-        })
+        }
     }
 
     /// The distance of the closest hit alone (depth maps): `closest_hit_hinted(..).t`
@@ -619,6 +656,52 @@ impl Scene {
                 best = Some((Part::Static, h.prim));
             }
         }
+        self.nearer_moving(ray, state, tmax, best)
+    }
+
+    /// [`Scene::closest_primitive`] of the first `lanes` rays of a packet, ray k with
+    /// state k and hint k: the static mesh walked as a packet, the few moving objects ray
+    /// by ray (each lane may have its own time, and so its own object poses).
+    #[inline]
+    fn closest_primitive_packet(
+        &self,
+        rays: &[Ray; PACKET],
+        lanes: usize,
+        states: &[&SceneState],
+        hints: &mut [RayHint; PACKET],
+    ) -> [Option<(f32, Part, u32)>; PACKET] {
+        assert!((1..=PACKET).contains(&lanes) && states.len() >= lanes);
+        let all = (1u32 << lanes) - 1;
+        let mut tmax: [f32; PACKET] = std::array::from_fn(|k| rays[k].tmax);
+        let mut best: [Option<(Part, u32)>; PACKET] = [None; PACKET];
+        if let Some(m) = &self.static_mesh {
+            let hits = m.closest_hit_packet(rays, all, &hints.map(|h| h.static_prim));
+            for k in 0..lanes {
+                hints[k].static_prim = hits[k].map(|h| h.prim);
+                if let Some(h) = hits[k] {
+                    (tmax[k], best[k]) = (h.t, Some((Part::Static, h.prim)));
+                }
+            }
+        }
+        std::array::from_fn(|k| {
+            if k < lanes {
+                self.nearer_moving(&rays[k], states[k], tmax[k], best[k])
+            } else {
+                None
+            }
+        })
+    }
+
+    /// The closest hit among the moving (rigid and skinned) objects if nearer than `tmax`,
+    /// else `best` at `tmax`.
+    #[inline]
+    fn nearer_moving(
+        &self,
+        ray: &Ray,
+        state: &SceneState,
+        mut tmax: f32,
+        mut best: Option<(Part, u32)>,
+    ) -> Option<(f32, Part, u32)> {
         for (i, d) in self.dynamic_meshes.iter().enumerate() {
             let (lo, hi) = state.world_bounds[i];
             if !ray_hits_box(ray, lo, hi, tmax) {
