@@ -426,12 +426,7 @@ impl Bvh8 {
                             ((by_child >> (8 * c)) & 0xff) as u32,
                             near[c],
                         );
-                        let mut j = n;
-                        while j > 0 && hits[j - 1].2 < e.2 {
-                            hits[j] = hits[j - 1];
-                            j -= 1;
-                        }
-                        hits[j] = e;
+                        insert_farthest_first(&mut hits, n, e, |e| e.2);
                         n += 1;
                     }
                     for &e in &hits[..n - 1] {
@@ -511,6 +506,18 @@ fn leaf_range(child: u32) -> (u32, u32) {
     (child & LEAF_FIRST_MASK, (child & !LEAF) >> LEAF_COUNT_SHIFT)
 }
 
+/// Inserts `e` into `hits[..n]`, which is in descending order of `dist` (insertion sort: at
+/// most eight entries).
+#[inline(always)]
+fn insert_farthest_first<E: Copy>(hits: &mut [E; 8], n: usize, e: E, dist: impl Fn(&E) -> f32) {
+    let mut j = n;
+    while j > 0 && dist(&hits[j - 1]) < dist(&e) {
+        hits[j] = hits[j - 1];
+        j -= 1;
+    }
+    hits[j] = e;
+}
+
 /// Pushes the hit children but the nearest, farthest first, and returns the nearest.
 #[inline(always)]
 fn push_nearest_last(
@@ -530,12 +537,7 @@ fn push_nearest_last(
                 let c = mask.trailing_zeros() as usize;
                 mask &= mask - 1;
                 let e = (node.child[c], tnear[c]);
-                let mut j = n;
-                while j > 0 && hits[j - 1].1 < e.1 {
-                    hits[j] = hits[j - 1];
-                    j -= 1;
-                }
-                hits[j] = e;
+                insert_farthest_first(&mut hits, n, e, |e| e.1);
                 n += 1;
             }
             for &e in &hits[..n - 1] {

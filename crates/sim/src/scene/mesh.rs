@@ -36,7 +36,11 @@ pub fn is_usable(t: &Triangle) -> bool {
 
 /// A packet's rays component by component, for testing one triangle against all of them.
 #[cfg_attr(
-    not(all(target_arch = "x86_64", target_feature = "avx2", target_feature = "fma")),
+    not(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        target_feature = "fma"
+    )),
     allow(dead_code)
 )]
 struct PacketRays {
