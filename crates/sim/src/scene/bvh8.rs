@@ -397,9 +397,9 @@ impl Bvh8 {
                 }
             } else {
                 let node = &self.nodes[current as usize];
-                // Byte r of `by_ray`: the children ray r meets; `near`: each child's nearest
-                // entry among those rays.
-                let mut by_ray = 0u64;
+                // Byte r of `by_ray`: the children ray r meets; `any`: those some ray meets;
+                // `near`: each child's nearest entry among its rays.
+                let (mut by_ray, mut any) = (0u64, 0u32);
                 let mut near = [f32::INFINITY; 8];
                 let mut m = active;
                 while m != 0 {
@@ -407,13 +407,10 @@ impl Bvh8 {
                     m &= m - 1;
                     let hit = slabs[r].test_merge(node, tmax[r], &mut near);
                     by_ray |= (hit as u64) << (8 * r);
+                    any |= hit;
                 }
                 // Byte c: the rays that meet child c.
                 let by_child = transpose_bits8x8(by_ray);
-                let mut any = 0u32;
-                for c in 0..8 {
-                    any |= (((by_child >> (8 * c)) & 0xff != 0) as u32) << c;
-                }
                 if any != 0 {
                     // Nearest child next, the others pushed farthest first.
                     let mut hits = [(0u32, 0u32, 0f32); 8];
