@@ -879,9 +879,9 @@ fn every_command_refuses_a_frame_whose_files_disagree() {
 
 /// `confidence fit` on a validation report (the world cascade on val-world, committed as
 /// tests/data/confidence_report.json), then `confidence check` with what it fitted: on the
-/// data it was fitted on, about 68% of the errors lie within the stated 1-sigma (the scales
-/// are set so that half lie within 0.674 sigma) and the verdict flags at least 90% of the bad
-/// calibrations. Several reports pool. A report without evidence is a clear error.
+/// data it was fitted on, 68% of the errors lie within the stated 1-sigma on every axis (the
+/// scales are fitted at that share; a median / 0.674 fit held 0.61-0.68 on this report) and
+/// the verdict flags at least 90% of the bad calibrations. Several reports pool. A report without evidence is a clear error.
 #[test]
 fn a_confidence_model_fitted_on_a_report_states_calibrated_sigmas() {
     let dir = tempfile::tempdir().unwrap();
@@ -899,7 +899,7 @@ fn a_confidence_model_fitted_on_a_report_states_calibrated_sigmas() {
         dir.path(),
     );
     assert!(m["scale"]["rot_deg"][0].as_f64().unwrap() > 1.0, "{m}");
-    // Reports pool: the same report twice is twice the calibrations, the same medians.
+    // Reports pool: the same report twice is twice the calibrations, the same quantiles.
     let r1 = report.to_str().unwrap();
     let out = unicalib(
         &[
@@ -939,7 +939,7 @@ fn a_confidence_model_fitted_on_a_report_states_calibrated_sigmas() {
     );
     for v in r["within_one_sigma"].as_array().unwrap() {
         let v = v.as_f64().unwrap();
-        assert!((0.55..0.8).contains(&v), "{r}");
+        assert!((0.67..0.72).contains(&v), "{r}");
     }
     assert!(r["bad_flagged_rate"].as_f64().unwrap() >= 0.9, "{r}");
     assert!(dir.path().join("rel/reliability.png").exists());

@@ -7,7 +7,7 @@
 //! estimate (passes that have converged agree), and RANSAC's consensus (the inlier ratio).
 //! A [`ConfidenceModel`], fitted on a validation set's calibrations with known errors, turns
 //! it into a stated 1-sigma per axis (`scale * sqrt(pnp^2 + step^2)`, one scale per axis, so
-//! that half the validation errors lie within 0.674 sigma as a Gaussian's do) and into a
+//! that 68.3% of the validation errors lie within it, as a Gaussian's do) and into a
 //! verdict (thresholds on the stated sigma's norms and on the inlier ratio, the loosest that
 //! flag at least [`FLAG_TARGET`] of the validation set's bad calibrations).
 //!
@@ -20,6 +20,10 @@ use unicalib_core::geometry::Se3;
 
 /// The share of the validation set's bad calibrations the fitted verdict flags at least.
 pub const FLAG_TARGET: f64 = 0.9;
+
+/// The share of a Gaussian within one standard deviation: the fitted scales put this share of
+/// the validation set's errors within the stated 1-sigma, axis by axis.
+pub const ONE_SIGMA_SHARE: f64 = 0.682_689_492;
 
 /// A per-axis quantity in the camera frame: roll, pitch, yaw (degrees, about the camera's x,
 /// y, z) and x, y, z (cm).
@@ -285,8 +289,9 @@ impl ConfidenceModel {
         }
     }
 
-    /// Fits the scales (the median of |error| / raw sigma per axis over the estimates, over
-    /// 0.674) and then the verdict's thresholds: among candidates at the good calibrations'
+    /// Fits the scales (per axis, the [`ONE_SIGMA_SHARE`] quantile of |error| / raw sigma over
+    /// the estimates: heavy tails put fewer errors within 1 sigma than a median / 0.674 fit
+    /// states) and then the verdict's thresholds: among candidates at the good calibrations'
     /// quantiles, the set that flags at least [`FLAG_TARGET`] of the bad ones and keeps the
     /// most good ones (ties: the loosest).
     pub fn fit(
@@ -305,12 +310,14 @@ impl ConfidenceModel {
                 actual: with.len(),
             });
         }
-        let z50 = gaussian_z(0.5);
         let scale = AxisValues::from_all(std::array::from_fn(|i| {
             let mut ratios: Vec<f64> = (with.iter())
                 .map(|(e, err)| err.all()[i].abs() / e.raw_sigma().all()[i].max(1e-12))
                 .collect();
-            median(&mut ratios) / z50
+            ratios.sort_by(f64::total_cmp);
+            // The smallest ratio with a 1-sigma share of the estimates at or under it.
+            let k = (ONE_SIGMA_SHARE * ratios.len() as f64).ceil() as usize;
+            ratios[k.clamp(1, ratios.len()) - 1]
         }));
         let mut model = ConfidenceModel {
             scale,
@@ -602,6 +609,43 @@ mod tests {
         }
         // No calibration is bad here: the verdict flags none.
         assert_eq!((r.bad, r.good_flagged), (0, 0));
+    }
+
+    /// Heavy tails (Student's t with 2 degrees of freedom, whose median / 0.674 would state a
+    /// 1-sigma holding 65% of them): the stated 1-sigma holds 68.3%.
+    #[test]
+    fn a_model_fitted_on_heavy_tailed_errors_holds_one_sigma() {
+        let mut rng = unicalib_core::hash::Rng::new(9);
+        let outcomes: Vec<Outcome> = (0..4000)
+            .map(|i| {
+                let raw = 0.01 + 0.02 * (i % 5) as f64;
+                let ev = Evidence {
+                    pnp_sigma: AxisValues::from_all([raw; 6]),
+                    last_step: AxisValues::default(),
+                    inlier_ratio: 0.8,
+                    inliers: 500,
+                    predicted_flow_scale: None,
+                };
+                // Student's t with 2 degrees of freedom: a normal over sqrt(chi2_2 / 2).
+                let err = std::array::from_fn(|_| {
+                    let chi2 = -2.0 * (1.0 - rng.uniform()).ln();
+                    5.0 * raw * rng.normal() / (chi2 / 2.0).sqrt()
+                });
+                Outcome {
+                    evidence: Some(ev),
+                    disagreement: None,
+                    error: Some(AxisValues::from_all(err)),
+                }
+            })
+            .collect();
+        let m = ConfidenceModel::fit(&outcomes, 1e9, 1e9, "test").unwrap();
+        let r = reliability(&outcomes, &m);
+        for (k, w) in r.within_one_sigma.iter().enumerate() {
+            assert!(
+                (w - ONE_SIGMA_SHARE).abs() < 0.005,
+                "axis {k}: {w} within 1 sigma"
+            );
+        }
     }
 
     /// Bad calibrations with larger evidence are flagged, good ones mostly kept.
