@@ -118,9 +118,9 @@ impl SpinningLidarParams {
             azimuth_jitter_deg: 0.028,
             intensity_gain: 1.6,
             intensity_incidence_exponent: 0.3,
-            intensity_falloff_start_m: 20.0,
-            intensity_noise: 0.5,
-            intensity_floor: 0.04,
+            intensity_falloff_start_m: 25.0,
+            intensity_noise: 0.2,
+            intensity_floor: 0.07,
             intensity_quantum: 0.01,
         }
     }

@@ -9,6 +9,28 @@ pub(super) const X0: f32 = -150.0;
 pub(super) const X1: f32 = 150.0;
 pub(super) const PIECE: f32 = 10.0;
 
+/// LiDAR reflectivities of the generated materials (`extras.lidar_reflectivity`): effective
+/// values, fitted so that the `hdl64e` preset reports on the bundled urban and suburban
+/// scenes what KITTI's HDL-64E reports (`unicalib lidar compare`, docs/simulator.md), not
+/// spectra. Asphalt is high because the sensor's weak incidence law (cos^0.3) already keeps
+/// grazing returns bright; foliage and grass are low because a beam through them returns a
+/// part of itself; car paint returns little of its mirror-like reflection.
+pub(super) mod reflectivity {
+    pub const ASPHALT: f32 = 0.42;
+    pub const PAVING: f32 = 0.4;
+    pub const WALL: f32 = 0.3;
+    pub const PAINT: f32 = 0.3;
+    pub const LANE_MARKING: f32 = 0.45;
+    pub const VEGETATION: f32 = 0.12;
+    pub const CONCRETE: f32 = 0.3;
+    /// Poles, trunks and fences.
+    pub const POST: f32 = 0.4;
+    pub const GLASS: f32 = 0.05;
+    pub const TYRE: f32 = 0.05;
+    pub const SKIN: f32 = 0.4;
+    pub const CLOTH: f32 = 0.3;
+}
+
 pub(super) struct Mats {
     pub(super) asphalt: usize,
     pub(super) paving: usize,
@@ -28,6 +50,7 @@ pub(super) struct Mats {
 }
 
 pub(super) fn materials(w: &mut GltfWriter, rng: &mut Rng) -> Mats {
+    use reflectivity::*;
     let asphalt_tex = w.texture_png("asphalt", noise_texture(rng, [72, 72, 74], 30.0, None));
     let pave_tex = w.texture_png(
         "paving",
@@ -39,7 +62,7 @@ pub(super) fn materials(w: &mut GltfWriter, rng: &mut Rng) -> Mats {
         .map(|(i, &c)| {
             let png = facade_texture(rng, c);
             let t = w.texture_png(&format!("wall{i}"), png);
-            w.material(&format!("wall{i}"), [1.0; 3], Some(t), 0.3)
+            w.material(&format!("wall{i}"), [1.0; 3], Some(t), WALL)
         })
         .collect();
     let paints = [
@@ -53,22 +76,22 @@ pub(super) fn materials(w: &mut GltfWriter, rng: &mut Rng) -> Mats {
     ]
     .iter()
     .enumerate()
-    .map(|(i, &c)| w.material(&format!("paint{i}"), srgb(c), None, 0.5))
+    .map(|(i, &c)| w.material(&format!("paint{i}"), srgb(c), None, PAINT))
     .collect();
     Mats {
-        asphalt: w.material("asphalt", [1.0; 3], Some(asphalt_tex), 0.12),
-        paving: w.material("paving", [1.0; 3], Some(pave_tex), 0.35),
-        marking: w.material("lane_marking", srgb([235, 235, 225]), None, 0.8),
-        grass: w.material("grass", srgb([80, 120, 60]), None, 0.45),
-        concrete: w.material("concrete", srgb([160, 160, 155]), None, 0.4),
-        pole: w.material("pole", srgb([90, 95, 100]), None, 0.25),
-        trunk: w.material("trunk", srgb([90, 65, 45]), None, 0.3),
-        leaves: w.material("leaves", srgb([60, 110, 50]), None, 0.5),
-        glass: w.material("glass", srgb([40, 50, 60]), None, 0.05),
-        tyre: w.material("tyre", srgb([25, 25, 25]), None, 0.05),
-        skin: w.material("person", srgb([200, 150, 120]), None, 0.4),
-        cloth: w.material("clothes", srgb([50, 60, 140]), None, 0.3),
-        fence: w.material("fence", srgb([120, 90, 60]), None, 0.35),
+        asphalt: w.material("asphalt", [1.0; 3], Some(asphalt_tex), ASPHALT),
+        paving: w.material("paving", [1.0; 3], Some(pave_tex), PAVING),
+        marking: w.material("lane_marking", srgb([235, 235, 225]), None, LANE_MARKING),
+        grass: w.material("grass", srgb([80, 120, 60]), None, VEGETATION),
+        concrete: w.material("concrete", srgb([160, 160, 155]), None, CONCRETE),
+        pole: w.material("pole", srgb([90, 95, 100]), None, POST),
+        trunk: w.material("trunk", srgb([90, 65, 45]), None, POST),
+        leaves: w.material("leaves", srgb([60, 110, 50]), None, VEGETATION),
+        glass: w.material("glass", srgb([40, 50, 60]), None, GLASS),
+        tyre: w.material("tyre", srgb([25, 25, 25]), None, TYRE),
+        skin: w.material("person", srgb([200, 150, 120]), None, SKIN),
+        cloth: w.material("clothes", srgb([50, 60, 140]), None, CLOTH),
+        fence: w.material("fence", srgb([120, 90, 60]), None, POST),
         walls,
         paints,
     }

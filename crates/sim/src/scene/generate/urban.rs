@@ -5,7 +5,9 @@
 use super::actors::{drive_channel, ego, occluders, pedestrians, traffic, DURATION};
 use super::builder::MeshBuilder;
 use super::params::WorldParams;
-use super::props::{car_meshes, facade_texture, noise_texture, person_parts, srgb, Mats};
+use super::props::{
+    car_meshes, facade_texture, noise_texture, person_parts, reflectivity::*, srgb, Mats,
+};
 use super::writer::{ChannelSpec, GltfWriter};
 use glam::{Quat, Vec2, Vec3};
 use unicalib_core::hash::Rng;
@@ -42,22 +44,22 @@ pub fn urban(seed: u64, stem: &str, params: Option<&WorldParams>) -> GltfWriter 
             w.texture_png(&format!("facade{i}"), png)
         })
         .collect();
-    let m_asphalt = w.material("asphalt", [1.0; 3], Some(asphalt_tex), 0.12);
-    let m_paving = w.material("paving", [1.0; 3], Some(pave_tex), 0.35);
+    let m_asphalt = w.material("asphalt", [1.0; 3], Some(asphalt_tex), ASPHALT);
+    let m_paving = w.material("paving", [1.0; 3], Some(pave_tex), PAVING);
     let m_facades: Vec<usize> = facade_tex
         .iter()
         .enumerate()
-        .map(|(i, &t)| w.material(&format!("facade{i}"), [1.0; 3], Some(t), 0.3))
+        .map(|(i, &t)| w.material(&format!("facade{i}"), [1.0; 3], Some(t), WALL))
         .collect();
-    let m_marking = w.material("lane_marking", srgb([235, 235, 225]), None, 0.8);
-    let m_grass = w.material("grass", srgb([80, 120, 60]), None, 0.45);
-    let m_pole = w.material("pole", srgb([90, 95, 100]), None, 0.25);
-    let m_trunk = w.material("trunk", srgb([90, 65, 45]), None, 0.3);
-    let m_leaves = w.material("leaves", srgb([60, 110, 50]), None, 0.5);
-    let m_glass = w.material("glass", srgb([40, 50, 60]), None, 0.05);
-    let m_tyre = w.material("tyre", srgb([25, 25, 25]), None, 0.05);
-    let m_skin = w.material("person", srgb([200, 150, 120]), None, 0.4);
-    let m_cloth = w.material("clothes", srgb([50, 60, 140]), None, 0.3);
+    let m_marking = w.material("lane_marking", srgb([235, 235, 225]), None, LANE_MARKING);
+    let m_grass = w.material("grass", srgb([80, 120, 60]), None, VEGETATION);
+    let m_pole = w.material("pole", srgb([90, 95, 100]), None, POST);
+    let m_trunk = w.material("trunk", srgb([90, 65, 45]), None, POST);
+    let m_leaves = w.material("leaves", srgb([60, 110, 50]), None, VEGETATION);
+    let m_glass = w.material("glass", srgb([40, 50, 60]), None, GLASS);
+    let m_tyre = w.material("tyre", srgb([25, 25, 25]), None, TYRE);
+    let m_skin = w.material("person", srgb([200, 150, 120]), None, SKIN);
+    let m_cloth = w.material("clothes", srgb([50, 60, 140]), None, CLOTH);
     let paints = [
         [180, 30, 30],
         [230, 230, 235],
@@ -69,7 +71,7 @@ pub fn urban(seed: u64, stem: &str, params: Option<&WorldParams>) -> GltfWriter 
     let m_paints: Vec<usize> = paints
         .iter()
         .enumerate()
-        .map(|(i, &c)| w.material(&format!("paint{i}"), srgb(c), None, 0.5))
+        .map(|(i, &c)| w.material(&format!("paint{i}"), srgb(c), None, PAINT))
         .collect();
 
     // Static ground: road, markings, sidewalks, grass behind the buildings.
