@@ -562,6 +562,7 @@ pub fn reliability(outcomes: &[Outcome], model: &ConfidenceModel) -> Reliability
 #[cfg(test)]
 mod tests {
     use super::*;
+    use unicalib_core::hash::Rng;
 
     #[test]
     fn gaussian_quantiles() {
@@ -571,37 +572,40 @@ mod tests {
         assert!((gaussian_z(0.999_936_657_516_333_8) - 4.0).abs() < 1e-6);
     }
 
+    /// 4000 calibrations with the raw sigma `0.01 + 0.02 * (i % 7)` on every axis and errors
+    /// drawn by `err(raw, axis, rng)`.
+    fn synthetic_outcomes(seed: u64, err: impl Fn(f64, usize, &mut Rng) -> f64) -> Vec<Outcome> {
+        let mut rng = Rng::new(seed);
+        (0..4000)
+            .map(|i| {
+                let raw = 0.01 + 0.02 * (i % 7) as f64;
+                Outcome {
+                    evidence: Some(Evidence {
+                        pnp_sigma: AxisValues::from_all([raw; 6]),
+                        last_step: AxisValues::default(),
+                        inlier_ratio: 0.8,
+                        inliers: 500,
+                        predicted_flow_scale: None,
+                    }),
+                    disagreement: None,
+                    error: Some(AxisValues::from_all(std::array::from_fn(|k| {
+                        err(raw, k, &mut rng)
+                    }))),
+                }
+            })
+            .collect()
+    }
+
     /// Errors drawn as Gaussians of a known sigma per sample: the fitted model states that
     /// sigma (up to the evidence's scale) and its diagram follows the diagonal.
     #[test]
     fn a_model_fitted_on_gaussian_errors_is_calibrated() {
-        let mut rng = unicalib_core::hash::Rng::new(5);
-        let outcomes: Vec<Outcome> = (0..4000)
-            .map(|i| {
-                let raw = 0.01 + 0.02 * (i % 7) as f64;
-                let ev = Evidence {
-                    pnp_sigma: AxisValues::from_all([raw; 6]),
-                    last_step: AxisValues::default(),
-                    inlier_ratio: 0.8,
-                    inliers: 500,
-                    predicted_flow_scale: None,
-                };
-                // The true sigma is 3x the raw one on rotations, 10x on translations.
-                let err = std::array::from_fn(|k| {
-                    let f = if k < 3 { 3.0 } else { 10.0 };
-                    f * raw * rng.normal()
-                });
-                Outcome {
-                    evidence: Some(ev),
-                    disagreement: None,
-                    error: Some(AxisValues::from_all(err)),
-                }
-            })
-            .collect();
+        // The true sigma is 3x the raw one on rotations, 10x on translations.
+        let factor = |k: usize| if k < 3 { 3.0 } else { 10.0 };
+        let outcomes = synthetic_outcomes(5, |raw, k, rng| factor(k) * raw * rng.normal());
         let m = ConfidenceModel::fit(&outcomes, 1e9, 1e9, "test").unwrap();
         for (k, s) in m.scale.all().iter().enumerate() {
-            let want = if k < 3 { 3.0 } else { 10.0 };
-            assert!((s / want - 1.0).abs() < 0.06, "axis {k}: scale {s}");
+            assert!((s / factor(k) - 1.0).abs() < 0.06, "axis {k}: scale {s}");
         }
         let r = reliability(&outcomes, &m);
         for (p, o) in r.nominal.iter().zip(&r.observed_pooled) {
@@ -615,36 +619,16 @@ mod tests {
     /// 1-sigma holding 65% of them): the stated 1-sigma holds 68.3%.
     #[test]
     fn a_model_fitted_on_heavy_tailed_errors_holds_one_sigma() {
-        let mut rng = unicalib_core::hash::Rng::new(9);
-        let outcomes: Vec<Outcome> = (0..4000)
-            .map(|i| {
-                let raw = 0.01 + 0.02 * (i % 5) as f64;
-                let ev = Evidence {
-                    pnp_sigma: AxisValues::from_all([raw; 6]),
-                    last_step: AxisValues::default(),
-                    inlier_ratio: 0.8,
-                    inliers: 500,
-                    predicted_flow_scale: None,
-                };
-                // Student's t with 2 degrees of freedom: a normal over sqrt(chi2_2 / 2).
-                let err = std::array::from_fn(|_| {
-                    let chi2 = -2.0 * (1.0 - rng.uniform()).ln();
-                    5.0 * raw * rng.normal() / (chi2 / 2.0).sqrt()
-                });
-                Outcome {
-                    evidence: Some(ev),
-                    disagreement: None,
-                    error: Some(AxisValues::from_all(err)),
-                }
-            })
-            .collect();
+        // A normal over sqrt(chi2_2 / 2), chi2_2 drawn as an exponential of mean 2.
+        let outcomes = synthetic_outcomes(9, |raw, _, rng| {
+            let chi2 = -2.0 * (1.0 - rng.uniform()).ln();
+            5.0 * raw * rng.normal() / (chi2 / 2.0).sqrt()
+        });
         let m = ConfidenceModel::fit(&outcomes, 1e9, 1e9, "test").unwrap();
         let r = reliability(&outcomes, &m);
         for (k, w) in r.within_one_sigma.iter().enumerate() {
-            assert!(
-                (w - ONE_SIGMA_SHARE).abs() < 0.005,
-                "axis {k}: {w} within 1 sigma"
-            );
+            let off = (w - ONE_SIGMA_SHARE).abs();
+            assert!(off < 0.005, "axis {k}: {w} within 1 sigma");
         }
     }
 
