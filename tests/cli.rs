@@ -994,10 +994,10 @@ fn the_tracker_finds_a_bumped_camera_and_re_estimates() {
         (c["rotation_deg"].as_f64().unwrap() - 1.005).abs() < 0.01,
         "{c}"
     );
-    // Declared once half the window holds the new mounting and the test has held on two
-    // frames (measured: frame 17, 2.5 s after the change).
+    // Declared once half the window holds the new mounting and the test has held on three
+    // frames (measured: frame 19, 3.5 s after the change).
     let detected = c["detected_frame"].as_u64().expect("detected");
-    assert!((12..=18).contains(&detected), "{c}");
+    assert!((12..=20).contains(&detected), "{c}");
     let event = (t["states"].as_array().unwrap().iter())
         .find_map(|s| s.get("event"))
         .unwrap();

@@ -47,16 +47,17 @@ pub struct TrackParams {
 }
 
 impl TrackParams {
-    /// Chosen on validation (`tools/drift_grid.py`, 180 settings): no change missed and the
-    /// fewest false alarms, then the shortest delay.
+    /// Chosen on validation (`tools/drift_grid.py` over the changes of val-drift and the
+    /// still drives of val-still-drift, 48 settings): no change missed and the fewest false
+    /// alarms, then the shortest delay.
     pub const DEFAULT: TrackParams = TrackParams {
-        window: 8,
+        window: 10,
         min_reference: 5,
         max_reference: 30,
         z: 5.0,
         min_rotation_deg: 0.2,
         min_translation_cm: 1.5,
-        confirm: 2,
+        confirm: 3,
         min_scatter: AxisValues {
             rot_deg: [0.02; 3],
             trans_cm: [0.3; 3],
