@@ -786,8 +786,10 @@ fn an_unwritable_output_folder_fails_before_the_work() {
 }
 
 /// The default rig's HDL-64E against real KITTI sweeps (`docs/simulator.md`): one full sweep
-/// of the bundled scene lands within 20% of the real figures the preset was fitted to, so a
-/// change to the sensor model that loses the fit fails here.
+/// of the bundled scene lands within 20% of the real figures the preset was fitted to (the
+/// zeros within 25%), so a change to the sensor model or the materials that loses the fit
+/// fails here (the materials before the fit read a median of 0.20; measured now: mean 0.312,
+/// median 0.33, p95 0.53, zeros 7.7%, 76% beyond 40 m).
 #[test]
 fn the_default_hdl64e_sweep_matches_real_kitti_statistics() {
     let dir = tempfile::tempdir().unwrap();
@@ -800,6 +802,8 @@ fn the_default_hdl64e_sweep_matches_real_kitti_statistics() {
         ("top_ring_elevation_near_deg", 4.3, 0.2),
         ("top_ring_elevation_far_deg", 2.2, 0.2),
         ("intensity_mean", 0.265, 0.2),
+        ("intensity_median", 0.28, 0.2),
+        ("intensity_p95", 0.47, 0.2),
         ("intensity_zero_share", 0.095, 0.25),
         ("intensity_zero_share_beyond_40m", 0.66, 0.2),
         ("azimuth_step_median_deg", 0.179, 0.05),

@@ -27,7 +27,7 @@ GROUPS = {"asphalt": ["asphalt"], "paving": ["paving"], "wall": ["wall", "facade
           "paint": ["paint"], "veg": ["grass", "leaves"], "concrete": ["concrete"],
           "marking": ["lane_marking"], "post": ["trunk", "pole", "fence"]}
 START = {"asphalt": 0.42, "paving": 0.4, "wall": 0.3, "paint": 0.3, "veg": 0.12,
-         "concrete": 0.3, "marking": 0.45, "post": 0.4, "gain": 1.6, "floor": 0.07,
+         "concrete": 0.3, "marking": 0.45, "post": 0.4, "gain": 1.6, "floor": 0.075,
          "noise": 0.2, "r0": 25.0}
 TMP = tempfile.mkdtemp(prefix="intensity_fit_")
 

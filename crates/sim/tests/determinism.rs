@@ -123,4 +123,4 @@ fn golden_hash_of_a_thin_real_hdl64e_sweep() {
     );
 }
 
-const GOLDEN_HDL64E_30: u64 = 0x381c5ea84e48a914;
+const GOLDEN_HDL64E_30: u64 = 0x24f516a4beec08f7;

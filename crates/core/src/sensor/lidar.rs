@@ -120,7 +120,7 @@ impl SpinningLidarParams {
             intensity_incidence_exponent: 0.3,
             intensity_falloff_start_m: 25.0,
             intensity_noise: 0.2,
-            intensity_floor: 0.07,
+            intensity_floor: 0.075,
             intensity_quantum: 0.01,
         }
     }
