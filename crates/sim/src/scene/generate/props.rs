@@ -20,15 +20,43 @@ pub(super) mod reflectivity {
     pub const PAVING: f32 = 0.4;
     pub const WALL: f32 = 0.3;
     pub const PAINT: f32 = 0.3;
-    pub const LANE_MARKING: f32 = 0.45;
-    pub const VEGETATION: f32 = 0.12;
-    pub const CONCRETE: f32 = 0.3;
-    /// Poles, trunks and fences.
-    pub const POST: f32 = 0.4;
-    pub const GLASS: f32 = 0.05;
-    pub const TYRE: f32 = 0.05;
-    pub const SKIN: f32 = 0.4;
-    pub const CLOTH: f32 = 0.3;
+}
+
+/// An untextured material: its name, sRGB colour and LiDAR reflectivity (see
+/// [`reflectivity`] for what the values are fitted to).
+pub(super) struct Solid {
+    name: &'static str,
+    srgb: [u8; 3],
+    reflectivity: f32,
+}
+
+impl Solid {
+    pub(super) fn add(&self, w: &mut GltfWriter) -> usize {
+        w.material(self.name, srgb(self.srgb), None, self.reflectivity)
+    }
+}
+
+/// The untextured materials every kind uses; poles, trunks and fences share one reflectivity.
+pub(super) mod solid {
+    use super::Solid;
+    const fn s(name: &'static str, srgb: [u8; 3], reflectivity: f32) -> Solid {
+        Solid {
+            name,
+            srgb,
+            reflectivity,
+        }
+    }
+    pub const MARKING: Solid = s("lane_marking", [235, 235, 225], 0.45);
+    pub const GRASS: Solid = s("grass", [80, 120, 60], 0.12);
+    pub const CONCRETE: Solid = s("concrete", [160, 160, 155], 0.3);
+    pub const POLE: Solid = s("pole", [90, 95, 100], 0.4);
+    pub const TRUNK: Solid = s("trunk", [90, 65, 45], 0.4);
+    pub const LEAVES: Solid = s("leaves", [60, 110, 50], 0.12);
+    pub const GLASS: Solid = s("glass", [40, 50, 60], 0.05);
+    pub const TYRE: Solid = s("tyre", [25, 25, 25], 0.05);
+    pub const SKIN: Solid = s("person", [200, 150, 120], 0.4);
+    pub const CLOTH: Solid = s("clothes", [50, 60, 140], 0.3);
+    pub const FENCE: Solid = s("fence", [120, 90, 60], 0.4);
 }
 
 pub(super) struct Mats {
@@ -81,17 +109,17 @@ pub(super) fn materials(w: &mut GltfWriter, rng: &mut Rng) -> Mats {
     Mats {
         asphalt: w.material("asphalt", [1.0; 3], Some(asphalt_tex), ASPHALT),
         paving: w.material("paving", [1.0; 3], Some(pave_tex), PAVING),
-        marking: w.material("lane_marking", srgb([235, 235, 225]), None, LANE_MARKING),
-        grass: w.material("grass", srgb([80, 120, 60]), None, VEGETATION),
-        concrete: w.material("concrete", srgb([160, 160, 155]), None, CONCRETE),
-        pole: w.material("pole", srgb([90, 95, 100]), None, POST),
-        trunk: w.material("trunk", srgb([90, 65, 45]), None, POST),
-        leaves: w.material("leaves", srgb([60, 110, 50]), None, VEGETATION),
-        glass: w.material("glass", srgb([40, 50, 60]), None, GLASS),
-        tyre: w.material("tyre", srgb([25, 25, 25]), None, TYRE),
-        skin: w.material("person", srgb([200, 150, 120]), None, SKIN),
-        cloth: w.material("clothes", srgb([50, 60, 140]), None, CLOTH),
-        fence: w.material("fence", srgb([120, 90, 60]), None, POST),
+        marking: solid::MARKING.add(w),
+        grass: solid::GRASS.add(w),
+        concrete: solid::CONCRETE.add(w),
+        pole: solid::POLE.add(w),
+        trunk: solid::TRUNK.add(w),
+        leaves: solid::LEAVES.add(w),
+        glass: solid::GLASS.add(w),
+        tyre: solid::TYRE.add(w),
+        skin: solid::SKIN.add(w),
+        cloth: solid::CLOTH.add(w),
+        fence: solid::FENCE.add(w),
         walls,
         paints,
     }

@@ -6,7 +6,7 @@ use super::actors::{drive_channel, ego, occluders, pedestrians, traffic, DURATIO
 use super::builder::MeshBuilder;
 use super::params::WorldParams;
 use super::props::{
-    car_meshes, facade_texture, noise_texture, person_parts, reflectivity::*, srgb, Mats,
+    car_meshes, facade_texture, noise_texture, person_parts, reflectivity::*, solid, srgb, Mats,
 };
 use super::writer::{ChannelSpec, GltfWriter};
 use glam::{Quat, Vec2, Vec3};
@@ -51,15 +51,15 @@ pub fn urban(seed: u64, stem: &str, params: Option<&WorldParams>) -> GltfWriter 
         .enumerate()
         .map(|(i, &t)| w.material(&format!("facade{i}"), [1.0; 3], Some(t), WALL))
         .collect();
-    let m_marking = w.material("lane_marking", srgb([235, 235, 225]), None, LANE_MARKING);
-    let m_grass = w.material("grass", srgb([80, 120, 60]), None, VEGETATION);
-    let m_pole = w.material("pole", srgb([90, 95, 100]), None, POST);
-    let m_trunk = w.material("trunk", srgb([90, 65, 45]), None, POST);
-    let m_leaves = w.material("leaves", srgb([60, 110, 50]), None, VEGETATION);
-    let m_glass = w.material("glass", srgb([40, 50, 60]), None, GLASS);
-    let m_tyre = w.material("tyre", srgb([25, 25, 25]), None, TYRE);
-    let m_skin = w.material("person", srgb([200, 150, 120]), None, SKIN);
-    let m_cloth = w.material("clothes", srgb([50, 60, 140]), None, CLOTH);
+    let m_marking = solid::MARKING.add(&mut w);
+    let m_grass = solid::GRASS.add(&mut w);
+    let m_pole = solid::POLE.add(&mut w);
+    let m_trunk = solid::TRUNK.add(&mut w);
+    let m_leaves = solid::LEAVES.add(&mut w);
+    let m_glass = solid::GLASS.add(&mut w);
+    let m_tyre = solid::TYRE.add(&mut w);
+    let m_skin = solid::SKIN.add(&mut w);
+    let m_cloth = solid::CLOTH.add(&mut w);
     let paints = [
         [180, 30, 30],
         [230, 230, 235],
