@@ -268,6 +268,50 @@ fn every_kind_generates_a_world_with_traffic_and_an_ego() {
     );
 }
 
+/// Traffic and pedestrians keep clear of the ego: a vehicle of its lane that would drive into
+/// it (or that it would drive into) and a walker it would run over are left out, so no frame
+/// has its sensors inside another body. Checked on busy worlds of every kind: no moving
+/// body's centre comes within the ego's footprint (KITTI's car) at any 50 ms step.
+#[test]
+fn nothing_moves_through_the_ego() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in KINDS {
+        for seed in 0..4u64 {
+            let busy = WorldParams {
+                traffic_density: 4.0,
+                pedestrians: 12,
+                ..WorldParams::for_kind(kind)
+            };
+            let path = dir.path().join(format!("{kind}_{seed}.gltf"));
+            let s = unicalib_sim::scene::load_gltf(
+                &generate_scene_with(kind, seed, &path, &busy).unwrap(),
+            )
+            .unwrap();
+            let ego = s.find_node("ego").unwrap();
+            let others: Vec<usize> = (0..s.nodes.len())
+                .filter(|&i| {
+                    let name = s.nodes[i].name.as_deref().unwrap_or("");
+                    s.is_dynamic(i)
+                        && (name.starts_with("moving_") || name.starts_with("pedestrian_"))
+                })
+                .collect();
+            assert!(others.len() >= 10, "{kind} {seed}: {} movers", others.len());
+            for k in 0..=400 {
+                let t = k as f64 * 0.05;
+                let ego_from_world = s.node_world(ego, t).inverse();
+                for &i in &others {
+                    let p = ego_from_world.transform_point3a(s.node_world(i, t).translation);
+                    assert!(
+                        !((-2.75..2.02).contains(&p.x) && p.y.abs() < 0.91),
+                        "{kind} seed {seed}: {:?} inside the ego at t = {t:.2} s ({p:?})",
+                        s.nodes[i].name
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn the_urban_street_takes_world_parameters_and_stays_curated_without_them() {
     let dir = tempfile::tempdir().unwrap();

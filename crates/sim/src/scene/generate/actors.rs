@@ -4,11 +4,20 @@ use super::builder::MeshBuilder;
 use super::params::Occluder;
 use super::props::{car_meshes, cyclist_parts, person_mesh, Mats, X0, X1};
 use super::writer::{ChannelSpec, GltfWriter};
-use glam::{Quat, Vec3};
+use glam::{Quat, Vec2, Vec3};
 use unicalib_core::hash::Rng;
 
 /// Length of the generated animations, seconds.
 pub const DURATION: f32 = 20.0;
+
+/// Where a vehicle of [`drive_channel`] is along x at time `t`.
+fn drive_x(x0: f32, speed: f32, stop: Option<(f32, f32)>, t: f32) -> f32 {
+    let moving = match stop {
+        Some((t0, t1)) => t.min(t0) + (t - t1).max(0.0),
+        None => t,
+    };
+    x0 + speed * moving
+}
 
 /// A LINEAR translation channel for `node`: constant speed along x from `start`, with an
 /// optional stop [t0, t1].
@@ -49,7 +58,7 @@ pub(super) fn traffic(
     density: f32,
     speed: (f32, f32),
     channels: &mut Vec<ChannelSpec>,
-    avoid_x: f32,
+    ego_path: &EgoPath,
 ) {
     let (car_b, car_g, car_w) = car_meshes(4.3, 1.8, 1.5);
     let (van_b, van_g, van_w) = car_meshes(5.5, 2.1, 2.6);
@@ -59,34 +68,49 @@ pub(super) fn traffic(
         let count = ((X1 - X0) / 100.0 * density).round() as usize;
         for _ in 0..count {
             let start = Vec3::new(rng.range(X0 as f64 + 10.0, X1 as f64 - 10.0) as f32, y, 0.0);
-            if (start.x - avoid_x).abs() < 8.0 && (y - (-2.0)).abs() < 2.5 {
+            let in_ego_lane = (y - ego_path.start.y).abs() < 2.5;
+            if in_ego_lane && (start.x - ego_path.start.x).abs() < 8.0 {
                 continue; // keep the ego's start free
             }
             let kind = rng.below(10);
             let paint = m.paints[rng.below(m.paints.len() as u64) as usize];
-            let (mesh, v) = match kind {
-                0 => (
-                    w.mesh("cyclist", &[(&bike, m.pole), (&rider, m.cloth)])
-                        .unwrap(),
-                    rng.range(4.0, 7.0) as f32,
-                ),
+            // Half length and half width of the vehicle's footprint, metres.
+            let (v, half) = match kind {
+                0 => (rng.range(4.0, 7.0) as f32, Vec2::new(0.85, 0.2)),
                 1 | 2 => (
-                    w.mesh(
-                        "van",
-                        &[(&van_b, paint), (&van_g, m.glass), (&van_w, m.tyre)],
-                    )
-                    .unwrap(),
                     rng.range(speed.0 as f64, speed.1 as f64) as f32,
+                    Vec2::new(2.75, 1.05),
                 ),
                 _ => (
-                    w.mesh(
-                        "car",
-                        &[(&car_b, paint), (&car_g, m.glass), (&car_w, m.tyre)],
-                    )
-                    .unwrap(),
                     rng.range(speed.0 as f64, speed.1 as f64) as f32,
+                    Vec2::new(2.15, 0.9),
                 ),
             };
+            let stop = (rng.uniform() < 0.25).then(|| {
+                let t0 = rng.range(2.0, 12.0) as f32;
+                (t0, t0 + rng.range(1.0, 4.0) as f32)
+            });
+            // Nothing drives through the ego: a vehicle of its lane that would reach it (a
+            // faster one from behind, a slower or stopping one ahead) is left out.
+            if in_ego_lane
+                && ego_path.meets(half, |t| {
+                    Vec2::new(drive_x(start.x, dir * v, stop, t), start.y)
+                })
+            {
+                continue;
+            }
+            let mesh = match kind {
+                0 => w.mesh("cyclist", &[(&bike, m.pole), (&rider, m.cloth)]),
+                1 | 2 => w.mesh(
+                    "van",
+                    &[(&van_b, paint), (&van_g, m.glass), (&van_w, m.tyre)],
+                ),
+                _ => w.mesh(
+                    "car",
+                    &[(&car_b, paint), (&car_g, m.glass), (&car_w, m.tyre)],
+                ),
+            }
+            .unwrap();
             let yaw = if dir < 0.0 { std::f32::consts::PI } else { 0.0 };
             let node = w.node(
                 &format!("moving_{n}"),
@@ -95,10 +119,6 @@ pub(super) fn traffic(
                 Quat::from_rotation_z(yaw),
                 None,
             );
-            let stop = (rng.uniform() < 0.25).then(|| {
-                let t0 = rng.range(2.0, 12.0) as f32;
-                (t0, t0 + rng.range(1.0, 4.0) as f32)
-            });
             channels.push(drive_channel(node, start, dir * v, stop));
             n += 1;
         }
@@ -112,14 +132,14 @@ pub(super) fn pedestrians(
     m: &Mats,
     rng: &mut Rng,
     n: u32,
-    near_x: f32,
+    ego_path: &EgoPath,
     y_from: f32,
     y_to: f32,
     channels: &mut Vec<ChannelSpec>,
 ) {
     let mesh = person_mesh(w, m);
     for i in 0..n {
-        let x = near_x + rng.range(10.0, 60.0) as f32;
+        let x = ego_path.start.x + rng.range(10.0, 60.0) as f32;
         let v = rng.range(1.0, 1.6) as f32;
         let (ya, yb) = if rng.uniform() < 0.5 {
             (y_from, y_to)
@@ -128,13 +148,6 @@ pub(super) fn pedestrians(
         };
         let t_cross = (yb - ya).abs() / v;
         let t0 = rng.range(0.0, 5.0) as f32;
-        let node = w.node(
-            &format!("pedestrian_{i}"),
-            Some(mesh),
-            Vec3::new(x, ya, 0.0),
-            Quat::IDENTITY,
-            None,
-        );
         let times = vec![
             0.0,
             t0,
@@ -142,6 +155,18 @@ pub(super) fn pedestrians(
             (t0 + 2.0 * t_cross).min(DURATION).max(t0 + t_cross + 0.1),
         ];
         let back = ya + (yb - ya) * ((times[3] - times[2]) / t_cross).min(1.0);
+        let keys = [ya, ya, yb, back].map(|y| Vec2::new(x, y));
+        // Nobody is walked through by the ego: one whose crossing meets it is left out.
+        if ego_path.meets(Vec2::splat(0.3), |t| at_keys(&times, &keys, t)) {
+            continue;
+        }
+        let node = w.node(
+            &format!("pedestrian_{i}"),
+            Some(mesh),
+            Vec3::new(x, ya, 0.0),
+            Quat::IDENTITY,
+            None,
+        );
         let values = [[x, ya, 0.0], [x, ya, 0.0], [x, yb, 0.0], [x, back, 0.0]].concat();
         channels.push(ChannelSpec {
             node,
@@ -166,13 +191,34 @@ pub(super) fn pedestrians(
     }
 }
 
-/// The ego path: accelerate at 1.5 m/s^2 to `v`, cruise, brake at 2 m/s^2 to a stop at the end.
-pub(super) fn ego(w: &mut GltfWriter, start: Vec3, v: f32, channels: &mut Vec<ChannelSpec>) {
-    let node = w.node("ego", None, start, Quat::IDENTITY, None);
-    let (a, b) = (1.5f32, 2.0f32);
-    let (ta, tb) = (v / a, v / b);
-    let t_brake = (DURATION - tb).max(ta);
-    let pos = |t: f32| -> f32 {
+/// The ego's drive along x: accelerate at 1.5 m/s^2 to `speed`, cruise, brake at 2 m/s^2
+/// to a stop at the end. Traffic and pedestrians keep clear of its body.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct EgoPath {
+    pub start: Vec3,
+    /// Cruising speed, m/s.
+    pub speed: f32,
+}
+
+impl EgoPath {
+    /// Footprint of the ego's body about its node (KITTI's car, `EgoBody::kitti_passat`,
+    /// and a little), x forward and y left: min and max corners, metres.
+    const FOOTPRINT: [Vec2; 2] = [Vec2::new(-2.8, -0.95), Vec2::new(2.1, 0.95)];
+    /// Gap kept between the ego's footprint and another body's, metres.
+    const CLEARANCE: f32 = 1.0;
+
+    pub(super) fn new(start: Vec3, speed: f32) -> EgoPath {
+        EgoPath {
+            start,
+            speed: speed.clamp(0.0, 40.0),
+        }
+    }
+
+    /// The distance driven by time `t`, metres.
+    fn driven(&self, t: f32) -> f32 {
+        let (a, b, v) = (1.5f32, 2.0f32, self.speed);
+        let (ta, tb) = (v / a, v / b);
+        let t_brake = (DURATION - tb).max(ta);
         if t < ta {
             0.5 * a * t * t
         } else if t < t_brake {
@@ -182,13 +228,53 @@ pub(super) fn ego(w: &mut GltfWriter, start: Vec3, v: f32, channels: &mut Vec<Ch
             let dt = (t - t_brake).min(tb);
             s0 + v * dt - 0.5 * b * dt * dt
         }
-    };
+    }
+
+    fn meets(&self, half: Vec2, at: impl Fn(f32) -> Vec2) -> bool {
+        meets_ego(
+            |t| Vec2::new(self.start.x + self.driven(t), self.start.y),
+            half,
+            at,
+        )
+    }
+}
+
+/// Whether a body of footprint half-extents `half` centred at `at(t)` (world x, y) comes
+/// within [`EgoPath::CLEARANCE`] of the footprint of an ego heading along +x at `ego(t)` at
+/// any time of the animation (sampled every 50 ms: at 40 m/s, 2 m, under the footprints'
+/// sizes).
+pub(super) fn meets_ego(ego: impl Fn(f32) -> Vec2, half: Vec2, at: impl Fn(f32) -> Vec2) -> bool {
+    let steps = (DURATION / 0.05).round() as usize;
+    (0..=steps).any(|k| {
+        let t = k as f32 * 0.05;
+        let e = ego(t);
+        let (lo, hi) = (e + EgoPath::FOOTPRINT[0], e + EgoPath::FOOTPRINT[1]);
+        let p = at(t);
+        let gap = half + Vec2::splat(EgoPath::CLEARANCE);
+        p.x + gap.x > lo.x && p.x - gap.x < hi.x && p.y + gap.y > lo.y && p.y - gap.y < hi.y
+    })
+}
+
+/// A LINEAR channel's value at `t`: its keyframes (`times` ascending) interpolated, held
+/// before the first and after the last.
+pub(super) fn at_keys(times: &[f32], keys: &[Vec2], t: f32) -> Vec2 {
+    match times.iter().position(|&k| k > t) {
+        None => keys[keys.len() - 1],
+        Some(0) => keys[0],
+        Some(j) => keys[j - 1].lerp(keys[j], (t - times[j - 1]) / (times[j] - times[j - 1])),
+    }
+}
+
+/// The ego's node, an empty that drives `path`.
+pub(super) fn ego(w: &mut GltfWriter, path: &EgoPath, channels: &mut Vec<ChannelSpec>) {
+    let start = path.start;
+    let node = w.node("ego", None, start, Quat::IDENTITY, None);
     let mut times = vec![];
     let mut values = vec![];
     let mut t = 0.0f32;
     while t <= DURATION + 1e-3 {
         times.push(t);
-        values.extend([start.x + pos(t), start.y, start.z]);
+        values.extend([start.x + path.driven(t), start.y, start.z]);
         t += 0.25;
     }
     channels.push(ChannelSpec {

@@ -8,7 +8,7 @@
 //!
 //! Frame: the crossing's centre at the origin, the main street along x, the cross street
 //! along y, right-hand traffic (lanes 2 m right of each centre line), z up.
-use super::actors::{occluders, DURATION};
+use super::actors::{at_keys, meets_ego, occluders, DURATION};
 use super::builder::MeshBuilder;
 use super::params::WorldParams;
 use super::props::{
@@ -215,8 +215,8 @@ pub fn intersection(seed: u64, stem: &str, p: &WorldParams) -> GltfWriter {
     let mut ch = vec![];
     // Far enough out that the ego meets the red at about 8 s, stops and goes again at 16 s.
     let ego_start = Vec3::new(-90.0, -2.0, 0.0);
-    traffic(&mut w, &m, &mut rng, p, ego_start, &mut ch);
-    crossing_pedestrians(&mut w, &m, &mut rng, p.pedestrians, &mut ch);
+    let ego_keys = traffic(&mut w, &m, &mut rng, p, ego_start, &mut ch);
+    crossing_pedestrians(&mut w, &m, &mut rng, p.pedestrians, &ego_keys, &mut ch);
     occluders(&mut w, &m, ego_start, p.ego_speed, &p.occluders, &mut ch);
     w.animation("traffic_and_ego", ch);
     w
@@ -361,7 +361,8 @@ fn static_geometry(w: &mut GltfWriter, m: &Mats, rng: &mut Rng) {
 }
 
 /// Vehicles on all four arms (density: vehicles per 100 m of approach lane) and the ego,
-/// which drives in from the west in the same traffic.
+/// which drives in from the west in the same traffic; returns the ego's positions, one per
+/// `KEY_DT` from 0.
 fn traffic(
     w: &mut GltfWriter,
     m: &Mats,
@@ -369,7 +370,8 @@ fn traffic(
     p: &WorldParams,
     ego_start: Vec3,
     ch: &mut Vec<ChannelSpec>,
-) {
+) -> Vec<Vec2> {
+    let mut ego_keys = vec![];
     let (car_b, car_g, car_w) = car_meshes(4.3, 1.8, 1.5);
     let (van_b, van_g, van_w) = car_meshes(5.5, 2.1, 2.6);
     let (bike, rider) = cyclist_parts();
@@ -464,7 +466,10 @@ fn traffic(
                     id
                 }
                 // The ego node carries no mesh (the sensors ride on it).
-                None => w.node("ego", None, start, Quat::IDENTITY, None),
+                None => {
+                    ego_keys = poses.iter().map(|(q, _)| *q).collect();
+                    w.node("ego", None, start, Quat::IDENTITY, None)
+                }
             };
             ch.push(ChannelSpec {
                 node,
@@ -487,6 +492,7 @@ fn traffic(
             }
         }
     }
+    ego_keys
 }
 
 /// Pedestrians who walk along a sidewalk to a zebra, wait for their green (the zebras across
@@ -497,8 +503,10 @@ fn crossing_pedestrians(
     m: &Mats,
     rng: &mut Rng,
     n: u32,
+    ego_keys: &[Vec2],
     ch: &mut Vec<ChannelSpec>,
 ) {
+    let ego_times: Vec<f32> = (0..ego_keys.len()).map(|k| k as f32 * KEY_DT).collect();
     let mesh = person_mesh(w, m);
     let kerb = ROAD + 1.0;
     for i in 0..n {
@@ -532,6 +540,17 @@ fn crossing_pedestrians(
         } else {
             times.push(DURATION + 5e-3);
             pts.push(from);
+        }
+        // A walker whose crossing meets the ego (one that ran the amber over the zebra) is
+        // left out: the ego drives straight along +x.
+        if !ego_keys.is_empty()
+            && meets_ego(
+                |t| at_keys(&ego_times, ego_keys, t),
+                Vec2::splat(0.3),
+                |t| at_keys(&times, &pts, t),
+            )
+        {
+            continue;
         }
         let node = w.node(
             &format!("pedestrian_{i}"),

@@ -1,7 +1,7 @@
 //! The street kinds' shared build: `suburban`, `highway` and `parking` lay out their own
 //! static geometry (one file each) into the same parts, then get traffic, pedestrians,
 //! occluders and the ego's path here.
-use super::actors::{ego, occluders, pedestrians, traffic};
+use super::actors::{ego, occluders, pedestrians, traffic, EgoPath};
 use super::builder::MeshBuilder;
 use super::params::WorldParams;
 use super::props::{materials, StreetParts, PIECE, X0, X1};
@@ -68,6 +68,13 @@ pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfW
         "parking" => (vec![(-2.0, 1.0), (2.0, -1.0)], (2.0, 5.0), (-6.0, 6.0)),
         _ => (vec![(-2.0, 1.0), (2.0, -1.0)], (7.0, 13.0), (-6.0, 6.0)),
     };
+    // The highway's ego drives in the outer lane of its side.
+    let ego_start = if kind == "highway" {
+        Vec3::new(start.x, -5.5, 0.0)
+    } else {
+        start
+    };
+    let ego_path = EgoPath::new(ego_start, p.ego_speed);
     traffic(
         &mut w,
         &m,
@@ -76,7 +83,7 @@ pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfW
         p.traffic_density,
         speed,
         &mut ch,
-        start.x,
+        &ego_path,
     );
     if p.pedestrians > 0 && ped_y.0 != ped_y.1 {
         pedestrians(
@@ -84,19 +91,14 @@ pub fn world(kind: &str, seed: u64, stem: &str, p: &WorldParams) -> Option<GltfW
             &m,
             &mut rng,
             p.pedestrians,
-            start.x,
+            &ego_path,
             ped_y.0,
             ped_y.1,
             &mut ch,
         );
     }
-    let start = if kind == "highway" {
-        Vec3::new(start.x, -5.5, 0.0)
-    } else {
-        start
-    };
-    occluders(&mut w, &m, start, p.ego_speed, &p.occluders, &mut ch);
-    ego(&mut w, start, p.ego_speed.clamp(0.0, 40.0), &mut ch);
+    occluders(&mut w, &m, ego_start, p.ego_speed, &p.occluders, &mut ch);
+    ego(&mut w, &ego_path, &mut ch);
     w.animation("traffic_and_ego", ch);
     Some(w)
 }

@@ -2,7 +2,7 @@
 //! poles and trees, parked cars, traffic in both directions, a pedestrian crossing, a parked
 //! van right beside the ego start (a near-sensor occluder with camera/LiDAR parallax), and an
 //! animated `ego` node that drives the rig along the right lane.
-use super::actors::{drive_channel, ego, occluders, pedestrians, traffic, DURATION};
+use super::actors::{drive_channel, ego, occluders, pedestrians, traffic, EgoPath, DURATION};
 use super::builder::MeshBuilder;
 use super::params::WorldParams;
 use super::props::{
@@ -268,6 +268,7 @@ pub fn urban(seed: u64, stem: &str, params: Option<&WorldParams>) -> GltfWriter 
         let mut ch = vec![];
         let lanes = [(EGO_START.y, 1.0), (-EGO_START.y, -1.0)];
         let density = p.traffic_density;
+        let ego_path = EgoPath::new(EGO_START, p.ego_speed);
         traffic(
             &mut w,
             &m,
@@ -276,7 +277,7 @@ pub fn urban(seed: u64, stem: &str, params: Option<&WorldParams>) -> GltfWriter 
             density,
             (7.0, 12.0),
             &mut ch,
-            EGO_START.x,
+            &ego_path,
         );
         if p.pedestrians > 0 {
             pedestrians(
@@ -284,14 +285,14 @@ pub fn urban(seed: u64, stem: &str, params: Option<&WorldParams>) -> GltfWriter 
                 &m,
                 &mut rng,
                 p.pedestrians,
-                EGO_START.x,
+                &ego_path,
                 -9.0,
                 9.0,
                 &mut ch,
             );
         }
         occluders(&mut w, &m, EGO_START, p.ego_speed, &p.occluders, &mut ch);
-        ego(&mut w, EGO_START, p.ego_speed.clamp(0.0, 40.0), &mut ch);
+        ego(&mut w, &ego_path, &mut ch);
         w.animation("traffic_and_ego", ch);
         return w;
     }
