@@ -60,9 +60,14 @@ pub(super) fn traffic(
     channels: &mut Vec<ChannelSpec>,
     ego_path: &EgoPath,
 ) {
-    let (car_b, car_g, car_w) = car_meshes(4.3, 1.8, 1.5);
-    let (van_b, van_g, van_w) = car_meshes(5.5, 2.1, 2.6);
+    // Length, width and height of each kind; the footprint is the first two.
+    const CAR: [f32; 3] = [4.3, 1.8, 1.5];
+    const VAN: [f32; 3] = [5.5, 2.1, 2.6];
+    const CYCLIST: [f32; 2] = [1.7, 0.4]; // the bike's length, the rider's width (cyclist_parts)
+    let (car_b, car_g, car_w) = car_meshes(CAR[0], CAR[1], CAR[2]);
+    let (van_b, van_g, van_w) = car_meshes(VAN[0], VAN[1], VAN[2]);
     let (bike, rider) = cyclist_parts();
+    let half = |size: &[f32]| Vec2::new(size[0], size[1]) * 0.5;
     let mut n = 0;
     for &(y, dir) in lanes {
         let count = ((X1 - X0) / 100.0 * density).round() as usize;
@@ -74,17 +79,10 @@ pub(super) fn traffic(
             }
             let kind = rng.below(10);
             let paint = m.paints[rng.below(m.paints.len() as u64) as usize];
-            // Half length and half width of the vehicle's footprint, metres.
-            let (v, half) = match kind {
-                0 => (rng.range(4.0, 7.0) as f32, Vec2::new(0.85, 0.2)),
-                1 | 2 => (
-                    rng.range(speed.0 as f64, speed.1 as f64) as f32,
-                    Vec2::new(2.75, 1.05),
-                ),
-                _ => (
-                    rng.range(speed.0 as f64, speed.1 as f64) as f32,
-                    Vec2::new(2.15, 0.9),
-                ),
+            let (v, footprint) = match kind {
+                0 => (rng.range(4.0, 7.0) as f32, half(&CYCLIST)),
+                1 | 2 => (rng.range(speed.0 as f64, speed.1 as f64) as f32, half(&VAN)),
+                _ => (rng.range(speed.0 as f64, speed.1 as f64) as f32, half(&CAR)),
             };
             let stop = (rng.uniform() < 0.25).then(|| {
                 let t0 = rng.range(2.0, 12.0) as f32;
@@ -93,7 +91,7 @@ pub(super) fn traffic(
             // Nothing drives through the ego: a vehicle of its lane that would reach it (a
             // faster one from behind, a slower or stopping one ahead) is left out.
             if in_ego_lane
-                && ego_path.meets(half, |t| {
+                && ego_path.meets(footprint, |t| {
                     Vec2::new(drive_x(start.x, dir * v, stop, t), start.y)
                 })
             {
