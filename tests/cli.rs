@@ -683,7 +683,7 @@ fn lidar_compare_tells_the_real_hdl64e_from_the_ideal_one() {
         text.contains("| top ring elevation at 4-8 m, deg |"),
         "{text}"
     );
-    assert_eq!(text.matches("\n| ").count(), 26, "{text}");
+    assert_eq!(text.matches("\n| ").count(), 31, "{text}");
 }
 
 /// `depth stats` scores an emulated estimator on a rendered sequence: the ground truth
@@ -817,6 +817,35 @@ fn the_default_hdl64e_sweep_matches_real_kitti_statistics() {
         );
     }
     assert!(f("range_max_m") <= 80.0 && f("intensity_hundredths_share") == 1.0);
+    // KITTI's car's shadow, sector by sector (`lowest_seen_elevation_deg`, 10 deg each from
+    // -180): the real full sweeps see nothing below -20.0 deg ahead and -17.7 deg behind,
+    // -21.9 deg 20-40 deg off the rear, and the ground to the sides down to the lowest laser.
+    // The car before the fit (its roof 2.35 m behind the LiDAR) hid everything below -9 deg
+    // behind.
+    let seen: Vec<f64> = v["b"]["lowest_seen_elevation_deg"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap_or(f64::NAN))
+        .collect();
+    let sectors = |mids: &[f64]| {
+        mids.iter()
+            .map(|m| seen[((m + 180.0) / 10.0) as usize])
+            .sum::<f64>()
+            / mids.len() as f64
+    };
+    for (name, mids, real) in [
+        ("ahead", &[-5.0, 5.0][..], -20.04),
+        ("behind", &[-175.0, 175.0][..], -17.68),
+        ("off the rear", &[-155.0, -145.0, 145.0, 155.0][..], -21.92),
+    ] {
+        let x = sectors(mids);
+        assert!(
+            (x - real).abs() <= 1.2,
+            "{name}: {x} against the real {real}"
+        );
+    }
+    assert!(sectors(&[-85.0, -95.0, 85.0, 95.0]) < -22.0, "{seen:?}");
 }
 
 /// Every command reads a frame through one loader that checks what unicalib wrote beside it

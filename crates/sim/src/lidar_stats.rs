@@ -6,8 +6,9 @@
 //!
 //! Rings come from the points' side file (`velodyne_meta/`) when there is one; otherwise from
 //! the order of the points, as KITTI stores them: laser by laser, each through its
-//! revolution (azimuth increasing), so a new ring starts where the azimuth jumps (by -360
-//! deg in a full sweep, by the image's width in one cropped to the image).
+//! revolution (azimuth increasing), so a new ring starts where the azimuth jumps back (by
+//! about -360 deg in a full sweep, by the image's width in one cropped to the image); a jump
+//! forward is a sector without returns (the ego body's shadow), not a new ring.
 use std::path::Path;
 use unicalib_core::error::IoError;
 use unicalib_core::io::frame::{read_frame, Layout};
@@ -43,13 +44,22 @@ pub struct LidarStats {
     pub top_ring_elevation_far_deg: Option<f64>,
     /// Median over rings of the standard deviation of a ring's elevation beyond 20 m, degrees.
     pub ring_elevation_spread_deg: Option<f64>,
-    /// The most any of the lowest 8 rings lacks against the median ring's point count.
+    /// The most any of the lowest 8 rings lacks against the median ring's point count (mean
+    /// over sweeps).
     pub lowest_rings_loss: Option<f64>,
-    /// Returns at 1.5-3 m per sweep (off the ego vehicle's body, mostly).
+    /// The median of the lowest 8 rings' losses (mean over sweeps).
+    pub lowest_rings_median_loss: Option<f64>,
+    /// Returns at 1.5-3 m, median per sweep (off the ego vehicle's body, mostly; the median
+    /// so that one sweep beside a parked car does not decide it).
     pub close_returns_per_sweep: f64,
-    /// Share of the points behind the sensor (|azimuth| > 150 deg): 1/6 for an even
-    /// coverage, less with a rear gap.
+    /// Share of the points behind the sensor (|azimuth| > 150 deg), median per sweep: 1/6
+    /// for an even coverage, less with a rear gap (or a wall close behind).
     pub rear_share: f64,
+    /// The ego body's shadow: per 10 deg of azimuth from -180 deg, the elevation of the
+    /// lowest ring that keeps at least half a full ring's returns there (a full ring: the
+    /// 75th percentile of the rings' counts in that sector), median over the sweeps, degrees.
+    /// Without a body it is the lowest laser's elevation all round.
+    pub lowest_seen_elevation_deg: Vec<Option<f64>>,
     pub range_p999_m: Option<f64>,
     pub range_max_m: Option<f64>,
     pub beyond_80m_share: f64,
@@ -180,21 +190,28 @@ pub fn lidar_stats(root: &Path, layout: Layout, o: &StatsOptions) -> Result<Lida
 }
 
 /// Rings of points stored as KITTI stores them: laser by laser, each through its revolution,
-/// so a new ring starts where the azimuth jumps by more than 20 deg.
+/// so a new ring starts where the azimuth jumps back, against the way it turns, by more than
+/// 20 deg. Which way it turns is the sign most steps have.
 pub fn rings_from_order(points: &[[f32; 4]]) -> Vec<u16> {
-    let mut ring = 0u16;
-    let mut last_az = f64::NAN;
-    points
+    let az: Vec<f64> = points
         .iter()
-        .map(|q| {
-            let az = (q[1] as f64).atan2(q[0] as f64).to_degrees();
-            if (az - last_az).abs() > 20.0 {
-                ring = ring.saturating_add(1);
-            }
-            last_az = az;
-            ring
-        })
-        .collect()
+        .map(|q| (q[1] as f64).atan2(q[0] as f64).to_degrees())
+        .collect();
+    let forward = az.windows(2).filter(|w| w[1] > w[0]).count();
+    let turn = if 2 * forward >= az.len().saturating_sub(1) {
+        1.0
+    } else {
+        -1.0
+    };
+    let mut ring = 0u16;
+    let mut rings = Vec::with_capacity(az.len());
+    for (i, &a) in az.iter().enumerate() {
+        if i > 0 && turn * (a - az[i - 1]) < -20.0 {
+            ring = ring.saturating_add(1);
+        }
+        rings.push(ring);
+    }
+    rings
 }
 
 fn velodyne_exists(layout: Layout, root: &Path, index: u32) -> bool {
@@ -228,6 +245,48 @@ fn group_rings(rets: Vec<(u32, Ret)>) -> Vec<Vec<Ret>> {
     };
     rings.sort_by(|a, b| key(b).total_cmp(&key(a)));
     rings
+}
+
+/// Azimuth sectors of [`LidarStats::lowest_seen_elevation_deg`].
+pub const SHADOW_SECTORS: usize = 36;
+
+/// In one sweep (rings top first), the median elevation within azimuths `lo..hi` of the
+/// lowest ring holding at least half a full ring's returns there.
+fn lowest_seen_in(rings: &[Vec<Ret>], lo: f64, hi: f64) -> Option<f64> {
+    let inside: Vec<Vec<f64>> = rings
+        .iter()
+        .map(|r| {
+            r.iter()
+                .filter(|x| x.az >= lo && x.az < hi)
+                .map(|x| x.el)
+                .collect()
+        })
+        .collect();
+    let mut counts: Vec<f64> = inside.iter().map(|v| v.len() as f64).collect();
+    let full = quantile(&mut counts, 0.75)?;
+    if full < 1.0 {
+        return None;
+    }
+    let mut lowest = inside
+        .into_iter()
+        .rev()
+        .find(|v| v.len() as f64 >= 0.5 * full)?;
+    median(&mut lowest)
+}
+
+/// The mean of `v`'s sectors whose azimuths fall in `ranges` (degrees), where measured.
+fn sectors_mean(v: &[Option<f64>], ranges: &[(f64, f64)]) -> Option<f64> {
+    let width = 360.0 / v.len().max(1) as f64;
+    let picked: Vec<f64> = v
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| {
+            let mid = -180.0 + (*k as f64 + 0.5) * width;
+            ranges.iter().any(|&(a, b)| mid > a && mid < b)
+        })
+        .filter_map(|(_, x)| *x)
+        .collect();
+    mean(&picked)
 }
 
 fn median(v: &mut [f64]) -> Option<f64> {
@@ -285,22 +344,46 @@ fn measure(sweeps: &[Vec<Vec<Ret>>]) -> LidarStats {
                 .then(|| (v.iter().map(|e| (e - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt())
         })
         .collect();
-    let lowest_loss = {
-        let losses: Vec<f64> = sweeps
-            .iter()
-            .filter(|s| s.len() >= 16)
-            .filter_map(|s| {
-                // In ring order (top first); `median` sorts, so it gets a copy.
-                let counts: Vec<f64> = s.iter().map(|r| r.len() as f64).collect();
-                let reference = median(&mut counts.clone())?;
+    let lowest_seen = (0..SHADOW_SECTORS)
+        .map(|k| {
+            let lo = -180.0 + k as f64 * 360.0 / SHADOW_SECTORS as f64;
+            let hi = lo + 360.0 / SHADOW_SECTORS as f64;
+            let mut per_sweep: Vec<f64> = sweeps
+                .iter()
+                .filter_map(|s| lowest_seen_in(s, lo, hi))
+                .collect();
+            median(&mut per_sweep)
+        })
+        .collect();
+    // Per sweep, the lowest 8 rings' losses against the median ring's count; the mean
+    // over sweeps of their largest and of their median.
+    let lowest_losses: Vec<Vec<f64>> = sweeps
+        .iter()
+        .filter(|s| s.len() >= 16)
+        .filter_map(|s| {
+            // In ring order (top first); `median` sorts, so it gets a copy.
+            let counts: Vec<f64> = s.iter().map(|r| r.len() as f64).collect();
+            let reference = median(&mut counts.clone())?;
+            Some(
                 counts[counts.len() - 8..]
                     .iter()
                     .map(|c| 1.0 - c / reference)
-                    .reduce(f64::max)
-            })
-            .collect();
-        mean(&losses)
-    };
+                    .collect(),
+            )
+        })
+        .collect();
+    let lowest_loss = mean(
+        &lowest_losses
+            .iter()
+            .filter_map(|l| l.iter().copied().reduce(f64::max))
+            .collect::<Vec<_>>(),
+    );
+    let lowest_median_loss = mean(
+        &lowest_losses
+            .iter()
+            .filter_map(|l| median(&mut l.clone()))
+            .collect::<Vec<_>>(),
+    );
     // Azimuth steps and second differences along each ring, in the ring's stored order.
     let mut steps = vec![];
     for ring in sweeps.iter().flatten() {
@@ -344,11 +427,30 @@ fn measure(sweeps: &[Vec<Vec<Ret>>]) -> LidarStats {
         top_ring_elevation_far_deg: top(30.0, f64::INFINITY),
         ring_elevation_spread_deg: median(&mut spreads),
         lowest_rings_loss: lowest_loss,
-        close_returns_per_sweep: all.iter().filter(|r| (1.5..3.0).contains(&r.range)).count()
-            as f64
-            / n_sweeps as f64,
-        rear_share: share(all.iter().filter(|r| r.az.abs() > 150.0).count(), all.len())
-            .unwrap_or(0.0),
+        lowest_rings_median_loss: lowest_median_loss,
+        close_returns_per_sweep: median(
+            &mut sweeps
+                .iter()
+                .map(|s| {
+                    s.iter()
+                        .flatten()
+                        .filter(|r| (1.5..3.0).contains(&r.range))
+                        .count() as f64
+                })
+                .collect::<Vec<_>>(),
+        )
+        .unwrap_or(0.0),
+        rear_share: median(
+            &mut sweeps
+                .iter()
+                .filter_map(|s| {
+                    let n = s.iter().map(Vec::len).sum();
+                    share(s.iter().flatten().filter(|r| r.az.abs() > 150.0).count(), n)
+                })
+                .collect::<Vec<_>>(),
+        )
+        .unwrap_or(0.0),
+        lowest_seen_elevation_deg: lowest_seen,
         range_p999_m: quantile(&mut ranges, 0.999),
         range_max_m: ranges.last().copied(),
         beyond_80m_share: share(all.iter().filter(|r| r.range > 80.0).count(), all.len())
@@ -433,17 +535,48 @@ pub fn compare_rows(a: &LidarStats, b: &LidarStats) -> Vec<(String, String, Stri
         3,
     );
     row(
-        "returns at 1.5-3 m per sweep",
+        "lowest 8 rings' median loss",
+        a.lowest_rings_median_loss,
+        b.lowest_rings_median_loss,
+        3,
+    );
+    row(
+        "returns at 1.5-3 m per sweep (median)",
         Some(a.close_returns_per_sweep),
         Some(b.close_returns_per_sweep),
         1,
     );
     row(
-        "share behind (azimuth beyond +-150 deg)",
+        "share behind (azimuth beyond +-150 deg; median)",
         Some(a.rear_share),
         Some(b.rear_share),
         3,
     );
+    for (name, ranges) in [
+        (
+            "lowest elevation seen ahead (within 10 deg), deg",
+            &[(-10.0, 10.0)][..],
+        ),
+        (
+            "lowest elevation seen behind (within 10 deg), deg",
+            &[(-180.0, -170.0), (170.0, 180.0)][..],
+        ),
+        (
+            "lowest elevation seen 20-40 deg off the rear, deg",
+            &[(-160.0, -140.0), (140.0, 160.0)][..],
+        ),
+        (
+            "lowest elevation seen to the sides (80-100 deg), deg",
+            &[(-100.0, -80.0), (80.0, 100.0)][..],
+        ),
+    ] {
+        row(
+            name,
+            sectors_mean(&a.lowest_seen_elevation_deg, ranges),
+            sectors_mean(&b.lowest_seen_elevation_deg, ranges),
+            2,
+        );
+    }
     row("range p99.9, m", a.range_p999_m, b.range_p999_m, 1);
     row("range max, m", a.range_max_m, b.range_max_m, 1);
     row(
@@ -511,12 +644,17 @@ mod tests {
     use super::*;
 
     /// Three lasers stored ring by ring like KITTI's, through a full turn at 0.2 deg steps,
-    /// each at its elevation and range; the top one 0.2 m above the axis.
+    /// each at its elevation and range; the top one 0.2 m above the axis. The lowest one
+    /// has no returns behind (|azimuth| > 150 deg), where an ego body would hide the ground.
     fn kitti_ordered_sweep() -> Vec<[f32; 4]> {
         let mut pts = vec![];
         for (el, range, lift) in [(2.0f64, 40.0, 0.2), (0.0, 30.0, 0.0), (-2.0, 6.0, 0.0)] {
             for i in 0..1800 {
-                let az = (-180.0 + 0.2 * i as f64 + 0.1).to_radians();
+                let az_deg = -180.0 + 0.2 * i as f64 + 0.1;
+                if el < 0.0 && (az_deg.abs() > 150.0 || az_deg.abs() < 12.0) {
+                    continue;
+                }
+                let az = az_deg.to_radians();
                 let (ce, se) = (el.to_radians().cos(), el.to_radians().sin());
                 let p = [
                     range * ce * az.cos(),
@@ -539,7 +677,12 @@ mod tests {
         let pts = kitti_ordered_sweep();
         let rings = rings_from_order(&pts);
         assert_eq!((rings[0], rings[1799], rings[1800]), (0, 0, 1));
+        // The lowest ring's gap ahead is a jump forward: no new ring.
         assert_eq!(*rings.last().unwrap(), 2);
+        // Turning the other way, the order reversed: the same three rings.
+        let mut reversed = pts.clone();
+        reversed.reverse();
+        assert_eq!(*rings_from_order(&reversed).last().unwrap(), 2);
         let rets = pts
             .iter()
             .zip(&rings)
@@ -566,13 +709,30 @@ mod tests {
         assert!((s.azimuth_step_median_deg.unwrap() - 0.2).abs() < 1e-3);
         assert_eq!(s.azimuth_half_step_share, Some(0.0));
         assert!(s.range_second_difference_cm.unwrap() < 0.01);
-        assert!((s.intensity_zero_share.unwrap() - 0.01).abs() < 1e-9);
+        let zeros = pts.iter().filter(|q| q[3] == 0.0).count() as f64 / pts.len() as f64;
+        assert!((s.intensity_zero_share.unwrap() - zeros).abs() < 1e-9);
         assert_eq!(s.intensity_hundredths_share, Some(1.0));
+        // Two full rings of 1800 and one of 1380 points, none of the latter behind.
+        let expected_rear = 2.0 * 300.0 / 4980.0;
         assert!(
-            (s.rear_share - 60.0 / 360.0).abs() < 1e-3,
+            (s.rear_share - expected_rear).abs() < 1e-3,
             "{}",
             s.rear_share
         );
+        // The shadow: behind and ahead, the lowest ring seen is the horizontal one; elsewhere
+        // the -2 deg one.
+        let seen = &s.lowest_seen_elevation_deg;
+        assert_eq!(seen.len(), SHADOW_SECTORS);
+        for (k, v) in seen.iter().enumerate() {
+            let mid = -175.0 + 10.0 * k as f64;
+            let want = if mid.abs() > 150.0 || mid.abs() < 10.0 {
+                0.0
+            } else {
+                -2.0
+            };
+            assert!((v.unwrap() - want).abs() < 1e-3, "sector {mid}: {v:?}");
+        }
+        assert!(s.lowest_rings_loss.is_none());
         assert_eq!(s.beyond_80m_share, 0.0);
         assert_eq!(s.top_ring_elevation_near_deg, None);
     }

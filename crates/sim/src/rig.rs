@@ -47,15 +47,21 @@ pub struct EgoBody {
 
 impl EgoBody {
     /// KITTI's VW Passat B6 wagon (4.77 x 1.82 x 1.47 m) under its roof-mounted HDL-64E: the
-    /// lower body to the belt line (bonnet and boot lid) and the cabin to the roof, the
-    /// LiDAR 1.73 m above the ground over the cabin's rear half.
+    /// lower body to the belt line (bonnet and boot lid), the cabin to the roof (narrower at
+    /// its rounded rear) and the bar ahead of the LiDAR that carries the cameras, the LiDAR
+    /// 1.73 m above the ground. Where the roof ends and the bar's size are fitted to the
+    /// shadow the car casts on real KITTI sweeps (`tools/ego_body_fit.py`): nothing below
+    /// -20 deg ahead within +-15 deg, nothing below -17.7 deg behind, the ground to the sides
+    /// down to the lowest laser.
     pub fn kitti_passat() -> Self {
         EgoBody {
             boxes: vec![
                 [[-2.75, -0.91, 0.25], [2.02, 0.91, 0.95]],
-                [[-2.35, -0.74, 0.95], [0.75, 0.74, 1.47]],
+                [[-0.73, -0.74, 0.95], [0.66, 0.74, 1.47]],
+                [[-1.15, -0.45, 0.95], [-0.73, 0.45, 1.47]],
+                [[0.44, -0.155, 1.47], [0.59, 0.155, 1.665]],
             ],
-            return_prob: 0.01,
+            return_prob: 0.045,
         }
     }
 

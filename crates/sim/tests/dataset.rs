@@ -137,9 +137,9 @@ fn shards_cover_the_recipe_and_resume_is_exact() {
     let e = make_dataset(&world, &out, "1/2".parse().unwrap(), |_| {}).unwrap_err();
     assert!(format!("{e:#}").contains("scene_digest"), "{e:#}");
     let stats = sequence_stats(&out.join("sequences/01")).unwrap();
-    // KITTI's car, the default ego body, hides the HDL-32E's 9 lowest rings (-20 to -30.7
-    // deg) under its roof: 23 of 32 rings return.
-    assert_eq!((stats.frames, stats.rings), (3, Some(23)));
+    // KITTI's car, the default ego body, hides the HDL-32E's 8 lowest rings (-21.3 to -30.7
+    // deg) under its roof: 24 of 32 rings return.
+    assert_eq!((stats.frames, stats.rings), (3, Some(24)));
     assert!(stats.points_per_sweep_mean > 1000.0);
     // Parallax both ways, by ray casting in the dataset's scene: a few percent, not none
     // (the urban street, with its parked cars and poles).

@@ -96,7 +96,7 @@ fn golden_hashes_of_tiny_renders() {
 /// The digest of the tiny render, the area-averaged depth included; the VLP-16 sees KITTI's
 /// car (the default ego body) under it, and the camera has the KITTI-like image sensor
 /// (exposure, saturation, vignetting, noise: `render::imaging`).
-const GOLDEN_FRAME_30: u64 = 0xb1b9d5169c67afb8;
+const GOLDEN_FRAME_30: u64 = 0xfa252506b940b55a;
 
 /// The real HDL-64E's features (per-laser origins, azimuth jitter, quantised intensity with
 /// its floor and speckle, the 80 m cap) in a digest of a thin sweep of frame 30.
@@ -123,4 +123,4 @@ fn golden_hash_of_a_thin_real_hdl64e_sweep() {
     );
 }
 
-const GOLDEN_HDL64E_30: u64 = 0x24f516a4beec08f7;
+const GOLDEN_HDL64E_30: u64 = 0x1bbd6058aa224a07;
