@@ -1183,11 +1183,11 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
 
 /// The bundled cascade on the regression subset (`recipes/test-world-regression.toml`: the
 /// first 2 frames of each of test-world's four sequences, 16 exp2 samples, the realistic camera
-/// depth, image-guided) as documented in docs/results.md ("The regression subset"): 1 failure
-/// (the highway's first frame, the edge step past the bound), 3.539 cm / 0.0983 deg over the
-/// other 15, before the edge step 8.720 cm / 0.2315 deg. At most that failure, and each mean
-/// within 30% of its figure (other CPUs' oneDNN kernels round differently); the first network
-/// alone (`--no-refine`) fails it.
+/// depth, image-guided) as documented in docs/results.md ("The regression subset"): no
+/// failure, 3.826 cm / 0.1100 deg, before the edge step 8.890 cm / 0.2331 deg. At most one
+/// failure (the highway's first frame has been one: the edge step past the bound), and each
+/// mean within 30% of its figure (other CPUs' oneDNN kernels round differently); the first
+/// network alone (`--no-refine`) fails it.
 #[test]
 fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -1235,17 +1235,17 @@ fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
     assert!(failures <= 1, "{failures} failures of 16: {o}");
     assert_eq!(o["summary"]["count"].as_u64(), Some(16 - failures), "{o}");
     for (what, value, documented) in [
-        ("translation", &o["summary"]["trans_mean_cm"], 3.539),
-        ("rotation", &o["summary"]["rot_mean_deg"], 0.0983),
+        ("translation", &o["summary"]["trans_mean_cm"], 3.826),
+        ("rotation", &o["summary"]["rot_mean_deg"], 0.1100),
         (
             "translation before the edge step",
             &o["before_edge"]["trans_mean_cm"],
-            8.720,
+            8.890,
         ),
         (
             "rotation before the edge step",
             &o["before_edge"]["rot_mean_deg"],
-            0.2315,
+            0.2331,
         ),
     ] {
         let v = value.as_f64().unwrap();

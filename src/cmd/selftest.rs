@@ -75,16 +75,16 @@ pub struct SelftestArgs {
 
 /// The selftest's stated thresholds per axis: 1.5 times the mean error per axis the default
 /// cascade reaches on the default rig with the realistic camera depth, image-guided (measured
-/// x, y, z 0.444 / 0.839 / 0.426 cm and roll, pitch, yaw 0.1068 / 0.0214 / 0.0590 deg;
+/// x, y, z 0.602 / 0.924 / 0.851 cm and roll, pitch, yaw 0.0531 / 0.0221 / 0.0447 deg;
 /// docs/results.md, "The selftest"), so that a real regression or an injected fault fails it
-/// (tests/network.rs): the LiDAR's ignored timestamps cost 2.15x in x and 2.54x in z, the
-/// camera depth 2 px off 2.57x in x and 3.31x in pitch.
-pub const SELFTEST_MAX_TRANS_CM: &str = "0.67,1.26,0.64";
-pub const SELFTEST_MAX_ROT_DEG: &str = "0.16,0.032,0.089";
+/// (tests/network.rs): the LiDAR's ignored timestamps cost 1.74x in x, the camera depth 2 px
+/// off 3.38x in pitch.
+pub const SELFTEST_MAX_TRANS_CM: &str = "0.90,1.39,1.28";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.080,0.033,0.067";
 /// The same for the passes alone, before the edge step, at twice their measured mean (x, y,
-/// z 9.816 / 7.145 / 5.315 cm, roll, pitch, yaw 0.0868 / 0.3326 / 0.1520 deg).
-pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "19.6,14.3,10.6";
-pub const SELFTEST_MAX_PASSES_ROT_DEG: &str = "0.17,0.67,0.30";
+/// z 11.528 / 6.689 / 5.898 cm, roll, pitch, yaw 0.0757 / 0.3898 / 0.1122 deg).
+pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "23.1,13.4,11.8";
+pub const SELFTEST_MAX_PASSES_ROT_DEG: &str = "0.15,0.78,0.22";
 
 /// Per-axis thresholds: three comma-separated numbers, or one for all three axes.
 fn axes(s: &str) -> Result<[f64; 3], String> {

@@ -7,7 +7,7 @@ use unicalib_core::error::SensorError;
 use unicalib_core::geometry::Se3;
 use unicalib_core::sensor::camera::PinholeCamera;
 use unicalib_core::sensor::kitti_00::kitti_00_camera;
-use unicalib_core::sensor::lidar::SpinningLidar;
+use unicalib_core::sensor::lidar::{SpinningLidar, SpinningLidarParams};
 
 /// The frame rates a rig may have, Hz.
 pub const MIN_FRAME_RATE: f64 = 1e-3;
@@ -46,21 +46,55 @@ pub struct EgoBody {
 }
 
 impl EgoBody {
-    /// KITTI's VW Passat B6 wagon (4.77 x 1.82 x 1.47 m) under its roof-mounted HDL-64E: the
-    /// lower body to the belt line (bonnet and boot lid), the cabin to the roof (narrower at
-    /// its rounded rear) and the bar ahead of the LiDAR that carries the cameras, the LiDAR
-    /// 1.73 m above the ground. Where the roof ends and the bar's size are fitted to the
-    /// shadow the car casts on real KITTI sweeps (`tools/ego_body_fit.py`): nothing below
-    /// -20 deg ahead within +-15 deg, nothing below -17.7 deg behind, the ground to the sides
-    /// down to the lowest laser.
+    /// KITTI's VW Passat B6 wagon (4.77 x 1.82 x 1.47 m) under its roof-mounted HDL-64E at
+    /// 1.73 m: [`Self::kitti_passat_under`] KITTI's own LiDAR.
     pub fn kitti_passat() -> Self {
+        Self::kitti_passat_under(
+            [0.0, 0.0, KITTI_LIDAR_HEIGHT],
+            &SpinningLidarParams::hdl64e(),
+        )
+    }
+
+    /// KITTI's car under a LiDAR at `lidar_position` (vehicle frame): the lower body to the
+    /// belt line (bonnet and boot lid), the cabin to the roof at 1.47 m (narrower at its
+    /// rounded rear) and, on the roof, the bar ahead of the LiDAR that carries the cameras.
+    /// Where the roof ends and the bar's size are fitted to the shadow the car casts on real
+    /// KITTI sweeps (`tools/ego_body_fit.py`): nothing below -20 deg ahead within +-15 deg,
+    /// nothing below -17.7 deg behind, the ground to the sides down to the lowest laser. The
+    /// bar is the sensor mount's, so it keeps its place below and ahead of the lasers: its
+    /// top as far under the lowest laser's origin as under KITTI's HDL-64E's (0.207 m), and
+    /// it is left out where that would put it into the roof. The car stays where it is.
+    pub fn kitti_passat_under(lidar_position: [f64; 3], lidar: &SpinningLidarParams) -> Self {
+        // Height of the lowest laser's origin above the sensor origin (0: lasers at it).
+        let lowest = |p: &SpinningLidarParams| {
+            let h = p
+                .vertical_offsets_m
+                .iter()
+                .zip(&p.elevations_deg)
+                .map(|(v, e)| v * e.to_radians().cos())
+                .fold(f64::INFINITY, f64::min);
+            if h.is_finite() {
+                h
+            } else {
+                0.0
+            }
+        };
+        const ROOF: f64 = 1.47;
+        const BAR_TOP_ON_KITTI: f64 = 1.665;
+        let kitti = SpinningLidarParams::hdl64e();
+        let bar_top = BAR_TOP_ON_KITTI + (lidar_position[2] + lowest(lidar))
+            - (KITTI_LIDAR_HEIGHT + lowest(&kitti));
+        let [x, y, _] = lidar_position;
+        let mut boxes = vec![
+            [[-2.75, -0.91, 0.25], [2.02, 0.91, 0.95]],
+            [[-0.73, -0.74, 0.95], [0.66, 0.74, ROOF]],
+            [[-1.15, -0.45, 0.95], [-0.73, 0.45, ROOF]],
+        ];
+        if bar_top > ROOF + 0.01 {
+            boxes.push([[x + 0.44, y - 0.155, ROOF], [x + 0.59, y + 0.155, bar_top]]);
+        }
         EgoBody {
-            boxes: vec![
-                [[-2.75, -0.91, 0.25], [2.02, 0.91, 0.95]],
-                [[-0.73, -0.74, 0.95], [0.66, 0.74, 1.47]],
-                [[-1.15, -0.45, 0.95], [-0.73, 0.45, 1.47]],
-                [[0.44, -0.155, 1.47], [0.59, 0.155, 1.665]],
-            ],
+            boxes,
             return_prob: 0.045,
         }
     }
@@ -385,6 +419,44 @@ mod tests {
     use super::*;
     fn d_or(d: DVec3) -> DVec3 {
         d.normalize()
+    }
+
+    #[test]
+    fn kittis_sensor_bar_stays_under_any_lidar_and_the_car_stays_put() {
+        let kitti = EgoBody::kitti_passat();
+        assert_eq!(kitti.boxes.len(), 4);
+        let bar = kitti.boxes[3];
+        assert_eq!(bar[0], [0.44, -0.155, 1.47]);
+        assert!((bar[1][2] - 1.665).abs() < 1e-12, "{bar:?}");
+        // A VLP-16 (lasers at its origin) at KITTI's height: the bar's top as far under its
+        // lasers as under the HDL-64E's lowest one.
+        let vlp16 = SpinningLidarParams::vlp16();
+        let hdl = SpinningLidarParams::hdl64e();
+        let lowest_hdl = hdl
+            .vertical_offsets_m
+            .iter()
+            .zip(&hdl.elevations_deg)
+            .map(|(v, e)| v * e.to_radians().cos())
+            .fold(f64::INFINITY, f64::min);
+        let under = KITTI_LIDAR_HEIGHT + lowest_hdl - 1.665;
+        assert!((under - 0.207).abs() < 0.001, "{under}");
+        let v = EgoBody::kitti_passat_under([0.0, 0.0, KITTI_LIDAR_HEIGHT], &vlp16);
+        assert!((v.boxes[3][1][2] - (KITTI_LIDAR_HEIGHT - under)).abs() < 1e-12);
+        // Moved forward with the LiDAR; the car's boxes where they were.
+        let fwd = EgoBody::kitti_passat_under([0.3, 0.1, 1.9], &vlp16);
+        assert_eq!(fwd.boxes[..3], kitti.boxes[..3]);
+        let [x, y, _] = fwd.boxes[3][0];
+        assert!(
+            (x - 0.74).abs() < 1e-12 && (y + 0.055).abs() < 1e-12,
+            "{x} {y}"
+        );
+        // Low enough that the bar would sink into the roof: no bar.
+        assert_eq!(
+            EgoBody::kitti_passat_under([0.0, 0.0, 1.6], &vlp16)
+                .boxes
+                .len(),
+            3
+        );
     }
 
     #[test]

@@ -108,6 +108,7 @@ pub struct LidarConfig {
     pub intensity_floor: Option<f64>,
     pub intensity_noise: Option<f64>,
     pub intensity_quantum: Option<f64>,
+    pub frame_tilt_deg: Option<[f64; 2]>,
 }
 
 /// The ego vehicle's body: `kind = "kitti"` (KITTI's car, the default), `"none"`, or
@@ -131,7 +132,13 @@ impl Default for EgoBodyConfig {
 }
 
 impl EgoBodyConfig {
-    pub fn build(&self) -> Result<Option<EgoBody>, SensorError> {
+    /// The body under a LiDAR `lidar` at `lidar_position` (vehicle frame): KITTI's car keeps
+    /// its sensor bar under the lasers ([`EgoBody::kitti_passat_under`]).
+    pub fn build(
+        &self,
+        lidar_position: [f64; 3],
+        lidar: &SpinningLidarParams,
+    ) -> Result<Option<EgoBody>, SensorError> {
         let mut body = match self.kind.as_str() {
             "none" => {
                 if self.boxes.is_some() || self.return_prob.is_some() {
@@ -141,7 +148,7 @@ impl EgoBodyConfig {
                 }
                 return Ok(None);
             }
-            "kitti" => EgoBody::kitti_passat(),
+            "kitti" => EgoBody::kitti_passat_under(lidar_position, lidar),
             "boxes" => EgoBody {
                 boxes: self.boxes.clone().ok_or_else(|| {
                     SensorError::Rig("ego_body: kind \"boxes\" needs boxes".into())
@@ -239,7 +246,8 @@ impl RigFile {
             intensity_falloff_start_m,
             intensity_floor,
             intensity_noise,
-            intensity_quantum
+            intensity_quantum,
+            frame_tilt_deg
         );
         // The preset's per-laser tables belong to its lasers: other lasers without their own
         // have none.
@@ -354,6 +362,7 @@ impl RigFile {
             .lidar_position
             .unwrap_or([0.0, 0.0, KITTI_LIDAR_HEIGHT]);
         let frame_rate = self.timing.frame_rate.unwrap_or(lidar.params.rotation_hz);
+        let ego_body = self.ego_body.build(lidar_pos, &lidar.params)?;
         let rig = Rig {
             camera,
             lidar,
@@ -362,7 +371,7 @@ impl RigFile {
             trajectory,
             start_time: self.timing.start_time,
             frame_rate,
-            ego_body: self.ego_body.build()?,
+            ego_body,
             extrinsic_change: self.extrinsic.change,
         };
         rig.validate(scene)?;

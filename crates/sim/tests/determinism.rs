@@ -99,7 +99,8 @@ fn golden_hashes_of_tiny_renders() {
 const GOLDEN_FRAME_30: u64 = 0xfa252506b940b55a;
 
 /// The real HDL-64E's features (per-laser origins, azimuth jitter, quantised intensity with
-/// its floor and speckle, the 80 m cap) in a digest of a thin sweep of frame 30.
+/// its floor and speckle, the 80 m cap, the reported frame's tilt) in a digest of a thin
+/// sweep of frame 30.
 #[test]
 fn golden_hash_of_a_thin_real_hdl64e_sweep() {
     let scene = load_gltf(&unicalib_core::bundled::scene().unwrap()).unwrap();
@@ -123,4 +124,4 @@ fn golden_hash_of_a_thin_real_hdl64e_sweep() {
     );
 }
 
-const GOLDEN_HDL64E_30: u64 = 0x1bbd6058aa224a07;
+const GOLDEN_HDL64E_30: u64 = 0xaca47feade591fcf;

@@ -83,6 +83,14 @@ pub struct SpinningLidarParams {
     /// ...and is reported in steps of this size (KITTI: 0.01). 0: continuous.
     #[serde(default)]
     pub intensity_quantum: f64,
+    /// The frame the sensor reports its points in, turned from the frame of its spin by
+    /// (roll about x, then pitch about y), degrees, right-handed: the rings, cones about the
+    /// spin axis, are seen tilted, a ring's elevation rising and falling once a turn. On
+    /// three full sweeps of KITTI's HDL-64E from two drives every ring's elevation beyond
+    /// 20 m is 0.21, 0.24 and 0.29 deg lower to the left than to the right (roll -0.25):
+    /// the reported frame is not the spin's. 0, 0: the same frame.
+    #[serde(default)]
+    pub frame_tilt_deg: [f64; 2],
 }
 
 fn one() -> f64 {
@@ -94,9 +102,10 @@ impl SpinningLidarParams {
     /// ([`beam_tables::HDL64E_S3`]: elevations from +1.96 to -24.56 deg, each laser with its
     /// own azimuth offset and its origin 0.14-0.22 m off the axis), 10 Hz, 2083 columns with
     /// 0.028 deg of azimuth jitter, returns from 1.5 m to KITTI's 80 m, 1.2 cm range noise, and
-    /// an intensity quantised to 0.01 with a noise floor under which returns read 0. The
-    /// intensity and noise figures are fitted to real KITTI sweeps with `unicalib lidar
-    /// compare` (`docs/simulator.md`).
+    /// an intensity quantised to 0.01 with a noise floor under which returns read 0, its
+    /// points reported in a frame rolled 0.25 deg from its spin's. The intensity, noise and
+    /// tilt figures are fitted to real KITTI sweeps with `unicalib lidar compare`
+    /// (`docs/simulator.md`).
     pub fn hdl64e() -> Self {
         let t = &beam_tables::HDL64E_S3;
         SpinningLidarParams {
@@ -122,6 +131,7 @@ impl SpinningLidarParams {
             intensity_noise: 0.2,
             intensity_floor: 0.075,
             intensity_quantum: 0.01,
+            frame_tilt_deg: [-0.25, 0.0],
         }
     }
 
@@ -162,6 +172,7 @@ impl SpinningLidarParams {
             intensity_noise: 0.0,
             intensity_floor: 0.0,
             intensity_quantum: 0.0,
+            frame_tilt_deg: [0.0, 0.0],
         }
     }
 
@@ -223,6 +234,7 @@ impl SpinningLidarParams {
             vertical_offsets_m: vec![],
             horizontal_offsets_m: vec![],
             intensity_quantum: 1.0 / 255.0,
+            frame_tilt_deg: [0.0, 0.0],
             ..Self::hdl64e()
         }
     }
@@ -244,6 +256,7 @@ impl SpinningLidarParams {
             vertical_offsets_m: vec![],
             horizontal_offsets_m: vec![],
             intensity_quantum: 1.0 / 255.0,
+            frame_tilt_deg: [0.0, 0.0],
             ..Self::hdl64e()
         }
     }
@@ -279,6 +292,7 @@ impl SpinningLidarParams {
             vertical_offsets_m: vec![],
             horizontal_offsets_m: vec![],
             intensity_quantum: 1.0 / 255.0,
+            frame_tilt_deg: [0.0, 0.0],
             ..Self::hdl64e()
         }
     }
@@ -352,6 +366,16 @@ impl SpinningLidarParams {
                 return bad(format!("{name} must be finite and within {limit} m"));
             }
         }
+        if self
+            .frame_tilt_deg
+            .iter()
+            .any(|t| !t.is_finite() || t.abs() > 5.0)
+        {
+            return bad(format!(
+                "frame tilt {:?} deg (each within 5 deg)",
+                self.frame_tilt_deg
+            ));
+        }
         if !(0.0..10.0).contains(&self.azimuth_jitter_deg) {
             return bad(format!("azimuth jitter {} deg", self.azimuth_jitter_deg));
         }
@@ -418,6 +442,8 @@ pub struct SpinningLidar {
     /// (vertical, horizontal) origin offset per ring, metres; empty when every laser sits at
     /// the origin.
     ring_origin: Vec<(f32, f32)>,
+    /// The reported frame's rotation from the spin's (`frame_tilt_deg`); `None` without one.
+    tilt: Option<glam::Mat3A>,
     /// `direction(ring, column)` for every firing, column-major (the sweep's order), shared
     /// by clones; empty for sensors with more than `DIRECTION_TABLE_MAX` firings, whose rays
     /// are computed as they are cast.
@@ -471,8 +497,14 @@ impl SpinningLidar {
                     })
                     .collect()
             };
+        let [roll, pitch] = params.frame_tilt_deg;
+        let tilt = (roll != 0.0 || pitch != 0.0).then(|| {
+            glam::Mat3A::from_rotation_y((pitch as f32).to_radians())
+                * glam::Mat3A::from_rotation_x((roll as f32).to_radians())
+        });
         let mut lidar = SpinningLidar {
             params,
+            tilt,
             ring_trig,
             ring_azimuth,
             ring_origin,
@@ -521,8 +553,9 @@ impl SpinningLidar {
         turn / std::f64::consts::TAU / self.params.rotation_hz
     }
 
-    /// Unit direction of (ring, column) in the LiDAR frame: the column's azimuth plus the
-    /// laser's own offset. Every laser of a column fires at the column's time.
+    /// Unit direction of (ring, column) in the spin's frame (the reported frame without its
+    /// `frame_tilt_deg`; [`Self::firing`] turns it into the reported one): the column's
+    /// azimuth plus the laser's own offset. Every laser of a column fires at the column's time.
     /// Tabulated when the sensor is built: the sine and cosine of every firing's azimuth took
     /// a sixth of a geometry-only sweep's time.
     #[inline]
@@ -556,8 +589,9 @@ impl SpinningLidar {
         up * v + left * h
     }
 
-    /// The origin and direction of (ring, column)'s firing with the column's azimuth turned
-    /// by `jitter` = (cos, sin) of its jitter angle (anticlockwise seen from above).
+    /// The origin and direction of (ring, column)'s firing in the reported frame, with the
+    /// column's azimuth turned by `jitter` = (cos, sin) of its jitter angle (anticlockwise
+    /// seen from above, about the spin axis).
     #[inline]
     pub fn firing(&self, ring: usize, column: u32, jitter: (f32, f32)) -> (Vec3A, Vec3A) {
         let mut dir = self.generate_ray(ring, column);
@@ -565,7 +599,11 @@ impl SpinningLidar {
             let (c, s) = jitter;
             dir = Vec3A::new(c * dir.x - s * dir.y, s * dir.x + c * dir.y, dir.z);
         }
-        (self.beam_origin(ring, dir), dir)
+        let origin = self.beam_origin(ring, dir);
+        match &self.tilt {
+            Some(t) => (*t * origin, *t * dir),
+            None => (origin, dir),
+        }
     }
 
     /// The signal of a return before the noise floor: gain x reflectivity x
@@ -714,10 +752,13 @@ mod tests {
     /// A laser whose origin sits v above the axis, fired at elevation e, reaches the
     /// horizontal plane z = -H at range (H + v cos e) / sin(-e), and its ring's elevation seen
     /// from the sensor origin tends to e with range: the published HDL-64E's top ring at
-    /// 4-8 m and beyond 30 m as measured on KITTI.
+    /// 4-8 m and beyond 30 m as measured on KITTI. In the spin's own frame (the preset's
+    /// frame tilt, tested apart, set aside).
     #[test]
     fn a_laser_offset_vertically_sees_a_plane_at_its_known_range() {
-        let l = SpinningLidar::new(SpinningLidarParams::hdl64e()).unwrap();
+        let mut spin_frame = SpinningLidarParams::hdl64e();
+        spin_frame.frame_tilt_deg = [0.0, 0.0];
+        let l = SpinningLidar::new(spin_frame).unwrap();
         let (h, col) = (1.73f32, 2083 / 2);
         for ring in [40, 52, 63] {
             let (o, d) = l.firing(ring, col, (1.0, 0.0));
@@ -836,6 +877,43 @@ mod tests {
         nan[4] = f64::NAN;
         assert!(bad(nan).contains("finite"));
     }
+    #[test]
+    fn a_tilted_frame_sees_each_ring_rise_and_fall_once_a_turn() {
+        // One horizontal laser 0.2 m above the axis, reported in a frame rolled -0.25 deg.
+        let mut p = SpinningLidarParams::vlp16();
+        p.elevations_deg = vec![0.0];
+        p.vertical_offsets_m = vec![0.2];
+        p.frame_tilt_deg = [-0.25, 0.0];
+        let l = SpinningLidar::new(p.clone()).unwrap();
+        let columns = l.columns();
+        let el = |d: Vec3A| (d.z as f64).asin().to_degrees();
+        // Facing left (+y) a quarter turn after the start (the spin starts facing backwards,
+        // clockwise), forward at half a turn, right at three quarters.
+        for (col, want) in [
+            (columns / 4, -0.25),
+            (columns / 2, 0.0),
+            (3 * columns / 4, 0.25),
+        ] {
+            let (o, d) = l.firing(0, col, (1.0, 0.0));
+            assert!((el(d) - want).abs() < 1e-3, "column {col}: {} deg", el(d));
+            // The origin turns with it: still 0.2 m from the axis, square to the beam.
+            assert!((o.length() - 0.2).abs() < 1e-6 && o.dot(d).abs() < 1e-6);
+        }
+        // Untilted, the firing is the spin frame's.
+        p.frame_tilt_deg = [0.0, 0.0];
+        let flat = SpinningLidar::new(p.clone()).unwrap();
+        let (_, d) = flat.firing(0, columns / 4, (1.0, 0.0));
+        assert_eq!(d, flat.generate_ray(0, columns / 4));
+        // A pitch tilts it forward instead: positive pitch about y lowers the front.
+        p.frame_tilt_deg = [0.0, 0.25];
+        let pitched = SpinningLidar::new(p.clone()).unwrap();
+        let (_, d) = pitched.firing(0, columns / 2, (1.0, 0.0));
+        assert!((el(d) + 0.25).abs() < 1e-3, "{} deg", el(d));
+        p.frame_tilt_deg = [6.0, 0.0];
+        let e = SpinningLidar::new(p).unwrap_err().to_string();
+        assert!(e.contains("frame tilt"), "{e}");
+    }
+
     #[test]
     fn tabulated_directions_are_the_computed_ones() {
         let l = SpinningLidar::new(SpinningLidarParams::hdl64e()).unwrap();
