@@ -65,25 +65,11 @@ impl EgoBody {
     /// top as far under the lowest laser's origin as under KITTI's HDL-64E's (0.207 m), and
     /// it is left out where that would put it into the roof. The car stays where it is.
     pub fn kitti_passat_under(lidar_position: [f64; 3], lidar: &SpinningLidarParams) -> Self {
-        // Height of the lowest laser's origin above the sensor origin (0: lasers at it).
-        let lowest = |p: &SpinningLidarParams| {
-            let h = p
-                .vertical_offsets_m
-                .iter()
-                .zip(&p.elevations_deg)
-                .map(|(v, e)| v * e.to_radians().cos())
-                .fold(f64::INFINITY, f64::min);
-            if h.is_finite() {
-                h
-            } else {
-                0.0
-            }
-        };
         const ROOF: f64 = 1.47;
         const BAR_TOP_ON_KITTI: f64 = 1.665;
         let kitti = SpinningLidarParams::hdl64e();
-        let bar_top = BAR_TOP_ON_KITTI + (lidar_position[2] + lowest(lidar))
-            - (KITTI_LIDAR_HEIGHT + lowest(&kitti));
+        let bar_top = BAR_TOP_ON_KITTI + (lidar_position[2] + lidar.lowest_laser_origin_m())
+            - (KITTI_LIDAR_HEIGHT + kitti.lowest_laser_origin_m());
         let [x, y, _] = lidar_position;
         let mut boxes = vec![
             [[-2.75, -0.91, 0.25], [2.02, 0.91, 0.95]],
@@ -431,13 +417,8 @@ mod tests {
         // A VLP-16 (lasers at its origin) at KITTI's height: the bar's top as far under its
         // lasers as under the HDL-64E's lowest one.
         let vlp16 = SpinningLidarParams::vlp16();
-        let hdl = SpinningLidarParams::hdl64e();
-        let lowest_hdl = hdl
-            .vertical_offsets_m
-            .iter()
-            .zip(&hdl.elevations_deg)
-            .map(|(v, e)| v * e.to_radians().cos())
-            .fold(f64::INFINITY, f64::min);
+        assert_eq!(vlp16.lowest_laser_origin_m(), 0.0);
+        let lowest_hdl = SpinningLidarParams::hdl64e().lowest_laser_origin_m();
         let under = KITTI_LIDAR_HEIGHT + lowest_hdl - 1.665;
         assert!((under - 0.207).abs() < 0.001, "{under}");
         let v = EgoBody::kitti_passat_under([0.0, 0.0, KITTI_LIDAR_HEIGHT], &vlp16);

@@ -332,6 +332,23 @@ impl SpinningLidarParams {
         self
     }
 
+    /// Height of the lowest laser's origin above the sensor origin, metres: its vertical
+    /// offset times the cosine of its elevation (the offset is along the beam's upward
+    /// perpendicular); 0 for lasers at the origin.
+    pub fn lowest_laser_origin_m(&self) -> f64 {
+        let h = self
+            .vertical_offsets_m
+            .iter()
+            .zip(&self.elevations_deg)
+            .map(|(v, e)| v * e.to_radians().cos())
+            .fold(f64::INFINITY, f64::min);
+        if h.is_finite() {
+            h
+        } else {
+            0.0
+        }
+    }
+
     pub fn validate(&self) -> Result<(), SensorError> {
         let bad = |s: String| Err(SensorError::Lidar(s));
         if self.elevations_deg.is_empty() || self.elevations_deg.len() > u16::MAX as usize {
