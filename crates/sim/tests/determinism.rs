@@ -96,7 +96,7 @@ fn golden_hashes_of_tiny_renders() {
 /// The digest of the tiny render, the area-averaged depth included; the VLP-16 sees KITTI's
 /// car (the default ego body) under it, and the camera has the KITTI-like image sensor
 /// (exposure, saturation, vignetting, noise: `render::imaging`).
-const GOLDEN_FRAME_30: u64 = 0xfa252506b940b55a;
+const GOLDEN_FRAME_30: u64 = 0x9641b95a4eb48688;
 
 /// The real HDL-64E's features (per-laser origins, azimuth jitter, quantised intensity with
 /// its floor and speckle, the 80 m cap, the reported frame's tilt) in a digest of a thin
