@@ -115,6 +115,9 @@ fn lidar_at_known_height_gives_each_rings_range() {
     let scene = build(b).unwrap();
     let mut params = SpinningLidarParams::hdl64e().ideal();
     params.columns = 360;
+    // In the spin's own frame: the preset's tilted reported frame moves each ring's range
+    // with its azimuth (its own test is in the sensor's module).
+    params.frame_tilt_deg = [0.0, 0.0];
     let lidar = SpinningLidar::new(params.clone()).unwrap();
     let pose = Se3::from_translation(DVec3::new(3.0, -2.0, h));
     let scan = scan_lidar(&scene, &lidar, |_| pose, None, 0.0, 5, 0);
