@@ -250,28 +250,35 @@ fn group_rings(rets: Vec<(u32, Ret)>) -> Vec<Vec<Ret>> {
 /// Azimuth sectors of [`LidarStats::lowest_seen_elevation_deg`].
 pub const SHADOW_SECTORS: usize = 36;
 
-/// In one sweep (rings top first), the median elevation within azimuths `lo..hi` of the
-/// lowest ring holding at least half a full ring's returns there.
-fn lowest_seen_in(rings: &[Vec<Ret>], lo: f64, hi: f64) -> Option<f64> {
-    let inside: Vec<Vec<f64>> = rings
-        .iter()
-        .map(|r| {
-            r.iter()
-                .filter(|x| x.az >= lo && x.az < hi)
-                .map(|x| x.el)
-                .collect()
-        })
-        .collect();
-    let mut counts: Vec<f64> = inside.iter().map(|v| v.len() as f64).collect();
-    let full = quantile(&mut counts, 0.75)?;
-    if full < 1.0 {
-        return None;
+/// In one sweep (rings top first), per azimuth sector of [`SHADOW_SECTORS`] from -180 deg,
+/// the median elevation of the lowest ring holding at least half a full ring's returns there
+/// (a full ring: the 75th percentile of the rings' counts in the sector); `None` for a
+/// sector without returns. One pass over the points sorts them into sectors.
+fn lowest_seen_in(rings: &[Vec<Ret>]) -> Vec<Option<f64>> {
+    let width = 360.0 / SHADOW_SECTORS as f64;
+    // [sector][ring] -> elevations, rings top first.
+    let mut inside = vec![vec![Vec::<f64>::new(); rings.len()]; SHADOW_SECTORS];
+    for (k, ring) in rings.iter().enumerate() {
+        for x in ring {
+            let sector = (((x.az + 180.0) / width) as usize).min(SHADOW_SECTORS - 1);
+            inside[sector][k].push(x.el);
+        }
     }
-    let mut lowest = inside
+    inside
         .into_iter()
-        .rev()
-        .find(|v| v.len() as f64 >= 0.5 * full)?;
-    median(&mut lowest)
+        .map(|per_ring| {
+            let mut counts: Vec<f64> = per_ring.iter().map(|v| v.len() as f64).collect();
+            let full = quantile(&mut counts, 0.75)?;
+            if full < 1.0 {
+                return None;
+            }
+            let mut lowest = per_ring
+                .into_iter()
+                .rev()
+                .find(|v| v.len() as f64 >= 0.5 * full)?;
+            median(&mut lowest)
+        })
+        .collect()
 }
 
 /// The mean of `v`'s sectors whose azimuths fall in `ranges` (degrees), where measured.
@@ -344,16 +351,9 @@ fn measure(sweeps: &[Vec<Vec<Ret>>]) -> LidarStats {
                 .then(|| (v.iter().map(|e| (e - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt())
         })
         .collect();
+    let per_sweep: Vec<Vec<Option<f64>>> = sweeps.iter().map(|s| lowest_seen_in(s)).collect();
     let lowest_seen = (0..SHADOW_SECTORS)
-        .map(|k| {
-            let lo = -180.0 + k as f64 * 360.0 / SHADOW_SECTORS as f64;
-            let hi = lo + 360.0 / SHADOW_SECTORS as f64;
-            let mut per_sweep: Vec<f64> = sweeps
-                .iter()
-                .filter_map(|s| lowest_seen_in(s, lo, hi))
-                .collect();
-            median(&mut per_sweep)
-        })
+        .map(|k| median(&mut per_sweep.iter().filter_map(|s| s[k]).collect::<Vec<_>>()))
         .collect();
     // Per sweep, the lowest 8 rings' losses against the median ring's count; the mean
     // over sweeps of their largest and of their median.
