@@ -47,6 +47,9 @@ pub enum Command {
     /// Camera depth tools: an emulated estimator's metrics against the ground truth.
     #[command(subcommand)]
     Depth(cmd::depth::DepthCommand),
+    /// Camera tools: compare two datasets' images.
+    #[command(subcommand)]
+    Camera(cmd::camera::CameraCommand),
     /// LiDAR tools: compare two datasets' sweeps.
     #[command(subcommand)]
     Lidar(cmd::lidar::LidarCommand),
@@ -99,6 +102,7 @@ fn run() -> Result<()> {
         C::Bench(c) => cmd::bench::run(c),
         C::Dataset(c) => cmd::dataset::run(c),
         C::Scene(c) => cmd::scene::run(c),
+        C::Camera(c) => cmd::camera::run(c),
         C::Lidar(c) => cmd::lidar::run(c),
         C::Depth(c) => cmd::depth::run(c),
         C::Calibrate(a) => cmd::calibrate::run(a),

@@ -686,6 +686,57 @@ fn lidar_compare_tells_the_real_hdl64e_from_the_ideal_one() {
     assert_eq!(text.matches("\n| ").count(), 31, "{text}");
 }
 
+/// `camera compare` tells the KITTI-like sensor from the ideal one on the same frames: only
+/// the noisy one has sensor noise and blown-out sky; a folder without images is refused by
+/// name.
+#[test]
+fn camera_compare_tells_the_kitti_like_sensor_from_the_ideal_one() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, imaging) in [
+        (
+            "ideal",
+            "exposure = 1.0\nvignetting = 0.0\nshot_noise = 0.0\nread_noise = 0.0",
+        ),
+        ("kitti", ""),
+    ] {
+        let rig = format!(
+            "[camera]\nwidth = 320\nheight = 96\nkitti_p = [180.0, 0, 159.5, 0, 0, 180.0, 47.5, 0, 0, 0, 1, 0]\n[lidar]\ncolumns = 200\n[render.imaging]\n{imaging}\n"
+        );
+        std::fs::write(dir.path().join(format!("{name}.toml")), rig).unwrap();
+        render_bundled(
+            dir.path(),
+            name,
+            &["--rig", &format!("{name}.toml"), "--frames", "2"],
+        );
+    }
+    let v = unicalib_json(
+        &["camera", "compare", "ideal", "kitti", "--json"],
+        dir.path(),
+    );
+    assert_eq!(
+        (v["a"]["frames"].as_u64(), v["b"]["frames"].as_u64()),
+        (Some(2), Some(2))
+    );
+    let f = |side: &str, key: &str| v[side]["per_frame"][0][key].as_f64().unwrap();
+    // Measured 0.91 (texture at this size) and 3.13 grey levels.
+    assert!(f("b", "noise_sigma") > 2.0 * f("a", "noise_sigma"), "{v}");
+    assert!(
+        f("a", "saturated_share") < 0.01 && f("b", "saturated_share") > 0.02,
+        "{v}"
+    );
+    let out = unicalib(&["camera", "compare", "ideal", "kitti"], dir.path());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("| pixels with a channel at 255 | 0.0"),
+        "{text}"
+    );
+    assert_eq!(text.matches("\n| ").count(), 14, "{text}");
+    std::fs::create_dir(dir.path().join("empty")).unwrap();
+    let out = unicalib(&["camera", "compare", "empty", "kitti"], dir.path());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no image"), "{err}");
+}
+
 /// `depth stats` scores an emulated estimator on a rendered sequence: the ground truth
 /// itself is exact, an anchored preset is not and names its anchor, a typo is an error.
 #[test]

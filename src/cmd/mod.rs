@@ -2,6 +2,7 @@
 //! export); `networks.rs` loads a cascade for the commands that run one.
 pub mod bench;
 pub mod calibrate;
+pub mod camera;
 pub mod confidence;
 pub mod dataset;
 pub mod depth;

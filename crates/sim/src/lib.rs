@@ -7,8 +7,8 @@
 //! camera images, depth, instance masks and LiDAR sweeps (`unicalib_core::measurement`), and
 //! whole sequences in KITTI's layout; [`rig_file`] is the rig's TOML file, [`rig_sampling`] draws a recipe's rigs; [`dataset`] renders
 //! many sequences from a recipe and checks them; [`view`] says what a rendered frame's view
-//! holds (moving objects, what the camera cannot see); [`lidar_stats`] measures sweeps to hold
-//! a simulated LiDAR against a real one; [`bench`] times the renderer.
+//! holds (moving objects, what the camera cannot see); [`lidar_stats`] and [`image_stats`]
+//! measure sweeps and images to hold a simulated LiDAR and camera against real ones; [`bench`] times the renderer.
 //!
 //! It depends on `unicalib-core` only, never on libtorch. The optional `gpu` feature adds a
 //! wgpu ray caster ([`render::gpu`]). Conventions: `unicalib_core`'s crate doc.
@@ -26,6 +26,7 @@
 pub mod bench;
 pub mod dataset;
 pub mod error;
+pub mod image_stats;
 pub mod lidar_stats;
 pub mod render;
 pub mod rig;

@@ -1,60 +1,58 @@
 //! The camera's image sensor on the bundled scene: the KITTI-like default saturates as much of
 //! the frame as KITTI's camera does and is as noisy, the ideal sensor neither.
+use unicalib_sim::image_stats::{frame_image_stats, FrameImageStats};
 use unicalib_sim::render::{render_rig_camera, Imaging};
 use unicalib_sim::rig_file::RigFile;
 use unicalib_sim::scene::load_gltf;
 
-/// (share of pixels with a channel at 255, distinct colours, median |Laplacian| of the grey
-/// image) of frames 0, 30 and 60 of the bundled scene, KITTI-sized.
-fn image_stats(imaging: Imaging) -> (f64, f64, f64) {
+/// The statistics of frames 0, 30 and 60 of the bundled scene, KITTI-sized (`image_stats`,
+/// what `unicalib camera compare` prints), averaged over the three.
+fn image_stats(imaging: Imaging) -> FrameImageStats {
     let scene = load_gltf(&unicalib_core::bundled::scene().unwrap()).unwrap();
     let mut cfg = RigFile::default();
     cfg.render.imaging = imaging;
     cfg.render.area_depth_grid = 0;
     let rig = cfg.build_rig(&scene).unwrap();
-    let (mut shares, mut colours, mut laplacians) = (vec![], vec![], vec![]);
-    for frame in [0, 30, 60] {
-        let img = render_rig_camera(&scene, &rig, frame, &cfg.lighting, &cfg.render, 1);
-        let n = img.rgb.iter().filter(|p| p.contains(&255)).count();
-        shares.push(n as f64 / img.rgb.len() as f64);
-        let distinct: std::collections::HashSet<[u8; 3]> = img.rgb.iter().copied().collect();
-        colours.push(distinct.len() as f64);
-        let (w, h) = (img.width as usize, img.height as usize);
-        let grey = |x: usize, y: usize| {
-            let p = img.rgb[y * w + x];
-            (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0
-        };
-        let mut lap: Vec<f64> = (1..h - 1)
-            .flat_map(|y| (1..w - 1).map(move |x| (x, y)))
-            .map(|(x, y)| {
-                (4.0 * grey(x, y)
-                    - grey(x - 1, y)
-                    - grey(x + 1, y)
-                    - grey(x, y - 1)
-                    - grey(x, y + 1))
-                .abs()
-            })
-            .collect();
-        lap.sort_by(f64::total_cmp);
-        laplacians.push(lap[lap.len() / 2]);
+    let frames: Vec<FrameImageStats> = [0, 30, 60]
+        .iter()
+        .map(|&frame| {
+            let img = render_rig_camera(&scene, &rig, frame, &cfg.lighting, &cfg.render, 1);
+            frame_image_stats(img.width, img.height, &img.rgb)
+        })
+        .collect();
+    println!("{frames:#?}");
+    let mean = |f: fn(&FrameImageStats) -> f64| frames.iter().map(f).sum::<f64>() / 3.0;
+    FrameImageStats {
+        saturated_share: mean(|s| s.saturated_share),
+        distinct_colours: mean(|s| s.distinct_colours),
+        laplacian_median: mean(|s| s.laplacian_median),
+        noise_sigma: mean(|s| s.noise_sigma),
+        ..Default::default()
     }
-    println!("saturated shares {shares:?}, distinct colours {colours:?}, median |Laplacian| {laplacians:?}");
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    (mean(&shares), mean(&colours), mean(&laplacians))
 }
 
-/// KITTI's camera (measured on real frames, `docs/simulator.md`): 5-11% of pixels at 255,
-/// 150k-237k distinct colours, median |Laplacian| 3-8 (sensor noise and texture).
+/// KITTI's camera on three real photographs (`unicalib camera compare` on
+/// `kuixu/kitti_object_vis`'s training frames 000000-000002, docs/simulator.md): 4.6-23.3% of
+/// pixels with a channel at 255, 148k-237k distinct colours, median |Laplacian| 3.0-8.0,
+/// noise sigma 0.49-0.91 grey levels. The bundled scene under the KITTI-like sensor
+/// saturates within the real range and matches its Laplacian (from noise more than texture:
+/// its noise is about twice KITTI's, the scene far less textured); the ideal sensor has
+/// neither noise nor blown-out sky.
 #[test]
 fn the_kitti_like_sensor_saturates_and_is_as_noisy_as_kittis_camera() {
-    let (saturated, colours, laplacian) = image_stats(Imaging::KITTI);
-    assert!((0.05..=0.11).contains(&saturated), "{saturated}");
-    assert!(colours > 80_000.0, "{colours}");
-    assert!((3.0..=8.0).contains(&laplacian), "{laplacian}");
-    let (saturated, colours, laplacian) = image_stats(Imaging::IDEAL);
+    let s = image_stats(Imaging::KITTI);
+    assert!((0.046..=0.233).contains(&s.saturated_share), "{s:?}");
+    assert!(s.distinct_colours > 80_000.0, "{s:?}");
+    assert!((3.0..=8.0).contains(&s.laplacian_median), "{s:?}");
+    // Measured 1.84: a sensor twice as noisy, or without noise, fails.
+    assert!((0.3..=2.5).contains(&s.noise_sigma), "{s:?}");
+    let s = image_stats(Imaging::IDEAL);
     assert!(
-        saturated < 0.01 && colours < 20_000.0 && laplacian < 3.0,
-        "{saturated} {colours} {laplacian}"
+        s.saturated_share < 0.01
+            && s.distinct_colours < 20_000.0
+            && s.laplacian_median < 3.0
+            && s.noise_sigma < 0.3,
+        "{s:?}"
     );
 }
 

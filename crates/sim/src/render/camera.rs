@@ -152,14 +152,15 @@ pub fn render_camera_moving(
     let imaging = options.imaging;
     let (half_w, half_h) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
     let inv_corner2 = 1.0 / (half_w * half_w + half_h * half_h).max(1e-6);
-    let mut rgb = vec![[0u8; 3]; w * h];
+    let mut radiance = vec![[0f32; 3]; w * h];
     let mut depth = vec![0f32; w * h];
     let mut instance = vec![0u16; w * h];
-    rgb.par_chunks_mut(w)
+    radiance
+        .par_chunks_mut(w)
         .zip(depth.par_chunks_mut(w))
         .zip(instance.par_chunks_mut(w))
         .enumerate()
-        .for_each(|(row, ((rgb_row, depth_row), inst_row))| {
+        .for_each(|(row, ((radiance_row, depth_row), inst_row))| {
             // Walked left to right by one thread, a packet of neighbouring pixels at a time
             // (one per sample index): neighbours share nodes, surfaces and occluders.
             let mut primary_hints = vec![[RayHint::default(); PACKET]; spp as usize];
@@ -199,14 +200,23 @@ pub fn render_camera_moving(
                     }
                 }
                 for (k, color) in color.iter().enumerate().take(lanes) {
-                    let col = first + k;
                     let c = *color / spp as f32;
-                    let (x, y) = (col as f32 - half_w, row as f32 - half_h);
-                    let r2 = (x * x + y * y) * inv_corner2;
-                    let mut noise = Imaging::rng(seed, (row * w + col) as u64);
-                    rgb_row[col] =
-                        [c.x, c.y, c.z].map(|v| linear_to_srgb8(imaging.record(v, r2, &mut noise)));
+                    radiance_row[first + k] = [c.x, c.y, c.z];
                 }
+            }
+        });
+    // The sensor records the frame once its exposure is known (metered on the whole frame).
+    let imaging = imaging.metered(&radiance, w);
+    let mut rgb = vec![[0u8; 3]; w * h];
+    rgb.par_chunks_mut(w)
+        .zip(radiance.par_chunks(w))
+        .enumerate()
+        .for_each(|(row, (rgb_row, radiance_row))| {
+            for (col, (out, c)) in rgb_row.iter_mut().zip(radiance_row).enumerate() {
+                let (x, y) = (col as f32 - half_w, row as f32 - half_h);
+                let r2 = (x * x + y * y) * inv_corner2;
+                let mut noise = Imaging::rng(seed, (row * w + col) as u64);
+                *out = c.map(|v| linear_to_srgb8(imaging.record(v, r2, &mut noise)));
             }
         });
     let depth_area = (options.area_depth_grid > 0).then(|| {
