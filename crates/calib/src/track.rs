@@ -48,15 +48,16 @@ pub struct TrackParams {
 
 impl TrackParams {
     /// Chosen on validation (`tools/drift_grid.py` over the changes of val-drift and the
-    /// still drives of val-still-drift, 48 settings): no change missed and the fewest false
-    /// alarms, then the shortest delay.
+    /// still drives of val-still-drift, 96 settings): no change missed and the fewest false
+    /// alarms, then the shortest delay, among the settings that pass the wandering-estimator
+    /// test below (the grid's most eager settings do not).
     pub const DEFAULT: TrackParams = TrackParams {
         window: 10,
         min_reference: 5,
         max_reference: 30,
-        z: 5.0,
+        z: 4.0,
         min_rotation_deg: 0.2,
-        min_translation_cm: 1.5,
+        min_translation_cm: 2.5,
         confirm: 3,
         min_scatter: AxisValues {
             rot_deg: [0.02; 3],
