@@ -1,8 +1,8 @@
 //! `camera compare`: two datasets' camera images side by side.
+use super::compare::CompareSides;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
-use unicalib_core::io::frame::Layout;
 use unicalib_sim::image_stats::{compare_rows, image_stats};
 
 #[derive(Subcommand)]
@@ -15,29 +15,18 @@ pub enum CameraCommand {
 
 #[derive(Args)]
 pub struct CompareArgs {
-    /// The reference dataset (e.g. real KITTI frames).
-    pub a: PathBuf,
-    /// The dataset to hold against it (e.g. a rendered sequence).
-    pub b: PathBuf,
-    #[arg(long, value_enum, default_value = "odometry")]
-    pub layout_a: Layout,
-    #[arg(long, value_enum, default_value = "odometry")]
-    pub layout_b: Layout,
-    /// At most this many frames of each.
-    #[arg(long, default_value_t = 50)]
-    pub frames: u32,
+    #[command(flatten)]
+    pub sides: CompareSides,
     /// Every this many frames (consecutive frames of a drive look alike).
     #[arg(long, default_value_t = 1)]
     pub stride: u32,
-    /// Print JSON instead of the table.
-    #[arg(long)]
-    pub json: bool,
 }
 
 pub fn run(c: &CameraCommand) -> Result<()> {
-    let CameraCommand::Compare(a) = c;
+    let CameraCommand::Compare(args) = c;
+    let a = &args.sides;
     let measure = |root: &PathBuf, layout| {
-        image_stats(root, layout, a.frames, a.stride)
+        image_stats(root, layout, a.frames, args.stride)
             .with_context(|| format!("measuring {}", root.display()))
     };
     let (sa, sb) = (measure(&a.a, a.layout_a)?, measure(&a.b, a.layout_b)?);

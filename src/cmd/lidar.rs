@@ -1,8 +1,7 @@
 //! `lidar compare`: two datasets' LiDAR sweeps side by side.
+use super::compare::CompareSides;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
-use unicalib_core::io::frame::Layout;
 use unicalib_sim::lidar_stats::{compare_rows, lidar_stats, StatsOptions};
 
 #[derive(Subcommand)]
@@ -15,30 +14,19 @@ pub enum LidarCommand {
 
 #[derive(Args)]
 pub struct CompareArgs {
-    /// The reference dataset (e.g. real KITTI sweeps).
-    pub a: PathBuf,
-    /// The dataset to hold against it (e.g. a rendered sequence).
-    pub b: PathBuf,
-    #[arg(long, value_enum, default_value = "odometry")]
-    pub layout_a: Layout,
-    #[arg(long, value_enum, default_value = "odometry")]
-    pub layout_b: Layout,
+    #[command(flatten)]
+    pub sides: CompareSides,
     /// Only the points that project into the camera image, on both sides (for sweeps cropped
     /// to the image, as KITTI object-detection bundles often are).
     #[arg(long)]
     pub in_image: bool,
-    /// At most this many frames of each.
-    #[arg(long, default_value_t = 50)]
-    pub frames: u32,
-    /// Print JSON instead of the table.
-    #[arg(long)]
-    pub json: bool,
 }
 
 pub fn run(c: &LidarCommand) -> Result<()> {
-    let LidarCommand::Compare(a) = c;
+    let LidarCommand::Compare(args) = c;
+    let a = &args.sides;
     let o = StatsOptions {
-        in_image_only: a.in_image,
+        in_image_only: args.in_image,
         max_frames: a.frames,
     };
     let sa = lidar_stats(&a.a, a.layout_a, &o)
@@ -59,7 +47,7 @@ pub fn run(c: &LidarCommand) -> Result<()> {
         a.b.display(),
         sb.sweeps
     );
-    if a.in_image {
+    if args.in_image {
         println!("points that project into the image only");
     }
     println!("\n| statistic | A | B | B / A |\n|---|---|---|---|");

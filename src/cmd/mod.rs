@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod camera;
+pub mod compare;
 pub mod confidence;
 pub mod dataset;
 pub mod depth;
