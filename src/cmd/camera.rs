@@ -18,7 +18,7 @@ pub struct CompareArgs {
     #[command(flatten)]
     pub sides: CompareSides,
     /// Every this many frames (consecutive frames of a drive look alike).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub stride: u32,
 }
 

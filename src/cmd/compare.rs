@@ -14,7 +14,7 @@ pub struct CompareSides {
     #[arg(long, value_enum, default_value = "odometry")]
     pub layout_b: Layout,
     /// At most this many frames of each.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..))]
     pub frames: u32,
     /// Print JSON instead of the table.
     #[arg(long)]

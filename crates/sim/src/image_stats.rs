@@ -42,6 +42,9 @@ pub struct FrameImageStats {
 }
 
 /// Measures one frame. Frames smaller than 3x3 give zeros for the neighbourhood statistics.
+///
+/// # Panics
+/// If `rgb` does not hold `width` x `height` pixels (the readers return matching sizes).
 pub fn frame_image_stats(width: u32, height: u32, rgb: &[[u8; 3]]) -> FrameImageStats {
     let (w, h) = (width as usize, height as usize);
     assert_eq!(
