@@ -68,6 +68,27 @@ fn same_seed_same_bits_for_any_thread_count() {
     assert!(!one.1.points.is_empty());
 }
 
+/// Auto exposure meters the whole frame before the sensor records it: the same bits on any
+/// thread count, and another image than the fixed exposure's.
+#[test]
+fn an_auto_exposed_frame_is_the_same_for_any_thread_count() {
+    let scene = load_gltf(&unicalib_core::bundled::scene().unwrap()).unwrap();
+    let mut cfg = tiny_config();
+    cfg.render.imaging.auto_exposure_grey = 90.0;
+    let rig = cfg.build_rig(&scene).unwrap();
+    let shot = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| render_rig_camera(&scene, &rig, 30, &cfg.lighting, &cfg.render, cfg.seed))
+    };
+    let one = shot(1);
+    assert_eq!(one, shot(2));
+    assert_eq!(one, shot(4));
+    assert_ne!(one.rgb, render(1, 30).0.rgb);
+}
+
 #[test]
 fn different_seed_changes_noise_only() {
     let scene = load_gltf(&unicalib_core::bundled::scene().unwrap()).unwrap();
