@@ -5,6 +5,7 @@
 //!
 //! Grey is the mean of the three 8-bit channels as stored (gamma-encoded). Each statistic is
 //! measured per frame; a set of frames gives the median over frames with the least and most.
+use crate::lidar_stats::{median, quantile};
 use std::collections::HashSet;
 use std::path::Path;
 use unicalib_core::error::IoError;
@@ -68,16 +69,8 @@ pub fn frame_image_stats(width: u32, height: u32, rgb: &[[u8; 3]]) -> FrameImage
         ..Default::default()
     };
     let mut sorted = grey.clone();
-    sorted.sort_by(f64::total_cmp);
-    let pct = |v: &[f64], q: f64| {
-        if v.is_empty() {
-            0.0
-        } else {
-            v[((v.len() - 1) as f64 * q).round() as usize]
-        }
-    };
-    s.grey_p05 = pct(&sorted, 0.05);
-    s.grey_p95 = pct(&sorted, 0.95);
+    s.grey_p05 = quantile(&mut sorted, 0.05).unwrap_or(0.0);
+    s.grey_p95 = quantile(&mut sorted, 0.95).unwrap_or(0.0);
     let sum = |c: usize| rgb.iter().map(|p| p[c] as f64).sum::<f64>();
     let green = sum(1).max(1.0);
     s.red_over_green = sum(0) / green;
@@ -120,13 +113,10 @@ pub fn frame_image_stats(width: u32, height: u32, rgb: &[[u8; 3]]) -> FrameImage
             }
         }
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        pct(v, 0.5)
-    };
-    s.laplacian_median = median(&mut lap);
-    s.noise_sigma = 1.4826 * median(&mut noise) / 6.0;
-    s.gradient_median = median(&mut grad);
+    let mid = |v: &mut Vec<f64>| median(v).unwrap_or(0.0);
+    s.laplacian_median = mid(&mut lap);
+    s.noise_sigma = 1.4826 * mid(&mut noise) / 6.0;
+    s.gradient_median = mid(&mut grad);
     s.edge_share = edges as f64 / ((w - 2) * (h - 2)) as f64;
     s
 }

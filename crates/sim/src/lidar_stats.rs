@@ -296,11 +296,13 @@ fn sectors_mean(v: &[Option<f64>], ranges: &[(f64, f64)]) -> Option<f64> {
     mean(&picked)
 }
 
-fn median(v: &mut [f64]) -> Option<f64> {
+/// The median of `v` by [`quantile`].
+pub(crate) fn median(v: &mut [f64]) -> Option<f64> {
     quantile(v, 0.5)
 }
 
-fn quantile(v: &mut [f64], q: f64) -> Option<f64> {
+/// The sample at quantile `q` (the nearer rank), sorting `v`; `None` for an empty list.
+pub(crate) fn quantile(v: &mut [f64], q: f64) -> Option<f64> {
     if v.is_empty() {
         return None;
     }

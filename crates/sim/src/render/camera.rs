@@ -3,7 +3,7 @@
 //! neighbouring pixels. The primary ray of every pixel goes through its centre; extra
 //! anti-aliasing samples are jittered by a hash of (seed, pixel, sample), so the output is
 //! bit-identical whatever the thread count.
-use crate::render::imaging::Imaging;
+use crate::render::imaging::{corner_r2, Imaging};
 use crate::scene::material::linear_to_srgb8;
 use crate::scene::{RayHint, Scene, SceneState, PACKET};
 use glam::{Vec3, Vec3A};
@@ -150,8 +150,6 @@ pub fn render_camera_moving(
     let world_from_cam = &exposure_pose(exposure, 0.5);
     let sun = lighting.sun_direction();
     let imaging = options.imaging;
-    let (half_w, half_h) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
-    let inv_corner2 = 1.0 / (half_w * half_w + half_h * half_h).max(1e-6);
     let mut radiance = vec![[0f32; 3]; w * h];
     let mut depth = vec![0f32; w * h];
     let mut instance = vec![0u16; w * h];
@@ -207,14 +205,14 @@ pub fn render_camera_moving(
         });
     // The sensor records the frame once its exposure is known (metered on the whole frame).
     let imaging = imaging.metered(&radiance, w);
+    let r2 = corner_r2(w, h);
     let mut rgb = vec![[0u8; 3]; w * h];
     rgb.par_chunks_mut(w)
         .zip(radiance.par_chunks(w))
         .enumerate()
         .for_each(|(row, (rgb_row, radiance_row))| {
             for (col, (out, c)) in rgb_row.iter_mut().zip(radiance_row).enumerate() {
-                let (x, y) = (col as f32 - half_w, row as f32 - half_h);
-                let r2 = (x * x + y * y) * inv_corner2;
+                let r2 = r2(col, row);
                 let mut noise = Imaging::rng(seed, (row * w + col) as u64);
                 *out = c.map(|v| linear_to_srgb8(imaging.record(v, r2, &mut noise)));
             }

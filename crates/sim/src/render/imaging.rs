@@ -32,6 +32,17 @@ pub struct Imaging {
     pub read_noise: f32,
 }
 
+/// The squared distance of pixel (column, row) of a `width` x `height` image from its centre,
+/// relative to the corner's: the `r2` that [`Imaging::record`]'s vignetting takes.
+pub fn corner_r2(width: usize, height: usize) -> impl Fn(usize, usize) -> f32 + Copy {
+    let (half_w, half_h) = ((width as f32 - 1.0) / 2.0, (height as f32 - 1.0) / 2.0);
+    let inv_corner2 = 1.0 / (half_w * half_w + half_h * half_h).max(1e-6);
+    move |col, row| {
+        let (x, y) = (col as f32 - half_w, row as f32 - half_h);
+        (x * x + y * y) * inv_corner2
+    }
+}
+
 impl Imaging {
     /// A perfect sensor: the radiance as rendered, clipped at 1.
     pub const IDEAL: Imaging = Imaging {
@@ -84,14 +95,12 @@ impl Imaging {
             return *self;
         }
         let height = radiance.len() / width;
-        let (half_w, half_h) = ((width as f32 - 1.0) / 2.0, (height as f32 - 1.0) / 2.0);
-        let inv_corner2 = 1.0 / (half_w * half_w + half_h * half_h).max(1e-6);
+        let r2 = corner_r2(width, height);
         let samples: Vec<f32> = (0..height)
             .step_by(4)
             .flat_map(|y| (0..width).step_by(4).map(move |x| (x, y)))
             .flat_map(|(x, y)| {
-                let (dx, dy) = (x as f32 - half_w, y as f32 - half_h);
-                let gain = 1.0 - self.vignetting * (dx * dx + dy * dy) * inv_corner2;
+                let gain = 1.0 - self.vignetting * r2(x, y);
                 radiance[y * width + x].map(|v| v.max(0.0) * gain)
             })
             .collect();
@@ -213,14 +222,12 @@ mod tests {
             ..Imaging::KITTI
         };
         let mean_grey = |im: &Imaging, f: &[[f32; 3]]| {
-            let (half_w, half_h) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
-            let inv = 1.0 / (half_w * half_w + half_h * half_h);
+            let r2 = corner_r2(w, h);
             let sum: u64 = (0..h)
                 .step_by(4)
                 .flat_map(|y| (0..w).step_by(4).map(move |x| (x, y)))
                 .flat_map(|(x, y)| {
-                    let (dx, dy) = (x as f32 - half_w, y as f32 - half_h);
-                    let g = 1.0 - im.vignetting * (dx * dx + dy * dy) * inv;
+                    let g = 1.0 - im.vignetting * r2(x, y);
                     f[y * w + x].map(|v| linear_to_srgb8(v * im.exposure * g) as u64)
                 })
                 .sum();
