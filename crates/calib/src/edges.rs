@@ -17,6 +17,7 @@
 //! Sign of an edge: +1 where depth grows along the line (to the right in a row, downwards in
 //! a column: the nearer side comes first), -1 where it falls. A boundary only matches an edge
 //! of its own sign.
+use crate::ground::{GroundParams, GroundTilt};
 use crate::pnp::refine::projection_jacobian;
 use glam::{DVec2, DVec3};
 use nalgebra::{Matrix6, Vector6};
@@ -106,6 +107,12 @@ pub struct EdgeRefineParams {
     pub iterations: usize,
     /// Fewer matches than this: the estimate is kept ([`EdgeRefineError::InsufficientMatches`]).
     pub min_matches: usize,
+    /// Also hold the LiDAR's ground plane's normal to the camera depth's
+    /// ([`crate::ground`]): the rotation across the normal that far edges confuse with the
+    /// height. Standard deviation of each frame's normal agreement, degrees (None: not used).
+    pub ground_sigma_deg: Option<f64>,
+    /// How the ground is found in both sensors.
+    pub ground: GroundParams,
 }
 
 impl EdgeRefineParams {
@@ -133,6 +140,8 @@ impl EdgeRefineParams {
         prior_rot_deg: [0.04, 0.104, 0.063],
         iterations: 10,
         min_matches: 30,
+        ground_sigma_deg: None,
+        ground: GroundParams::DEFAULT,
     };
 }
 
@@ -175,6 +184,7 @@ impl EdgeRefineParams {
                 std::slice::from_ref(&self.column_sigma_px),
             ),
             ("huber_px", std::slice::from_ref(&self.huber_px)),
+            ("ground_sigma_deg", self.ground_sigma_deg.as_slice()),
         ];
         for (field, values) in spreads {
             if let Some(v) = values.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
@@ -567,6 +577,9 @@ fn nearest(lines: &[Vec<Edge>], k: usize, at: f64, sign: i8, radius: f64) -> Opt
 pub struct FrameEdges<'a> {
     pub boundaries: &'a [Boundary],
     pub edges: &'a DepthEdges,
+    /// The frame's ground in both sensors, where it was found and is used
+    /// ([`EdgeRefineParams::ground_sigma_deg`]).
+    pub ground: Option<GroundTilt>,
 }
 
 /// What the refinement did.
@@ -648,6 +661,15 @@ pub fn refine_with_edges(
                 g += (hw * inv_var * res) * j;
                 n += 1;
                 sq += res * res;
+            }
+            if let (Some(t), Some(sd)) = (&f.ground, p.ground_sigma_deg) {
+                let (r, j) = t.residual(&pose);
+                let inv_var = 1.0 / sd.to_radians().powi(2);
+                for (res, row) in r.to_array().into_iter().zip(j) {
+                    let j = Vector6::from_row_slice(&row);
+                    h += inv_var * j * j.transpose();
+                    g += (inv_var * res) * j;
+                }
             }
         }
         if n < p.min_matches {
@@ -919,6 +941,15 @@ mod tests {
         assert_eq!(p.prior_trans_m, [0.05, 0.01, 0.05]);
         assert_eq!(p.prior_rot_deg, EdgeRefineParams::DEFAULT.prior_rot_deg);
         assert!(p.validate().is_ok() && EdgeRefineParams::DEFAULT.validate().is_ok());
+        // The ground's settings are a table of their own; unknown fields are refused there too.
+        let g: EdgeRefineParams =
+            toml::from_str("ground_sigma_deg = 0.2\n[ground]\nmax_depth_m = 20.0").unwrap();
+        assert_eq!(
+            (g.ground_sigma_deg, g.ground.max_depth_m),
+            (Some(0.2), 20.0)
+        );
+        assert_eq!(g.ground.min_points, GroundParams::DEFAULT.min_points);
+        assert!(toml::from_str::<EdgeRefineParams>("[ground]\nmax_depth = 20.0").is_err());
         // One number for three axes is a parse error, not a silent default.
         assert!(toml::from_str::<EdgeRefineParams>("prior_trans_m = 0.05").is_err());
         for (field, bad) in [
@@ -926,6 +957,7 @@ mod tests {
             ("prior_trans_m", "prior_trans_m = [0.03, nan, 0.03]"),
             ("column_sigma_px", "column_sigma_px = -1.0"),
             ("final_search_px", "final_search_px = -1.0"),
+            ("ground_sigma_deg", "ground_sigma_deg = 0.0"),
         ] {
             let p: EdgeRefineParams = toml::from_str(bad).unwrap();
             match p.validate() {

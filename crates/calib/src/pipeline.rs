@@ -10,6 +10,7 @@ use crate::confidence::Evidence;
 use crate::depth::camera_depth::MonoDepthErrorModel;
 use crate::edges::{lidar_boundaries, refine_with_edges, DepthEdges, EdgeRefineParams, FrameEdges};
 use crate::frame::CalibFrame;
+use crate::ground::ground_tilt;
 use crate::metrics::{calib_error, CalibError, FlowMetrics};
 use crate::perturb::{PerturbRange, Perturbation};
 use crate::pnp::{solve_pnp_ransac, Correspondence, PnpError, PnpParams};
@@ -455,14 +456,20 @@ fn refine_on_edges<S: FlowSource + ?Sized>(
             let rings = f.rings.as_deref();
             let boundaries =
                 lidar_boundaries(&moved, &f.points, rings, &cam, &r.cam_from_lidar, ep);
-            Ok((boundaries, edges))
+            // A frame whose ground is not found in both sensors has only its edges.
+            let ground = ep.ground_sigma_deg.and_then(|_| {
+                let s = frame_seed(seed, j);
+                ground_tilt(&moved, &d, &cam, &r.cam_from_lidar, &ep.ground, s).ok()
+            });
+            Ok((boundaries, edges, ground))
         })
         .collect();
     let refined = evidence.and_then(|ev| {
         let views: Vec<FrameEdges> = (ev.iter())
-            .map(|(b, e)| FrameEdges {
+            .map(|(b, e, g)| FrameEdges {
                 boundaries: b,
                 edges: e,
+                ground: *g,
             })
             .collect();
         Ok(refine_with_edges(&views, &cam, &r.cam_from_lidar, ep)?)

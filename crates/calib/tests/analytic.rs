@@ -421,6 +421,7 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
                 .map(|((b, _), e)| FrameEdges {
                     boundaries: b,
                     edges: e,
+                    ground: None,
                 })
                 .collect();
             let r = refine_with_edges(&fe, &cam, &init, &p).unwrap();
@@ -468,6 +469,7 @@ fn depth_edges_pull_a_perturbed_extrinsic_back_to_the_truth() {
     let few = [FrameEdges {
         boundaries: &frames[0].0[..10],
         edges: &edges,
+        ground: None,
     }];
     assert!(matches!(
         refine_with_edges(&few, &cam, &init, &p),
@@ -587,6 +589,7 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
             .map(|((b, _, _), e)| FrameEdges {
                 boundaries: b,
                 edges: e,
+                ground: None,
             })
             .collect();
         let r = refine_with_edges(&fe, &cam, &init, &p).unwrap();
@@ -652,6 +655,7 @@ fn a_search_that_shrinks_over_the_rounds_drops_the_wrong_edges_only_a_wide_reach
     let frames = [FrameEdges {
         boundaries: &boundaries,
         edges: &edges,
+        ground: None,
     }];
     // 20 cm along the camera's x at 10 m: 2 px.
     let init = Se3::exp([0.2, 0.0, 0.0, 0.0, 0.0, 0.0]) * truth;
