@@ -107,17 +107,6 @@ pub struct EdgeRefineParams {
     pub iterations: usize,
     /// Fewer matches than this: the estimate is kept ([`EdgeRefineError::InsufficientMatches`]).
     pub min_matches: usize,
-    /// Match each boundary to the camera edge's local line, not its point on one row or
-    /// column: the edge's slope across its neighbouring lines (the same edge within
-    /// `slope_reach_px` on the line before and after) enters the residual and its Jacobian,
-    /// so that a slanted edge sought along rows also sees the height and pitch, and one sought
-    /// along columns the side and yaw. The residual is then the distance across the line.
-    pub edge_slope: bool,
-    /// How far the same edge may move from one line to the next, pixels.
-    pub slope_reach_px: f64,
-    /// Slopes steeper than this (pixels along the line per line across) are cut to it: such
-    /// an edge runs nearly along its line and is the other direction's evidence.
-    pub max_slope: f64,
     /// Also hold the LiDAR's ground plane's normal to the camera depth's
     /// ([`crate::ground`]): the rotation across the normal that far edges confuse with the
     /// height. Standard deviation of each frame's normal agreement, degrees (None: not used).
@@ -153,9 +142,6 @@ impl EdgeRefineParams {
         min_matches: 30,
         ground_sigma_deg: None,
         ground: GroundParams::DEFAULT,
-        edge_slope: false,
-        slope_reach_px: 2.0,
-        max_slope: 2.0,
     };
 }
 
@@ -587,20 +573,6 @@ fn nearest(lines: &[Vec<Edge>], k: usize, at: f64, sign: i8, radius: f64) -> Opt
     }
 }
 
-/// The slope of edge `e` of line `k`: the change of its position per line, from the same
-/// edge (its sign, within `reach`) on the lines before and after; 0 where neither has it.
-fn edge_slope(lines: &[Vec<Edge>], k: usize, e: &Edge, reach: f64) -> f64 {
-    let at = e.at as f64;
-    let near = |j: usize| nearest(lines, j, at, e.sign, reach).map(|n| n.at as f64);
-    let before = k.checked_sub(1).and_then(near);
-    match (before, near(k + 1)) {
-        (Some(a), Some(b)) => (b - a) / 2.0,
-        (Some(a), None) => at - a,
-        (None, Some(b)) => b - at,
-        (None, None) => 0.0,
-    }
-}
-
 /// One frame's evidence: its LiDAR boundaries and its camera's depth edges.
 pub struct FrameEdges<'a> {
     pub boundaries: &'a [Boundary],
@@ -671,15 +643,7 @@ pub fn refine_with_edges(
                 if ((e.near_depth as f64) / x.z).ln().abs() > p.max_log_depth_ratio {
                     continue;
                 }
-                // The edge's slope: how far along its line it moves per line across.
-                let slope = match p.edge_slope {
-                    true => edge_slope(lines, k as usize, e, p.slope_reach_px)
-                        .clamp(-p.max_slope, p.max_slope),
-                    false => 0.0,
-                };
-                // Across the edge's local line: the offset along the line, shortened by the slope.
-                let across = (1.0 + slope * slope).sqrt();
-                let res = (at - e.at as f64 - slope * (line - k)) / across;
+                let res = at - e.at as f64;
                 // The Huber threshold scales with the residual's spread.
                 let huber = p.huber_px * sigma / p.sigma_px;
                 let hw = if res.abs() <= huber {
@@ -688,11 +652,10 @@ pub fn refine_with_edges(
                     huber / res.abs()
                 };
                 let (ju, jv) = projection_jacobian(camera, x);
-                let (ja, jl) = match b.along {
-                    Along::Ring => (ju, jv),
-                    Along::Column => (jv, ju),
-                };
-                let j = Vector6::from_fn(|r, _| (ja[r] - slope * jl[r]) / across);
+                let j = Vector6::from_row_slice(match b.along {
+                    Along::Ring => &ju,
+                    Along::Column => &jv,
+                });
                 let inv_var = 1.0 / (sigma * sigma);
                 h += (hw * inv_var) * j * j.transpose();
                 g += (hw * inv_var * res) * j;
