@@ -1,8 +1,9 @@
-//! The ground's tilt: evidence for the edge step that depth edges lack on open roads.
+//! The ground's tilt: evidence for the edge step that depth edges can lack.
 //!
 //! Far away, a camera that sits too high and looks down a little projects every edge where
-//! the true one would: height and pitch trade against each other, and an open road (a
-//! highway) has too few near edges to tell them apart. The ground tells them apart without
+//! the true one would: height and pitch trade against each other, and an open road or a sparse
+//! LiDAR (a VLP-16's rings are 2 deg apart) gives too few near horizontal edges to tell them
+//! apart. The ground tells them apart without
 //! edges. Its plane, fitted once to the LiDAR returns the camera sees and once to the camera
 //! depth at the same pixels, has one normal in both sensors: the camera-frame normal of the
 //! LiDAR's plane, `R n_lidar`, must equal the camera's. That fixes the rotation about the
