@@ -14,7 +14,7 @@
 //! Both planes come from a seeded RANSAC over 3-point planes ([`crate::pnp::ransac`]) whose
 //! normal lies within [`GroundParams::max_tilt_deg`] of the camera's up, refitted by least
 //! squares over the inliers.
-use crate::pnp::ransac::{ransac, Consensus, Estimator, RansacParams, UniformSampler};
+use crate::pnp::ransac::{msac_score, ransac, Consensus, Estimator, RansacParams, UniformSampler};
 use glam::DVec3;
 use nalgebra::{Matrix3, SymmetricEigen};
 use unicalib_core::geometry::Se3;
@@ -92,9 +92,6 @@ pub struct GroundTilt {
     pub lidar_normal: DVec3,
     /// The camera depth's ground normal, camera frame, pointing up (-y).
     pub camera_normal: DVec3,
-    /// Inliers of each fit.
-    pub lidar_points: usize,
-    pub camera_points: usize,
 }
 
 impl GroundTilt {
@@ -153,22 +150,9 @@ struct PlaneConsensus {
 
 impl Consensus<DVec3, Plane> for PlaneConsensus {
     fn score(&self, m: &Plane, data: &[DVec3], inliers: &mut Vec<usize>, bound: f64) -> f64 {
-        let t2 = self.threshold * self.threshold;
-        inliers.clear();
-        let mut cost = 0.0;
-        for (i, x) in data.iter().enumerate() {
-            let d = m.normal.dot(*x) - m.offset;
-            if d * d < t2 {
-                inliers.push(i);
-                cost += d * d;
-            } else {
-                cost += t2;
-            }
-            if cost >= bound {
-                return cost;
-            }
-        }
-        cost
+        msac_score(data, self.threshold, inliers, bound, |x| {
+            (m.normal.dot(*x) - m.offset).powi(2)
+        })
     }
 }
 
@@ -202,15 +186,15 @@ fn least_squares_plane(points: &[DVec3], up: DVec3) -> Option<Plane> {
     })
 }
 
-/// The ground plane among `points` and its inliers: RANSAC, then least squares over its
-/// inliers and once more over the refitted plane's.
+/// The ground plane among `points` and its inliers' indices: RANSAC, then least squares over
+/// its inliers and once more over the refitted plane's.
 pub fn fit_ground(
     points: &[DVec3],
     up: DVec3,
     p: &GroundParams,
     seed: u64,
     sensor: &'static str,
-) -> Result<(Plane, usize), GroundError> {
+) -> Result<(Plane, Vec<usize>), GroundError> {
     let short = |actual| GroundError::InsufficientPoints {
         sensor,
         required: p.min_points,
@@ -254,7 +238,7 @@ pub fn fit_ground(
             actual: inliers.len(),
         });
     }
-    Ok((plane, inliers.len()))
+    Ok((plane, inliers))
 }
 
 /// The ground in both sensors for one frame: the LiDAR's returns (LiDAR frame) that the
@@ -278,24 +262,19 @@ pub fn ground_tilt(
         });
     }
     let up = DVec3::NEG_Y;
-    let seen: Vec<DVec3> = points
+    // The returns the camera sees, camera frame, and their pixels.
+    let (seen, pixels): (Vec<DVec3>, Vec<(u32, u32)>) = points
         .iter()
         .map(|q| cam_from_lidar.transform_point(DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64)))
         .filter(|x| x.z >= p.min_depth_m && x.z <= p.max_depth_m)
-        .filter(|x| {
-            camera
-                .project(*x, 0.5)
-                .and_then(|uv| camera.pixel_of(uv))
-                .is_some()
-        })
-        .collect();
-    let (lidar, lidar_points) = fit_ground(&seen, up, p, seed, "LiDAR")?;
+        .filter_map(|x| Some((x, camera.pixel_of(camera.project(x, 0.5)?)?)))
+        .unzip();
+    let (lidar, on_ground) = fit_ground(&seen, up, p, seed, "LiDAR")?;
     // The camera's depth at the pixels of the LiDAR's ground, back-projected.
-    let cam: Vec<DVec3> = seen
+    let cam: Vec<DVec3> = on_ground
         .iter()
-        .filter(|x| (lidar.normal.dot(**x) - lidar.offset).abs() < p.inlier_m)
-        .filter_map(|x| {
-            let (c, r) = camera.pixel_of(camera.project(*x, 0.5)?)?;
+        .filter_map(|&i| {
+            let (c, r) = pixels[i];
             let d = depth[r as usize * w as usize + c as usize] as f64;
             (d > 0.0).then(|| {
                 DVec3::new(
@@ -306,12 +285,10 @@ pub fn ground_tilt(
             })
         })
         .collect();
-    let (camera_plane, camera_points) = fit_ground(&cam, up, p, seed ^ 0x6A09_E667, "camera")?;
+    let (camera_plane, _) = fit_ground(&cam, up, p, seed ^ 0x6A09_E667, "camera")?;
     Ok(GroundTilt {
         lidar_normal: cam_from_lidar.inverse().transform_vector(lidar.normal),
         camera_normal: camera_plane.normal,
-        lidar_points,
-        camera_points,
     })
 }
 
@@ -346,9 +323,9 @@ mod tests {
                 10.0 + 0.02 * k as f64,
             ));
         }
-        let (plane, n) =
+        let (plane, on) =
             fit_ground(&pts, DVec3::NEG_Y, &GroundParams::DEFAULT, 1, "LiDAR").unwrap();
-        assert_eq!(n, 1200);
+        assert_eq!(on.len(), 1200);
         let truth =
             Se3::from_euler_xyz(pitch, 0.0, 0.0, DVec3::ZERO).transform_vector(DVec3::NEG_Y);
         assert!(
@@ -436,8 +413,6 @@ mod tests {
         let tilt = GroundTilt {
             lidar_normal,
             camera_normal: truth.transform_vector(lidar_normal),
-            lidar_points: 0,
-            camera_points: 0,
         };
         assert!(tilt.residual(&truth).0.length() < 1e-12);
         let pose = Se3::exp([0.1, 0.0, 0.0, 0.01, -0.02, 0.005]) * truth;

@@ -5,7 +5,7 @@ pub mod ransac;
 pub mod refine;
 
 use glam::{DVec2, DVec3};
-use ransac::{ransac, Consensus, Estimator, RansacParams, UniformSampler};
+use ransac::{msac_score, ransac, Consensus, Estimator, RansacParams, UniformSampler};
 use refine::{refine_pose, RefineParams};
 use serde::{Deserialize, Serialize};
 use unicalib_core::geometry::Se3;
@@ -150,22 +150,9 @@ impl Consensus<Correspondence, Se3> for ReprojectionConsensus<'_> {
         inliers: &mut Vec<usize>,
         bound: f64,
     ) -> f64 {
-        let t2 = self.threshold_px * self.threshold_px;
-        inliers.clear();
-        let mut cost = 0.0;
-        for (i, c) in data.iter().enumerate() {
-            let e = self.error2(pose, c);
-            if e < t2 {
-                inliers.push(i);
-                cost += e;
-            } else {
-                cost += t2;
-            }
-            if cost >= bound {
-                return cost;
-            }
-        }
-        cost
+        msac_score(data, self.threshold_px, inliers, bound, |c| {
+            self.error2(pose, c)
+        })
     }
 }
 

@@ -19,6 +19,34 @@ pub trait Consensus<D, M> {
     fn score(&self, model: &M, data: &[D], inliers: &mut Vec<usize>, bound: f64) -> f64;
 }
 
+/// MSAC's cost of one model: each datum within `threshold` is an inlier (written to
+/// `inliers`) and costs its squared error (`error2`), any other the squared threshold;
+/// stops as soon as the cost reaches `bound`. What a [`Consensus`] over a squared error is.
+pub fn msac_score<D>(
+    data: &[D],
+    threshold: f64,
+    inliers: &mut Vec<usize>,
+    bound: f64,
+    error2: impl Fn(&D) -> f64,
+) -> f64 {
+    let t2 = threshold * threshold;
+    inliers.clear();
+    let mut cost = 0.0;
+    for (i, d) in data.iter().enumerate() {
+        let e = error2(d);
+        if e < t2 {
+            inliers.push(i);
+            cost += e;
+        } else {
+            cost += t2;
+        }
+        if cost >= bound {
+            return cost;
+        }
+    }
+    cost
+}
+
 /// Draws distinct sample indices.
 pub trait Sampler {
     fn sample(&mut self, n: usize, k: usize, out: &mut Vec<usize>);
