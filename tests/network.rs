@@ -261,10 +261,10 @@ fn axes(r: &serde_json::Value, key: &str) -> [f64; 3] {
 }
 
 /// The default selftest's errors per axis, as measured (docs/results.md, "The selftest"),
-/// on the realistic camera depth, image-guided: translation x, y, z 0.394 / 1.874 / 0.509 cm,
-/// rotation 0.0748 / 0.0158 / 0.0358 deg on this project's 2-core machine, and the passes
-/// alone 9.458 / 6.729 / 9.549 cm, 0.0893 / 0.2898 / 0.1509 deg. A regression beyond the
-/// stated thresholds (1.6 times the first, twice the second) fails.
+/// on the realistic camera depth, image-guided: translation x, y, z 0.736 / 0.840 / 0.804 cm,
+/// rotation 0.0799 / 0.0285 / 0.0428 deg on this project's 2-core machine, and the passes
+/// alone 11.53 / 6.689 / 5.898 cm, 0.0757 / 0.3898 / 0.1122 deg. A regression beyond the
+/// stated thresholds (1.4 times the first, twice the second) fails.
 #[test]
 fn bundled_weights_recover_known_perturbations_on_an_unseen_scene() {
     let dir = tempfile::tempdir().unwrap();
@@ -1184,7 +1184,7 @@ fn an_uncalibrated_rig_in_every_layout_gets_a_calibration_file_that_reloads() {
 /// The bundled cascade on the regression subset (`recipes/test-world-regression.toml`: the
 /// first 2 frames of each of test-world's four sequences, 16 exp2 samples, the realistic camera
 /// depth, image-guided) as documented in docs/results.md ("The regression subset"): no
-/// failure, 3.826 cm / 0.1100 deg, before the edge step 8.890 cm / 0.2331 deg. At most one
+/// failure, 2.629 cm / 0.0589 deg, before the edge step 8.890 cm / 0.2331 deg. At most one
 /// failure (the highway's first frame has been one: the edge step past the bound), and each
 /// mean within 30% of its figure (other CPUs' oneDNN kernels round differently); the first
 /// network alone (`--no-refine`) fails it.
@@ -1235,8 +1235,8 @@ fn the_bundled_cascade_holds_its_figures_on_the_regression_subset() {
     assert!(failures <= 1, "{failures} failures of 16: {o}");
     assert_eq!(o["summary"]["count"].as_u64(), Some(16 - failures), "{o}");
     for (what, value, documented) in [
-        ("translation", &o["summary"]["trans_mean_cm"], 3.826),
-        ("rotation", &o["summary"]["rot_mean_deg"], 0.1100),
+        ("translation", &o["summary"]["trans_mean_cm"], 2.629),
+        ("rotation", &o["summary"]["rot_mean_deg"], 0.0589),
         (
             "translation before the edge step",
             &o["before_edge"]["trans_mean_cm"],

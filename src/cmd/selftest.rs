@@ -73,14 +73,14 @@ pub struct SelftestArgs {
     refine: RefineArgs,
 }
 
-/// The selftest's stated thresholds per axis: 1.5 times the mean error per axis the default
+/// The selftest's stated thresholds per axis: 1.4 times the mean error per axis the default
 /// cascade reaches on the default rig with the realistic camera depth, image-guided (measured
-/// x, y, z 0.602 / 0.924 / 0.851 cm and roll, pitch, yaw 0.0531 / 0.0221 / 0.0447 deg;
+/// x, y, z 0.736 / 0.840 / 0.804 cm and roll, pitch, yaw 0.0799 / 0.0285 / 0.0428 deg;
 /// docs/results.md, "The selftest"), so that a real regression or an injected fault fails it
-/// (tests/network.rs): the LiDAR's ignored timestamps cost 1.74x in x, the camera depth 2 px
-/// off 3.38x in pitch.
-pub const SELFTEST_MAX_TRANS_CM: &str = "0.90,1.39,1.28";
-pub const SELFTEST_MAX_ROT_DEG: &str = "0.080,0.033,0.067";
+/// (tests/network.rs): the LiDAR's ignored timestamps cost 1.53x in x, the camera depth 2 px
+/// off 3.11x in pitch.
+pub const SELFTEST_MAX_TRANS_CM: &str = "1.03,1.18,1.13";
+pub const SELFTEST_MAX_ROT_DEG: &str = "0.112,0.040,0.060";
 /// The same for the passes alone, before the edge step, at twice their measured mean (x, y,
 /// z 11.528 / 6.689 / 5.898 cm, roll, pitch, yaw 0.0757 / 0.3898 / 0.1122 deg).
 pub const SELFTEST_MAX_PASSES_TRANS_CM: &str = "23.1,13.4,11.8";

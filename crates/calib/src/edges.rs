@@ -52,6 +52,16 @@ pub struct EdgeRefineParams {
     /// Largest elevation gap between two neighbouring rings, degrees: across a larger gap
     /// (a ring without a return there) the boundary could lie anywhere.
     pub max_elevation_gap_deg: f64,
+    /// A column's pair is no boundary when its farther return lies within this many metres
+    /// of the line through the nearer return and the one past it on the nearer side (the
+    /// next ring down from the lower, up from the upper): one
+    /// surface at a grazing angle (the ground between sparse rings: a VLP-16's ground ranges
+    /// jump 12-36% from ring to ring, beyond `lidar_jump`). The line through the farther
+    /// return and the one past it is tried the same way. None: every jump is a boundary.
+    pub surface_tolerance_m: Option<f64>,
+    /// With `surface_tolerance_m`, also no boundary where the two sides' surfaces meet
+    /// between the rings ([`crease_between`]).
+    pub creases: bool,
     /// Standard deviation of one column match's (vertical) residual, pixels. The rings are
     /// 2-3 times farther apart than the columns (0.33-0.5 deg, 4-6 px), so the boundary
     /// between two is that much vaguer; measured on datasets/val, 3 px weighs them best (1.5
@@ -124,6 +134,8 @@ impl EdgeRefineParams {
         column_edges: true,
         column_tolerance_deg: 0.09,
         max_elevation_gap_deg: 0.6,
+        surface_tolerance_m: None,
+        creases: false,
         column_sigma_px: 3.0,
         camera_jump: 0.08,
         camera_span_px: 3,
@@ -152,9 +164,13 @@ impl EdgeRefineParams {
     /// with the world cascade (docs/results.md, "The edge step and the passes" and "The edge
     /// step's search shrinks over its rounds"): the search reaches 12 px in the first of 20
     /// rounds and shrinks to 3 px in the last, the prior is 5 times
-    /// [`EdgeRefineParams::DEFAULT`]'s, and the column matches weigh more (2 px).
+    /// [`EdgeRefineParams::DEFAULT`]'s, the column matches weigh more (2 px), and a column's
+    /// pair on one surface within 0.5 m, or on two meeting between its rings, is no boundary
+    /// (docs/results.md, "The ground between sparse rings is no boundary").
     pub const REALISTIC: EdgeRefineParams = EdgeRefineParams {
         search_px: 12.0,
+        surface_tolerance_m: Some(0.5),
+        creases: true,
         final_search_px: Some(3.0),
         iterations: 20,
         prior_trans_m: [0.15, 0.0375, 0.17],
@@ -193,6 +209,15 @@ impl EdgeRefineParams {
                     reason: format!("{v} is not a positive, finite standard deviation"),
                 });
             }
+        }
+        if let Some(v) = self
+            .surface_tolerance_m
+            .filter(|v| !(v.is_finite() && *v > 0.0))
+        {
+            return Err(EdgeRefineError::InvalidParams {
+                field: "surface_tolerance_m",
+                reason: format!("{v} is not a positive, finite distance"),
+            });
         }
         if let Some(v) = self
             .final_search_px
@@ -282,6 +307,21 @@ pub fn lidar_boundaries(
         uv: DVec2,
         ring: u16,
     }
+    /// Without rings: the return of the next ring up (or down) from `a` nearest to it in
+    /// azimuth within `column_tolerance_deg`, the rings told apart by elevation (`rets`
+    /// sorted by azimuth).
+    fn next_ring<'r>(rets: &'r [Ret], a: &Ret, up: bool, p: &EdgeRefineParams) -> Option<&'r Ret> {
+        let tol = p.column_tolerance_deg;
+        let from = rets.partition_point(|b| b.az < a.az - tol);
+        let to = rets.partition_point(|b| b.az <= a.az + tol);
+        // Elevation above `a` (below, going down), beyond one ring's spread.
+        let rise = |b: &Ret| if up { b.el - a.el } else { a.el - b.el };
+        let beyond = || (rets[from..to].iter()).filter(|b| rise(b) > p.ring_tolerance_deg);
+        let next = beyond().map(rise).min_by(f64::total_cmp)?;
+        beyond()
+            .filter(|b| rise(b) - next <= p.ring_tolerance_deg)
+            .min_by(|x, y| (x.az - a.az).abs().total_cmp(&(y.az - a.az).abs()))
+    }
     let rings = rings.filter(|r| r.len() >= points.len().min(measured.len()));
     let vec3 = |q: &[f32; 4]| DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64);
     let mut rets: Vec<Ret> = (points.iter().zip(measured).enumerate())
@@ -305,11 +345,32 @@ pub fn lidar_boundaries(
         .collect();
     rets.sort_by(|a, b| a.az.total_cmp(&b.az));
     let mut out = vec![];
-    let mut push = |a: &Ret, b: &Ret, along: Along| {
+    // `beyond`: for a column's pair, the returns of the rings past `a` and past `b` (below
+    // the lower, above the upper), which tell one surface at a grazing angle from a boundary.
+    let mut push = |a: &Ret, b: &Ret, along: Along, beyond: [Option<&Ret>; 2]| {
         let (near, far) = if a.range < b.range { (a, b) } else { (b, a) };
         let jump = far.range - near.range;
         if jump < p.lidar_jump_min_m.max(p.lidar_jump * near.range) || near.range > p.max_depth_m {
             return;
+        }
+        if let Some(tol) = p.surface_tolerance_m {
+            let at = |r: &Ret| r.dir * r.range;
+            let [beyond_near, beyond_far] = match a.range < b.range {
+                true => beyond,
+                false => [beyond[1], beyond[0]],
+            };
+            // The line through either side's two returns reaches the other side's.
+            let on_line = |c: Option<&Ret>, from: &Ret, to: &Ret| {
+                c.is_some_and(|c| one_surface(at(c), at(from), at(to), tol))
+            };
+            if on_line(beyond_near, near, far) || on_line(beyond_far, far, near) {
+                return;
+            }
+            if let (true, Some(bn), Some(bf)) = (p.creases, beyond_near, beyond_far) {
+                if crease_between(at(bn), at(near), at(far), at(bf)) {
+                    return;
+                }
+            }
         }
         let first = match along {
             Along::Ring => near.uv.x < far.uv.x,
@@ -333,24 +394,31 @@ pub fn lidar_boundaries(
             for w in list.windows(2) {
                 let (a, b) = (&rets[w[0]], &rets[w[1]]);
                 if b.az - a.az <= p.max_azimuth_gap_deg {
-                    push(a, b, Along::Ring);
+                    push(a, b, Along::Ring, [None; 2]);
                 }
             }
             if !p.column_edges || ring == 0 {
                 continue;
             }
-            // The next laser up's return nearest in azimuth, within tolerance.
-            let above = &by_ring[ring - 1];
+            // Ring `r`'s return nearest in azimuth to `az`, within tolerance.
+            let nearest_of = |r: Option<usize>, az: f64| {
+                let list = &by_ring[r.filter(|&r| r < n)?];
+                let k = list.partition_point(|&j| rets[j].az < az);
+                [k.wrapping_sub(1), k]
+                    .into_iter()
+                    .filter_map(|k| list.get(k).map(|&j| &rets[j]))
+                    .filter(|b| (b.az - az).abs() <= p.column_tolerance_deg)
+                    .min_by(|x, y| (x.az - az).abs().total_cmp(&(y.az - az).abs()))
+            };
             for &i in list {
                 let a = &rets[i];
-                let k = above.partition_point(|&j| rets[j].az < a.az);
-                let b = [k.wrapping_sub(1), k]
-                    .into_iter()
-                    .filter_map(|k| above.get(k).map(|&j| &rets[j]))
-                    .filter(|b| (b.az - a.az).abs() <= p.column_tolerance_deg)
-                    .min_by(|x, y| (x.az - a.az).abs().total_cmp(&(y.az - a.az).abs()));
-                if let Some(b) = b {
-                    push(a, b, Along::Column);
+                // The next laser up's return.
+                if let Some(b) = nearest_of(Some(ring - 1), a.az) {
+                    let beyond = [
+                        nearest_of(Some(ring + 1), a.az),
+                        nearest_of(ring.checked_sub(2), b.az),
+                    ];
+                    push(a, b, Along::Column, beyond);
                 }
             }
         }
@@ -365,7 +433,7 @@ pub fn lidar_boundaries(
             .take_while(|b| b.az - a.az <= p.max_azimuth_gap_deg)
             .find(|b| (b.el - a.el).abs() <= p.ring_tolerance_deg);
         if let Some(b) = next {
-            push(a, b, Along::Ring);
+            push(a, b, Along::Ring, [None; 2]);
         }
         if !p.column_edges {
             continue;
@@ -373,28 +441,51 @@ pub fn lidar_boundaries(
         // The return of the next ring up nearest in azimuth (within tolerance: a head whose
         // lasers have their own azimuth offsets puts the next ring's returns up to half a
         // column step to either side).
-        let lo = rets[..i]
-            .iter()
-            .rev()
-            .take_while(|b| a.az - b.az <= p.column_tolerance_deg)
-            .count();
-        let higher = || {
-            rets[i - lo..]
-                .iter()
-                .take_while(|b| b.az - a.az <= p.column_tolerance_deg)
-                .filter(|b| b.el > a.el + p.ring_tolerance_deg)
-        };
-        let next_ring = higher().map(|b| b.el).min_by(f64::total_cmp);
-        let above = next_ring.and_then(|el| {
-            higher()
-                .filter(|b| b.el - el <= p.ring_tolerance_deg)
-                .min_by(|x, y| (x.az - a.az).abs().total_cmp(&(y.az - a.az).abs()))
-        });
-        if let Some(b) = above.filter(|b| b.el - a.el <= p.max_elevation_gap_deg) {
-            push(a, b, Along::Column);
+        let gap_ok = |b: &&Ret| b.el - a.el <= p.max_elevation_gap_deg;
+        if let Some(b) = next_ring(&rets, a, true, p).filter(gap_ok) {
+            let beyond = [next_ring(&rets, a, false, p), next_ring(&rets, b, true, p)];
+            push(a, b, Along::Column, beyond);
         }
     }
     out
+}
+
+/// Whether `to` lies on the line from `beyond` through `from`, ahead of `from`, within `tol`
+/// metres (three returns of one column, `from` in the middle): one surface seen at a grazing
+/// angle, such as the ground between sparse rings, whose range jumps from ring to ring
+/// without an edge.
+fn one_surface(beyond: DVec3, from: DVec3, to: DVec3, tol: f64) -> bool {
+    let along = from - beyond;
+    let len = along.length();
+    if len < 1e-6 {
+        return false;
+    }
+    let u = along / len;
+    let off = to - from;
+    // Only ahead along the line: the surface goes on the way it came.
+    off.dot(u) > 0.0 && (off - u * off.dot(u)).length() <= tol
+}
+
+/// Whether the near side's surface (the line through `beyond_near` and `near`) and the far
+/// side's (through `beyond_far` and `far`) meet between the two rays, ahead of both samples,
+/// in the column's vertical plane: a concave crease (the ground meeting a wall's foot), where
+/// the camera's depth is continuous, not an occluding boundary.
+fn crease_between(beyond_near: DVec3, near: DVec3, far: DVec3, beyond_far: DVec3) -> bool {
+    // (horizontal distance, height) in the column's plane.
+    let plane = |q: DVec3| DVec2::new(q.x.hypot(q.y), q.z);
+    let (bn, n, f, bf) = (plane(beyond_near), plane(near), plane(far), plane(beyond_far));
+    let (d1, d2) = (n - bn, f - bf);
+    let denom = d1.perp_dot(d2);
+    if denom.abs() < 1e-9 * d1.length() * d2.length() {
+        return false;
+    }
+    // n + s d1 = f + t d2, both ahead (s, t > 0).
+    let s = (f - n).perp_dot(d2) / denom;
+    let t = (f - n).perp_dot(d1) / denom;
+    let x = n + s * d1;
+    let el = |q: DVec2| q.y.atan2(q.x);
+    let (lo, hi) = (el(n).min(el(f)), el(n).max(el(f)));
+    s > 0.0 && t > 0.0 && (lo..hi).contains(&el(x))
 }
 
 /// One camera depth edge along a row or a column.
@@ -909,6 +1000,62 @@ mod tests {
     }
 
     #[test]
+    fn the_ground_between_sparse_rings_is_one_surface_and_a_wall_top_is_a_boundary() {
+        // One column looking forward of a head with 16 rings 2 deg apart (a VLP-16), 1.7 m
+        // above flat ground; a wall 30 m ahead, its top 1 m above the head, nothing behind
+        // it closer than 60 m. The ground's ranges jump 12-36% from ring to ring.
+        let (cam, cam_from_lidar) = looking_forward();
+        let mut points = vec![];
+        let mut rings = vec![];
+        for k in 0..16u16 {
+            let el = (-15.0 + 2.0 * k as f64).to_radians();
+            let ground = (el < 0.0).then(|| 1.7 / el.tan().abs());
+            let r = match ground {
+                Some(x) if x < 30.0 => x / el.cos(),
+                _ if 30.0 * el.tan() < 1.0 => 30.0 / el.cos(),
+                _ => 60.0,
+            };
+            points.push([(r * el.cos()) as f32, 0.0, (r * el.sin()) as f32, 0.5]);
+            rings.push(15 - k);
+        }
+        // With the rings, and without them (told apart by elevation, the gap allowed).
+        let columns_of = |rings: Option<&[u16]>, (surface_tolerance_m, creases)| {
+            let p = EdgeRefineParams {
+                surface_tolerance_m,
+                creases,
+                max_elevation_gap_deg: 2.5,
+                ..EdgeRefineParams::DEFAULT
+            };
+            let b = lidar_boundaries(&points, &points, rings, &cam, &cam_from_lidar, &p);
+            let mut el: Vec<f64> = (b.into_iter())
+                .filter(|b| b.along == Along::Column)
+                .map(|b| b.point.z.atan2(b.point.x).to_degrees())
+                .collect();
+            el.sort_by(f64::total_cmp);
+            el
+        };
+        let columns = |tol| {
+            let with = columns_of(Some(&rings), tol);
+            assert_eq!(with, columns_of(None, tol), "rings or elevations");
+            with
+        };
+        // Every pair of ground rings is taken for a boundary...
+        assert!(columns((None, false)).len() >= 6, "{:?}", columns((None, false)));
+        // ...unless the farther return lies on the line through the two nearer ones: then
+        // only the wall's top is left (between its rings at 1 and 3 deg), with the ground's
+        // meeting the wall's foot (13 cm above the ground's line at 30 m) once the
+        // tolerance takes it in...
+        let tops = columns((Some(0.3), false));
+        assert_eq!(tops.len(), 1, "{tops:?}");
+        assert!((tops[0] - 2.0).abs() < 1e-6, "{tops:?}");
+        let foot = columns((Some(0.05), false));
+        assert_eq!(foot.len(), 2, "{foot:?}");
+        // ...or the ground and the wall seen as lines meet between the rings (at the foot,
+        // -3.2 deg, between the rings at -5 and -3): a crease, not an occluding edge.
+        assert_eq!(columns((Some(0.05), true)), tops);
+    }
+
+    #[test]
     fn a_range_jump_along_a_ring_is_a_boundary_on_the_nearer_side() {
         // One ring at elevation 0 looking forward (LiDAR x): a post at 5 m on the left of the
         // view (y > 0), the wall at 20 m elsewhere; KITTI's camera axes.
@@ -958,6 +1105,7 @@ mod tests {
             ("column_sigma_px", "column_sigma_px = -1.0"),
             ("final_search_px", "final_search_px = -1.0"),
             ("ground_sigma_deg", "ground_sigma_deg = 0.0"),
+            ("surface_tolerance_m", "surface_tolerance_m = -0.3"),
         ] {
             let p: EdgeRefineParams = toml::from_str(bad).unwrap();
             match p.validate() {
