@@ -473,7 +473,12 @@ fn one_surface(beyond: DVec3, from: DVec3, to: DVec3, tol: f64) -> bool {
 fn crease_between(beyond_near: DVec3, near: DVec3, far: DVec3, beyond_far: DVec3) -> bool {
     // (horizontal distance, height) in the column's plane.
     let plane = |q: DVec3| DVec2::new(q.x.hypot(q.y), q.z);
-    let (bn, n, f, bf) = (plane(beyond_near), plane(near), plane(far), plane(beyond_far));
+    let (bn, n, f, bf) = (
+        plane(beyond_near),
+        plane(near),
+        plane(far),
+        plane(beyond_far),
+    );
     let (d1, d2) = (n - bn, f - bf);
     let denom = d1.perp_dot(d2);
     if denom.abs() < 1e-9 * d1.length() * d2.length() {
@@ -1040,7 +1045,11 @@ mod tests {
             with
         };
         // Every pair of ground rings is taken for a boundary...
-        assert!(columns((None, false)).len() >= 6, "{:?}", columns((None, false)));
+        assert!(
+            columns((None, false)).len() >= 6,
+            "{:?}",
+            columns((None, false))
+        );
         // ...unless the farther return lies on the line through the two nearer ones: then
         // only the wall's top is left (between its rings at 1 and 3 deg), with the ground's
         // meeting the wall's foot (13 cm above the ground's line at 30 m) once the
