@@ -54,13 +54,15 @@ pub struct EdgeRefineParams {
     pub max_elevation_gap_deg: f64,
     /// A column's pair is no boundary when its farther return lies within this many metres
     /// of the line through the nearer return and the one past it on the nearer side (the
-    /// next ring down from the lower, up from the upper): one
-    /// surface at a grazing angle (the ground between sparse rings: a VLP-16's ground ranges
-    /// jump 12-36% from ring to ring, beyond `lidar_jump`). The line through the farther
-    /// return and the one past it is tried the same way. None: every jump is a boundary.
+    /// next ring down from the lower, up from the upper): one surface at a grazing angle (the
+    /// ground between sparse rings: a VLP-16's ground ranges jump 12-36% from ring to ring,
+    /// beyond `lidar_jump`). The line through the farther return and the one past it is
+    /// tried the same way. None: every jump is a boundary.
     pub surface_tolerance_m: Option<f64>,
-    /// With `surface_tolerance_m`, also no boundary where the two sides' surfaces meet
-    /// between the rings ([`crease_between`]).
+    /// With `surface_tolerance_m`, also no boundary where the two sides' lines (each through
+    /// its return and the one past it) meet between the pair's rays, ahead of both: a
+    /// concave crease such as the ground at a wall's foot, where the camera's depth has no
+    /// edge.
     pub creases: bool,
     /// Standard deviation of one column match's (vertical) residual, pixels. The rings are
     /// 2-3 times farther apart than the columns (0.33-0.5 deg, 4-6 px), so the boundary
