@@ -324,6 +324,36 @@ pub fn lidar_boundaries(
             .filter(|b| rise(b) - next <= p.ring_tolerance_deg)
             .min_by(|x, y| (x.az - a.az).abs().total_cmp(&(y.az - a.az).abs()))
     }
+    /// Whether a column's pair `a` (lower), `b` (upper) is one surface at a grazing angle or
+    /// two meeting between its rays ([`EdgeRefineParams::surface_tolerance_m`], `creases`),
+    /// by the returns of the rings past them (below `a`, above `b`), looked up only when the
+    /// settings ask.
+    fn grazing<'r>(
+        a: &Ret,
+        b: &Ret,
+        beyond: impl FnOnce() -> [Option<&'r Ret>; 2],
+        p: &EdgeRefineParams,
+    ) -> bool {
+        let Some(tol) = p.surface_tolerance_m else {
+            return false;
+        };
+        let at = |r: &Ret| r.dir * r.range;
+        let (near, far, [beyond_near, beyond_far]) = match (a.range < b.range, beyond()) {
+            (true, bs) => (a, b, bs),
+            (false, [below, above]) => (b, a, [above, below]),
+        };
+        // The line through either side's two returns reaches the other side's.
+        let on_line = |c: Option<&Ret>, from: &Ret, to: &Ret| {
+            c.is_some_and(|c| one_surface(at(c), at(from), at(to), tol))
+        };
+        if on_line(beyond_near, near, far) || on_line(beyond_far, far, near) {
+            return true;
+        }
+        match (p.creases, beyond_near, beyond_far) {
+            (true, Some(bn), Some(bf)) => crease_between(at(bn), at(near), at(far), at(bf)),
+            _ => false,
+        }
+    }
     let rings = rings.filter(|r| r.len() >= points.len().min(measured.len()));
     let vec3 = |q: &[f32; 4]| DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64);
     let mut rets: Vec<Ret> = (points.iter().zip(measured).enumerate())
@@ -347,33 +377,14 @@ pub fn lidar_boundaries(
         .collect();
     rets.sort_by(|a, b| a.az.total_cmp(&b.az));
     let mut out = vec![];
-    // `beyond`: for a column's pair, the returns of the rings past `a` and past `b` (below
-    // the lower, above the upper), which tell one surface at a grazing angle from a boundary.
-    let mut push = |a: &Ret, b: &Ret, along: Along, beyond: [Option<&Ret>; 2]| {
+    // A range jump between two neighbouring returns: a boundary's candidate.
+    let jumps = |a: &Ret, b: &Ret| {
+        let near = a.range.min(b.range);
+        let jump = (a.range - b.range).abs();
+        jump >= p.lidar_jump_min_m.max(p.lidar_jump * near) && near <= p.max_depth_m
+    };
+    let mut push = |a: &Ret, b: &Ret, along: Along| {
         let (near, far) = if a.range < b.range { (a, b) } else { (b, a) };
-        let jump = far.range - near.range;
-        if jump < p.lidar_jump_min_m.max(p.lidar_jump * near.range) || near.range > p.max_depth_m {
-            return;
-        }
-        if let Some(tol) = p.surface_tolerance_m {
-            let at = |r: &Ret| r.dir * r.range;
-            let [beyond_near, beyond_far] = match a.range < b.range {
-                true => beyond,
-                false => [beyond[1], beyond[0]],
-            };
-            // The line through either side's two returns reaches the other side's.
-            let on_line = |c: Option<&Ret>, from: &Ret, to: &Ret| {
-                c.is_some_and(|c| one_surface(at(c), at(from), at(to), tol))
-            };
-            if on_line(beyond_near, near, far) || on_line(beyond_far, far, near) {
-                return;
-            }
-            if let (true, Some(bn), Some(bf)) = (p.creases, beyond_near, beyond_far) {
-                if crease_between(at(bn), at(near), at(far), at(bf)) {
-                    return;
-                }
-            }
-        }
         let first = match along {
             Along::Ring => near.uv.x < far.uv.x,
             Along::Column => near.uv.y < far.uv.y,
@@ -395,8 +406,8 @@ pub fn lidar_boundaries(
             let list = &by_ring[ring];
             for w in list.windows(2) {
                 let (a, b) = (&rets[w[0]], &rets[w[1]]);
-                if b.az - a.az <= p.max_azimuth_gap_deg {
-                    push(a, b, Along::Ring, [None; 2]);
+                if b.az - a.az <= p.max_azimuth_gap_deg && jumps(a, b) {
+                    push(a, b, Along::Ring);
                 }
             }
             if !p.column_edges || ring == 0 {
@@ -414,13 +425,19 @@ pub fn lidar_boundaries(
             };
             for &i in list {
                 let a = &rets[i];
-                // The next laser up's return.
-                if let Some(b) = nearest_of(Some(ring - 1), a.az) {
-                    let beyond = [
+                // The next laser up's return; the rings past the pair are looked up only
+                // for a jump.
+                let Some(b) = nearest_of(Some(ring - 1), a.az).filter(|b| jumps(a, b)) else {
+                    continue;
+                };
+                let beyond = || {
+                    [
                         nearest_of(Some(ring + 1), a.az),
                         nearest_of(ring.checked_sub(2), b.az),
-                    ];
-                    push(a, b, Along::Column, beyond);
+                    ]
+                };
+                if !grazing(a, b, beyond, p) {
+                    push(a, b, Along::Column);
                 }
             }
         }
@@ -434,8 +451,8 @@ pub fn lidar_boundaries(
             .iter()
             .take_while(|b| b.az - a.az <= p.max_azimuth_gap_deg)
             .find(|b| (b.el - a.el).abs() <= p.ring_tolerance_deg);
-        if let Some(b) = next {
-            push(a, b, Along::Ring, [None; 2]);
+        if let Some(b) = next.filter(|b| jumps(a, b)) {
+            push(a, b, Along::Ring);
         }
         if !p.column_edges {
             continue;
@@ -443,10 +460,12 @@ pub fn lidar_boundaries(
         // The return of the next ring up nearest in azimuth (within tolerance: a head whose
         // lasers have their own azimuth offsets puts the next ring's returns up to half a
         // column step to either side).
-        let gap_ok = |b: &&Ret| b.el - a.el <= p.max_elevation_gap_deg;
-        if let Some(b) = next_ring(&rets, a, true, p).filter(gap_ok) {
-            let beyond = [next_ring(&rets, a, false, p), next_ring(&rets, b, true, p)];
-            push(a, b, Along::Column, beyond);
+        let candidate = |b: &&Ret| b.el - a.el <= p.max_elevation_gap_deg && jumps(a, b);
+        if let Some(b) = next_ring(&rets, a, true, p).filter(candidate) {
+            let beyond = || [next_ring(&rets, a, false, p), next_ring(&rets, b, true, p)];
+            if !grazing(a, b, beyond, p) {
+                push(a, b, Along::Column);
+            }
         }
     }
     out

@@ -554,8 +554,8 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
     // resolution (f = 240 px) and fattened by 3 px there, 9 px at the full resolution the
     // preset's shrinking reach is set for; shrunk to 3 px here, the reach drops one side's
     // matches, whose residuals stay offset by more than that, and biases the pan (measured
-    // before the ground checks: 0.31 deg and 6.7 cm guided, against 0.038 deg and 3.9 cm at
-    // 12 px; docs/log/2026-12-25.md).
+    // without the ground checks: 0.31 deg and 6.7 cm guided, against 0.038 deg and 3.9 cm
+    // at 12 px; docs/log/2026-12-25.md).
     let p = EdgeRefineParams {
         final_search_px: None,
         iterations: 10,
@@ -603,9 +603,10 @@ fn image_guided_boundaries_undo_a_fattened_estimate_for_the_edge_step() {
     };
     let (fat, guided) = (left(false), left(true));
     eprintln!("pan deg, x-z cm: before {before:.4?}, fattened {fat:.4?}, guided {guided:.4?}");
-    // Measured: pan 0.111 -> 0.065 deg, x-z 4.74 -> 3.81 cm (from 0.25 deg, 10 cm); before
-    // the preset dropped the ground's column pairs and the posts' feet, 0.118 -> 0.038 deg
-    // and 4.55 -> 3.89 cm. Guidance that moves nothing leaves the pan where it was.
+    // Measured: pan 0.111 -> 0.065 deg, x-z 4.74 -> 3.81 cm (from 0.25 deg, 10 cm); with
+    // the ground's column pairs and the posts' feet kept as boundaries (no
+    // surface_tolerance_m), 0.118 -> 0.038 deg. Guidance that moves nothing leaves the pan
+    // where it was.
     assert!(
         guided.0 < 0.7 * fat.0 && guided.1 < fat.1,
         "{fat:?} -> {guided:?}"
